@@ -1,0 +1,162 @@
+"""The `mfid` command line: argument parsing and printing only.
+
+Exit status: 0 on success, 2 on bad input (one line on stderr naming the problem), 1 on an
+internal failure.  Subcommands that report numbers take `--json` and then print one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import traceback
+
+import numpy as np
+
+from mfid._version import __version__
+from mfid.errors import MfidError
+
+__all__ = ["main", "build_parser"]
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return str(obj)
+
+
+def _print_json(obj) -> None:
+    print(json.dumps(obj, default=_json_default, allow_nan=True))
+
+
+# ---------------------------------------------------------------------- subcommands
+def _cmd_robots(args) -> int:
+    from mfid.robots import CATALOG, load_robot
+
+    rows = []
+    for name, spec in CATALOG.items():
+        robot = load_robot(name)
+        rows.append({"name": name, "dof": robot.n, "end_effector": robot.end_effector_frame,
+                     "description": spec.description})
+    if args.json:
+        _print_json({"robots": rows})
+    else:
+        width = max(len(r["name"]) for r in rows)
+        print(f"{'name':<{width}}  dof  description")
+        for r in rows:
+            print(f"{r['name']:<{width}}  {r['dof']:>3}  {r['description']}")
+    return 0
+
+
+def _cmd_inspect(args) -> int:
+    from mfid.io import format_summary, read_dataset, summarize
+
+    summary = summarize(read_dataset(args.dataset))
+    if args.json:
+        _print_json(summary)
+    else:
+        print(format_summary(summary))
+    return 0
+
+
+def _cmd_collect(args) -> int:
+    from mfid.collect import collect, format_collect_summary
+
+    ds, summary = collect(
+        robot=args.robot,
+        controller=args.controller,
+        duration=args.duration,
+        dt=args.dt,
+        noise_q=args.noise_q,
+        noise_qd=args.noise_qd,
+        noise_tau=args.noise_tau,
+        seed=args.seed,
+    )
+    path = ds.write(args.out)
+    summary["out"] = str(path)
+    if args.json:
+        _print_json(summary)
+    else:
+        print(format_collect_summary(summary))
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from mfid.demo import run_demo
+
+    summary = run_demo(out_dir=args.out_dir, seed=args.seed, duration=args.duration)
+    if args.json:
+        _print_json(summary)
+    else:
+        print(summary["text"])
+    return 0
+
+
+# ---------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mfid", description="Identify the dynamics of rigid robot arms (Pinocchio ground truth)."
+    )
+    parser.add_argument("--version", action="version", version=f"mfid {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("robots", help="list the built-in robots with their DoF")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_robots)
+
+    p = sub.add_parser("inspect", help="summarize a dataset (joints, samples, rate, ranges)")
+    p.add_argument("dataset", metavar="DATASET", help="CSV (.csv, .csv.gz) or Parquet file")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_inspect)
+
+    p = sub.add_parser("collect", help="simulate a robot under a controller and log a dataset")
+    p.add_argument("--robot", default="planar2", help="robot name (see `mfid robots`) or URDF path")
+    p.add_argument("--controller", default="excite", choices=["excite"],
+                   help="excite: Fourier-series excitation tracked by a joint-space PD controller")
+    p.add_argument("--duration", type=float, default=10.0, help="seconds to simulate [s]")
+    p.add_argument("--dt", type=float, default=1e-3, help="integration and logging step [s]")
+    p.add_argument("--noise-q", type=float, default=0.0, help="std of position noise [rad]")
+    p.add_argument("--noise-qd", type=float, default=0.0, help="std of velocity noise [rad/s]")
+    p.add_argument("--noise-tau", type=float, default=0.0, help="std of torque noise [N m]")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--out", required=True, help="output file (.csv, .csv.gz or .parquet)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_collect)
+
+    p = sub.add_parser("demo", help="run the pipeline on the built-in planar2 arm and print a summary")
+    p.add_argument("--out-dir", default="mfid-demo", help="folder for the dataset, models and figures")
+    p.add_argument("--duration", type=float, default=20.0, help="seconds of data to collect [s]")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except MfidError as exc:
+        msg = " ".join(str(exc).split())
+        print(f"mfid: error: {msg}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. `mfid inspect x --json | head`
+        sys.stdout = open(os.devnull, "w")
+        return 0
+    except KeyboardInterrupt:
+        print("mfid: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # internal failure: say so, traceback on request
+        if os.environ.get("MFID_DEBUG"):
+            traceback.print_exc()
+        print(f"mfid: internal error: {type(exc).__name__}: {exc} (set MFID_DEBUG=1 for a traceback)",
+              file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

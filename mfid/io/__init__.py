@@ -1,0 +1,29 @@
+"""Dataset files: the :class:`Dataset` type, reading/writing CSV and Parquet, schema checks.
+
+See :mod:`mfid.io.dataset` for the file contract and ``datasets/README.md`` for users.
+"""
+
+from mfid.io.dataset import (
+    BLOCKS,
+    REQUIRED_BLOCKS,
+    SEGMENT_COLUMN,
+    SUFFIXES,
+    Dataset,
+    read_dataset,
+    sidecar_path,
+    validate_frame,
+)
+from mfid.io.summary import format_summary, summarize
+
+__all__ = [
+    "BLOCKS",
+    "REQUIRED_BLOCKS",
+    "SEGMENT_COLUMN",
+    "SUFFIXES",
+    "Dataset",
+    "read_dataset",
+    "sidecar_path",
+    "validate_frame",
+    "summarize",
+    "format_summary",
+]

@@ -1,0 +1,242 @@
+"""The black-box plant: a simulated arm that a controller can only measure and push.
+
+State x = (q, qd) integrated by classical RK4 with the torque held over each step (zero-order
+hold, as a digital controller applies it):
+
+    M(q) qdd + C(q, qd) qd + G(q) + D qd + F_c tanh(qd / w) + K (q - q_rest) = sat(tau) + tau_dist(t)
+
+sat() clips to the torque limit.  Measurements are q, qd, tau (the applied, saturated torque)
+and the end-effector position x, each with seeded Gaussian noise.  The controller sees only
+`Measurement`s; ground truth (true state, true robot, disturbance) lives in `plant.ground_truth`,
+which exists for analysis and logging harnesses, never for controllers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from mfid.errors import MfidError
+from mfid.robots import Robot
+
+__all__ = ["Plant", "Measurement", "Noise", "GroundTruth"]
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Standard deviations of the measurement noise: q [rad], qd [rad/s], tau [N m], x [m]."""
+
+    q: float = 0.0
+    qd: float = 0.0
+    tau: float = 0.0
+    x: float = 0.0
+
+    def __post_init__(self):
+        for name in ("q", "qd", "tau", "x"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v < 0:
+                raise MfidError(f"noise on {name} must be a finite standard deviation >= 0, got {v}")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller gets at time t [s]: q (n,), qd (n,), tau (n,) applied at the last step, x (m,)."""
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    x: np.ndarray
+
+
+@dataclass
+class GroundTruth:
+    """Simulator internals, for analysis only.
+
+    robot: the true robot (payload included once added); q, qd: the current true state;
+    tau_applied: saturated torque applied during the last step; tau_dist: disturbance at its start;
+    qdd: true acceleration at the start of the last step (at the state before it, under
+    tau_applied + tau_dist), so that inverse_dynamics(q_prev, qd_prev, qdd) = tau_applied + tau_dist.
+    """
+
+    robot: Robot
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau_applied: np.ndarray
+    tau_dist: np.ndarray
+    payload_added: bool = False
+    history: dict = field(default_factory=dict)
+
+
+class Plant:
+    """Simulated arm behind a measurement-only interface.
+
+    Parameters
+    ----------
+    robot : the true arm (its damping and Coulomb friction are used unless disabled).
+    dt : step [s]; substeps : RK4 steps per control step.
+    q0, qd0 : initial state (n,) (default zeros).
+    damping, coulomb : include the robot's viscous / Coulomb friction (bool).
+    stiffness : joint stiffness K, (n,) diagonal or (n, n) [N m/rad], about q_rest (n,).
+    torque_limit : (n,) or scalar [N m]; default the URDF effort limits; None disables.
+    noise : Noise; seed : int for the measurement noise generator.
+    tau_dist : callable t -> (n,) unmeasured disturbance torque [N m].
+    payload : (t_change [s], mass [kg]) extra point mass on the last link from t_change on.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        dt: float = 1e-3,
+        substeps: int = 1,
+        q0=None,
+        qd0=None,
+        damping: bool = True,
+        coulomb: bool = True,
+        stiffness=None,
+        q_rest=None,
+        torque_limit="urdf",
+        noise: Noise | None = None,
+        seed: int = 0,
+        tau_dist: Callable[[float], np.ndarray] | None = None,
+        payload: tuple[float, float] | None = None,
+    ):
+        if not (np.isfinite(dt) and dt > 0):
+            raise MfidError(f"plant step dt must be > 0 s, got {dt}")
+        if int(substeps) < 1:
+            raise MfidError(f"substeps must be >= 1, got {substeps}")
+        n = robot.n
+        self.n, self.m = n, robot.m
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self._robot = robot
+        self._damping = robot.damping.copy() if damping else np.zeros(n)
+        self._coulomb = robot.coulomb.copy() if coulomb else np.zeros(n)
+        self._width = robot.coulomb_width
+        self._has_coulomb = bool(np.any(self._coulomb))
+        if stiffness is None:
+            self._K = None
+        else:
+            K = np.asarray(stiffness, dtype=float)
+            self._K = np.diag(K) if K.ndim == 1 else K
+            if self._K.shape != (n, n):
+                raise MfidError(f"stiffness must be (n,) or (n, n) with n = {n}, got {K.shape}")
+        self._q_rest = np.zeros(n) if q_rest is None else np.asarray(q_rest, float).copy()
+        if isinstance(torque_limit, str) and torque_limit == "urdf":
+            self.torque_limit = robot.effort_limit.copy()
+        elif torque_limit is None:
+            self.torque_limit = np.full(n, np.inf)
+        else:
+            self.torque_limit = np.broadcast_to(np.asarray(torque_limit, float), (n,)).copy()
+        self.noise = noise or Noise()
+        self._rng = np.random.default_rng(seed)
+        self._tau_dist = tau_dist
+        self._payload = payload
+        self.t = 0.0
+        q = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float).copy()
+        qd = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=float).copy()
+        if q.shape != (n,) or qd.shape != (n,):
+            raise MfidError(f"initial state must have shape ({n},), got q0 {q.shape}, qd0 {qd.shape}")
+        self.ground_truth = GroundTruth(robot=robot, q=q, qd=qd, qdd=np.zeros(n), tau_applied=np.zeros(n),
+                                        tau_dist=np.zeros(n))
+        self._bind(robot)
+
+    # ------------------------------------------------------------------ internals
+    def _bind(self, robot: Robot):
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._config = robot.configuration
+        self._plain = not robot._cont_q  # configuration == q: skip the conversion
+        self._ee_id = robot._ee_id
+        self._axes = list(robot.task_axes)
+
+    def _qdd(self, q, qd, tau):
+        """Forward dynamics including friction and stiffness [rad/s^2]."""
+        f = self._damping * qd
+        if self._has_coulomb:
+            f += self._coulomb * np.tanh(qd / self._width)
+        if self._K is not None:
+            f += self._K @ (q - self._q_rest)
+        return pin.aba(self._model, self._data, q if self._plain else self._config(q), qd, tau - f)
+
+    def _disturbance(self, t):
+        if self._tau_dist is None:
+            return 0.0
+        d = np.asarray(self._tau_dist(t), dtype=float)
+        if d.shape != (self.n,) or not np.all(np.isfinite(d)):
+            raise MfidError(f"tau_dist(t) must return a finite array of shape ({self.n},), got {d}")
+        return d
+
+    def _measure(self) -> Measurement:
+        gt, nz, rng = self.ground_truth, self.noise, self._rng
+        x = self._robot_x(gt.q)
+        return Measurement(
+            t=self.t,
+            q=gt.q + nz.q * rng.standard_normal(self.n) if nz.q else gt.q.copy(),
+            qd=gt.qd + nz.qd * rng.standard_normal(self.n) if nz.qd else gt.qd.copy(),
+            tau=gt.tau_applied + nz.tau * rng.standard_normal(self.n) if nz.tau else gt.tau_applied.copy(),
+            x=x + nz.x * rng.standard_normal(self.m) if nz.x else x,
+        )
+
+    def _robot_x(self, q):
+        cfg = q if self._plain else self._config(q)
+        pin.framesForwardKinematics(self._model, self._data, cfg)
+        return self._data.oMf[self._ee_id].translation[self._axes]
+
+    # ------------------------------------------------------------------ interface
+    def measure(self) -> Measurement:
+        """Current (noisy) measurement, without advancing time."""
+        return self._measure()
+
+    def step(self, tau) -> Measurement:
+        """Apply torque tau (n,) [N m] (saturated) for one step dt; return the new measurement."""
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (self.n,) or not np.isfinite(tau.sum()):
+            raise MfidError(f"plant.step: torque must be a finite array of shape ({self.n},), got {tau}")
+        gt = self.ground_truth
+        if self._payload is not None and not gt.payload_added and self.t >= self._payload[0] - 1e-12:
+            gt.robot = self._robot.with_payload(self._payload[1])
+            gt.payload_added = True
+            self._bind(gt.robot)
+        applied = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
+        h = self.dt / self.substeps
+        q, qd, t = gt.q, gt.qd, self.t
+        timevarying = self._tau_dist is not None
+        u0 = applied + self._disturbance(t) if timevarying else applied
+        gt.tau_dist = u0 - applied
+        for i in range(self.substeps):
+            um = applied + self._disturbance(t + 0.5 * h) if timevarying else applied
+            u1 = applied + self._disturbance(t + h) if timevarying else applied
+            k1v = self._qdd(q, qd, u0)
+            if i == 0:
+                gt.qdd = k1v
+            k2q = qd + (0.5 * h) * k1v
+            k2v = self._qdd(q + (0.5 * h) * qd, k2q, um)
+            k3q = qd + (0.5 * h) * k2v
+            k3v = self._qdd(q + (0.5 * h) * k2q, k3q, um)
+            k4q = qd + h * k3v
+            k4v = self._qdd(q + h * k3q, k4q, u1)
+            q = q + (h / 6) * (qd + 2 * (k2q + k3q) + k4q)
+            qd = qd + (h / 6) * (k1v + 2 * (k2v + k3v) + k4v)
+            t += h
+            u0 = u1
+        if not np.isfinite(q.sum() + qd.sum()):
+            raise MfidError(f"plant diverged at t = {self.t:.4f} s (state not finite): reduce gains or dt")
+        self.t = self.t + self.dt
+        gt.q, gt.qd = q, qd
+        gt.tau_applied = applied
+        return self._measure()
+
+    def energy(self) -> float:
+        """True mechanical energy (kinetic + gravity potential + spring) [J], for analysis."""
+        gt = self.ground_truth
+        e = float(gt.robot.energy(gt.q, gt.qd))
+        if self._K is not None:
+            dq = gt.q - self._q_rest
+            e += 0.5 * float(dq @ self._K @ dq)
+        return e

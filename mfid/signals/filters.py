@@ -1,0 +1,52 @@
+"""Filtering and numerical differentiation of logs (no robot model here).
+
+- `lowpass`: zero-phase Butterworth (scipy.signal.butter + sosfiltfilt), order 4 by default:
+  the magnitude response is squared, the phase is zero.
+- `differentiate`: central differences d x / d t (second order inside, one-sided at the ends),
+  on uniform or non-uniform time stamps (numpy.gradient).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from mfid.errors import DatasetError
+
+__all__ = ["lowpass", "differentiate", "accelerations"]
+
+
+def lowpass(x, dt: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth low-pass of x (N,) or (N, k) along time, sample time dt [s], cutoff [Hz]."""
+    x = np.asarray(x, dtype=float)
+    nyquist = 0.5 / dt
+    if not 0 < cutoff_hz < nyquist:
+        raise DatasetError(f"filter cutoff must be in (0, {nyquist:g}) Hz (the Nyquist rate), got {cutoff_hz} Hz")
+    sos = signal.butter(order, cutoff_hz / nyquist, output="sos")
+    padlen = 3 * (2 * len(sos) + 1)
+    if x.shape[0] <= padlen:
+        raise DatasetError(f"cannot filter {x.shape[0]} samples: need more than {padlen}")
+    return signal.sosfiltfilt(sos, x, axis=0)
+
+
+def differentiate(x, t) -> np.ndarray:
+    """Central-difference derivative of x (N,) or (N, k) with respect to t (N,) [s] or a step dt."""
+    x = np.asarray(x, dtype=float)
+    if x.shape[0] < 3:
+        raise DatasetError(f"cannot differentiate {x.shape[0]} samples: need at least 3")
+    spacing = t if np.ndim(t) == 0 else np.asarray(t, dtype=float)
+    return np.gradient(x, spacing, axis=0, edge_order=2)
+
+
+def accelerations(qd, t, cutoff_hz: float | None = None, order: int = 4):
+    """qdd from qd: optional zero-phase Butterworth at cutoff_hz, then central differences.
+
+    Returns (qdd (N, n), description of the method as a string for metadata)."""
+    qd = np.asarray(qd, dtype=float)
+    t_arr = np.asarray(t, dtype=float)
+    if cutoff_hz is None:
+        return differentiate(qd, t_arr), "central differences of qd"
+    dt = float(np.median(np.diff(t_arr))) if t_arr.ndim else float(t_arr)
+    smooth = lowpass(qd, dt, cutoff_hz, order)
+    return (differentiate(smooth, t_arr),
+            f"central differences of qd after a zero-phase Butterworth low-pass, order {order}, {cutoff_hz:g} Hz")
