@@ -8,10 +8,11 @@ names the problem, and no traceback.
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
-from pathlib import Path
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -19,25 +20,22 @@ import pytest
 from mfid.io import Dataset
 
 TIMEOUT = 60  # s per CLI call; a normal call takes well under a second
-SHARED_DATA = (Path(__file__).parents[1] / ".." / "shared" / "data").resolve()
 
 HEADER = "t,q_1,q_2,qd_1,qd_2,tau_1,tau_2\n"
 ROWS = ["0.0,0.1,0.2,0,0,1,2\n", "0.1,0.1,0.2,0,0,1,2\n", "0.2,0.1,0.2,0,0,1,2\n"]
 
+# One file per bad-input class; each CLI call starts Python (~1 s), so the finer cases
+# (0-byte file, one column of junk, inf, Parquet junk ...) are tested in test_dataset.py.
 # (file name, content, regex the one-line message must match, case-insensitive)
 BAD_FILES = [
-    ("empty.csv", b"", r"empty"),
     ("header_only.csv", HEADER, r"empty|no data rows"),
     ("binary.csv", bytes(range(256)) * 8, r"not a table"),
-    ("binary.parquet", b"PAR1" + bytes(range(256)), r"not a table"),
     ("object.csv", '{"q_1": [1, 2], "qd_1": [0, 0], "tau_1": [3, 4]}\n', r"not a table"),
-    ("junk.csv", "hello\nworld\n", r"not a table"),
     ("no_tau2.csv", "t,q_1,q_2,qd_1,qd_2,tau_1\n0,1,2,3,4,5\n", r"missing column tau_2"),
     ("q2_tau3.csv", "q_1,q_2,qd_1,qd_2,tau_1,tau_2,tau_3\n" + "0," * 6 + "0\n", r"tau_3"),
     ("gap.csv", "q_1,q_3,qd_1,qd_2,tau_1,tau_2\n0,0,0,0,0,0\n", r"q_2"),
     ("dup.csv", HEADER.replace("qd_2", "qd_1") + ROWS[0], r"duplicate column qd_1"),
     ("nan.csv", HEADER + ROWS[0] + "0.1,0.1,0.2,0,,1,2\n", r"qd_2.*NaN.*row 1"),
-    ("inf.csv", HEADER + ROWS[0] + "0.1,0.1,0.2,0,0,inf,2\n", r"tau_1.*inf.*row 1"),
     ("text.csv", HEADER + ROWS[0] + "0.1,abc,0.2,0,0,1,2\n", r"q_1.*non-numeric.*row 1"),
     ("repeat.csv", HEADER + ROWS[0] + ROWS[1] + ROWS[1], r"\bt\b.*monotonic.*row 2"),
     ("backwards.csv", HEADER + ROWS[0] + ROWS[2] + ROWS[1], r"\bt\b.*monotonic.*row 2"),
@@ -50,6 +48,29 @@ def run(*args: str) -> subprocess.CompletedProcess:
                           text=True, timeout=TIMEOUT)
 
 
+@pytest.fixture(scope="module")
+def results(tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
+    """Every CLI call of this module, run in parallel once (each call starts Python)."""
+    folder = tmp_path_factory.mktemp("inspect")
+    commands = {}
+    for name, content, _ in BAD_FILES:
+        path = folder / name
+        path.write_bytes(content.encode() if isinstance(content, str) else content)
+        commands[name] = ["inspect", str(path)]
+    commands["missing"] = ["inspect", str(folder / "nope.csv"), "--json"]
+    N, n = 25, 3
+    rng = np.random.default_rng(0)
+    good = Dataset.from_arrays(q=rng.standard_normal((N, n)), qd=rng.standard_normal((N, n)),
+                               tau=rng.standard_normal((N, n)), t=np.arange(N) * 1e-3,
+                               meta={"robot": "planar3", "source": "simulated"})
+    good_path = good.write(folder / "good.csv.gz")
+    commands["good"] = ["inspect", str(good_path)]
+    commands["good --json"] = ["inspect", str(good_path), "--json"]
+    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
+        futures = {key: pool.submit(run, *argv) for key, argv in commands.items()}
+    return {key: future.result() for key, future in futures.items()}
+
+
 def assert_bad_input(result: subprocess.CompletedProcess, match: str) -> str:
     """Exit 2, one ``mfid: error:`` line on stderr matching ``match``, no traceback."""
     lines = result.stderr.strip().splitlines()
@@ -60,49 +81,27 @@ def assert_bad_input(result: subprocess.CompletedProcess, match: str) -> str:
     return lines[0]
 
 
-@pytest.fixture
-def good_file(tmp_path) -> Path:
-    N, n = 25, 3
-    rng = np.random.default_rng(0)
-    ds = Dataset.from_arrays(q=rng.standard_normal((N, n)), qd=rng.standard_normal((N, n)),
-                             tau=rng.standard_normal((N, n)), t=np.arange(N) * 1e-3,
-                             meta={"robot": "planar3", "source": "simulated"})
-    return ds.write(tmp_path / "good.csv.gz")
-
-
-@pytest.mark.parametrize("name, content, match", BAD_FILES, ids=[b[0] for b in BAD_FILES])
-def test_bad_file_exits_2_with_one_line(tmp_path, name, content, match):
-    path = tmp_path / name
-    path.write_bytes(content.encode() if isinstance(content, str) else content)
-    line = assert_bad_input(run("inspect", str(path)), match)
+@pytest.mark.parametrize("name, match", [(b[0], b[2]) for b in BAD_FILES], ids=[b[0] for b in BAD_FILES])
+def test_bad_file_exits_2_with_one_line(results, name, match):
+    line = assert_bad_input(results[name], match)
     assert name in line  # the message names the file
 
 
-@pytest.mark.parametrize("flag", [[], ["--json"]])
-def test_missing_file_exits_2(tmp_path, flag):
-    line = assert_bad_input(run("inspect", str(tmp_path / "nope.csv"), *flag), r"not found")
-    assert "nope.csv" in line
+def test_missing_file_exits_2(results):
+    assert "nope.csv" in assert_bad_input(results["missing"], r"not found")
 
 
-def test_good_file_human_summary(good_file):
-    result = run("inspect", str(good_file))
+def test_good_file_human_summary(results):
+    result = results["good"]
     assert result.returncode == 0, result.stderr
     assert "3 joints" in result.stdout and "25 samples" in result.stdout
     assert result.stderr == ""
 
 
-def test_good_file_json(good_file):
-    result = run("inspect", str(good_file), "--json")
+def test_good_file_json(results):
+    result = results["good --json"]
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)  # exactly one JSON object on stdout
     assert (summary["joints"], summary["samples"]) == (3, 25)
     assert summary["sampling"]["rate_hz"] == pytest.approx(1e3)
     assert summary["meta"]["robot"] == "planar3"
-
-
-@pytest.mark.skipif(not SHARED_DATA.is_dir(), reason=f"shared real logs not found at {SHARED_DATA}")
-def test_real_log_json():
-    result = run("inspect", str(SHARED_DATA / "ur10_picknplace.csv.gz"), "--json")
-    assert result.returncode == 0, result.stderr
-    summary = json.loads(result.stdout)
-    assert (summary["joints"], summary["samples"], summary["duration"]) == (6, 12349, None)

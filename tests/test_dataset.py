@@ -105,6 +105,8 @@ def test_slice_split_with_columns():
     assert not derived.with_columns(qdd=None).has("qdd")
     with pytest.raises(DatasetError, match="missing column qdd_3"):
         bare.with_columns(qdd=np.zeros((10, 2)))
+    with pytest.raises(DatasetError, match=r"qdd must have shape \(10, k\)"):
+        bare.with_columns(qdd=np.zeros(10))
 
 
 @pytest.mark.parametrize(
@@ -256,12 +258,10 @@ def _snapshot(directory: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
 
 
-def _fail_halfway(real_target: Path):
-    def writer(*args, **kwargs):
-        target = Path(args[1] if len(args) > 1 else args[0])  # to_csv(self, path) / write_table(t, path)
-        target.write_bytes(b"partial")
-        raise RuntimeError("disk full")
-    return writer
+def _fail_halfway(obj, target, *args, **kwargs):
+    """Stand-in for ``DataFrame.to_csv(self, path)`` / ``pq.write_table(table, path)``."""
+    Path(target).write_bytes(b"partial")
+    raise RuntimeError("disk full")
 
 
 @pytest.mark.parametrize("suffix", SUFFIXES)
@@ -269,9 +269,9 @@ def test_failed_write_leaves_old_file_and_no_temporary(tmp_path, monkeypatch, su
     target = make_dataset(seed=1).write(tmp_path / f"log{suffix}")
     before = _snapshot(tmp_path)
     if suffix == ".parquet":
-        monkeypatch.setattr(pq, "write_table", _fail_halfway(target))
+        monkeypatch.setattr(pq, "write_table", _fail_halfway)
     else:
-        monkeypatch.setattr(pd.DataFrame, "to_csv", _fail_halfway(target))
+        monkeypatch.setattr(pd.DataFrame, "to_csv", _fail_halfway)
     with pytest.raises(RuntimeError, match="disk full"):
         make_dataset(seed=2).write(target)
     assert _snapshot(tmp_path) == before

@@ -32,7 +32,9 @@ def _rel(a, b):
 
 def _full(n, spec, **kw):
     """Regressor with every optional block on (collinear ones dropped by the default rule)."""
-    return DynamicsInformedRegressor(n, spec, damping=True, stiffness=True, coulomb=True, offset=True, **kw)
+    return DynamicsInformedRegressor(
+        n, spec, damping=True, stiffness=True, coulomb=True, offset=True, **kw
+    )
 
 
 # --- Y theta against the matrices --------------------------------------------------------
@@ -51,7 +53,8 @@ def test_regressor_times_theta_equals_torque(spec, n):
         assert np.abs(Y @ theta - tau).max() <= PATH_RTOL * 100 * np.abs(tau).max()
         # single state equals the batch row
         np.testing.assert_allclose(reg.regressor(q[1], qd[1], qdd[1]), Y[1], rtol=0, atol=1e-14)
-        np.testing.assert_allclose(reg.torque(theta, q[1], qd[1], qdd[1]), tau[1], rtol=0, atol=1e-12)
+        single = reg.torque(theta, q[1], qd[1], qdd[1])
+        np.testing.assert_allclose(single, tau[1], rtol=0, atol=1e-12)
 
 
 def test_regressor_blocks_by_hand():
@@ -88,8 +91,8 @@ def test_mass_symmetric_and_skew_symmetry(spec):
     S = Mdot - 2.0 * reg.coriolis_matrix(theta, q, qd)
     scale = max(1.0, np.abs(Mdot).max())
     assert np.abs(S + np.swapaxes(S, 1, 2)).max() <= FD_RTOL * scale
-    # and the skew part is not trivially zero (the test can fail)
-    assert np.abs(S).max() > 1e3 * FD_RTOL * scale or spec == "trig:1" or np.abs(Mdot).max() > 0
+    # Mdot - 2C itself is far from zero, so the check above is not vacuous
+    assert np.abs(S).max() > 1e-3 * scale
 
 
 @pytest.mark.parametrize("spec", SPECS)
@@ -198,7 +201,8 @@ def test_linear_drops_stiffness_and_offset_with_reasons():
 def test_trig_keeps_stiffness():
     reg = _full(2, "trig:2")
     assert "K" in reg.blocks and [b for b, _ in reg.dropped] == ["offset"]
-    assert DynamicsInformedRegressor(2, "trig:2").dropped == []  # nothing requested, nothing dropped
+    # offset not requested: nothing dropped
+    assert DynamicsInformedRegressor(2, "trig:2").dropped == []
 
 
 @pytest.mark.parametrize("n", [2, 3])

@@ -98,8 +98,11 @@ def random_fourier_trajectory(
     if harmonics < 1 or not f_base > 0:
         raise MfidError(f"need harmonics >= 1 and f_base > 0 Hz, got {harmonics}, {f_base}")
     finite = np.isfinite(lower) & np.isfinite(upper)
-    center = np.where(finite, 0.5 * (lower + upper), 0.0)
-    half = np.where(finite, np.minimum(0.5 * (upper - lower), max_range), max_range) * margin
+    center = np.zeros(n)
+    center[finite] = 0.5 * (lower[finite] + upper[finite])
+    half = np.full(n, max_range)
+    half[finite] = np.minimum(0.5 * (upper[finite] - lower[finite]), max_range)
+    half *= margin
     wf = 2 * np.pi * f_base
     traj = FourierTrajectory(np.zeros(n), rng.standard_normal((harmonics, n)), rng.standard_normal((harmonics, n)), wf)
     t = np.linspace(0.0, traj.period, grid, endpoint=False)

@@ -427,8 +427,11 @@ class Dataset:
     q_des = property(lambda self: self._block("q_des"), doc="Joint target (N, n) [rad], or None.")
 
     def has(self, name: str) -> bool:
-        """True if block ``name`` (``"t"``, ``"qdd"``, ``"x"``, ...) or column ``name`` is present."""
-        return name in self._layout or name in self._frame.columns
+        """True if block ``name`` (``"t"``, ``"qdd"``, ``"x"``, ...) is present; for any other
+        name, True if a column of that name is present (``"true_J_err"``, ``"trajectory"``)."""
+        if name == "t" or name in BLOCKS:
+            return name in self._layout
+        return name in self._frame.columns
 
     def true(self, name: str) -> np.ndarray:
         """Ground truth ``true_<name>_1..k`` as ``(N, k)``, or the single column
@@ -477,9 +480,12 @@ class Dataset:
         for name, values in blocks.items():
             old = [c for c in frame.columns if c == name or re.fullmatch(rf"{re.escape(name)}_\d+", c)]
             frame = frame.drop(columns=old)
-            if name in BLOCKS and values is not None and np.ndim(values) != 2:
-                raise DatasetError(f"{self._source}: {name} must be a 2-D ({self.N}, k) array, "
-                                   f"got shape {np.shape(values)}")
+            if values is not None and (name in BLOCKS or name == "t"):
+                ndim = 1 if name == "t" else 2
+                if np.ndim(values) != ndim:
+                    want = f"({self.N},)" if ndim == 1 else f"({self.N}, k)"
+                    raise DatasetError(f"{self._source}: {name} must have shape {want}, "
+                                       f"got {np.shape(values)}")
             if values is not None:
                 new = _column_block(name, values, self.N, self._source)
                 frame = frame.assign(**new)
@@ -502,7 +508,7 @@ class Dataset:
         kind = _format(path)
         meta = {**self._meta}
         meta.setdefault("mfid_version", __version__)
-        text = json.dumps(meta, indent=2, sort_keys=True) + "\n"
+        text = json.dumps(meta, indent=2) + "\n"
         staged: list[tuple[Path, Path]] = []
         try:
             if kind == "csv":

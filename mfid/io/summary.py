@@ -24,7 +24,7 @@ def _segments(ds: Dataset) -> np.ndarray:
     """Start index of each run (one run unless a ``trajectory`` column labels several)."""
     if SEGMENT_COLUMN not in ds.columns:
         return np.array([0])
-    label = ds.frame[SEGMENT_COLUMN]
+    label = ds._frame[SEGMENT_COLUMN]
     return np.flatnonzero(label.ne(label.shift()).to_numpy())
 
 
@@ -59,7 +59,7 @@ def summarize(ds: Dataset) -> dict[str, Any]:
         values = getattr(ds, block)
         if values is not None:
             ranges[block] = {"min": values.min(axis=0).tolist(), "max": values.max(axis=0).tolist()}
-    standard = {"t"} | {f"{b}_{j}" for b in ranges for j in range(1, len(ranges[b]["min"]) + 1)}
+    standard = {c for cols in ds._layout.values() for c in cols}  # t and block columns
     truth = [c for c in ds.columns if c.startswith("true_")]
     return {
         "path": str(ds.path) if ds.path is not None else None,
@@ -69,7 +69,7 @@ def summarize(ds: Dataset) -> dict[str, Any]:
         "segments": int(starts.size),
         "duration": duration,
         "sampling": sampling,
-        "present": {b: ds.has(b) for b in OPTIONAL_BLOCKS},
+        "present": {b: b in ds._layout for b in OPTIONAL_BLOCKS},
         "ranges": ranges,
         "ground_truth": truth,
         "extra_columns": [c for c in ds.columns if c not in standard and c not in truth],
@@ -90,14 +90,15 @@ def format_summary(summary: dict[str, Any]) -> str:
              + (f", task dimension {s['task_dim']}" if s["task_dim"] else "")
              + (f", {s['segments']} trajectories" if s["segments"] > 1 else "")]
     sp = s["sampling"]
-    if sp is None:
-        lines.append("time        " + ("no t column" if s["duration"] is None else
-                                       f"duration {s['duration']:.6g} s"))
-    elif s["segments"] > 1:
-        lines.append(f"time        t restarts in each trajectory; total duration {s['duration']:.6g} s")
+    if s["duration"] is None:
+        lines.append("time        no t column")
+    elif s["segments"] > 1 or sp is None:
+        lines.append(f"time        duration {s['duration']:.6g} s"
+                     + (" in total; t restarts in each trajectory" if s["segments"] > 1 else ""))
     else:
         lines.append(f"time        t = {sp['t_start']:.6g} .. {sp['t_end']:.6g} s, "
                      f"duration {s['duration']:.6g} s")
+    if sp is not None:
         lines.append(f"sampling    dt mean {sp['dt_mean'] * 1e3:.4g} ms, std {sp['dt_std'] * 1e3:.3g} ms, "
                      f"min {sp['dt_min'] * 1e3:.4g} ms, max {sp['dt_max'] * 1e3:.4g} ms "
                      f"({sp['rate_hz']:.5g} Hz)")

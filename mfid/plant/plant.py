@@ -1,11 +1,15 @@
 """The black-box plant: a simulated arm that a controller can only measure and push.
 
-State x = (q, qd) integrated by classical RK4 with the torque held over each step (zero-order
-hold, as a digital controller applies it):
+State x = (q, qd) integrated with the torque held over each step (zero-order hold, as a digital
+controller applies it):
 
     M(q) qdd + C(q, qd) qd + G(q) + D qd + F_c tanh(qd / w) + K (q - q_rest) = sat(tau) + tau_dist(t)
 
-sat() clips to the torque limit.  Measurements are q, qd, tau (the applied, saturated torque)
+sat() clips to the torque limit.  Integration: classical RK4.  When joint friction is stiff
+(friction slope over the smallest inertia, h * lam > 0.5: small wrist inertias with URDF damping
+and Coulomb friction, as on z1 and xarm7), Strang splitting instead: a backward-Euler half step
+of the friction flow M qdd = -f(qd) (L-stable, solved by Newton), an RK4 step of the rest, and
+another friction half step.  Without friction both reduce to RK4.  Measurements are q, qd, tau (the applied, saturated torque)
 and the end-effector position x, each with seeded Gaussian noise.  The controller sees only
 `Measurement`s; ground truth (true state, true robot, disturbance) lives in `plant.ground_truth`,
 which exists for analysis and logging harnesses, never for controllers.
@@ -23,6 +27,9 @@ from mfid.errors import MfidError
 from mfid.robots import Robot
 
 __all__ = ["Plant", "Measurement", "Noise", "GroundTruth"]
+
+_NEWTON_TOL = 1e-13  # relative, on the velocity of the implicit friction step
+_NEWTON_ITER = 30
 
 
 @dataclass(frozen=True)
@@ -78,7 +85,7 @@ class Plant:
     Parameters
     ----------
     robot : the true arm (its damping and Coulomb friction are used unless disabled).
-    dt : step [s]; substeps : RK4 steps per control step.
+    dt : step [s]; substeps : integration steps per control step (default 1).
     q0, qd0 : initial state (n,) (default zeros).
     damping, coulomb : include the robot's viscous / Coulomb friction (bool).
     stiffness : joint stiffness K, (n,) diagonal or (n, n) [N m/rad], about q_rest (n,).
@@ -108,12 +115,11 @@ class Plant:
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise MfidError(f"plant step dt must be > 0 s, got {dt}")
-        if int(substeps) < 1:
-            raise MfidError(f"substeps must be >= 1, got {substeps}")
+        if not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise MfidError(f"substeps must be an integer >= 1, got {substeps!r}")
         n = robot.n
         self.n, self.m = n, robot.m
         self.dt = float(dt)
-        self.substeps = int(substeps)
         self._robot = robot
         self._damping = robot.damping.copy() if damping else np.zeros(n)
         self._coulomb = robot.coulomb.copy() if coulomb else np.zeros(n)
@@ -145,6 +151,14 @@ class Plant:
         self.ground_truth = GroundTruth(robot=robot, q=q, qd=qd, qdd=np.zeros(n), tau_applied=np.zeros(n),
                                         tau_dist=np.zeros(n))
         self._bind(robot)
+        self.substeps = int(substeps)
+        self.split_friction = self._friction_is_stiff(q)
+
+    def _friction_is_stiff(self, q) -> bool:
+        """h * max friction slope / smallest eigenvalue of M(q0) > 0.5 (RK4 is stable to 2.78)."""
+        slope = np.max(self._damping + (self._coulomb / self._width if self._has_coulomb else 0.0))
+        lam = slope / np.min(np.linalg.eigvalsh(self._robot.mass_matrix(q)))
+        return bool(self.dt / self.substeps * lam > 0.5)
 
     # ------------------------------------------------------------------ internals
     def _bind(self, robot: Robot):
@@ -155,14 +169,69 @@ class Plant:
         self._ee_id = robot._ee_id
         self._axes = list(robot.task_axes)
 
-    def _qdd(self, q, qd, tau):
-        """Forward dynamics including friction and stiffness [rad/s^2]."""
+    def _friction(self, qd):
         f = self._damping * qd
         if self._has_coulomb:
             f += self._coulomb * np.tanh(qd / self._width)
+        return f
+
+    def _qdd(self, q, qd, tau, friction=True):
+        """Forward dynamics including (optionally) friction, and stiffness [rad/s^2]."""
+        f = self._friction(qd) if friction else np.zeros(self.n)
         if self._K is not None:
             f += self._K @ (q - self._q_rest)
-        return pin.aba(self._model, self._data, q if self._plain else self._config(q), qd, tau - f)
+        # pin.aba returns a view of data.ddq, which the next call overwrites: copy it
+        return pin.aba(self._model, self._data, q if self._plain else self._config(q), qd, tau - f).copy()
+
+    def _friction_flow(self, q, qd, h):
+        """Backward Euler on M(q) qdd = -f(qd) over h: v minimizes the strictly convex
+        Phi(v) = 1/2 (v - qd)^T M (v - qd) + h sum_j [D_j v_j^2 / 2 + F_j w log cosh(v_j / w)],
+        found by Newton's method with backtracking on Phi (global convergence)."""
+        cfg = q if self._plain else self._config(q)
+        M = pin.crba(self._model, self._data, cfg)
+        M = np.triu(M) + np.triu(M, 1).T
+        D, F, w = self._damping, self._coulomb if self._has_coulomb else np.zeros(self.n), self._width
+
+        def phi(v):
+            dv = v - qd
+            logcosh = np.logaddexp(v / w, -v / w) - np.log(2.0)
+            return 0.5 * dv @ M @ dv + h * np.sum(0.5 * D * v * v + F * w * logcosh)
+
+        v = qd.copy()
+        value = phi(v)
+        for _ in range(_NEWTON_ITER):
+            grad = M @ (v - qd) + h * (D * v + F * np.tanh(v / w))
+            hess = M + h * np.diag(D + F / w / np.cosh(v / w) ** 2)
+            step = np.linalg.solve(hess, grad)
+            alpha = 1.0
+            while True:
+                trial = v - alpha * step
+                trial_value = phi(trial)
+                if trial_value <= value - 0.25 * alpha * (grad @ step) or alpha < 1e-8:
+                    break
+                alpha *= 0.5
+            v, value = trial, trial_value
+            if np.max(np.abs(alpha * step)) <= _NEWTON_TOL * (1.0 + np.max(np.abs(v))):
+                return v
+        raise MfidError(f"plant: implicit friction step did not converge at t = {self.t:.4f} s: reduce dt")
+
+    def _rk4(self, q, qd, t, h, applied, friction, k1v=None):
+        """One classical RK4 step of (q, qd) over h (k1v: the acceleration at the start, if known)."""
+        timevarying = self._tau_dist is not None
+        u0 = applied + self._disturbance(t) if timevarying else applied
+        um = applied + self._disturbance(t + 0.5 * h) if timevarying else applied
+        u1 = applied + self._disturbance(t + h) if timevarying else applied
+        if k1v is None:
+            k1v = self._qdd(q, qd, u0, friction)
+        k2q = qd + (0.5 * h) * k1v
+        k2v = self._qdd(q + (0.5 * h) * qd, k2q, um, friction)
+        k3q = qd + (0.5 * h) * k2v
+        k3v = self._qdd(q + (0.5 * h) * k2q, k3q, um, friction)
+        k4q = qd + h * k3v
+        k4v = self._qdd(q + h * k3q, k4q, u1, friction)
+        q = q + (h / 6) * (qd + 2 * (k2q + k3q) + k4q)
+        qd = qd + (h / 6) * (k1v + 2 * (k2v + k3v) + k4v)
+        return q, qd
 
     def _disturbance(self, t):
         if self._tau_dist is None:
@@ -206,25 +275,16 @@ class Plant:
         applied = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
         h = self.dt / self.substeps
         q, qd, t = gt.q, gt.qd, self.t
-        timevarying = self._tau_dist is not None
-        u0 = applied + self._disturbance(t) if timevarying else applied
-        gt.tau_dist = u0 - applied
+        gt.tau_dist = self._disturbance(t) + np.zeros(self.n)
+        gt.qdd = self._qdd(q, qd, applied + gt.tau_dist)
         for i in range(self.substeps):
-            um = applied + self._disturbance(t + 0.5 * h) if timevarying else applied
-            u1 = applied + self._disturbance(t + h) if timevarying else applied
-            k1v = self._qdd(q, qd, u0)
-            if i == 0:
-                gt.qdd = k1v
-            k2q = qd + (0.5 * h) * k1v
-            k2v = self._qdd(q + (0.5 * h) * qd, k2q, um)
-            k3q = qd + (0.5 * h) * k2v
-            k3v = self._qdd(q + (0.5 * h) * k2q, k3q, um)
-            k4q = qd + h * k3v
-            k4v = self._qdd(q + h * k3q, k4q, u1)
-            q = q + (h / 6) * (qd + 2 * (k2q + k3q) + k4q)
-            qd = qd + (h / 6) * (k1v + 2 * (k2v + k3v) + k4v)
+            if self.split_friction:
+                qd = self._friction_flow(q, qd, 0.5 * h)
+                q, qd = self._rk4(q, qd, t, h, applied, friction=False)
+                qd = self._friction_flow(q, qd, 0.5 * h)
+            else:
+                q, qd = self._rk4(q, qd, t, h, applied, friction=True, k1v=gt.qdd if i == 0 else None)
             t += h
-            u0 = u1
         if not np.isfinite(q.sum() + qd.sum()):
             raise MfidError(f"plant diverged at t = {self.t:.4f} s (state not finite): reduce gains or dt")
         self.t = self.t + self.dt

@@ -118,13 +118,15 @@ class Basis:
         if q.ndim == 1:
             if q.shape[0] != self.n:
                 raise ModelError(
-                    f"q has {q.shape[0]} entries but the basis {self.spec!r} has n = {self.n} joints"
+                    f"q has {q.shape[0]} entries but the basis {self.spec!r} "
+                    f"has n = {self.n} joints"
                 )
             return q[None, :], True
         if q.ndim == 2:
             if q.shape[1] != self.n:
                 raise ModelError(
-                    f"q has {q.shape[1]} columns but the basis {self.spec!r} has n = {self.n} joints"
+                    f"q has {q.shape[1]} columns but the basis {self.spec!r} "
+                    f"has n = {self.n} joints"
                 )
             return q, False
         raise ModelError(f"q must have shape (n,) or (N, n), got shape {q.shape}")

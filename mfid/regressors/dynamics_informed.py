@@ -2,7 +2,8 @@
 
 Model (n joints, SI units; tau in N m, q in rad)::
 
-    tau = M(q) qdd + C(q, qd) qd + D qd + K q + G(q) [+ F_c tanh(qd / w) + b]  =  Y(q, qd, qdd) theta
+    tau = M(q) qdd + C(q, qd) qd + D qd + K q + G(q) [+ F_c tanh(qd / w) + b]
+        = Y(q, qd, qdd) theta
 
 - ``M(q)`` symmetric by construction: one parameter row per upper-triangle entry (a <= b,
   row-major), ``M_ab(q) = sum_k theta_M[(a,b), k] phi_k(q)``.
@@ -27,6 +28,7 @@ import dataclasses
 import math
 
 import numpy as np
+from scipy.linalg.blas import dsyrk as _dsyrk
 
 from mfid.errors import DatasetError, ModelError
 from mfid.regressors.bases import Basis, make_basis
@@ -114,7 +116,8 @@ class DynamicsInformedRegressor:
     Parameters
     ----------
     n : number of joints (>= 1).
-    basis : spec ``"linear"``, ``"poly:D"``, ``"trig:D"`` or a :class:`~mfid.regressors.bases.Basis`.
+    basis : spec ``"linear"``, ``"poly:D"``, ``"trig:D"``, or a
+        :class:`~mfid.regressors.bases.Basis`.
     damping, stiffness : include the constant symmetric D (N m s/rad) and K (N m/rad) blocks.
     coulomb : include smoothed Coulomb friction ``F_c tanh(qd / w)`` per joint (N m).
     offset : include a constant torque offset b per joint (N m).
@@ -146,7 +149,9 @@ class DynamicsInformedRegressor:
         self.n = self.basis.n
         w = float(coulomb_width)
         if not (math.isfinite(w) and w > 0):
-            raise ModelError(f"coulomb_width must be a positive number of rad/s, got {coulomb_width!r}")
+            raise ModelError(
+                f"coulomb_width must be a positive number of rad/s, got {coulomb_width!r}"
+            )
         self.coulomb_width = w
         self.damping = bool(damping)
         self.stiffness = bool(stiffness)
@@ -220,8 +225,12 @@ class DynamicsInformedRegressor:
 
     # --- description ---------------------------------------------------------------
     def __repr__(self) -> str:
-        flags = ", ".join(f"{k}={getattr(self, k)}" for k in ("damping", "stiffness", "coulomb", "offset"))
-        return f"DynamicsInformedRegressor(n={self.n}, basis={self.basis.spec!r}, {flags}, p={self.p})"
+        keys = ("damping", "stiffness", "coulomb", "offset")
+        flags = ", ".join(f"{k}={getattr(self, k)}" for k in keys)
+        return (
+            f"DynamicsInformedRegressor(n={self.n}, basis={self.basis.spec!r}, {flags}, "
+            f"p={self.p})"
+        )
 
     def to_dict(self) -> dict:
         """JSON-able description (no parameters): kind, n, basis spec, flags, coulomb width."""
@@ -340,11 +349,11 @@ class DynamicsInformedRegressor:
         N, n, pb = q.shape[0], self.n, self.basis.p
         ia, ib, off, nu = self._ia, self._ib, self._off, self._n_up
         Y = np.zeros((N, n, self.p))
+        phi, dphi = self.basis._phi_dphi_batch(q)  # (N, pb), (N, pb, n)
         for name, sl in self.blocks.items():
             if name == "M":
-                phi, dphi = self.basis._phi_dphi_batch(q)  # (N, pb), (N, pb, n)
                 s = np.einsum("nkj,nj->nk", dphi, qd)  # d phi_k / dt
-                u = qdd[:, :, None] * phi[:, None, :] + 0*qd[:, :, None] * s[:, None, :]  # (N, n, pb)
+                u = qdd[:, :, None] * phi[:, None, :] + qd[:, :, None] * s[:, None, :]  # (N, n, pb)
                 w = qd[:, ia] * qd[:, ib] * np.where(off, 2.0, 1.0)  # qd^T E_ab qd, (N, nu)
                 YM = -0.5 * w[:, None, :, None] * dphi.transpose(0, 2, 1)[:, :, None, :]
                 cols = np.arange(nu)
@@ -357,9 +366,8 @@ class DynamicsInformedRegressor:
                 Y[:, ia, cols] += x[:, ib]
                 Y[:, ib[off], cols[off]] += x[:, ia[off]]
             elif name == "G":
-                phi = self.basis._phi_batch(q)
-                for i in range(n):
-                    Y[:, i, sl.start + i * pb : sl.start + (i + 1) * pb] = phi
+                idx = np.arange(n)[:, None]
+                Y[:, idx, sl.start + idx * pb + np.arange(pb)] = phi[:, None, :]  # (N, n, pb)
             elif name == "coulomb":
                 idx = np.arange(n)
                 Y[:, idx, sl.start + idx] = np.tanh(qd / self.coulomb_width)
@@ -373,8 +381,10 @@ class DynamicsInformedRegressor:
         per_sample = 8 * self.n * self.p * 3  # Y, weighted Y, M-block temporaries
         return max(1, int(_CHUNK_BYTES // per_sample))
 
-    def normal_equations(self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None):
-        """Weighted least-squares statistics ``A = Y^T W Y``, ``b = Y^T W tau``, ``c = tau^T W tau``.
+    def normal_equations(
+        self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None
+    ) -> NormalEquations:
+        """Least-squares statistics ``A = Y^T W Y``, ``b = Y^T W tau``, ``c = tau^T W tau``.
 
         q, qd, qdd, tau: (N, n) or (n,) (rad, rad/s, rad/s^2, N m).  weights: None (W = I),
         per joint (n,), or per sample and joint (N, n); finite and >= 0.  Accumulated over
@@ -398,24 +408,28 @@ class DynamicsInformedRegressor:
                 raise ModelError("weights must be finite and non-negative")
         if chunk_size is None:
             chunk_size = self.default_chunk_size()
-        if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+        if (
+            isinstance(chunk_size, bool)
+            or not isinstance(chunk_size, (int, np.integer))
+            or chunk_size < 1
+        ):
             raise ModelError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-        stats = NormalEquations.zeros(self.p, n)
-        A, b, c = stats.A, stats.b, 0.0
+        p = self.p
+        A = np.zeros((p, p), order="F")  # upper triangle, accumulated in place by BLAS syrk
+        b, c = np.zeros(p), 0.0
         for s0 in range(0, N, int(chunk_size)):
             sl = slice(s0, min(N, s0 + int(chunk_size)))
-            Y = self._regressor_batch(q[sl], qd[sl], qdd[sl]).reshape(-1, self.p)
+            Y = self._regressor_batch(q[sl], qd[sl], qdd[sl]).reshape(-1, p)
             t = tau[sl].reshape(-1)
-            if W is None:
-                Yw, tw = Y, t
-            else:
-                w = W[sl].reshape(-1)
-                Yw, tw = Y * w[:, None], t * w
-            A += Yw.T @ Y
-            b += Yw.T @ t
-            c += float(tw @ t)
-        A = 0.5 * (A + A.T)
-        return NormalEquations(A, b, c, N, n)
+            if W is not None:  # Y^T W Y = (W^1/2 Y)^T (W^1/2 Y), W >= 0 checked above
+                r = np.sqrt(W[sl].reshape(-1))
+                Y, t = Y * r[:, None], t * r
+            A = _syrk_upper_acc(Y, A)
+            b += Y.T @ t
+            c += float(t @ t)
+        A = np.triu(A)
+        A = A + np.triu(A, 1).T
+        return NormalEquations(np.ascontiguousarray(A), b, c, N, n)
 
     # --- evaluation from theta -----------------------------------------------------
     def _basis_q(self, q):
@@ -444,7 +458,8 @@ class DynamicsInformedRegressor:
         return np.moveaxis(self._sym(np.moveaxis(dMu, 1, -1)), 1, -1)  # (N, n, n, k)
 
     def coriolis_matrix(self, theta, q, qd) -> np.ndarray:
-        """Christoffel Coriolis matrix ``C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) qd_k``.
+        """Christoffel Coriolis matrix ``C_ij = sum_k c_ijk qd_k``,
+        ``c_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)``.
 
         q (n,) or (N, n) in rad, qd same shape in rad/s; returns (n, n) or (N, n, n) (N m s).
         """
@@ -511,6 +526,14 @@ class DynamicsInformedRegressor:
             + self.friction(theta, qd)
         )
         return tau[0] if single else tau
+
+
+def _syrk_upper_acc(Y: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """``A += Y^T Y`` on the upper triangle (A Fortran-ordered, updated in place), Y (m, p)."""
+    Yt = Y.T  # Fortran view of a C-ordered Y: no copy
+    if Y.dtype != np.float64 or not Yt.flags.f_contiguous:
+        Yt = np.asfortranarray(Yt, dtype=np.float64)
+    return _dsyrk(1.0, Yt, beta=1.0, c=A, trans=0, lower=0, overwrite_c=1)
 
 
 def collinear_blocks(

@@ -286,14 +286,15 @@ def robot_names() -> list[str]:
     return list(CATALOG)
 
 
+def _read_urdf(path: Path) -> pin.Model:
+    try:
+        return pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise RobotError(f"{path}: Pinocchio cannot read this URDF ({' '.join(str(exc).split())})") from exc
+
+
 def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, ee_offset) -> Robot:
-    if urdf is None:
-        model = pin.buildModelFromXML(planar2_urdf())
-    else:
-        try:
-            model = pin.buildModelFromUrdf(str(urdf))
-        except (RuntimeError, ValueError) as exc:
-            raise RobotError(f"{urdf}: Pinocchio cannot read this URDF ({exc})") from exc
+    model = pin.buildModelFromXML(planar2_urdf()) if urdf is None else _read_urdf(urdf)
     lock = tuple(spec.lock if lock is None else lock)
     if lock:
         ids = []
@@ -333,8 +334,7 @@ def load_robot(name: str, *, end_effector: str | None = None, lock=None, ee_offs
     if path.suffix.lower() == ".urdf" or path.exists():
         if not path.is_file():
             raise RobotError(f"URDF file {path} does not exist")
-        model = pin.buildModelFromUrdf(str(path)) if end_effector is None else None
-        default_ee = model.frames[len(model.frames) - 1].name if model is not None else end_effector
+        default_ee = end_effector or _read_urdf(path).frames[-1].name
         spec = RobotSpec(path.stem, str(path), default_ee, f"URDF {path}")
         return _build(spec, path.resolve(), end_effector, lock, ee_offset)
     raise RobotError(f"unknown robot '{name}': expected one of {', '.join(CATALOG)} or a path to a .urdf file")
