@@ -84,6 +84,28 @@ def _cmd_collect(args) -> int:
     return 0
 
 
+def _cmd_identify(args) -> int:
+    from mfid.identify import identify
+    from mfid.io import read_dataset
+    from mfid.report import format_identify_summary
+
+    ds = read_dataset(args.dataset)
+    kwargs = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
+                  coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
+                  eps=args.eps, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
+    if args.method not in ("rls", "batch", "batch-free-c"):
+        kwargs = dict(robot=args.robot, friction=args.friction, prior_weight=args.prior_weight,
+                      qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
+    model = identify(ds, args.method, **kwargs)
+    path = model.save(args.out)
+    summary = dict(model.info, out=str(path), kind=model.kind)
+    if args.json:
+        _print_json(summary)
+    else:
+        print(format_identify_summary(summary))
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from mfid.demo import run_demo
 
@@ -125,6 +147,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output file (.csv, .csv.gz or .parquet)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_collect)
+
+    p = sub.add_parser("identify", help="identify a model from a dataset and write it as JSON")
+    p.add_argument("dataset", metavar="DATASET", help="CSV (.csv, .csv.gz) or Parquet file")
+    p.add_argument("--method", default="rls", choices=["rls", "batch", "batch-free-c", "ols", "wls", "physical"],
+                   help="rls | batch (constrained LS) | batch-free-c (kinematics-free); ols | wls | physical "
+                        "(need --robot)")
+    p.add_argument("--basis", default="linear", help="kinematics-free basis: linear | poly:D | trig:D")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--forgetting", type=float, default=None, metavar="LAM", help="RLS forgetting factor in (0, 1]")
+    g.add_argument("--memory", type=float, default=None, metavar="SECONDS", help="RLS memory dt / (1 - lam) [s]")
+    p.add_argument("--recall", type=float, default=None, metavar="THRESHOLD",
+                   help="adaptive recall: update only when e^T S^-1 e exceeds THRESHOLD [N^2 m^2]")
+    p.add_argument("--coulomb", action="store_true", help="add smoothed Coulomb friction per joint")
+    p.add_argument("--no-damping", action="store_true", help="leave out the constant damping matrix D")
+    p.add_argument("--no-stiffness", action="store_true", help="leave out the constant stiffness matrix K")
+    p.add_argument("--eps", type=float, default=1e-6, help="batch: M(q) >= eps I at constraint states [kg m^2]")
+    p.add_argument("--robot", default=None, help="physical methods: robot name or URDF path")
+    p.add_argument("--friction", default="viscous,coulomb,offset",
+                   help="physical methods: friction columns (comma list of viscous, coulomb, offset, armature)")
+    p.add_argument("--prior-weight", type=float, default=None, help="physical: weight of the log-det prior "
+                   "toward the URDF inertials")
+    p.add_argument("--qdd-cutoff", type=float, default=10.0, metavar="HZ",
+                   help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz]")
+    p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
+    p.add_argument("--out", required=True, help="model file to write (.json)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_identify)
 
     p = sub.add_parser("demo", help="run the pipeline on the built-in planar2 arm and print a summary")
     p.add_argument("--out-dir", default="mfid-demo", help="folder for the dataset, models and figures")

@@ -1,15 +1,25 @@
 """Estimators: arrays in, parameters out (no Pinocchio, no files)."""
 
+from .batch import LMI, ConstrainedLeastSquares, least_squares
 from .rls import (
     RecursiveLeastSquares,
     exponentially_weighted_lstsq,
     lam_to_memory,
     memory_to_lam,
 )
+from .physical import OrdinaryLeastSquares, PhysicallyConsistentLeastSquares, WeightedLeastSquares, monte_carlo_efficiency, pseudo_inertia_eigenvalues
 
 __all__ = [
+    "LMI",
+    "ConstrainedLeastSquares",
+    "least_squares",
     "RecursiveLeastSquares",
     "exponentially_weighted_lstsq",
     "lam_to_memory",
     "memory_to_lam",
+    "OrdinaryLeastSquares",
+    "WeightedLeastSquares",
+    "PhysicallyConsistentLeastSquares",
+    "monte_carlo_efficiency",
+    "pseudo_inertia_eigenvalues",
 ]

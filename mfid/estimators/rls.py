@@ -31,11 +31,17 @@ failure):
   recursion is exactly the exponentially weighted one (``n_bounded_`` counts the floor steps).
 
 Adaptive recall (event-triggered RLS): with ``recall_threshold = r`` a sample updates only if
-the normalized innovation ``e^T S^-1 e`` exceeds ``r``, or if ``recall_max_interval`` samples
-have passed since the last update.  ``e^T S^-1 e`` is in (units of tau)^2 and is about
-``sigma^2 chi2(n)`` for noise std ``sigma``, so ``r = sigma**2 * scipy.stats.chi2.ppf(q, n)``
-updates on roughly a fraction ``1 - q`` of the samples once converged.  Skipped samples change
-nothing (no forgetting either).
+the normalized innovation ``e^T S^-1 e`` exceeds ``r`` (a chi-square test: ``e^T S^-1 e`` is in
+(units of tau)^2 and about ``sigma^2 chi2(n)`` for noise std ``sigma``, so
+``r = sigma**2 * scipy.stats.chi2.ppf(q, n)`` updates on roughly a fraction ``1 - q`` of the
+samples once converged), or if ``recall_max_interval`` samples have passed since the last update
+(forced refresh), or -- ``recall_uncertainty = u``, default 1 -- while the parameter uncertainty
+dominates the innovation covariance, ``tr(Y P Y^T) > u n lam``.  The last trigger matters at
+start-up: with ``P_0 = 1e4 I`` every innovation is consistent with the prior, so the pure gate
+(``recall_uncertainty=None``) learns only at the forced refreshes (measured, n = 2, p = 8,
+20 000 samples: a-priori RMSE 2.6x that of always updating; with the trigger within 1 % at
+1.5-10 % updates).  Skipped samples change nothing (no forgetting either), so with a gate the
+memory counts updates, not samples.
 
 Speed: the per-step work is a handful of small BLAS calls on preallocated buffers, ``P`` is kept
 as ``sigma P_s`` so that forgetting is a scalar multiply, the ``n x n`` Cholesky factor of ``S``
@@ -45,6 +51,7 @@ possibly be reached (``trace`` grows at most by ``1/lam`` per step).
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Any
 
@@ -60,7 +67,7 @@ __all__ = [
 ]
 
 _DEFAULT_ALPHA = 1e4
-_FOLD = 1e8  # fold the scalar factor sigma into P_s when it leaves [1/_FOLD, _FOLD]
+_FOLD = 1e8  # fold the scalar factor sigma (>= 1, grows by 1/lam per update) into P_s above this
 
 
 # --------------------------------------------------------------------------------------------
@@ -195,6 +202,11 @@ class RecursiveLeastSquares:
         ``e^T S^-1 e > r`` (units of tau squared) or at the forced refresh.
     recall_max_interval : with a threshold, force an update when this many samples have passed
         since the last one (default 100); None never forces.
+    recall_uncertainty : with a threshold, also update while the parameter uncertainty
+        dominates the predicted innovation, ``tr(Y P Y^T) > recall_uncertainty * n * lam``
+        (default 1: uncertainty share above the noise share).  This keeps the start-up (large
+        ``P_0``: every innovation looks consistent with the prior) from waiting for forced
+        refreshes.  None gives the paper's pure innovation gate.
 
     State and results: ``theta`` (p,) and ``P`` (p, p) (copies of the live state), ``theta_``,
     ``P_``, ``n_samples_``, ``n_updates_``, ``update_fraction_``, ``n_bounded_`` (live, after the
@@ -217,6 +229,7 @@ class RecursiveLeastSquares:
         symmetrize: bool = True,
         recall_threshold: float | None = None,
         recall_max_interval: int | None = 100,
+        recall_uncertainty: float | None = 1.0,
     ) -> None:
         if dt is not None:
             dt = _positive_float(dt, "dt")
@@ -233,9 +246,13 @@ class RecursiveLeastSquares:
         self.dt = dt
         if alpha is not None and P0 is not None:
             raise ModelError("give either alpha (P0 = alpha I) or an explicit P0, not both")
-        self.alpha = _DEFAULT_ALPHA if alpha is None else _positive_float(alpha, "alpha")
-        if math.isinf(self.alpha):
-            raise ModelError("alpha must be finite (P0 = alpha I), got inf")
+        if alpha is not None:
+            alpha = _positive_float(alpha, "alpha")
+            if math.isinf(alpha):
+                raise ModelError("alpha must be finite (P0 = alpha I), got inf")
+        elif P0 is None:
+            alpha = _DEFAULT_ALPHA
+        self.alpha = alpha
         self.theta0 = None if theta0 is None else _check_theta0(theta0, None)
         p0 = None if self.theta0 is None else self.theta0.size
         self.P0 = None if P0 is None else _check_P0(P0, p0)
@@ -269,6 +286,18 @@ class RecursiveLeastSquares:
                 )
             recall_max_interval = int(recall_max_interval)
         self.recall_max_interval = recall_max_interval
+        if recall_uncertainty is not None:
+            try:
+                u = float(recall_uncertainty)
+            except (TypeError, ValueError):
+                u = math.nan
+            if not u > 0.0:
+                raise ModelError(
+                    "recall_uncertainty must be None or a number > 0 (update while "
+                    f"tr(Y P Y^T) > recall_uncertainty * n * lam), got {recall_uncertainty!r}"
+                )
+            recall_uncertainty = u
+        self.recall_uncertainty = recall_uncertainty
         self.reset()
 
     # ---------------------------------------------------------------- state management
@@ -278,6 +307,7 @@ class RecursiveLeastSquares:
         self._n = None  # outputs, known after the first sample
         self._Z = None  # (p+1, p+1) symmetric: [[P_s, theta], [theta^T, *]]
         self._buf = None
+        self._floor_buf = None
         self._sigma = 1.0  # P = sigma * P_s
         self._countdown = 0  # updates until trace(P) must be checked again
         self._since = 0  # samples since the last update
@@ -347,6 +377,7 @@ class RecursiveLeastSquares:
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_buf"] = None  # views into _Z: rebuilt on unpickling
+        state["_floor_buf"] = None
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -384,14 +415,12 @@ class RecursiveLeastSquares:
             z0 = i11 * w[0]
             z1 = i21 * w[0] + i22 * w[1]
             stat = z0 * z0 + z1 * z1
-            Linv = None
         elif n == 1:
             a = lam + sig * s[0]
             if not a > 0.0:
                 self._raise_state(Y, tau)
             i11 = 1.0 / math.sqrt(a)
             stat = w[0] * w[0] * i11 * i11
-            Linv = None
         else:
             Linv = _chol_inv_lower(s, n, lam, sig)
             if Linv is None:
@@ -411,7 +440,9 @@ class RecursiveLeastSquares:
             self._since += 1
             m = self.recall_max_interval
             if stat <= r and (m is None or self._since < m):
-                return False, w
+                u = self.recall_uncertainty  # uncertainty trigger: tr(Y P Y^T) > u n lam
+                if u is None or sig * sum(s[:: n + 1]) <= u * n * lam:
+                    return False, w
             self._since = 0
         self._n_updates += 1
         sq = math.sqrt(sig)
@@ -426,47 +457,59 @@ class RecursiveLeastSquares:
         np.dot(R, W, out=A)
         np.dot(A.T, A, out=AtA)  # symmetric rank-n product (BLAS syrk): exactly symmetric
         np.subtract(Z, AtA, out=Z)  # [[P_s - (YP)^T S^-1 YP / sig, theta + K e], ...]
-        if self.lam < 1.0:
-            self._forget()
+        if lam < 1.0:
+            # forgetting P <- P'/lam as a scalar on P = sig P_s, unless the bound may be reached
+            if self._bounded:
+                self._countdown -= 1
+                if self._countdown <= 0 and self._check_bound():
+                    return True, w
+            sig /= lam
+            if sig > _FOLD:
+                self._fold(sig)
+            else:
+                self._sigma = sig
         return True, w
 
-    def _forget(self) -> None:
-        """P <- P'/lam, or the information-floor step when trace(P'/lam) would exceed p_max."""
-        if self._bounded:
-            self._countdown -= 1
-            if self._countdown <= 0:
-                p = self._p
-                trace = self._sigma * sum(self._Z.ravel()[:: p + 2][:p].tolist())
-                if not trace > 0.0:
-                    raise SolverError(
-                        f"RLS covariance lost positive definiteness (trace(P) = {trace!r}) after "
-                        f"sample {self._n_seen - 1}"
-                    )
-                lam = self.lam
-                if trace > lam * self._p_max:
-                    self._floor_step()
-                    self._countdown = 1
-                    return
-                # trace grows at most by 1/lam per update: skip checks that cannot trigger
-                steps = math.log(self._p_max / trace) / self._log_inv_lam
-                self._countdown = max(1, int(steps * (1.0 - 1e-9)))
-        sig = self._sigma / self.lam
-        if sig > _FOLD:
-            p = self._p
-            self._Z[:p, :p] *= sig
-            self._Z[p, p] = 0.0
-            sig = 1.0
-        self._sigma = sig
+    def _check_bound(self) -> bool:
+        """Before forgetting: apply the floor step if trace(P'/lam) > p_max (returns True);
+        otherwise schedule the next check (trace grows at most by 1/lam per update)."""
+        p = self._p
+        trace = self._sigma * sum(self._Z.ravel()[:: p + 2][:p].tolist())
+        if not trace > 0.0:
+            raise SolverError(
+                f"RLS covariance lost positive definiteness (trace(P) = {trace!r}) after "
+                f"sample {self._n_seen - 1}"
+            )
+        if trace > self.lam * self._p_max:
+            self._floor_step()
+            self._countdown = 1
+            return True
+        steps = math.log(self._p_max / trace) / self._log_inv_lam
+        self._countdown = max(1, int(steps * (1.0 - 1e-9)))
+        return False
+
+    def _fold(self, sig: float) -> None:
+        """Move the scalar factor into the stored matrix: P_s <- sig P_s, sig <- 1."""
+        p = self._p
+        Pv = self._Z[:p, :p]
+        np.multiply(Pv, sig, out=Pv)
+        self._Z[p, p] = 0.0
+        self._sigma = 1.0
 
     def _floor_step(self) -> None:
         """P <- P' (lam I + (1 - lam) P' / p_max)^-1  (information floor I / p_max)."""
         p = self._p
         lam = self.lam
-        Pp = self._sigma * self._Z[:p, :p]
-        A = (1.0 - lam) / self._p_max * Pp
-        A.flat[:: p + 1] += lam
+        if self._floor_buf is None:
+            self._floor_buf = (np.empty((p, p)), np.empty((p, p)), lam * np.eye(p))
+        Pp, A, lamI = self._floor_buf
+        Pv = self._Z[:p, :p]
+        np.multiply(Pv, self._sigma, out=Pp)
+        np.multiply(Pp, (1.0 - lam) / self._p_max, out=A)
+        np.add(A, lamI, out=A)
         Pn = np.linalg.solve(A, Pp)
-        self._Z[:p, :p] = 0.5 * (Pn + Pn.T)
+        np.add(Pn, Pn.T, out=Pv)
+        np.multiply(Pv, 0.5, out=Pv)
         self._Z[p, p] = 0.0
         self._sigma = 1.0
         self._n_bounded += 1
@@ -480,14 +523,13 @@ class RecursiveLeastSquares:
         PYt = P @ Y.T
         S = Y @ PYt
         S.flat[:: self._n + 1] += lam
-        w = (Y @ theta - tau).tolist()
-        with np.errstate(all="ignore"):
-            try:
-                Sinv = np.linalg.inv(S)
-            except np.linalg.LinAlgError:
-                self._raise_state(Y, tau)
-            ev = np.asarray(w)
-            stat = float(ev @ Sinv @ ev)
+        e = tau - Y @ theta
+        w = (-e).tolist()
+        try:
+            Sinv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            self._raise_state(Y, tau)
+        stat = float(e @ Sinv @ e)
         if not math.isfinite(stat):
             self._raise_state(Y, tau)
         self._n_seen += 1
@@ -496,19 +538,19 @@ class RecursiveLeastSquares:
             self._since += 1
             m = self.recall_max_interval
             if stat <= r and (m is None or self._since < m):
-                return False, w
+                u = self.recall_uncertainty
+                if u is None or float(np.trace(S)) - self._n * lam <= u * self._n * lam:
+                    return False, w
             self._since = 0
         self._n_updates += 1
-        with np.errstate(all="ignore"):
-            K = PYt @ Sinv
-            theta -= K @ np.asarray(w)
-            P -= K @ (Y @ P)
-            if lam < 1.0:
-                trace = float(np.trace(P))
-                if self._bounded and trace > lam * self._p_max:
-                    self._floor_step()
-                else:
-                    P /= lam
+        K = PYt @ Sinv
+        theta += K @ e
+        P -= K @ (Y @ P)
+        if lam < 1.0:
+            if self._bounded and float(np.trace(P)) > lam * self._p_max:
+                self._floor_step()
+            else:
+                P /= lam
         return True, w
 
     def _raise_state(self, Y: np.ndarray, tau: np.ndarray) -> None:
@@ -597,10 +639,13 @@ class RecursiveLeastSquares:
         errs = []
         add_flag = flags.append
         add_err = errs.append
-        for Yk, Ytk, tauk in zip(Y, Yt, tau):
-            u, w = step(Yk, Ytk, tauk)
-            add_flag(u)
-            add_err(w)
+        # the textbook mode may overflow on purpose: report it as SolverError, not warnings
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore") if not self.symmetrize \
+                else contextlib.nullcontext():
+            for Yk, Ytk, tauk in zip(Y, Yt, tau):
+                u, w = step(Yk, Ytk, tauk)
+                add_flag(u)
+                add_err(w)
         err = np.array(errs, dtype=float).reshape(N, n)
         np.negative(err, out=err)
         self.apriori_error_ = err

@@ -23,6 +23,7 @@ from mfid.regressors.dynamics_informed import (
     NormalEquations,
     collinear_blocks,
 )
+from mfid.regressors.physical import BaseProjection, PhysicalRegressor, base_parameters
 
 __all__ = [
     "BASIS_FAMILIES",
@@ -35,4 +36,7 @@ __all__ = [
     "DynamicsInformedRegressor",
     "NormalEquations",
     "collinear_blocks",
+    "PhysicalRegressor",
+    "BaseProjection",
+    "base_parameters",
 ]

@@ -1,0 +1,255 @@
+"""Identification pipeline: a Dataset in, a fitted model with diagnostics out.
+
+Kinematics-free methods (no robot model needed):
+
+- ``rls``: the paper's recursive least squares replayed over the log (a-priori errors reported);
+- ``batch``: weighted least squares from the normal equations, subject to M(q_s) >= eps I at states
+  covering the data, D >= 0 and K >= 0 (cvxpy, Clarabel; SCS fallback);
+- ``batch-free-c``: C with its own parameters, symmetry of M and skew-symmetry of dM/dt - 2C imposed
+  at sample states (shows what the Christoffel structure buys).
+
+Datasets without ``qdd`` get accelerations from ``qd`` by a zero-phase Butterworth filter and central
+differences (the filter is stated in the result); the filter's edge transients are trimmed.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from mfid.errors import DatasetError, ExcitationError, MfidError
+from mfid.estimators import RecursiveLeastSquares
+from mfid.estimators.batch import LMI, ConstrainedLeastSquares, compress
+from mfid.io import Dataset
+from mfid.models import DynamicsInformedModel, ValidityRegion
+from mfid.regressors import DynamicsInformedRegressor
+from mfid.regressors.free_coriolis import FreeCoriolisRegressor
+from mfid.signals import accelerations
+
+__all__ = ["identify", "prepare", "KINEMATICS_FREE_METHODS", "linear_map", "constraint_states",
+           "torque_rmse"]
+
+KINEMATICS_FREE_METHODS = ("rls", "batch", "batch-free-c")
+#: default low-pass cutoff for accelerations of logs without qdd [Hz]
+QDD_CUTOFF_HZ = 10.0
+#: trim this many filter time constants (1 / cutoff) at each end after filtering
+TRIM_TIME_CONSTANTS = 4.0
+
+
+def _dt(ds: Dataset, dt: float | None) -> tuple[np.ndarray | None, float | None]:
+    if ds.t is not None:
+        return ds.t, float(np.median(np.diff(ds.t)))
+    if dt is None:
+        dt = ds.meta.get("dt")
+    return None, None if dt is None else float(dt)
+
+
+def prepare(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None):
+    """Arrays (q, qd, qdd, tau) (N, n) for identification, and notes (dict) saying how qdd was got.
+
+    Uses the dataset's qdd when present.  Otherwise qdd is differentiated from qd after a zero-phase
+    Butterworth (order 4) at qdd_cutoff_hz, and TRIM_TIME_CONSTANTS / cutoff seconds are dropped at
+    both ends.  Needs time stamps `t`, or dt (argument or metadata) for logs without them.
+    """
+    if ds.qdd is not None:
+        return ds.q, ds.qd, ds.qdd, ds.tau, {"qdd": ds.meta.get("qdd", "from the dataset's qdd columns"),
+                                             "trimmed_samples": 0}
+    t, step = _dt(ds, dt)
+    if step is None:
+        raise DatasetError(
+            f"{ds.path or 'dataset'}: no qdd columns and no time stamps: give the sample time (--dt SECONDS) "
+            "so that qdd can be differentiated from qd"
+        )
+    spacing = t if t is not None else step
+    qdd, how = accelerations(ds.qd, spacing, cutoff_hz=qdd_cutoff_hz)
+    trim = int(np.ceil(TRIM_TIME_CONSTANTS / qdd_cutoff_hz / step))
+    if ds.N <= 2 * trim + 10:
+        raise DatasetError(f"{ds.path or 'dataset'}: {ds.N} samples are too few to filter and trim "
+                           f"{trim} samples at each end: record a longer log or raise the cutoff")
+    sl = slice(trim, ds.N - trim)
+    return ds.q[sl], ds.qd[sl], qdd[sl], ds.tau[sl], {"qdd": how, "trimmed_samples": 2 * trim}
+
+
+def torque_rmse(model, q, qd, qdd, tau) -> np.ndarray:
+    """Per-joint RMS of tau - model.inverse_dynamics (n,) [N m]."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        err = tau - model.inverse_dynamics(q, qd, qdd)
+    return np.sqrt(np.mean(err**2, axis=0))
+
+
+def linear_map(fn, p: int, indices) -> np.ndarray:
+    """Matrix of the linear function theta -> fn(theta) (shape (...)) as (..., p), probing the
+    unit vectors of `indices` (other columns are zero)."""
+    e = np.zeros(p)
+    first = None
+    for i in indices:
+        e[i] = 1.0
+        val = np.asarray(fn(e))
+        e[i] = 0.0
+        if first is None:
+            first = np.zeros(val.shape + (p,))
+        first[..., i] = val
+    return first
+
+
+def constraint_states(q, S: int) -> np.ndarray:
+    """Indices of S states spread over the log (uniform in time) plus each joint's extremes."""
+    N = q.shape[0]
+    idx = set(np.linspace(0, N - 1, min(S, N)).round().astype(int).tolist())
+    idx.update(np.argmin(q, axis=0).tolist())
+    idx.update(np.argmax(q, axis=0).tolist())
+    return np.array(sorted(idx))
+
+
+def _regressor_for(method, n, basis, damping, stiffness, coulomb, offset):
+    cls = FreeCoriolisRegressor if method == "batch-free-c" else DynamicsInformedRegressor
+    return cls(n, basis, damping=damping, stiffness=stiffness, coulomb=coulomb, offset=offset)
+
+
+def _lmis(reg, q_s, eps, mass_symmetric=True):
+    p = reg.p
+    M_idx = range(reg.blocks["M"].start, reg.blocks["M"].stop)
+    lmis = [LMI("M(q) >= eps I", linear_map(lambda th: reg.mass_matrix(th, q_s), p, M_idx), eps)]
+    for name, fn in (("D", reg.damping_matrix), ("K", reg.stiffness_matrix)):
+        if name in reg.blocks:
+            sl = reg.blocks[name]
+            lmis.append(LMI(f"{name} >= 0", linear_map(fn, p, range(sl.start, sl.stop))[None], 0.0))
+    return lmis
+
+
+def identify(
+    ds: Dataset,
+    method: str = "rls",
+    *,
+    basis: str = "linear",
+    damping: bool = True,
+    stiffness: bool = True,
+    coulomb: bool = False,
+    offset: bool = False,
+    forgetting: float | None = None,
+    memory: float | None = None,
+    recall: float | None = None,
+    recall_max_interval: int = 100,
+    alpha: float = 1e4,
+    eps: float = 1e-6,
+    n_constraint_states: int = 100,
+    weights=None,
+    qdd_cutoff_hz: float = QDD_CUTOFF_HZ,
+    dt: float | None = None,
+    **physical_kwargs,
+):
+    """Identify a model of the arm that produced `ds`; returns a model whose `info` holds diagnostics.
+
+    method: "rls", "batch", "batch-free-c" (kinematics-free; `basis` "linear", "poly:D", "trig:D"),
+    or a physical method ("ols", "wls", "physical") with `robot=` (see `mfid.physical`).
+    forgetting (lam) or memory [s] for RLS (default lam = 1: no forgetting); recall: adaptive-recall
+    threshold on e^T S^-1 e [N^2 m^2]; eps: M(q_s) >= eps I [kg m^2] for the batch fits.
+    Raises DatasetError for unusable data, ExcitationError for unexcited data, SolverError.
+    """
+    if method not in KINEMATICS_FREE_METHODS:
+        from mfid.physical import PHYSICAL_METHODS, identify_physical
+
+        if method in PHYSICAL_METHODS:
+            return identify_physical(ds, method, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, **physical_kwargs)
+        raise MfidError(f"unknown method {method!r}: expected one of "
+                        f"{', '.join(KINEMATICS_FREE_METHODS + tuple(PHYSICAL_METHODS))}")
+    if physical_kwargs:
+        raise TypeError(f"identify() got unexpected keyword arguments {sorted(physical_kwargs)}")
+    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)
+    n = q.shape[1]
+    reg = _regressor_for(method, n, basis, damping, stiffness, coulomb, offset)
+    t0 = time.perf_counter()
+    stats = reg.normal_equations(q, qd, qdd, tau, weights=weights)
+    _, _, rank, cond, (lam_A, V) = compress(stats)
+    info = {
+        "method": method,
+        "basis": reg.basis.spec,
+        "samples": int(q.shape[0]),
+        "parameters": reg.p,
+        "rank": rank,
+        "condition_number": cond,
+        "dropped_blocks": [{"block": b, "reason": r} for b, r in reg.dropped],
+        "dataset": None if ds.path is None else str(ds.path),
+        "dataset_meta": {k: ds.meta.get(k) for k in ("robot", "source", "controller", "seed") if k in ds.meta},
+        **notes,
+    }
+    if method == "rls":
+        theta, extra = _fit_rls(reg, q, qd, qdd, tau, ds, forgetting, memory, recall, recall_max_interval, alpha,
+                                dt)
+        info.update(extra)
+    else:
+        if rank < reg.p and method == "batch":
+            info["unexcited_directions"] = reg.p - rank
+        theta, extra = _fit_batch(reg, stats, q, qd, method, eps, n_constraint_states)
+        info.update(extra)
+    info["fit_time_s"] = time.perf_counter() - t0
+    model = DynamicsInformedModel(reg, theta, validity=ValidityRegion.from_states(q),
+                                  joint_names=ds.meta.get("joint_names"), info=info)
+    model.info["training_rmse"] = torque_rmse(model, q, qd, qdd, tau).tolist()
+    return model
+
+
+#: cutting-plane rounds: states of the log where M is not >= eps I join the constraint set
+CUTTING_PLANE_ROUNDS = 6
+#: training states (evenly spaced) on which M(q) >= eps I is checked after each round
+CHECK_STATES = 3000
+
+
+def _fit_batch(reg, stats, q, qd, method, eps, n_constraint_states):
+    """Constrained batch fit; M(q) >= eps I imposed at spread states of the log, then at every checked
+    training state that still violates it (cutting planes), until none does."""
+    idx = constraint_states(q, n_constraint_states)
+    check = np.linspace(0, q.shape[0] - 1, min(q.shape[0], CHECK_STATES)).round().astype(int)
+    for rounds in range(1, CUTTING_PLANE_ROUNDS + 1):
+        equalities = None
+        if method == "batch-free-c":
+            equalities = np.vstack([reg.symmetry_constraints(), reg.skew_constraints(q[idx], qd[idx])])
+        est = ConstrainedLeastSquares().fit(stats, _lmis(reg, q[idx], eps), equalities)
+        M = reg.mass_matrix(est.theta_, q[check])
+        min_eig = np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, 1, 2)))[:, 0]
+        bad = check[min_eig < eps * (1 - 1e-6) - 1e-12]
+        if bad.size == 0:
+            break
+        worst = bad[np.argsort(min_eig[min_eig < eps * (1 - 1e-6) - 1e-12])[:50]]
+        idx = np.union1d(idx, worst)
+    return est.theta_, {
+        "solver": est.solver_, "status": est.status_, "solve_time_s": est.solve_time_,
+        "constraint_states": int(idx.size), "cutting_plane_rounds": rounds, "eps": eps,
+        "constraint_margins": est.margins_,
+        "min_eig_M_training": float(np.min(min_eig)),
+        "equality_residual": est.equality_residual_,
+    }
+
+
+def _fit_rls(reg, q, qd, qdd, tau, ds, forgetting, memory, recall, recall_max_interval, alpha, dt):
+    _, step = _dt(ds, dt)
+    if memory is not None and step is None:
+        raise DatasetError("--memory needs the sample time: the dataset has no t; give --dt")
+    if forgetting is not None and memory is not None:
+        raise MfidError("give either --forgetting or --memory, not both")
+    rls = RecursiveLeastSquares(forgetting if memory is None else None, memory=memory, dt=step, alpha=alpha,
+                                recall_threshold=recall, recall_max_interval=recall_max_interval)
+    N = q.shape[0]
+    chunk = max(1, min(N, reg.default_chunk_size()))
+    errs = []
+    for s0 in range(0, N, chunk):
+        sl = slice(s0, s0 + chunk)
+        rls.partial_fit(reg.regressor(q[sl], qd[sl], qdd[sl]), tau[sl])
+        errs.append(rls.apriori_error_)
+    err = np.vstack(errs)
+    summary = rls.summary()
+    if not np.all(np.isfinite(rls.theta)):
+        raise ExcitationError("recursive least squares produced non-finite parameters: check the data scale")
+    return rls.theta, {
+        "lam": rls.lam,
+        "memory_s": summary["memory_seconds"],
+        "recall_threshold": recall,
+        "update_fraction": rls.update_fraction_,
+        "apriori_rmse": np.sqrt(np.mean(err**2, axis=0)).tolist(),
+        "apriori_rmse_after_warmup": np.sqrt(np.mean(err[N // 10:] ** 2, axis=0)).tolist(),
+        "covariance_bounded_steps": rls.n_bounded_,
+    }

@@ -1,0 +1,411 @@
+"""Recursive least squares: exactness against the batch minimiser, robustness, adaptive recall.
+
+Named tolerances; every check compares against an independent reference (the QR solution of the
+exponentially weighted problem, the true parameters of a simulated problem, or a textbook run).
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from mfid.errors import DatasetError, ExcitationError, ModelError, SolverError
+from mfid.estimators import (
+    RecursiveLeastSquares,
+    exponentially_weighted_lstsq,
+    lam_to_memory,
+    memory_to_lam,
+)
+
+THETA_RTOL = 1e-6  # RLS theta vs batch minimiser (relative 2-norm)
+P_RTOL = 1e-8  # RLS P vs inverse weighted information matrix (relative Frobenius); measured ~1e-13
+NOISE_FREE_RTOL = 1e-8  # exact recovery from noise-free data
+RECALL_RMSE_RATIO = 1.2  # gated a-priori RMSE / always-update a-priori RMSE
+DT = 1e-3  # 1 kHz
+
+
+def _problem(N, n, p, noise, seed):
+    rng = np.random.default_rng(seed)
+    theta = rng.normal(size=p)
+    Y = rng.normal(size=(N, n, p))
+    tau = Y @ theta + noise * rng.normal(size=(N, n))
+    return Y, tau, theta
+
+
+def _rel(a, b):
+    return np.linalg.norm(a - b) / np.linalg.norm(b)
+
+
+# ------------------------------------------------------------------ exactness
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.parametrize("lam", [1.0, 0.99, 0.95])
+def test_rls_equals_exponentially_weighted_lstsq(lam, n):
+    """theta_k and P_k equal the batch minimiser with the lam^k P0^-1 prior, and H_k^-1."""
+    Y, tau, _ = _problem(N=300, n=n, p=8, noise=0.1, seed=11)
+    rls = RecursiveLeastSquares(lam).fit(Y, tau)
+    theta_ref, P_ref = exponentially_weighted_lstsq(Y, tau, lam, P0=1e4 * np.eye(8))
+    assert rls.n_bounded_ == 0  # the default bound p_max = trace(P0) never acted here
+    assert _rel(rls.theta_, theta_ref) < THETA_RTOL
+    assert _rel(rls.P_, P_ref) < P_RTOL
+    # P_ref really is the inverse of the weighted information matrix
+    k = np.arange(len(Y))[::-1]
+    H = np.einsum("i,ijk,ijl->kl", lam**k, Y, Y) + lam ** len(Y) * np.eye(8) / 1e4
+    assert _rel(P_ref @ H, np.eye(8)) < 1e-10
+
+
+def test_warm_start_and_explicit_P0_match_batch():
+    Y, tau, theta = _problem(N=200, n=2, p=5, noise=0.05, seed=3)
+    rng = np.random.default_rng(4)
+    B = rng.normal(size=(5, 5))
+    P0 = B @ B.T + 0.5 * np.eye(5)
+    theta0 = theta + rng.normal(size=5)
+    rls = RecursiveLeastSquares(0.98, theta0=theta0, P0=P0).fit(Y, tau)
+    theta_ref, P_ref = exponentially_weighted_lstsq(Y, tau, 0.98, P0, theta0)
+    assert _rel(rls.theta_, theta_ref) < THETA_RTOL
+    assert _rel(rls.P_, P_ref) < P_RTOL
+
+
+def test_noise_free_exact_recovery():
+    """lam = 1, noise-free: theta exact once the prior's weight 1/alpha is negligible.
+
+    The only error left is the prior's pull ``H^-1 P0^-1 theta`` ~ ``1/(alpha N)``: with the
+    default alpha = 1e4 it is 5e-8 after 1000 samples (1e-8 after 5000), with alpha = 1e8 5e-12.
+    """
+    Y, tau, theta = _problem(N=1000, n=2, p=8, noise=0.0, seed=5)
+    rls = RecursiveLeastSquares(1.0, alpha=1e8).fit(Y, tau)
+    assert _rel(rls.theta_, theta) < NOISE_FREE_RTOL
+    assert np.abs(rls.apriori_error_[-100:]).max() < NOISE_FREE_RTOL * np.abs(tau).max()
+
+
+def test_update_predict_and_fit_agree():
+    Y, tau, _ = _problem(N=150, n=2, p=6, noise=0.1, seed=6)
+    online = RecursiveLeastSquares(0.97)
+    assert np.array_equal(online.predict(Y[0]), np.zeros(2))  # theta starts at 0
+    errs = []
+    for Yk, tk in zip(Y, tau):
+        errs.append(tk - online.predict(Yk))
+        assert online.update(Yk, tk) is True
+    batch = RecursiveLeastSquares(0.97).fit(Y, tau)
+    assert np.array_equal(online.theta, batch.theta_)
+    assert np.array_equal(online.P, batch.P_)
+    np.testing.assert_allclose(np.array(errs), batch.apriori_error_, rtol=0, atol=1e-12)
+    assert batch.predict(Y).shape == (150, 2)
+    np.testing.assert_allclose(batch.predict(Y), Y @ batch.theta_, rtol=0, atol=1e-12)
+
+
+def test_partial_fit_chunks_and_pickle_continue_exactly():
+    Y, tau, _ = _problem(N=400, n=2, p=6, noise=0.1, seed=7)
+    whole = RecursiveLeastSquares(0.99).fit(Y, tau)
+    chunked = RecursiveLeastSquares(0.99).fit(Y[:150], tau[:150])
+    clone = pickle.loads(pickle.dumps(chunked))
+    chunked.partial_fit(Y[150:], tau[150:])
+    clone.partial_fit(Y[150:], tau[150:])
+    for est in (chunked, clone):
+        assert np.array_equal(est.theta_, whole.theta_)
+        assert np.array_equal(est.P_, whole.P_)
+        assert est.n_samples_ == 400
+        assert est.apriori_error_.shape == (250, 2)  # the last chunk
+        s = est.summary()
+        rmse_whole = np.sqrt((whole.apriori_error_**2).mean(axis=0))
+        np.testing.assert_allclose(s["apriori_rmse"], rmse_whole, rtol=1e-12)
+    s = whole.summary()
+    assert s["memory_samples"] == pytest.approx(100.0)
+    assert s["update_fraction"] == 1.0 and s["n_bounded"] == 0
+    assert s["trace_P"] == pytest.approx(np.trace(whole.P_)) and s["cond_P"] >= 1.0
+
+
+# ------------------------------------------------------------------ robustness
+
+N_STEPS = 1_000_000
+GAP = (470_000, 530_000)  # 60 s at 1 kHz without excitation, in the middle
+CHUNK = 5_000
+N_P = (2, 6)
+NOISE = 1e-3
+THETA_ATOL = 2e-3  # |theta - theta_true|_inf with noise 1e-3 and a 20-sample memory (measured ~2e-4)
+
+
+def _scenario(n_steps, gap, gap_regressor, seed=21, chunk=CHUNK):
+    """Yields (start, Y, tau): random (exciting) regressors except constant ones inside `gap`."""
+    n, p = N_P
+    rng = np.random.default_rng(seed)
+    theta = rng.normal(size=p)
+    Y_gap = {"constant": rng.normal(size=(n, p)), "zero": np.zeros((n, p))}[gap_regressor]
+
+    def chunks():
+        for start in range(0, n_steps, chunk):
+            Y = rng.normal(size=(chunk, n, p))
+            k = np.arange(start, start + chunk)
+            Y[(k >= gap[0]) & (k < gap[1])] = Y_gap
+            yield start, Y, Y @ theta + NOISE * rng.normal(size=(chunk, n))
+
+    return theta, chunks()
+
+
+def _healthy(P):
+    if not np.isfinite(P).all():
+        return False
+    try:
+        np.linalg.cholesky(0.5 * (P + P.T))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def test_million_steps_with_60s_without_excitation():
+    """lam = 0.95 at 1 kHz (20 ms memory); Y constant (rank 2 of 6) for 60 s in the middle."""
+    theta, chunks = _scenario(N_STEPS, GAP, "constant")
+    rls = RecursiveLeastSquares(0.95)
+    bound = 6 * 1e4  # lambda_max(P) <= max(lambda_max(P0), p_max), default p_max = p alpha
+    err_before = None
+    for start, Y, tau in chunks:
+        rls.partial_fit(Y, tau)
+        P = rls.P_
+        assert np.isfinite(P).all() and np.isfinite(rls.theta_).all()
+        assert np.array_equal(P, P.T)  # exactly symmetric
+        np.linalg.cholesky(P)  # positive definite (raises otherwise)
+        assert np.linalg.eigvalsh(P).max() <= bound * (1 + 1e-9)
+        end = start + CHUNK
+        if end == GAP[0]:
+            err_before = np.abs(rls.theta_ - theta).max()
+            assert rls.n_bounded_ == 0  # the bound never acted while the data excited
+            assert err_before < THETA_ATOL
+        if end == GAP[1]:
+            assert rls.n_bounded_ > 50_000  # it acted during the gap ...
+            n_bounded_gap = rls.n_bounded_
+        if end == GAP[1] + CHUNK:
+            # ... excitation resumed 5 s ago: accurate again
+            assert np.abs(rls.theta_ - theta).max() < THETA_ATOL
+    assert rls.n_samples_ == N_STEPS
+    assert rls.n_bounded_ <= n_bounded_gap + 10  # ... and stops once the data excite again
+    assert np.abs(rls.theta_ - theta).max() < THETA_ATOL
+    assert np.linalg.cond(rls.P_) < 100  # back to a well-conditioned covariance
+
+
+def test_zero_regressor_gap_keeps_theta_and_bounds_each_direction():
+    """Y = 0 for 20 s: theta must not move at all and P settles at p_max in every direction."""
+    gap = (2_000, 22_000)
+    theta, chunks = _scenario(25_000, gap, "zero", chunk=1_000)
+    rls = RecursiveLeastSquares(0.95, p_max=5e3)
+    theta_at_gap = None
+    for start, Y, tau in chunks:
+        rls.partial_fit(Y, tau)
+        if start + 1_000 == gap[0]:
+            theta_at_gap = rls.theta_
+        if start + 1_000 == gap[1]:
+            assert np.array_equal(rls.theta_, theta_at_gap)
+            np.testing.assert_allclose(np.linalg.eigvalsh(rls.P_), 5e3, rtol=1e-6)
+    assert np.abs(rls.theta_ - theta).max() < THETA_ATOL
+
+
+@pytest.mark.parametrize(
+    "settings, gap_regressor",
+    [
+        (dict(p_max=np.inf, symmetrize=False), "constant"),  # the textbook update
+        (dict(p_max=np.inf, symmetrize=False), "zero"),
+        (dict(p_max=np.inf, symmetrize=True), "constant"),  # symmetry alone is not enough
+    ],
+)
+def test_unbounded_update_fails_in_the_same_scenario(settings, gap_regressor):
+    """Why the bound exists: without it P blows up or loses definiteness within the gap.
+
+    Same scenario as the million-step test, but only 5 s of excitation before the gap: with a
+    20-sample memory (lam = 0.95) the state at the gap does not depend on that length.
+    """
+    gap = (5_000, 65_000)
+    theta, chunks = _scenario(70_000, gap, gap_regressor, chunk=1_000)
+    rls = RecursiveLeastSquares(0.95, **settings)
+    failed_at = None
+    with np.errstate(over="ignore", invalid="ignore"):
+        for start, Y, tau in chunks:
+            try:
+                rls.partial_fit(Y, tau)
+            except SolverError:
+                failed_at = start
+                break
+            if not _healthy(rls.P_) or not np.abs(rls.theta_ - theta).max() < 1.0:
+                failed_at = start
+                break
+    assert failed_at is not None, "the unbounded update survived 60 s without excitation"
+    assert gap[0] <= failed_at < gap[0] + 20_000  # fails within 20 s of the gap, not before
+    # the default estimator on exactly the same data stays healthy
+    theta, chunks = _scenario(failed_at + 1_000, gap, gap_regressor, chunk=1_000)
+    safe = RecursiveLeastSquares(0.95)
+    for _, Y, tau in chunks:
+        safe.partial_fit(Y, tau)
+    assert _healthy(safe.P_) and np.abs(safe.theta_ - theta).max() < THETA_ATOL
+
+
+# ------------------------------------------------------------------ adaptive recall
+
+SIGMA = 0.1
+CHI2_90_2DOF = -2.0 * math.log(0.1)  # chi2.ppf(0.9, 2)
+
+
+@pytest.mark.parametrize("lam", [1.0, 0.99])
+def test_recall_threshold_updates_rarely_without_losing_accuracy(lam):
+    Y, tau, theta = _problem(N=20_000, n=2, p=8, noise=SIGMA, seed=8)
+    always = RecursiveLeastSquares(lam).fit(Y, tau)
+    gated = RecursiveLeastSquares(lam, recall_threshold=SIGMA**2 * CHI2_90_2DOF).fit(Y, tau)
+    assert always.update_fraction_ == 1.0
+    assert gated.update_fraction_ < 0.2  # expected ~0.1 (chi-square 90 % quantile)
+    assert gated.updated_.sum() == gated.n_updates_
+    rmse_always = np.sqrt((always.apriori_error_**2).mean(axis=0))
+    rmse_gated = np.sqrt((gated.apriori_error_**2).mean(axis=0))
+    assert (rmse_gated / rmse_always).max() < RECALL_RMSE_RATIO
+    assert np.abs(gated.theta_ - theta).max() < 0.05
+
+
+def test_pure_innovation_gate_starves_the_start():
+    """Documents recall_uncertainty: with P0 = 1e4 I no innovation looks surprising."""
+    Y, tau, _ = _problem(N=20_000, n=2, p=8, noise=SIGMA, seed=8)
+    always = RecursiveLeastSquares(1.0).fit(Y, tau)
+    pure = RecursiveLeastSquares(
+        1.0, recall_threshold=SIGMA**2 * CHI2_90_2DOF, recall_uncertainty=None
+    ).fit(Y, tau)
+    assert np.array_equal(np.flatnonzero(pure.updated_)[:3], [99, 199, 299])  # forced only
+    rmse_always = np.sqrt((always.apriori_error_**2).mean(axis=0))
+    rmse_pure = np.sqrt((pure.apriori_error_**2).mean(axis=0))
+    assert (rmse_pure / rmse_always).min() > 1.5
+
+
+def test_forced_refresh_at_max_interval():
+    Y, tau, _ = _problem(N=1_000, n=2, p=4, noise=SIGMA, seed=9)
+    never = dict(recall_threshold=math.inf, recall_max_interval=50)
+    rls = RecursiveLeastSquares(0.99, recall_uncertainty=None, **never).fit(Y, tau)
+    np.testing.assert_array_equal(np.flatnonzero(rls.updated_), np.arange(49, 1_000, 50))
+    assert rls.update_fraction_ == pytest.approx(20 / 1_000)
+    # with the start-up trigger: updates first, then exactly every 50 samples
+    rls = RecursiveLeastSquares(0.99, **never).fit(Y, tau)
+    idx = np.flatnonzero(rls.updated_)
+    assert idx[0] == 0
+    assert np.all(np.diff(idx[idx > 200]) == 50)
+
+
+def test_skipped_samples_change_nothing():
+    Y, tau, _ = _problem(N=400, n=2, p=4, noise=SIGMA, seed=10)
+    rls = RecursiveLeastSquares(0.95, recall_threshold=SIGMA**2 * CHI2_90_2DOF)
+    flags = []
+    for Yk, tk in zip(Y, tau):
+        theta, P = rls.theta if rls.n_updates_ if rls._n_seen else False else None, None
+        theta_before = None if rls._n_seen == 0 else rls.theta_
+        P_before = None if rls._n_seen == 0 else rls.P_
+        updated = rls.update(Yk, tk)
+        flags.append(updated)
+        if theta_before is not None:
+            same = np.array_equal(rls.theta_, theta_before) and np.array_equal(rls.P_, P_before)
+            assert same != updated  # skipped: bit-for-bit unchanged (no forgetting); else changed
+    assert 0.05 < np.mean(flags) < 0.3
+
+
+def test_no_threshold_updates_every_sample():
+    Y, tau, _ = _problem(N=200, n=2, p=4, noise=SIGMA, seed=12)
+    rls = RecursiveLeastSquares(0.99, recall_threshold=None).fit(Y, tau)
+    assert rls.updated_.all() and rls.update_fraction_ == 1.0 and rls.n_updates_ == 200
+
+
+# ------------------------------------------------------------------ settings and errors
+
+
+def test_memory_lam_conversion():
+    assert memory_to_lam(0.02, DT) == pytest.approx(0.95, abs=1e-15)
+    assert lam_to_memory(0.95, DT) == pytest.approx(0.02, rel=1e-12)
+    assert lam_to_memory(0.999) == pytest.approx(1000.0, rel=1e-12)  # samples
+    assert lam_to_memory(1.0, DT) == math.inf and memory_to_lam(math.inf, DT) == 1.0
+    for memory in (0.005, 0.5, 60.0):
+        assert lam_to_memory(memory_to_lam(memory, DT), DT) == pytest.approx(memory, rel=1e-9)
+    rls = RecursiveLeastSquares(memory=0.02, dt=DT)
+    assert rls.lam == pytest.approx(0.95, abs=1e-15)
+    assert rls.summary()["memory_seconds"] == pytest.approx(0.02, rel=1e-12)
+    assert rls.summary()["memory_samples"] == pytest.approx(20.0, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(lam=0.0), r"lam .* \(0, 1\]"),
+        (dict(lam=1.5), r"lam .* \(0, 1\]"),
+        (dict(lam=float("nan")), r"lam .* \(0, 1\]"),
+        (dict(lam="fast"), r"lam .* number"),
+        (dict(lam=0.9, memory=1.0, dt=DT), "either lam or memory"),
+        (dict(memory=1.0), "needs the sample time dt"),
+        (dict(memory=DT, dt=DT), "memory must be longer than the sample time"),
+        (dict(memory=1.0, dt=-1.0), "dt must be > 0"),
+        (dict(alpha=0.0), "alpha must be > 0"),
+        (dict(alpha=-1.0), "alpha must be > 0"),
+        (dict(alpha=math.inf), "alpha must be finite"),
+        (dict(alpha=1.0, P0=np.eye(2)), "either alpha"),
+        (dict(P0=np.array([[1.0, 2.0], [0.0, 1.0]])), "P0 must be symmetric"),
+        (dict(P0=np.array([[1.0, 2.0], [2.0, 1.0]])), "positive definite"),
+        (dict(P0=np.ones((2, 3))), "square"),
+        (dict(theta0=np.zeros(3), P0=np.eye(2)), "theta0 has p = 3"),
+        (dict(theta0=[np.nan, 1.0]), "NaN"),
+        (dict(p_max=0.0), "p_max must be > 0"),
+        (dict(recall_threshold=-1.0), "recall_threshold must be None or a number >= 0"),
+        (dict(recall_max_interval=0), "recall_max_interval must be"),
+        (dict(recall_max_interval=2.5), "recall_max_interval must be"),
+        (dict(recall_max_interval=True), "recall_max_interval must be"),
+        (dict(recall_uncertainty=0.0), "recall_uncertainty must be"),
+        (dict(symmetrize="yes"), "symmetrize must be True or False"),
+    ],
+)
+def test_bad_settings_raise(kwargs, match):
+    with pytest.raises(ModelError, match=match):
+        RecursiveLeastSquares(**kwargs)
+
+
+def test_unknown_keyword_is_a_type_error():
+    with pytest.raises(TypeError, match="forgetting"):
+        RecursiveLeastSquares(forgetting=0.9)
+
+
+def test_bad_shapes_and_data_raise():
+    rls = RecursiveLeastSquares(0.99)
+    with pytest.raises(ModelError, match=r"Y of shape \(n, p\)"):
+        rls.update(np.zeros(3), np.zeros(1))
+    with pytest.raises(ModelError, match=r"tau of shape \(n,\)"):
+        rls.update(np.zeros((2, 3)), np.zeros(3))
+    rls.update(np.ones((2, 3)), np.ones(2))
+    with pytest.raises(ModelError, match="p = 4 columns but the estimator has 3"):
+        rls.update(np.ones((2, 4)), np.ones(2))
+    with pytest.raises(ModelError, match="n = 1 rows"):
+        rls.update(np.ones((1, 3)), np.ones(1))
+    with pytest.raises(ModelError, match=r"p = 3"):
+        rls.predict(np.ones((2, 4)))
+    with pytest.raises(DatasetError, match="NaN"):
+        rls.update(np.ones((2, 3)), np.array([1.0, np.nan]))
+    assert rls.n_samples_ == 1  # the bad samples did not touch the state
+    with pytest.raises(ModelError, match=r"\(N, n, p\)"):
+        RecursiveLeastSquares().fit(np.zeros((10, 3)), np.zeros(10))
+    with pytest.raises(ModelError, match=r"tau must have shape \(N, n\)"):
+        RecursiveLeastSquares().fit(np.zeros((10, 2, 3)), np.zeros((10, 3)))
+    Y = np.ones((5, 2, 3))
+    Y[3, 1, 2] = np.inf
+    with pytest.raises(DatasetError, match="first: 3"):
+        RecursiveLeastSquares().fit(Y, np.zeros((5, 2)))
+    with pytest.raises(ModelError, match="p = 3 columns but the estimator has 2"):
+        RecursiveLeastSquares(theta0=np.zeros(2)).fit(np.ones((5, 2, 3)), np.ones((5, 2)))
+    with pytest.raises(ModelError, match="not known yet"):
+        RecursiveLeastSquares().theta
+    with pytest.raises(AttributeError, match="before the first sample"):
+        RecursiveLeastSquares(theta0=np.zeros(2)).theta_
+
+
+def test_exponentially_weighted_lstsq_reference():
+    Y, tau, theta = _problem(N=50, n=2, p=4, noise=0.0, seed=13)
+    th, P = exponentially_weighted_lstsq(Y, tau)  # lam = 1, no prior: ordinary least squares
+    np.testing.assert_allclose(th, theta, rtol=1e-12)
+    A = Y.reshape(-1, 4)
+    np.testing.assert_allclose(P, np.linalg.inv(A.T @ A), rtol=1e-10)
+    Y_def = Y.copy()
+    Y_def[..., 3] = Y_def[..., 2]  # two identical columns
+    with pytest.raises(ExcitationError, match="rank deficient"):
+        exponentially_weighted_lstsq(Y_def, tau)
+    th_prior, _ = exponentially_weighted_lstsq(Y_def, tau, 0.99, P0=1.0)  # the prior fixes it
+    assert np.isfinite(th_prior).all()
+    with pytest.raises(ModelError, match=r"\(0, 1\]"):
+        exponentially_weighted_lstsq(Y, tau, lam=0.0)
