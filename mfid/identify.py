@@ -105,6 +105,17 @@ def constraint_states(q, S: int) -> np.ndarray:
     return np.array(sorted(idx))
 
 
+#: with an affine M(q) (linear basis), M >= eps I at the 2^n corners of the training box implies it on
+#: the whole box (the PSD cone is convex); used up to this many joints
+BOX_CORNERS_MAX_N = 8
+
+
+def _box_corners(q) -> np.ndarray:
+    lo, hi = q.min(axis=0), q.max(axis=0)
+    bits = (np.arange(2 ** q.shape[1])[:, None] >> np.arange(q.shape[1])) & 1
+    return np.where(bits == 1, hi, lo)
+
+
 def _regressor_for(method, n, basis, damping, stiffness, coulomb, offset):
     cls = FreeCoriolisRegressor if method == "batch-free-c" else DynamicsInformedRegressor
     return cls(n, basis, damping=damping, stiffness=stiffness, coulomb=coulomb, offset=offset)
@@ -204,11 +215,13 @@ def _fit_batch(reg, stats, q, qd, method, eps, n_constraint_states):
     training state that still violates it (cutting planes), until none does."""
     idx = constraint_states(q, n_constraint_states)
     check = np.linspace(0, q.shape[0] - 1, min(q.shape[0], CHECK_STATES)).round().astype(int)
+    affine = reg.basis.family in ("poly", "linear") and reg.basis.degree == 1
+    corners = _box_corners(q) if affine and reg.n <= BOX_CORNERS_MAX_N else np.zeros((0, reg.n))
     for rounds in range(1, CUTTING_PLANE_ROUNDS + 1):
         equalities = None
         if method == "batch-free-c":
             equalities = np.vstack([reg.symmetry_constraints(), reg.skew_constraints(q[idx], qd[idx])])
-        est = ConstrainedLeastSquares().fit(stats, _lmis(reg, q[idx], eps), equalities)
+        est = ConstrainedLeastSquares().fit(stats, _lmis(reg, np.vstack([q[idx], corners]), eps), equalities)
         M = reg.mass_matrix(est.theta_, q[check])
         min_eig = np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, 1, 2)))[:, 0]
         bad = check[min_eig < eps * (1 - 1e-6) - 1e-12]
@@ -218,7 +231,10 @@ def _fit_batch(reg, stats, q, qd, method, eps, n_constraint_states):
         idx = np.union1d(idx, worst)
     return est.theta_, {
         "solver": est.solver_, "status": est.status_, "solve_time_s": est.solve_time_,
-        "constraint_states": int(idx.size), "cutting_plane_rounds": rounds, "eps": eps,
+        "constraint_states": int(idx.size + corners.shape[0]), "cutting_plane_rounds": rounds, "eps": eps,
+        "mass_matrix_guarantee": ("M >= eps I on the whole training box (M is affine in q: imposed at its "
+                                  f"{corners.shape[0]} corners)") if corners.size else
+        "M >= eps I at the constraint states and every checked training state",
         "constraint_margins": est.margins_,
         "min_eig_M_training": float(np.min(min_eig)),
         "equality_residual": est.equality_residual_,

@@ -289,17 +289,15 @@ def test_forced_refresh_at_max_interval():
 def test_skipped_samples_change_nothing():
     Y, tau, _ = _problem(N=400, n=2, p=4, noise=SIGMA, seed=10)
     rls = RecursiveLeastSquares(0.95, recall_threshold=SIGMA**2 * CHI2_90_2DOF)
-    flags = []
-    for Yk, tk in zip(Y, tau):
-        theta, P = rls.theta if rls.n_updates_ if rls._n_seen else False else None, None
-        theta_before = None if rls._n_seen == 0 else rls.theta_
-        P_before = None if rls._n_seen == 0 else rls.P_
+    flags = [rls.update(Y[0], tau[0])]
+    for Yk, tk in zip(Y[1:], tau[1:]):
+        theta_before, P_before = rls.theta, rls.P
         updated = rls.update(Yk, tk)
         flags.append(updated)
-        if theta_before is not None:
-            same = np.array_equal(rls.theta_, theta_before) and np.array_equal(rls.P_, P_before)
-            assert same != updated  # skipped: bit-for-bit unchanged (no forgetting); else changed
+        same = np.array_equal(rls.theta, theta_before) and np.array_equal(rls.P, P_before)
+        assert same != updated  # skipped: bit-for-bit unchanged (no forgetting); else changed
     assert 0.05 < np.mean(flags) < 0.3
+    assert rls.update_fraction_ == np.mean(flags)
 
 
 def test_no_threshold_updates_every_sample():

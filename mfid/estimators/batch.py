@@ -34,6 +34,8 @@ __all__ = ["LMI", "ConstrainedLeastSquares", "least_squares", "compress", "spect
 
 #: relative eigenvalue threshold of A below which a direction counts as unexcited
 RANK_RTOL = 1e-10
+#: an LMI counts as satisfied by the closed-form solution down to this relative violation (round-off)
+FEASIBILITY_RTOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -139,9 +141,10 @@ class ConstrainedLeastSquares:
             Z = null_space(E / np.maximum(np.linalg.norm(E, axis=1, keepdims=True), 1e-300), rcond=1e-10)
             if Z.shape[1] == 0:
                 raise SolverError("the equality constraints leave no free parameter (E theta = 0 forces theta = 0)")
-        # the unconstrained optimum (equalities eliminated) is the answer when it satisfies the LMIs
-        theta = _reduced_least_squares(stats, Z, ridge)
-        if all(lmi.margin(theta) >= 0 for lmi in lmis):
+        # the unconstrained (minimum-norm) optimum, equalities eliminated, is the answer when it
+        # satisfies the LMIs; the ridge only serves the conic solver (strict convexity)
+        theta = _reduced_least_squares(stats, Z, 0.0)
+        if all(lmi.margin(theta) >= -FEASIBILITY_RTOL * (1.0 + np.abs(lmi.values(theta)).max()) for lmi in lmis):
             self.status_ = "optimal"
             self.solver_ = "closed-form" + (" (constraints inactive)" if lmis else "")
         else:

@@ -207,7 +207,7 @@ def _factor(A: np.ndarray, names, max_condition: float):
     dmax = float(diag.max(initial=0.0))
     dead = np.flatnonzero(diag <= 1e-24 * max(dmax, 1e-300))
     if dead.size or dmax <= 0:
-        listed = ", ".join(names[i] for i in dead[:12]) + (" ..." if dead.size > 12 else "")
+        listed = ", ".join(_short(names[i]) for i in dead[:12]) + (" ..." if dead.size > 12 else "")
         raise _excitation_error(
             f"the data do not excite {dead.size} base parameter(s): their regressor columns are zero "
             f"({listed}). Move every joint with varying velocity and acceleration, or drop those "
@@ -228,7 +228,7 @@ def _factor(A: np.ndarray, names, max_condition: float):
             order = np.argsort(-np.abs(v))
             top = [i for i in order[:4] if abs(v[i]) >= 0.25 * abs(v[order[0]])]
             flagged += [names[i] for i in top if names[i] not in flagged]
-            dirs.append(" ~ ".join(f"{v[i]:+.2f} {names[i]}" for i in top))
+            dirs.append(" ".join(f"{v[i]:+.2f} {_short(names[i])}" for i in top))
         raise _excitation_error(
             f"the data do not excite {weak.size} direction(s) of the base parameters (condition number of "
             f"the column-normalised base regressor {cond_n:.3g} > {max_condition:.3g}): "
@@ -243,6 +243,14 @@ def _factor(A: np.ndarray, names, max_condition: float):
     except np.linalg.LinAlgError as exc:  # pragma: no cover - guarded by the eigenvalue check
         raise ExcitationError(f"base normal matrix is not positive definite ({exc})") from exc
     return D, L, cond_raw, cond_n
+
+
+def _short(name: str, width: int = 40) -> str:
+    """A base parameter's symbolic name cut to its leading term when long."""
+    if len(name) <= width:
+        return name
+    head = name.split(" ")[0]
+    return f"({head} + {name.count(' + ') + name.count(' - ')} more terms)"
 
 
 def _excitation_error(message: str, parameters) -> ExcitationError:
@@ -427,7 +435,10 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
         (default ``"SCS"``, None for none); solver_options : dict of options per solver name.
     Fitted (beyond the common ones): ``parameters_`` (p,), ``pseudo_inertia_eigenvalues_``
     (n_links, 4), ``status_``, ``solver_``, ``solve_time_`` (s), ``objective_``, ``data_term_``,
-    ``prior_term_``, ``attempts_`` (list of (solver, status)).  ``covariance_`` is the unconstrained
+    ``prior_term_``, ``attempts_`` (list of (solver, status)), ``polished_`` (links whose
+    solver point was projected onto the LMI, with the eigenvalue before; see ``_polish``).
+    ``data_term_`` is the whitened RSS / N (about n for a good fit with the right noise levels),
+    ``prior_term_`` the divergence sum, ``objective_ = data_term_ + prior_weight * prior_term_``.  ``covariance_`` is the unconstrained
     Cramér-Rao bound ``A_w^-1`` (exact when no constraint is active).
     Raises SolverError when no solver returns an optimal solution, ExcitationError for
     unexcited data, ModelError for inconsistent inputs or an inconsistent prior.
@@ -576,15 +587,66 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
             )
         self.status_ = attempts[-1][1]
         self.solver_ = attempts[-1][0]
-        pi = np.asarray(x.value, dtype=float).copy()
+        pi, self.polished_ = self._polish(np.asarray(x.value, dtype=float).copy())
         self.parameters_ = pi
-        self.objective_ = float(problem.value)
-        self.data_term_ = float(data_term.value)
-        self.prior_term_ = None if prior_term is None else float(prior_term.value)
+        xb = prob.K @ pi
+        rss_w = max(float(w @ prob.c - 2.0 * bw @ xb + xb @ Aw @ xb), 0.0)
+        self.data_term_ = rss_w / N
+        self.prior_term_ = None
+        if use_prior:
+            self.prior_term_ = _logdet_divergence(pseudo_inertia(pi[: 10 * L_]), J0inv, logdet0)
+        self.objective_ = self.data_term_ + (self.prior_weight * self.prior_term_ if use_prior else 0.0)
         self.pseudo_inertia_eigenvalues_ = pseudo_inertia_eigenvalues(pi, L_)
         self.weights_ = w
         self.ols_base_parameters_ = x_ols
         return self._finish(prob, prob.K @ pi, _inverse(Dw, Lw), s, cond_raw, cond_n)
+
+
+    def _polish(self, pi):
+        """Project the solver's point onto the constraints (solver tolerances, SCS especially).
+
+        Links whose pseudo-inertia has an eigenvalue below eps get it raised to eps (nearest
+        matrix in the Frobenius norm); negative non-negative entries are set to 0.  Returns the
+        vector and a list of (link number, smallest eigenvalue before).  Raises SolverError when
+        the violation is not a round-off (> 1e-4 of the link's largest eigenvalue).
+        """
+        polished = []
+        for i in range(self.n_links):
+            sl = slice(10 * i, 10 * i + 10)
+            J = pseudo_inertia(pi[sl])
+            lam, V = np.linalg.eigh(J)
+            if lam[0] >= self.eps:
+                continue
+            if self.eps - lam[0] > 1e-4 * max(abs(lam[-1]), 1e-12):
+                raise SolverError(
+                    f"the solver's solution violates the pseudo-inertia LMI of link {i + 1} "
+                    f"(smallest eigenvalue {lam[0]:.3g}, largest {lam[-1]:.3g}); try another solver or "
+                    "tighter solver_options"
+                )
+            pi[sl] = _parameters_from_pseudo_inertia((V * np.maximum(lam, self.eps)) @ V.T)
+            polished.append((i + 1, float(lam[0])))
+        if self.nonnegative.size:
+            pi[self.nonnegative] = np.maximum(pi[self.nonnegative], 0.0)
+        return pi, polished
+
+
+def _parameters_from_pseudo_inertia(J) -> np.ndarray:
+    """Inverse of :func:`pseudo_inertia`: the 10 link parameters of a symmetric J (4, 4)."""
+    S = 0.5 * (J[:3, :3] + J[:3, :3].T)
+    I = np.trace(S) * np.eye(3) - S  # Sigma = 0.5 tr(I) 1 - I  <=>  I = tr(Sigma) 1 - Sigma
+    h = 0.5 * (J[:3, 3] + J[3, :3])
+    return np.array([J[3, 3], h[0], h[1], h[2], I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]])
+
+
+def _logdet_divergence(J, J0inv, logdet0) -> float:
+    """sum_i tr(J0_i^-1 J_i) - logdet J_i + logdet J0_i - 4 (inf if a J_i is not PD)."""
+    total = 0.0
+    for i in range(len(J0inv)):
+        sign, ld = np.linalg.slogdet(J[i])
+        if sign <= 0:
+            return math.inf
+        total += float(np.sum(J0inv[i] * J[i])) - ld + logdet0[i] - 4.0
+    return total
 
 
 _DEFAULT_OPTIONS = {
