@@ -106,6 +106,23 @@ def _cmd_identify(args) -> int:
     return 0
 
 
+def _cmd_validate(args) -> int:
+    from mfid.io import read_dataset
+    from mfid.models import load_model
+    from mfid.robots import load_robot
+    from mfid.validation import format_validation, validate
+
+    model = load_model(args.model)
+    ds = read_dataset(args.dataset)
+    robot = load_robot(args.robot) if args.robot else None
+    result = validate(model, ds, robot, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
+    if args.json:
+        _print_json(result)
+    else:
+        print(format_validation(result))
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from mfid.demo import run_demo
 
@@ -174,6 +191,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="model file to write (.json)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_identify)
+
+    p = sub.add_parser("validate", help="score a model on a dataset (and against a URDF's ground truth)")
+    p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
+    p.add_argument("dataset", metavar="DATASET", help="held-out dataset (.csv, .csv.gz, .parquet)")
+    p.add_argument("--robot", default=None, help="robot name or URDF path: compare M, C, G with Pinocchio")
+    p.add_argument("--qdd-cutoff", type=float, default=10.0, metavar="HZ",
+                   help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz]")
+    p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_validate)
 
     p = sub.add_parser("demo", help="run the pipeline on the built-in planar2 arm and print a summary")
     p.add_argument("--out-dir", default="mfid-demo", help="folder for the dataset, models and figures")

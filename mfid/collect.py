@@ -24,8 +24,9 @@ from mfid.signals import accelerations
 __all__ = ["collect", "run_excitation", "format_collect_summary", "CONTROLLERS"]
 
 CONTROLLERS = ("excite",)
-#: qdd cutoff used when q or qd is noisy [Hz]: 10x the highest harmonic of the default excitation.
-NOISY_QDD_CUTOFF_HZ = 5.0
+#: qdd cutoff used when q or qd is noisy [Hz]: 40x the highest harmonic of the default excitation (the
+#: closed loop moves faster than the reference: at 5 Hz the fitted parameters were 20x worse on planar2)
+NOISY_QDD_CUTOFF_HZ = 20.0
 
 
 def _check_positive(name, value):
@@ -100,7 +101,7 @@ def collect(
     """Simulate `robot` (name, URDF path or Robot) under `controller` and return (Dataset, summary).
 
     qdd is differentiated from the measured qd: plain central differences when q and qd are
-    noise-free, else after a zero-phase Butterworth at `qdd_cutoff_hz` ("auto": 5 Hz).
+    noise-free, else after a zero-phase Butterworth at `qdd_cutoff_hz` ("auto": 20 Hz).
     The summary holds tracking RMSE per joint, the maximum error, torque RMS and compute time.
     """
     if controller not in CONTROLLERS:

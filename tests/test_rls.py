@@ -119,6 +119,33 @@ def test_partial_fit_chunks_and_pickle_continue_exactly():
     assert s["trace_P"] == pytest.approx(np.trace(whole.P_)) and s["cond_P"] >= 1.0
 
 
+FAST_VS_LITERAL_RTOL = 1e-8  # fast path vs literal Kalman form (measured <= 6e-10 at lam = 1)
+
+
+@pytest.mark.parametrize("trial", range(8))
+def test_fast_path_equals_literal_update_with_bound_and_gate(trial):
+    """The optimized step (scalar forgetting factor, skipped trace checks, Python Cholesky /
+    LAPACK by n) takes the same decisions and values as the literal update that checks the
+    bound every step, with the bound and the gate both active."""
+    rng = np.random.default_rng(100 + trial)
+    n = 1 + trial % 5
+    p = n + 1 + trial
+    lam = [1.0, 0.99, 0.9, 0.8][trial % 4]
+    Y, tau, _ = _problem(N=600, n=n, p=p, noise=0.1, seed=200 + trial)
+    Y[200:400] = rng.normal(size=(n, p)) * (trial % 2)  # constant or zero: the bound acts
+    kw = dict(p_max=10.0 if trial % 3 else 1e3)
+    if trial % 2:
+        kw.update(recall_threshold=0.02 * n, recall_max_interval=7 + trial)
+    fast = RecursiveLeastSquares(lam, **kw).fit(Y, tau)
+    literal = RecursiveLeastSquares(lam, symmetrize=False, **kw).fit(Y, tau)
+    assert fast.n_bounded_ == literal.n_bounded_
+    assert np.array_equal(fast.updated_, literal.updated_)
+    assert _rel(fast.P_, literal.P_) < FAST_VS_LITERAL_RTOL
+    assert _rel(fast.theta_, literal.theta_) < FAST_VS_LITERAL_RTOL
+    if lam < 1.0:
+        assert fast.n_bounded_ > 0
+
+
 # ------------------------------------------------------------------ robustness
 
 N_STEPS = 1_000_000
@@ -126,7 +153,7 @@ GAP = (470_000, 530_000)  # 60 s at 1 kHz without excitation, in the middle
 CHUNK = 5_000
 N_P = (2, 6)
 NOISE = 1e-3
-THETA_ATOL = 2e-3  # |theta - theta_true|_inf with noise 1e-3 and a 20-sample memory (measured ~2e-4)
+THETA_ATOL = 2e-3  # |theta - theta_true|_inf, noise 1e-3, 20-sample memory (measured ~2e-4)
 
 
 def _scenario(n_steps, gap, gap_regressor, seed=21, chunk=CHUNK):

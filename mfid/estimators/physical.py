@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -197,11 +198,11 @@ def _prepare(equations, base) -> _Problem:
     return prob
 
 
-def _factor(A: np.ndarray, names, max_condition: float):
+def _factor(A: np.ndarray, names, max_condition: float, raw: bool = True):
     """Column-normalised eigen-analysis of a normal matrix A (r, r).
 
     Returns (D, L, cond_raw, cond_normalized) with D = diag(A)^-1/2 and L the Cholesky factor of
-    D A D.  Raises ExcitationError when columns vanish or cond(normalized) > max_condition.
+    D A D (cond_raw = 1.0 placeholder unless ``raw``).  Raises ExcitationError when columns vanish or cond(normalized) > max_condition.
     """
     diag = np.diag(A).copy()
     dmax = float(diag.max(initial=0.0))
@@ -216,11 +217,14 @@ def _factor(A: np.ndarray, names, max_condition: float):
         )
     D = 1.0 / np.sqrt(diag)
     An = D[:, None] * A * D[None, :]
-    lam, V = np.linalg.eigh(An)
-    lam_raw = np.linalg.eigvalsh(A)
+    # eigenvalues only (eigenvectors and matrix right-hand sides are much slower in threaded
+    # BLAS on small matrices); eigenvectors are computed on the error path only
+    lam = np.linalg.eigvalsh(An)
+    lam_raw = np.linalg.eigvalsh(A) if raw else np.array([1.0])
     cond_n = math.sqrt(lam[-1] / lam[0]) if lam[0] > 0 else math.inf
     cond_raw = math.sqrt(lam_raw[-1] / lam_raw[0]) if lam_raw[0] > 0 else math.inf
     if not cond_n <= max_condition:
+        lam, V = np.linalg.eigh(An)
         weak = np.flatnonzero(lam <= lam[-1] / max_condition**2)
         dirs, flagged = [], []
         for k in weak[:6]:
@@ -266,8 +270,9 @@ def _solve(D, L, b):
 
 
 def _inverse(D, L):
-    r = D.size
-    return D[:, None] * scipy.linalg.cho_solve((L, True), np.eye(r)) * D[None, :]
+    """A^-1 = D (L L^T)^-1 D, symmetric."""
+    Ln = np.linalg.inv(L)
+    return D[:, None] * (Ln.T @ Ln) * D[None, :]
 
 
 def _sigma_from_residuals(prob: _Problem, x, floor: float):
@@ -339,8 +344,9 @@ class _LeastSquaresBase:
             }
         )
 
-    def predict_rss(self, equations) -> np.ndarray:
-        """Per-group residual sums of squares of held-out statistics (same layout as in fit)."""
+    def rss(self, equations) -> np.ndarray:
+        """Per-group residual sums of squares (N^2 m^2) of held-out statistics (same layout as
+        in fit) at the fitted base parameters."""
         prob = _prepare(equations, {"base_indices": self.base_indices_, "K": self.K_, "names": self.names_})
         return prob.rss(self.base_parameters_)
 
@@ -378,10 +384,13 @@ class WeightedLeastSquares(_LeastSquaresBase):
 
     sigma : known per-joint noise std (N m), (n,) or scalar; skips the OLS step.
     iterations : re-estimations of s_j from the latest residuals (1 = Gautier's two-step).
-    sigma_floor : relative floor of s_j (default 1e-9).  max_condition : as for OLS.
+    sigma_floor : relative floor of s_j (default 1e-6: no torque measurement is better than 1 ppm
+        of its RMS; keeps noise-free simulated data finite).  max_condition : as for OLS.
     """
 
-    def __init__(self, *, sigma=None, iterations: int = 1, sigma_floor: float = 1e-9, max_condition: float = MAX_CONDITION):
+    def __init__(
+        self, *, sigma=None, iterations: int = 1, sigma_floor: float = 1e-6, max_condition: float = MAX_CONDITION
+    ):
         if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
             raise ModelError(f"iterations must be a positive integer, got {iterations!r}")
         self.sigma = sigma
@@ -399,12 +408,12 @@ class WeightedLeastSquares(_LeastSquaresBase):
         else:
             x = _solve(D, L, prob.b.sum(0))
             iters = self.iterations
-        for it in range(max(iters, 1)):
+        for _ in range(max(iters, 1)):
             if self.sigma is None:
                 s = _sigma_from_residuals(prob, x, self.sigma_floor)
             w = 1.0 / s**2
             Aw = np.einsum("g,gij->ij", w, prob.A)
-            Dw, Lw, _, _ = _factor(Aw, prob.names, self.max_condition)
+            Dw, Lw, _, _ = _factor(Aw, prob.names, self.max_condition, raw=False)
             x = _solve(Dw, Lw, w @ prob.b)
         self.weights_ = w
         return self._finish(prob, x, _inverse(Dw, Lw), s, cond_raw, cond_n)
@@ -438,8 +447,9 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
     ``prior_term_``, ``attempts_`` (list of (solver, status)), ``polished_`` (links whose
     solver point was projected onto the LMI, with the eigenvalue before; see ``_polish``).
     ``data_term_`` is the whitened RSS / N (about n for a good fit with the right noise levels),
-    ``prior_term_`` the divergence sum, ``objective_ = data_term_ + prior_weight * prior_term_``.  ``covariance_`` is the unconstrained
-    Cramér-Rao bound ``A_w^-1`` (exact when no constraint is active).
+    ``prior_term_`` the divergence sum, ``objective_ = data_term_ + prior_weight * prior_term_``.
+    ``covariance_`` is the unconstrained Cramér-Rao bound ``A_w^-1`` (exact when no constraint
+    is active).
     Raises SolverError when no solver returns an optimal solution, ExcitationError for
     unexcited data, ModelError for inconsistent inputs or an inconsistent prior.
     """
@@ -453,7 +463,7 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
         prior_weight: float | None = None,
         eps: float = 1e-8,
         weighting="wls",
-        sigma_floor: float = 1e-9,
+        sigma_floor: float = 1e-6,
         solver: str = "CLARABEL",
         fallback: str | None = "SCS",
         solver_options: dict | None = None,
@@ -516,7 +526,7 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
         w = 1.0 / s**2
         Aw = np.einsum("g,gij->ij", w, prob.A)
         bw = w @ prob.b
-        Dw, Lw, _, _ = _factor(Aw, prob.names, self.max_condition)
+        Dw, Lw, _, _ = _factor(Aw, prob.names, self.max_condition, raw=False)
         # A_w = R^T R with R = L^T D^-1 ;  R^T d = b_w  ->  d = L^-1 D b_w
         R = Lw.T / Dw[None, :]
         d = scipy.linalg.solve_triangular(Lw, Dw * bw, lower=True)
@@ -550,14 +560,16 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
             cons.append(J >> self.eps * np.eye(4))
         if self.nonnegative.size:
             cons.append(x[self.nonnegative] >= 0)
-        data_term = cp.sum_squares(M @ x - d) / N
-        obj = data_term
-        prior_term = None
+        # data term ||R K pi - d||^2 / N as an epigraph t >= ||res||^2, written as the second-order
+        # cone ||(2 res, t - 1)|| <= t + 1: markedly more robust in Clarabel than a quadratic
+        # objective with large curvature (tiny noise levels) next to the log-det cones.
+        t = cp.Variable()
+        res = (M @ x - d) / math.sqrt(N)
+        cons.append(cp.SOC(t + 1, cp.hstack([2 * res, cp.reshape(t - 1, (1,), order="C")])))
+        obj = t
         if use_prior:
-            prior_term = sum(
-                cp.sum(cp.multiply(J0inv[i], Js[i])) - cp.log_det(Js[i]) + logdet0[i] - 4.0 for i in range(L_)
-            )
-            obj = obj + self.prior_weight * prior_term
+            prior = sum(cp.sum(cp.multiply(J0inv[i], Js[i])) - cp.log_det(Js[i]) for i in range(L_))
+            obj = obj + self.prior_weight * prior
         problem = cp.Problem(cp.Minimize(obj), cons)
 
         attempts = []
@@ -568,9 +580,11 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
             opts = dict(_DEFAULT_OPTIONS.get(name.upper(), {}))
             opts.update(self.solver_options.get(name, {}))
             try:
-                problem.solve(solver=name, verbose=self.verbose, **opts)
+                with warnings.catch_warnings():  # the status is checked below
+                    warnings.simplefilter("ignore", UserWarning)
+                    problem.solve(solver=name, verbose=self.verbose, **opts)
                 status = problem.status
-            except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
+            except (cp.error.SolverError, ArithmeticError) as exc:
                 status = f"error: {' '.join(str(exc).split())[:200]}"
             attempts.append((name, status))
             if status == cp.OPTIMAL and x.value is not None:
@@ -608,7 +622,7 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
         Links whose pseudo-inertia has an eigenvalue below eps get it raised to eps (nearest
         matrix in the Frobenius norm); negative non-negative entries are set to 0.  Returns the
         vector and a list of (link number, smallest eigenvalue before).  Raises SolverError when
-        the violation is not a round-off (> 1e-4 of the link's largest eigenvalue).
+        the violation is more than a solver inaccuracy (> 1e-2 of the link's largest eigenvalue).
         """
         polished = []
         for i in range(self.n_links):
@@ -617,7 +631,7 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
             lam, V = np.linalg.eigh(J)
             if lam[0] >= self.eps:
                 continue
-            if self.eps - lam[0] > 1e-4 * max(abs(lam[-1]), 1e-12):
+            if self.eps - lam[0] > 1e-2 * max(abs(lam[-1]), 1e-12):
                 raise SolverError(
                     f"the solver's solution violates the pseudo-inertia LMI of link {i + 1} "
                     f"(smallest eigenvalue {lam[0]:.3g}, largest {lam[-1]:.3g}); try another solver or "

@@ -43,15 +43,19 @@ start-up: with ``P_0 = 1e4 I`` every innovation is consistent with the prior, so
 1.5-10 % updates).  Skipped samples change nothing (no forgetting either), so with a gate the
 memory counts updates, not samples.
 
-Speed: the per-step work is a handful of small BLAS calls on preallocated buffers, ``P`` is kept
-as ``sigma P_s`` so that forgetting is a scalar multiply, the ``n x n`` Cholesky factor of ``S``
-is computed in plain Python floats, and ``trace(P)`` is only evaluated when the bound could
-possibly be reached (``trace`` grows at most by ``1/lam`` per step).
+Speed (per-step cost is dominated by numpy call overhead for these tiny arrays): the state is
+stored as ``Z = [[P_s, theta], [0, 1]]`` with ``P = sigma P_s``, so that one product
+``[Y, -tau] Z`` gives ``[Y P_s, -e]`` and forgetting is a scalar multiply of ``sigma``; the
+``n x n`` Cholesky factor of ``S`` is computed in plain Python floats for n <= 3; the symmetric
+downdate is one ``syrk``; small-array ``ndarray.dot(b, out)`` avoids ``np.dot`` dispatch; and
+``trace(P)`` is evaluated only when the bound could be reached (it grows at most by ``1/lam`` per
+update).  Per updating step (n <= 3): four small BLAS products and one in-place subtraction
+(``fit``: ~9 us for n = 2, p = 6 on the 2-core test machine, where one numpy call costs
+~0.7 us).
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
 from typing import Any
 
@@ -67,6 +71,8 @@ __all__ = [
 ]
 
 _DEFAULT_ALPHA = 1e4
+_PY_CHOL_MAX_N = 3  # n x n Cholesky of S in Python floats up to this n, LAPACK above
+_BLOCK = 4096  # samples per vectorized regressor preparation in partial_fit
 _FOLD = 1e8  # fold the scalar factor sigma (>= 1, grows by 1/lam per update) into P_s above this
 
 
@@ -239,7 +245,9 @@ class RecursiveLeastSquares:
                     f"give either lam or memory, not both (got lam = {lam!r}, memory = {memory!r})"
                 )
             if dt is None:
-                raise ModelError("memory is in seconds and needs the sample time dt (lam = 1 - dt/memory)")
+                raise ModelError(
+                    "memory is in seconds and needs the sample time dt (lam = 1 - dt/memory)"
+                )
             lam = memory_to_lam(memory, dt)
         self.lam = 1.0 if lam is None else _check_lam(lam)
         self.memory = memory
@@ -305,7 +313,7 @@ class RecursiveLeastSquares:
     def reset(self) -> RecursiveLeastSquares:
         """Return to the prior (``theta0``, ``P0``); forget all data and counters.  Returns self."""
         self._n = None  # outputs, known after the first sample
-        self._Z = None  # (p+1, p+1) symmetric: [[P_s, theta], [theta^T, *]]
+        self._Z = None  # (p+1, p+1): [[P_s, theta], [0, 1]], P_s exactly symmetric
         self._buf = None
         self._floor_buf = None
         self._sigma = 1.0  # P = sigma * P_s
@@ -333,7 +341,7 @@ class RecursiveLeastSquares:
         Z[:p, :p] = P0
         if self.theta0 is not None:
             Z[:p, p] = self.theta0
-            Z[p, :p] = self.theta0
+        Z[p, p] = 1.0  # last row [0 ... 0 1]: [Y, -tau] @ Z = [Y P_s, Y theta - tau]
         self._Z = Z
         self._p = p
         self._p_max = float(np.trace(P0)) if self.p_max is None else self.p_max
@@ -344,18 +352,26 @@ class RecursiveLeastSquares:
     def _init_outputs(self, n: int) -> None:
         p = self._p
         W = np.empty((n, p + 1))
+        A = np.empty((n, p + 1))
+        AtA = np.empty((p + 1, p + 1))
+        Y0 = np.zeros((n, p + 1))
         self._buf = (
             self._Z,
-            self._Z[:p, :],  # top rows [P_s, theta], row-contiguous view
-            W,
-            W[:, :p],  # Y P_s
+            self._Z[:p, :],  # top rows [P_s, theta]
+            W,  # [Y P_s, Y theta - tau]
             W[:, p],  # Y theta - tau = -e
             np.empty((n, n)),  # S_s = Y P_s Y^T
             np.zeros((n, n)),  # R = sqrt(sigma) L^-1, lower triangular
-            np.empty((n, p + 1)),  # A = R W
-            np.empty((p + 1, p + 1)),  # A^T A
+            A,  # R W
+            A.T,
+            AtA,  # A^T A
+            AtA[:p, :],
             n,
         )
+        self._Rflat = self._buf[5].reshape(-1)
+        self._Y0 = Y0  # [Y, 0] for online updates
+        self._Y0T = Y0.T
+        self._Y0P = Y0[:, :p]
         self._n = n
         self._lamI = self.lam * np.eye(n)
 
@@ -376,8 +392,8 @@ class RecursiveLeastSquares:
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state["_buf"] = None  # views into _Z: rebuilt on unpickling
-        state["_floor_buf"] = None
+        for key in ("_buf", "_floor_buf", "_Rflat", "_Y0", "_Y0T", "_Y0P"):
+            state[key] = None  # buffers and views into _Z: rebuilt on unpickling
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -387,14 +403,18 @@ class RecursiveLeastSquares:
 
     # ---------------------------------------------------------------- one step
 
-    def _step(self, Y: np.ndarray, Yt: np.ndarray, tau: np.ndarray) -> tuple[bool, list]:
-        """One sample; returns (updated, -e as a list).  Shapes already checked."""
-        if not self.symmetrize:
-            return self._step_textbook(Y, tau)
-        Z, Ztop, W, WP, wl, S, R, A, AtA, n = self._buf
-        np.dot(Y, Ztop, out=W)  # [Y P_s, Y theta]
-        np.subtract(wl, tau, out=wl)  # -e
-        np.dot(WP, Yt, out=S)  # Y P_s Y^T
+    def _step(self, Yw: np.ndarray, Y0T: np.ndarray, tau: np.ndarray | None) -> tuple[bool, list]:
+        """One sample; returns (updated, -e as a list).  Shapes already checked.
+
+        ``Yw`` (n, p+1) is ``[Y, -tau]`` (then ``tau`` is None) or ``[Y, 0]``; ``Y0T`` is
+        ``[Y, 0]^T``.  Small-array ``ndarray.dot`` with ``out`` is used throughout: it skips the
+        ``np.dot`` dispatch and works on contiguous buffers (about 0.7 us per call here).
+        """
+        Z, Ztop, W, wl, S, R, A, At, AtA, AtAtop, n = self._buf
+        Yw.dot(Z, W)  # [Y P_s, Y theta - tau]  (or [Y P_s, Y theta])
+        if tau is not None:
+            np.subtract(wl, tau, wl)  # -e
+        W.dot(Y0T, S)  # Y P_s Y^T
         sig = self._sigma
         lam = self.lam
         s = S.ravel().tolist()
@@ -403,12 +423,12 @@ class RecursiveLeastSquares:
         if n == 2:
             a = lam + sig * s[0]
             if not a > 0.0:
-                self._raise_state(Y, tau)
+                self._raise_state(Yw, tau)
             l11 = math.sqrt(a)
             l21 = sig * s[1] / l11
             q = lam + sig * s[3] - l21 * l21
             if not q > 0.0:
-                self._raise_state(Y, tau)
+                self._raise_state(Yw, tau)
             i11 = 1.0 / l11
             i22 = 1.0 / math.sqrt(q)
             i21 = -l21 * i11 * i22
@@ -418,22 +438,31 @@ class RecursiveLeastSquares:
         elif n == 1:
             a = lam + sig * s[0]
             if not a > 0.0:
-                self._raise_state(Y, tau)
+                self._raise_state(Yw, tau)
             i11 = 1.0 / math.sqrt(a)
             stat = w[0] * w[0] * i11 * i11
-        else:
+        elif n <= _PY_CHOL_MAX_N:
             Linv = _chol_inv_lower(s, n, lam, sig)
             if Linv is None:
-                self._raise_state(Y, tau)
+                self._raise_state(Yw, tau)
             stat = 0.0
             for i in range(n):
                 zi = 0.0
-                row = Linv[i]
+                ii = i * n
                 for j in range(i + 1):
-                    zi += row[j] * w[j]
+                    zi += Linv[ii + j] * w[j]
                 stat += zi * zi
+        else:  # LAPACK is cheaper than Python loops from n = 4 on
+            np.multiply(S, sig, S)
+            np.add(S, self._lamI, S)
+            try:
+                Linv = np.linalg.inv(np.linalg.cholesky(S))
+            except np.linalg.LinAlgError:
+                self._raise_state(Yw, tau)
+            z = Linv.dot(wl)
+            stat = float(z.dot(z))
         if not math.isfinite(stat):
-            self._raise_state(Y, tau)
+            self._raise_state(Yw, tau)
         self._n_seen += 1
         r = self.recall_threshold
         if r is not None:
@@ -452,11 +481,14 @@ class RecursiveLeastSquares:
             R[1, 1] = sq * i22
         elif n == 1:
             R[0, 0] = sq * i11
+        elif n <= _PY_CHOL_MAX_N:
+            self._Rflat[:] = Linv
+            R *= sq
         else:
-            R[...] = sq * np.array(Linv)
-        np.dot(R, W, out=A)
-        np.dot(A.T, A, out=AtA)  # symmetric rank-n product (BLAS syrk): exactly symmetric
-        np.subtract(Z, AtA, out=Z)  # [[P_s - (YP)^T S^-1 YP / sig, theta + K e], ...]
+            np.multiply(Linv, sq, R)
+        R.dot(W, A)
+        At.dot(A, AtA)  # symmetric rank-n product (BLAS syrk): exactly symmetric
+        np.subtract(Ztop, AtAtop, Ztop)  # [P_s - (Y P_s)^T sig S^-1 (Y P_s), theta + K e]
         if lam < 1.0:
             # forgetting P <- P'/lam as a scalar on P = sig P_s, unless the bound may be reached
             if self._bounded:
@@ -493,7 +525,6 @@ class RecursiveLeastSquares:
         p = self._p
         Pv = self._Z[:p, :p]
         np.multiply(Pv, sig, out=Pv)
-        self._Z[p, p] = 0.0
         self._sigma = 1.0
 
     def _floor_step(self) -> None:
@@ -510,7 +541,6 @@ class RecursiveLeastSquares:
         Pn = np.linalg.solve(A, Pp)
         np.add(Pn, Pn.T, out=Pv)
         np.multiply(Pv, 0.5, out=Pv)
-        self._Z[p, p] = 0.0
         self._sigma = 1.0
         self._n_bounded += 1
 
@@ -553,10 +583,11 @@ class RecursiveLeastSquares:
                 P /= lam
         return True, w
 
-    def _raise_state(self, Y: np.ndarray, tau: np.ndarray) -> None:
-        if not (np.isfinite(Y).all() and np.isfinite(tau).all()):
+    def _raise_state(self, Y: np.ndarray, tau: np.ndarray | None) -> None:
+        if not (np.isfinite(Y).all() and (tau is None or np.isfinite(tau).all())):
             raise DatasetError(
-                f"sample {self._n_seen}: Y or tau contains NaN or inf; drop or interpolate such samples"
+                f"sample {self._n_seen}: Y or tau contains NaN or inf; drop or interpolate "
+                "such samples"
             )
         raise SolverError(
             f"RLS state is no longer finite / positive definite at sample {self._n_seen} "
@@ -570,7 +601,8 @@ class RecursiveLeastSquares:
         """Process one sample: ``Y`` (n, p), ``tau`` (n,).  Returns whether theta/P were updated.
 
         Without ``recall_threshold`` every sample updates.  Raises :class:`ModelError` for
-        shapes that differ from earlier samples.
+        shapes that differ from earlier samples, :class:`~mfid.errors.DatasetError` for NaN/inf
+        (the state is left untouched).
         """
         Y = np.asarray(Y, dtype=float)
         tau = np.asarray(tau, dtype=float)
@@ -579,11 +611,13 @@ class RecursiveLeastSquares:
                 f"update expects Y of shape (n, p) and tau of shape (n,), got {Y.shape} and "
                 f"{tau.shape}; use fit/partial_fit for (N, n, p) arrays"
             )
-        if self._n is None or self._Z is None:
-            self._ensure_shapes(*Y.shape)
-        elif Y.shape != (self._n, self._p):
-            self._ensure_shapes(*Y.shape)  # raises with a precise message
-        return self._step(Y, Y.T, tau)[0]
+        if self._n is None or Y.shape != (self._n, self._p):
+            self._ensure_shapes(*Y.shape)  # initializes, or raises with a precise message
+        if not self.symmetrize:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                return self._step_textbook(Y, tau)[0]
+        self._Y0P[...] = Y
+        return self._step(self._Y0, self._Y0T, tau)[0]
 
     def predict(self, Y: Any) -> np.ndarray:
         """``Y @ theta``: ``Y`` (..., n, p) -> (..., n), e.g. predicted torques in N m."""
@@ -614,7 +648,8 @@ class RecursiveLeastSquares:
     def _require_params(self) -> None:
         if self._Z is None:
             raise ModelError(
-                "the number of parameters is not known yet: pass theta0 or P0, or call update/fit first"
+                "the number of parameters is not known yet: pass theta0 or P0, or call "
+                "update/fit first"
             )
 
     # ---------------------------------------------------------------- offline API
@@ -633,19 +668,31 @@ class RecursiveLeastSquares:
         Y, tau = _check_batch(Y, tau)
         N, n, p = Y.shape
         self._ensure_shapes(n, p)
-        Yt = Y.transpose(0, 2, 1)
-        step = self._step
-        flags = []
-        errs = []
+        flags: list[bool] = []
+        errs: list[list] = []
         add_flag = flags.append
         add_err = errs.append
-        # the textbook mode may overflow on purpose: report it as SolverError, not warnings
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore") if not self.symmetrize \
-                else contextlib.nullcontext():
-            for Yk, Ytk, tauk in zip(Y, Yt, tau):
-                u, w = step(Yk, Ytk, tauk)
-                add_flag(u)
-                add_err(w)
+        if not self.symmetrize:
+            # the textbook mode may overflow on purpose: it ends in SolverError, not warnings
+            step_tb = self._step_textbook
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                for Yk, tauk in zip(Y, tau):
+                    u, w = step_tb(Yk, tauk)
+                    add_flag(u)
+                    add_err(w)
+        else:
+            step = self._step
+            for b0 in range(0, N, _BLOCK):
+                Yb = Y[b0 : b0 + _BLOCK]
+                Yw = np.empty(Yb.shape[:2] + (p + 1,))  # [Y, -tau] per sample
+                Yw[..., :p] = Yb
+                np.negative(tau[b0 : b0 + _BLOCK], out=Yw[..., p])
+                Y0 = np.zeros_like(Yw)  # [Y, 0]
+                Y0[..., :p] = Yb
+                for Ywk, Y0Tk in zip(Yw, Y0.transpose(0, 2, 1)):
+                    u, w = step(Ywk, Y0Tk, None)
+                    add_flag(u)
+                    add_err(w)
         err = np.array(errs, dtype=float).reshape(N, n)
         np.negative(err, out=err)
         self.apriori_error_ = err
@@ -659,7 +706,9 @@ class RecursiveLeastSquares:
 
     def _require_fitted(self, name: str) -> None:
         if self._n_seen == 0:
-            raise AttributeError(f"{name} is not available before the first sample (call fit or update)")
+            raise AttributeError(
+                f"{name} is not available before the first sample (call fit or update)"
+            )
 
     @property
     def theta_(self) -> np.ndarray:
@@ -744,31 +793,36 @@ class RecursiveLeastSquares:
 
 
 def _chol_inv_lower(s: list, n: int, lam: float, sig: float) -> list | None:
-    """Rows of L^-1 for S = lam I + sig * S_s = L L^T (S_s given row-major as a flat list).
+    """``L^-1`` (row-major flat list) for ``S = lam I + sig S_s = L L^T``, ``S_s`` row-major flat.
 
     Plain-Python Cholesky for small n (no LAPACK call overhead); None if S is not positive definite.
     """
-    L = [[0.0] * n for _ in range(n)]
+    L = [0.0] * (n * n)
     for i in range(n):
+        ii = i * n
         for j in range(i + 1):
-            acc = sig * s[i * n + j] + (lam if i == j else 0.0)
+            jj = j * n
+            acc = sig * s[ii + j]
             for k in range(j):
-                acc -= L[i][k] * L[j][k]
+                acc -= L[ii + k] * L[jj + k]
             if i == j:
+                acc += lam
                 if not acc > 0.0:
                     return None
-                L[i][i] = math.sqrt(acc)
+                L[ii + i] = math.sqrt(acc)
             else:
-                L[i][j] = acc / L[j][j]
-    Linv = [[0.0] * n for _ in range(n)]
+                L[ii + j] = acc / L[jj + j]
+    X = [0.0] * (n * n)
     for i in range(n):
-        Linv[i][i] = 1.0 / L[i][i]
+        ii = i * n
+        d = 1.0 / L[ii + i]
+        X[ii + i] = d
         for j in range(i):
             acc = 0.0
             for k in range(j, i):
-                acc -= L[i][k] * Linv[k][j]
-            Linv[i][j] = acc / L[i][i]
-    return Linv
+                acc -= L[ii + k] * X[k * n + j]
+            X[ii + j] = acc * d
+    return X
 
 
 def _positive_float(x: Any, name: str) -> float:
@@ -785,7 +839,9 @@ def _check_lam(lam: Any) -> float:
     try:
         v = float(lam)
     except (TypeError, ValueError):
-        raise ModelError(f"lam (forgetting factor) must be a number in (0, 1], got {lam!r}") from None
+        raise ModelError(
+            f"lam (forgetting factor) must be a number in (0, 1], got {lam!r}"
+        ) from None
     if not 0.0 < v <= 1.0:
         raise ModelError(
             f"lam (forgetting factor) must lie in (0, 1], got {lam!r}; for a memory time use "
@@ -845,7 +901,9 @@ def _check_batch(Y: Any, tau: Any) -> tuple[np.ndarray, np.ndarray]:
     if N == 0 or n == 0 or p == 0:
         raise ModelError(f"Y must be non-empty, got shape {Y.shape}")
     if tau.shape != (N, n):
-        raise ModelError(f"tau must have shape (N, n) = {(N, n)} to match Y {Y.shape}, got {tau.shape}")
+        raise ModelError(
+            f"tau must have shape (N, n) = {(N, n)} to match Y {Y.shape}, got {tau.shape}"
+        )
     if not (np.isfinite(Y).all() and np.isfinite(tau).all()):
         bad = np.flatnonzero(~(np.isfinite(Y).all(axis=(1, 2)) & np.isfinite(tau).all(axis=1)))
         raise DatasetError(

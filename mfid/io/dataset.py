@@ -455,6 +455,14 @@ class Dataset:
         """Samples ``start:stop`` (Python slice semantics) as a new Dataset."""
         return Dataset(self._frame.iloc[start:stop], self._meta, source=self._source)
 
+    def select(self, rows) -> "Dataset":
+        """Rows chosen by a boolean mask (N,) or integer indices, in their order, as a new Dataset."""
+        rows = np.asarray(rows)
+        if rows.dtype == bool and rows.shape != (self.N,):
+            raise DatasetError(f"{self._source}: a row mask must have shape ({self.N},), got {rows.shape}")
+        return Dataset(self._frame.iloc[np.flatnonzero(rows) if rows.dtype == bool else rows], self._meta,
+                       source=self._source)
+
     def split(self, fraction: float) -> tuple["Dataset", "Dataset"]:
         """``(first, rest)``: the first ``round(fraction * N)`` samples and the others.
 

@@ -1,0 +1,123 @@
+"""Validation of identified models on held-out data, and against URDF ground truth where known.
+
+`validate(model, ds, robot=None)` returns a dict:
+- torque RMSE and normalized RMSE (RMSE / RMS of the measured torque) per joint on the dataset;
+- consistency of the model at the dataset's states: max asymmetry of M, fraction of states with M
+  positive definite, relative skew residual ||N + N^T|| / ||dM/dt|| of N = dM/dt - 2C (dM/dt by
+  central differences along qd);
+- with a robot (Pinocchio ground truth): relative errors of M, C qd and G at the states, the
+  torque RMSE of the robot's own model (the URDF/CAD reference) on the same data.
+States are the dataset's true_ columns when present (simulated logs), else the measured ones.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from mfid.errors import ModelError
+from mfid.identify import prepare
+from mfid.io import Dataset
+from mfid.models import ExtrapolationWarning
+
+__all__ = ["validate", "consistency", "ground_truth_errors", "MAX_STATES", "format_validation"]
+
+#: states used for matrix-valued checks (evenly spaced over the log)
+MAX_STATES = 2000
+FD_STEP = 1e-6  # rad, for dM/dt
+
+
+def _rel(a, b) -> float:
+    nb = np.linalg.norm(b)
+    return float(np.linalg.norm(a - b) / nb) if nb > 0 else float(np.linalg.norm(a))
+
+
+def consistency(model, q, qd) -> dict:
+    """Symmetry, positive definiteness and the skew property of the model at states (N, n)."""
+    M = model.mass_matrix(q)
+    asym = float(np.max(np.abs(M - np.swapaxes(M, 1, 2))))
+    eig = np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, 1, 2)))[:, 0]
+    Mdot = (model.mass_matrix(q + FD_STEP * qd) - model.mass_matrix(q - FD_STEP * qd)) / (2 * FD_STEP)
+    N = Mdot - 2 * model.coriolis_matrix(q, qd)
+    return {
+        "M_max_asymmetry": asym,
+        "M_positive_definite_fraction": float(np.mean(eig > 0)),
+        "M_min_eigenvalue": float(eig.min()),
+        "skew_residual": _rel(N + np.swapaxes(N, 1, 2), np.zeros_like(N)) / max(np.linalg.norm(Mdot), 1e-300),
+    }
+
+
+def ground_truth_errors(model, robot, q, qd) -> dict:
+    """Relative errors of M, C qd and G against the robot's Pinocchio model at states (N, n)."""
+    Cqd = np.einsum("nij,nj->ni", model.coriolis_matrix(q, qd), qd)
+    Cqd_true = np.einsum("nij,nj->ni", robot.coriolis_matrix(q, qd), qd)
+    return {
+        "M_error": _rel(model.mass_matrix(q), robot.mass_matrix(q)),
+        "Cqd_error": _rel(Cqd, Cqd_true),
+        "G_error": _rel(model.gravity(q), robot.gravity(q)),
+    }
+
+
+def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt: float | None = None) -> dict:
+    """Score `model` on `ds` (module docstring).  Raises ModelError if the joint counts differ."""
+    if model.n != ds.n:
+        raise ModelError(f"the model has {model.n} joints but the dataset has {ds.n}")
+    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ExtrapolationWarning)
+        pred = model.inverse_dynamics(q, qd, qdd)
+    err = tau - pred
+    rms = np.sqrt(np.mean(tau**2, axis=0))
+    out = {
+        "samples": int(q.shape[0]),
+        "torque_rmse": np.sqrt(np.mean(err**2, axis=0)).tolist(),
+        "torque_nrmse": (np.sqrt(np.mean(err**2, axis=0)) / np.where(rms > 0, rms, 1.0)).tolist(),
+        "torque_rms": rms.tolist(),
+        "extrapolating": any(issubclass(w.category, ExtrapolationWarning) for w in caught),
+        "qdd": notes["qdd"],
+    }
+    if robot is not None and robot.n != ds.n:
+        raise ModelError(f"robot {robot.name} has {robot.n} joints but the dataset has {ds.n}")
+    trimmed = notes["trimmed_samples"] // 2
+    idx = np.linspace(0, q.shape[0] - 1, min(q.shape[0], MAX_STATES)).round().astype(int)
+    if ds.has("true_q_1") and ds.has("true_qd_1"):
+        qs = ds.true("q")[trimmed:trimmed + q.shape[0]][idx]
+        qds = ds.true("qd")[trimmed:trimmed + q.shape[0]][idx]
+        out["states"] = "true"
+    else:
+        qs, qds = q[idx], qd[idx]
+        out["states"] = "measured"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ExtrapolationWarning)
+        out["consistency"] = consistency(model, qs, qds)
+        if robot is not None:
+            out["ground_truth"] = ground_truth_errors(model, robot, qs, qds)
+            ref = robot.inverse_dynamics(q, qd, qdd)
+            out["urdf_torque_rmse"] = np.sqrt(np.mean((tau - ref) ** 2, axis=0)).tolist()
+    return out
+
+
+def format_validation(v: dict) -> str:
+    """Lines for `mfid validate`."""
+    from mfid.report import fmt_vector
+
+    lines = [f"validated on {v['samples']} samples ({v['states']} states for the matrix checks)",
+             f"  torque RMSE per joint [N m]:  {fmt_vector(v['torque_rmse'])}",
+             f"  torque NRMSE per joint:       {fmt_vector(v['torque_nrmse'])}"]
+    if "urdf_torque_rmse" in v:
+        lines.append(f"  URDF model's torque RMSE:     {fmt_vector(v['urdf_torque_rmse'])}")
+    if v.get("extrapolating"):
+        lines.append("  warning: some states lie outside the model's training region (extrapolation)")
+    c = v["consistency"]
+    lines.append(f"  M: max asymmetry {c['M_max_asymmetry']:.3g}, positive definite at "
+                 f"{100 * c['M_positive_definite_fraction']:.1f} % of states (min eigenvalue {c['M_min_eigenvalue']:.3g}); "
+                 f"skew residual of dM/dt - 2C {c['skew_residual']:.3g}")
+    if "ground_truth" in v:
+        g = v["ground_truth"]
+        lines.append(f"  vs Pinocchio: M error {g['M_error']:.3g}, C qd error {g['Cqd_error']:.3g}, "
+                     f"G error {g['G_error']:.3g} (relative)")
+    for key, val in v.items():
+        if key.startswith("physical"):
+            lines.append(f"  {key}: {val}")
+    return "\n".join(lines)
