@@ -204,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="run the pipeline on the built-in planar2 arm and print a summary")
     p.add_argument("--out-dir", default="mfid-demo", help="folder for the dataset, models and figures")
-    p.add_argument("--duration", type=float, default=20.0, help="seconds of data to collect [s]")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds of data to collect [s]")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_demo)

@@ -222,10 +222,10 @@ def test_monte_carlo_wls_efficiency():
     Y = reg.regressor(q, qd, qdd)
     tau = robot.inverse_dynamics(q, qd, qdd)
     sigma = np.array([2.0, 2.0, 2.0, 0.2, 0.2, 0.2])  # N m: tenfold between joints
-    res = monte_carlo_efficiency(Y, tau, sigma, bp.to_base(reg.true_parameters()), base=bp, n_trials=100, seed=3)
+    res = monte_carlo_efficiency(Y, tau, sigma, bp.to_base(reg.true_parameters()), base=bp, n_trials=200, seed=3)
     ols, wls = res["ols"], res["wls"]
     print(
-        f"\nUR5 Monte Carlo 300 states x 100 trials: median efficiency OLS {ols.median_efficiency:.3f}, "
+        f"\nUR5 Monte Carlo 300 states x 200 trials: median efficiency OLS {ols.median_efficiency:.3f}, "
         f"WLS {wls.median_efficiency:.3f} (min {wls.min_efficiency:.3f}, trace ratio {wls.trace_ratio:.3f}, "
         f"mean NEES {wls.mean_nees:.1f} for r = {bp.rank})"
     )

@@ -51,6 +51,7 @@ __all__ = [
     "pseudo_inertia_eigenvalues",
     "monte_carlo_efficiency",
     "MonteCarloResult",
+    "MAX_CONDITION",
 ]
 
 #: Column-normalised condition number above which data count as not exciting the parameters.
@@ -443,7 +444,8 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
     solver : cvxpy solver name (default ``"CLARABEL"``); fallback : tried when it fails
         (default ``"SCS"``, None for none); solver_options : dict of options per solver name.
     Fitted (beyond the common ones): ``parameters_`` (p,), ``pseudo_inertia_eigenvalues_``
-    (n_links, 4), ``status_``, ``solver_``, ``solve_time_`` (s), ``objective_``, ``data_term_``,
+    (n_links, 4), ``status_``, ``solver_``, ``solve_time_`` (s, wall time of every attempted
+    ``problem.solve`` including cvxpy's compilation), ``objective_``, ``data_term_``,
     ``prior_term_``, ``attempts_`` (list of (solver, status)), ``polished_`` (links whose
     solver point was projected onto the LMI, with the eigenvalue before; see ``_polish``).
     ``data_term_`` is the whitened RSS / N (about n for a good fit with the right noise levels),
@@ -488,8 +490,8 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
             raise ModelError(f"weighting must be 'wls', 'ols' or per-joint noise std, got {weighting!r}")
         self.weighting = weighting
         self.sigma_floor = _positive(sigma_floor, "sigma_floor")
-        self.solver = str(solver)
-        self.fallback = fallback
+        self.solver = str(solver).upper()
+        self.fallback = None if fallback is None else str(fallback).upper()
         self.solver_options = dict(solver_options or {})
         self.max_condition = _positive(max_condition, "max_condition")
         self.verbose = bool(verbose)
@@ -578,7 +580,7 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
         t0 = time.perf_counter()
         for name in solvers:
             opts = dict(_DEFAULT_OPTIONS.get(name.upper(), {}))
-            opts.update(self.solver_options.get(name, {}))
+            opts.update(self.solver_options.get(name, self.solver_options.get(name.lower(), {})))
             try:
                 with warnings.catch_warnings():  # the status is checked below
                     warnings.simplefilter("ignore", UserWarning)
