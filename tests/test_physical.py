@@ -18,7 +18,7 @@ from mfid.estimators.physical import (
     OrdinaryLeastSquares,
     PhysicallyConsistentLeastSquares,
     WeightedLeastSquares,
-    _parameters_from_pseudo_inertia,
+    parameters_from_pseudo_inertia,
     monte_carlo_efficiency,
     pseudo_inertia,
     pseudo_inertia_eigenvalues,
@@ -273,7 +273,7 @@ def test_pseudo_inertia_matches_pinocchio(name):
     for i in range(robot.n):
         Jp = pin.PseudoInertia.FromDynamicParameters(pi[10 * i : 10 * i + 10]).toMatrix()
         assert np.abs(J[i] - Jp).max() <= PSEUDO_ATOL
-        np.testing.assert_allclose(_parameters_from_pseudo_inertia(J[i]), pi[10 * i : 10 * i + 10], atol=1e-14)
+        np.testing.assert_allclose(parameters_from_pseudo_inertia(J[i]), pi[10 * i : 10 * i + 10], atol=1e-14)
     ev = pseudo_inertia_eigenvalues(pi)
     assert ev.shape == (robot.n, 4) and (ev > 0).all()
 
@@ -298,6 +298,7 @@ def test_physically_consistent_fit(noisy_ur5):
     fit = PhysicallyConsistentLeastSquares(robot.n, nonnegative=reg.nonnegative_indices).fit(eqs, bp)
     assert fit.status_ == "optimal" and fit.solver_ == "CLARABEL"
     assert fit.attempts_ == [("CLARABEL", "optimal")]
+    assert fit.parameter_names_ == reg.parameter_names
     assert fit.pseudo_inertia_eigenvalues_.min() >= -PSD_ATOL
     assert pseudo_inertia_eigenvalues(fit.parameters_, robot.n).min() >= -PSD_ATOL
     assert (fit.parameters_[reg.nonnegative_indices] >= 0).all()

@@ -48,6 +48,7 @@ __all__ = [
     "PhysicallyConsistentLeastSquares",
     "pseudo_inertia",
     "pseudo_inertia_map",
+    "parameters_from_pseudo_inertia",
     "pseudo_inertia_eigenvalues",
     "monte_carlo_efficiency",
     "MonteCarloResult",
@@ -203,7 +204,8 @@ def _factor(A: np.ndarray, names, max_condition: float, raw: bool = True):
     """Column-normalised eigen-analysis of a normal matrix A (r, r).
 
     Returns (D, L, cond_raw, cond_normalized) with D = diag(A)^-1/2 and L the Cholesky factor of
-    D A D (cond_raw = 1.0 placeholder unless ``raw``).  Raises ExcitationError when columns vanish or cond(normalized) > max_condition.
+    D A D (cond_raw = 1.0 placeholder unless ``raw``).  Raises ExcitationError when columns
+    vanish or cond(normalized) > max_condition.
     """
     diag = np.diag(A).copy()
     dmax = float(diag.max(initial=0.0))
@@ -293,7 +295,9 @@ def _check_sigma(sigma, G):
     if s.size == 1:
         s = np.full(G, float(s[0]))
     if s.shape != (G,) or not np.isfinite(s).all() or (s <= 0).any():
-        raise ModelError(f"sigma must be {G} positive finite noise standard deviations (N m), got {np.asarray(sigma)!r}")
+        raise ModelError(
+            f"sigma must be {G} positive finite noise standard deviations (N m), got {np.asarray(sigma)!r}"
+        )
     return s
 
 
@@ -443,7 +447,8 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
         or an array of known per-joint noise std (N m).
     solver : cvxpy solver name (default ``"CLARABEL"``); fallback : tried when it fails
         (default ``"SCS"``, None for none); solver_options : dict of options per solver name.
-    Fitted (beyond the common ones): ``parameters_`` (p,), ``pseudo_inertia_eigenvalues_``
+    Fitted (beyond the common ones): ``parameters_`` (p,) standard parameters with
+    ``parameter_names_`` (from ``base.parameter_names`` when present), ``pseudo_inertia_eigenvalues_``
     (n_links, 4), ``status_``, ``solver_``, ``solve_time_`` (s, wall time of every attempted
     ``problem.solve`` including cvxpy's compilation), ``objective_``, ``data_term_``,
     ``prior_term_``, ``attempts_`` (list of (solver, status)), ``polished_`` (links whose
@@ -615,6 +620,8 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
         self.pseudo_inertia_eigenvalues_ = pseudo_inertia_eigenvalues(pi, L_)
         self.weights_ = w
         self.ols_base_parameters_ = x_ols
+        pnames = base.get("parameter_names") if isinstance(base, Mapping) else getattr(base, "parameter_names", None)
+        self.parameter_names_ = list(pnames) if pnames is not None else [f"pi[{i + 1}]" for i in range(p)]
         return self._finish(prob, prob.K @ pi, _inverse(Dw, Lw), s, cond_raw, cond_n)
 
 
@@ -639,14 +646,14 @@ class PhysicallyConsistentLeastSquares(_LeastSquaresBase):
                     f"(smallest eigenvalue {lam[0]:.3g}, largest {lam[-1]:.3g}); try another solver or "
                     "tighter solver_options"
                 )
-            pi[sl] = _parameters_from_pseudo_inertia((V * np.maximum(lam, self.eps)) @ V.T)
+            pi[sl] = parameters_from_pseudo_inertia((V * np.maximum(lam, self.eps)) @ V.T)
             polished.append((i + 1, float(lam[0])))
         if self.nonnegative.size:
             pi[self.nonnegative] = np.maximum(pi[self.nonnegative], 0.0)
         return pi, polished
 
 
-def _parameters_from_pseudo_inertia(J) -> np.ndarray:
+def parameters_from_pseudo_inertia(J) -> np.ndarray:
     """Inverse of :func:`pseudo_inertia`: the 10 link parameters of a symmetric J (4, 4)."""
     S = 0.5 * (J[:3, :3] + J[:3, :3].T)
     I = np.trace(S) * np.eye(3) - S  # Sigma = 0.5 tr(I) 1 - I  <=>  I = tr(Sigma) 1 - Sigma

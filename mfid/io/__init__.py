@@ -13,6 +13,7 @@ from mfid.io.dataset import (
     sidecar_path,
     validate_frame,
 )
+from mfid.io.external import import_table
 from mfid.io.summary import format_summary, summarize
 
 __all__ = [
@@ -26,4 +27,5 @@ __all__ = [
     "validate_frame",
     "summarize",
     "format_summary",
+    "import_table",
 ]

@@ -39,6 +39,7 @@ __all__ = [
     "PhysicalRegressor",
     "BaseProjection",
     "base_parameters",
+    "sum_normal_equations",
     "FRICTION_KINDS",
     "INERTIAL_NAMES",
 ]

@@ -2,6 +2,7 @@
 
 - `lowpass`: zero-phase Butterworth (scipy.signal.butter + sosfiltfilt), order 4 by default:
   the magnitude response is squared, the phase is zero.
+- `decimate`: anti-aliasing filter and downsampling, the same for torques and regressor columns.
 - `differentiate`: central differences d x / d t (second order inside, one-sided at the ends),
   on uniform or non-uniform time stamps (numpy.gradient).
 """
@@ -13,7 +14,7 @@ from scipy import signal
 
 from mfid.errors import DatasetError
 
-__all__ = ["lowpass", "differentiate", "accelerations"]
+__all__ = ["lowpass", "differentiate", "accelerations", "decimate"]
 
 
 def lowpass(x, dt: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
@@ -50,3 +51,18 @@ def accelerations(qd, t, cutoff_hz: float | None = None, order: int = 4):
     smooth = lowpass(qd, dt, cutoff_hz, order)
     return (differentiate(smooth, t_arr),
             f"central differences of qd after a zero-phase Butterworth low-pass, order {order}, {cutoff_hz:g} Hz")
+
+
+def decimate(x, factor: int) -> np.ndarray:
+    """Low-pass (order-8 Chebyshev type I, zero phase) and keep every `factor`-th sample of x (N, ...).
+
+    Apply the same call to tau and to every regressor column (or to q, qd, qdd before building the
+    regressor) so that both sides of tau = Y theta see the same filter (Gautier's parallel filtering)."""
+    x = np.asarray(x, dtype=float)
+    if not isinstance(factor, (int, np.integer)) or factor < 1:
+        raise DatasetError(f"decimation factor must be an integer >= 1, got {factor!r}")
+    if factor == 1:
+        return x.copy()
+    if x.shape[0] < 27 * factor:
+        raise DatasetError(f"cannot decimate {x.shape[0]} samples by {factor}: need at least {27 * factor}")
+    return signal.decimate(x, int(factor), axis=0, zero_phase=True)
