@@ -123,6 +123,20 @@ def _cmd_validate(args) -> int:
     return 0
 
 
+def _cmd_export(args) -> int:
+    from mfid.export import export_model
+    from mfid.models import load_model
+
+    path = export_model(load_model(args.model), args.out, args.format)
+    if args.json:
+        _print_json({"out": str(path), "format": args.format})
+    else:
+        print(f"wrote {path}")
+        if args.format == "urdf":
+            print(f"wrote {path}.friction.json (offsets, armature, Coulomb width, gravity: URDF has no place for them)")
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from mfid.demo import run_demo
 
@@ -201,6 +215,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("export", help="write a model as JSON, or a physical model as URDF for model-based control")
+    p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
+    p.add_argument("--format", default="json", choices=["json", "urdf"], help="json (any model) or urdf (physical)")
+    p.add_argument("--out", required=True, help="file to write")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("demo", help="run the pipeline on the built-in planar2 arm and print a summary")
     p.add_argument("--out-dir", default="mfid-demo", help="folder for the dataset, models and figures")

@@ -59,6 +59,32 @@ def ground_truth_errors(model, robot, q, qd) -> dict:
     }
 
 
+def physical_checks(model, robot=None) -> dict:
+    """Pseudo-inertia eigenvalues per link; with the true robot: base-parameter error against the URDF's
+    true base parameters and the normalized estimation error squared e^T Sigma^-1 e / r (about 1 when the
+    Cramér-Rao bound describes the error; Sigma is the fit's covariance)."""
+    eig = model.pseudo_inertia_eigenvalues()
+    out = {"pseudo_inertia_min_eigenvalue": float(eig.min()),
+           "links_physically_consistent": int(np.sum(eig.min(axis=1) >= -1e-9)), "links": int(eig.shape[0])}
+    if robot is not None and model.base is not None:
+        from mfid.physical import physical_regressor_for
+
+        reg = physical_regressor_for(robot, model.info.get("friction", ("viscous", "coulomb", "offset")))
+        if reg.parameter_names != model.parameter_names:
+            raise ModelError("the model's parameters do not match the robot's regressor: different robot or friction")
+        K = np.asarray(model.base["K"], dtype=float)
+        beta_true = K @ reg.true_parameters()
+        beta = np.asarray(model.base["base_parameters"], dtype=float)
+        e = beta - beta_true
+        cov = np.asarray(model.base["covariance"], dtype=float)
+        out["base_parameter_error"] = float(np.linalg.norm(e) / np.linalg.norm(beta_true))
+        out["nees"] = float(e @ np.linalg.solve(cov, e) / e.size)
+        rel = np.asarray(model.base.get("relative_std_percent", []), dtype=float)
+        if rel.size:
+            out["relative_std_percent_median"] = float(np.median(rel[np.isfinite(rel)]))
+    return out
+
+
 def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt: float | None = None) -> dict:
     """Score `model` on `ds` (module docstring).  Raises ModelError if the joint counts differ."""
     if model.n != ds.n:
@@ -88,6 +114,10 @@ def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt:
     else:
         qs, qds = q[idx], qd[idx]
         out["states"] = "measured"
+    from mfid.models import PhysicalModel
+
+    if isinstance(model, PhysicalModel):
+        out["physical"] = physical_checks(model, robot)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ExtrapolationWarning)
         out["consistency"] = consistency(model, qs, qds)
@@ -117,7 +147,12 @@ def format_validation(v: dict) -> str:
         g = v["ground_truth"]
         lines.append(f"  vs Pinocchio: M error {g['M_error']:.3g}, C qd error {g['Cqd_error']:.3g}, "
                      f"G error {g['G_error']:.3g} (relative)")
-    for key, val in v.items():
-        if key.startswith("physical"):
-            lines.append(f"  {key}: {val}")
+    if "physical" in v:
+        p = v["physical"]
+        line = (f"  physical: {p['links_physically_consistent']}/{p['links']} links with a positive semidefinite "
+                f"pseudo-inertia (min eigenvalue {p['pseudo_inertia_min_eigenvalue']:.3g})")
+        if "base_parameter_error" in p:
+            line += (f"; base-parameter error vs URDF {p['base_parameter_error']:.3g}, NEES {p['nees']:.3g} "
+                     "(about 1 when the Cramer-Rao bound holds)")
+        lines.append(line)
     return "\n".join(lines)

@@ -350,6 +350,26 @@ def test_solver_failures_raise_solver_error(noisy_ur5, monkeypatch):
         PhysicallyConsistentLeastSquares(robot.n).fit(eqs, bp)
 
 
+def test_scs_fallback_when_clarabel_fails(noisy_ur5, monkeypatch):
+    robot, reg, bp, eqs, ols = noisy_ur5
+    import cvxpy as cp
+
+    original = cp.Problem.solve
+
+    def clarabel_broken(self, *args, solver=None, **kwargs):
+        if solver == "CLARABEL":
+            raise cp.error.SolverError("simulated crash")
+        return original(self, *args, solver=solver, **kwargs)
+
+    monkeypatch.setattr(cp.Problem, "solve", clarabel_broken)
+    fit = PhysicallyConsistentLeastSquares(robot.n, nonnegative=reg.nonnegative_indices).fit(eqs, bp)
+    assert fit.solver_ == "SCS" and fit.status_ == "optimal"
+    assert fit.attempts_[0][0] == "CLARABEL" and fit.attempts_[0][1].startswith("error")
+    assert fit.pseudo_inertia_eigenvalues_.min() >= -PSD_ATOL  # SCS's point is polished onto the LMI
+    truth = bp.to_base(reg.true_parameters())
+    assert _rel_norm(fit.base_parameters_, truth) <= COMPARABLE * _rel_norm(ols.base_parameters_, truth)
+
+
 def test_physical_estimator_input_errors(noisy_ur5):
     robot, reg, bp, eqs, _ = noisy_ur5
     with pytest.raises(ModelError, match="needs prior"):

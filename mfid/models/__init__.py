@@ -8,16 +8,12 @@ from pathlib import Path
 from mfid.errors import ModelError
 from mfid.models.base import SCHEMA_VERSION, ExtrapolationWarning, Model, ValidityRegion
 from mfid.models.dynamics_informed import DynamicsInformedModel
+from mfid.models.physical import PhysicalModel
 
-__all__ = ["Model", "DynamicsInformedModel", "ValidityRegion", "ExtrapolationWarning", "load_model",
+__all__ = ["Model", "DynamicsInformedModel", "PhysicalModel", "ValidityRegion", "ExtrapolationWarning", "load_model",
            "model_from_dict", "SCHEMA_VERSION"]
 
-_KINDS = {DynamicsInformedModel.kind: DynamicsInformedModel}
-
-
-def register_kind(cls) -> None:
-    """Make `load_model` understand files of cls.kind (used by the physical model)."""
-    _KINDS[cls.kind] = cls
+_KINDS = {cls.kind: cls for cls in (DynamicsInformedModel, PhysicalModel)}
 
 
 def model_from_dict(d: dict) -> Model:

@@ -293,7 +293,7 @@ def _read_urdf(path: Path) -> pin.Model:
         raise RobotError(f"{path}: Pinocchio cannot read this URDF ({' '.join(str(exc).split())})") from exc
 
 
-def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, ee_offset) -> Robot:
+def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, ee_offset, gravity=None) -> Robot:
     model = pin.buildModelFromXML(planar2_urdf()) if urdf is None else _read_urdf(urdf)
     lock = tuple(spec.lock if lock is None else lock)
     if lock:
@@ -304,8 +304,12 @@ def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, e
                 raise RobotError(f"cannot lock joint '{jn}': joints are {', '.join(names)}")
             ids.append(model.getJointId(jn))
         model = pin.buildReducedModel(model, ids, pin.neutral(model))
-    if spec.gravity is not None:
-        model.gravity.linear = np.asarray(spec.gravity, dtype=float)
+    g = spec.gravity if gravity is None else gravity
+    if g is not None:
+        g = np.asarray(g, dtype=float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise RobotError(f"gravity must be 3 finite numbers [m/s^2], got {gravity}")
+        model.gravity.linear = g
     ee = end_effector or spec.end_effector
     return Robot(
         model,
@@ -317,24 +321,25 @@ def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, e
     )
 
 
-def load_robot(name: str, *, end_effector: str | None = None, lock=None, ee_offset=None) -> Robot:
+def load_robot(name: str, *, end_effector: str | None = None, lock=None, ee_offset=None, gravity=None) -> Robot:
     """Load an arm by short name (see `robot_names()`) or URDF path.
 
     end_effector: frame name (default per robot; for a URDF path, the last frame of the model).
     lock: joint names to lock at zero (default per robot; none for a URDF path).
     ee_offset: (3,) point in the end-effector frame [m].
+    gravity: (3,) world gravity [m/s^2] (default per robot: planar2 -y, others Pinocchio's -z).
     Raises RobotError for an unknown name, an unreadable URDF, an unknown frame or joint.
     """
     key = str(name)
     if key in CATALOG:
         spec = CATALOG[key]
         urdf = None if spec.urdf is None else example_robot_data_dir() / spec.urdf
-        return _build(spec, urdf, end_effector, lock, ee_offset)
+        return _build(spec, urdf, end_effector, lock, ee_offset, gravity)
     path = Path(key).expanduser()
     if path.suffix.lower() == ".urdf" or path.exists():
         if not path.is_file():
             raise RobotError(f"URDF file {path} does not exist")
         default_ee = end_effector or _read_urdf(path).frames[-1].name
         spec = RobotSpec(path.stem, str(path), default_ee, f"URDF {path}")
-        return _build(spec, path.resolve(), end_effector, lock, ee_offset)
+        return _build(spec, path.resolve(), end_effector, lock, ee_offset, gravity)
     raise RobotError(f"unknown robot '{name}': expected one of {', '.join(CATALOG)} or a path to a .urdf file")

@@ -1,0 +1,265 @@
+"""Online task-space Jacobian estimation from measured joint and end-effector positions.
+
+The estimators see only measured ``q`` (n,) [rad] and ``x`` (m,) [m]; each step forms the pair
+``dq_k = q_k - q_(k-1)``, ``dx_k = x_k - x_(k-1)`` (``dx ~ J dq``).
+
+**Windowed weighted Tikhonov least squares** (the seed paper's eqs. 3-4), over the last ``W``
+pairs (default 8) with weights ``w_i`` rising linearly from 0.5 (oldest) to 1.5 (newest)::
+
+    J_k = argmin_J  sum_i w_i ||dx_i - J dq_i||^2 + mu ||J - J_(k-1)||_F^2
+        = (mu J_(k-1) + DX^T W DQ) (mu I + DQ^T W DQ)^-1                      (m, n)
+
+``mu`` [rad^2] is the Tikhonov weight, an absolute joint-displacement scale squared: directions
+that the window excites with ``sum_i w_i (dq_i . u)^2 >> mu`` follow the data; the others keep
+the previous estimate.  Broyden's rank-one secant update (window 1, no weights) and RLS
+(infinite window, exponential weights) are its special cases.
+
+**Broyden** (Jägersand; Hosoda and Asada), the peer::
+
+    J_k = J_(k-1) + gain (dx_k - J_(k-1) dq_k) dq_k^T / (dq_k^T dq_k + mu)
+
+The window's pairs need directions: along a path ``dq`` is nearly collinear, so the command gets
+low-amplitude, high-frequency perturbation torques (:class:`PerturbationTorque`, a sum of
+sinusoids at a distinct frequency per joint) that make every joint direction visible within a
+few milliseconds.
+
+Raises :class:`ControlError` for bad settings or shapes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mfid.errors import MfidError
+
+__all__ = [
+    "ControlError",
+    "WindowedJacobianEstimator",
+    "BroydenJacobianEstimator",
+    "PerturbationTorque",
+    "jacobian_relative_error",
+    "linear_weights",
+]
+
+
+class ControlError(MfidError, ValueError):
+    """A controller, estimator or scenario setting is invalid (gains, shapes, names)."""
+
+
+def _positive_int(value, name: str, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
+        raise ControlError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _nonneg_float(value, name: str, strict: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ControlError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (strict and v == 0):
+        raise ControlError(f"{name} must be a finite number {'>' if strict else '>='} 0, got {value!r}")
+    return v
+
+
+def _initial_jacobian(J0, m: int, n: int) -> np.ndarray:
+    if J0 is None:
+        return np.zeros((m, n))
+    J = np.array(J0, dtype=float)
+    if J.shape != (m, n) or not np.isfinite(J).all():
+        raise ControlError(f"initial Jacobian J0 must be a finite ({m}, {n}) array, got shape {J.shape}")
+    return J
+
+
+def linear_weights(window: int, first: float = 0.5, last: float = 1.5) -> np.ndarray:
+    """Window weights (window,), oldest first, rising linearly from ``first`` to ``last``."""
+    window = _positive_int(window, "window")
+    if window == 1:
+        return np.array([float(last)])
+    return np.linspace(float(first), float(last), window)
+
+
+def jacobian_relative_error(J_est, J_true) -> float:
+    """Relative Frobenius error ``||J_est - J_true||_F / ||J_true||_F`` (dimensionless)."""
+    J_est = np.asarray(J_est, dtype=float)
+    J_true = np.asarray(J_true, dtype=float)
+    return float(np.linalg.norm(J_est - J_true) / np.linalg.norm(J_true))
+
+
+class _PairEstimator:
+    """Common state: previous measurement, pair formation, the estimate J (m, n)."""
+
+    def __init__(self, m: int, n: int, J0):
+        self.m = _positive_int(m, "m (task dimension)")
+        self.n = _positive_int(n, "n (joints)")
+        self._J0 = _initial_jacobian(J0, self.m, self.n)
+        self.reset()
+
+    def reset(self, J0=None):
+        """Forget the data; start again from ``J0`` (default: the constructor's, zeros if none)."""
+        self.J = (self._J0 if J0 is None else _initial_jacobian(J0, self.m, self.n)).copy()
+        self._q_prev = None
+        self._x_prev = None
+        self.n_updates = 0
+        return self
+
+    def _pair(self, q, x):
+        """Return (dq, dx) from the previous measurement, or None on the first call."""
+        q = np.asarray(q, dtype=float)
+        x = np.asarray(x, dtype=float)
+        if q.shape != (self.n,) or x.shape != (self.m,):
+            raise ControlError(f"estimator expects q of shape ({self.n},) and x of shape ({self.m},), "
+                               f"got {q.shape} and {x.shape}")
+        if self._q_prev is None:
+            self._q_prev, self._x_prev = q.copy(), x.copy()
+            return None
+        dq = q - self._q_prev
+        dx = x - self._x_prev
+        self._q_prev[...] = q
+        self._x_prev[...] = x
+        return dq, dx
+
+
+class WindowedJacobianEstimator(_PairEstimator):
+    """Windowed weighted Tikhonov least squares (module docstring, the paper's eqs. 3-4).
+
+    m, n : task dimension and joints.  window : pairs W (default 8).  weights : (first, last)
+    of the linear ramp, oldest to newest (default (0.5, 1.5)), or an explicit (W,) array.
+    mu : Tikhonov weight [rad^2] toward the previous estimate (default 1e-12, i.e. 1 urad of
+    joint displacement; raise it with noisy q/x).  J0 : (m, n) initial estimate (default zeros).
+
+    ``update(q, x)`` returns the estimate J (m, n) [m/rad] (the live array: copy it to keep it).
+    Per step: two small matrix products and an n x n Cholesky solve, on preallocated buffers.
+    """
+
+    def __init__(self, m: int, n: int, *, window: int = 8, weights=(0.5, 1.5), mu: float = 1e-12, J0=None):
+        window = _positive_int(window, "window")
+        if isinstance(weights, tuple) and len(weights) == 2:
+            w = linear_weights(window, *weights)
+        else:
+            w = np.array(weights, dtype=float)
+        if w.shape != (window,) or not np.isfinite(w).all() or np.any(w < 0) or not w.sum() > 0:
+            raise ControlError(f"weights must be (first, last) or {window} finite non-negative numbers, "
+                               f"not all zero; got {weights!r}")
+        self.window = window
+        self.weights = w
+        self.mu = _nonneg_float(mu, "mu (Tikhonov weight)", strict=True)
+        super().__init__(m, n, J0)
+
+    def reset(self, J0=None):
+        super().reset(J0)
+        W, m, n = self.window, self.m, self.n
+        self._DQ = np.zeros((W, n))  # oldest first; rows not yet filled are zero (no information)
+        self._DX = np.zeros((W, m))
+        self._WDQ = np.empty((W, n))
+        self._A = np.empty((n, n))
+        self._B = np.empty((m, n))
+        self._muI = self.mu * np.eye(n)
+        self._w_col = self.weights[:, None].copy()
+        return self
+
+    def update(self, q, x) -> np.ndarray:
+        """Add the pair from the previous call to this (q (n,) rad, x (m,) m); return J (m, n)."""
+        pair = self._pair(q, x)
+        if pair is None:
+            return self.J
+        dq, dx = pair
+        DQ, DX = self._DQ, self._DX
+        DQ[:-1] = DQ[1:]  # shift the window (numpy buffers overlapping copies)
+        DX[:-1] = DX[1:]
+        DQ[-1] = dq
+        DX[-1] = dx
+        np.multiply(DQ, self._w_col, out=self._WDQ)
+        A, B = self._A, self._B
+        np.dot(self._WDQ.T, DQ, out=A)  # DQ^T W DQ
+        A += self._muI
+        np.dot(DX.T, self._WDQ, out=B)  # DX^T W DQ
+        B += self.mu * self.J
+        # J A = B, A symmetric positive definite
+        self.J[...] = _solve_right_spd(A, B)
+        self.n_updates += 1
+        return self.J
+
+
+class BroydenJacobianEstimator(_PairEstimator):
+    """Broyden's rank-one secant update (module docstring), the peer of the windowed estimator.
+
+    gain in (0, 2) (default 1: the new pair is matched exactly when mu = 0); mu [rad^2]
+    regularizes tiny steps (default 1e-12).  ``update(q, x)`` returns J (m, n) (live array).
+    """
+
+    def __init__(self, m: int, n: int, *, gain: float = 1.0, mu: float = 1e-12, J0=None):
+        gain = _nonneg_float(gain, "gain", strict=True)
+        if not gain < 2.0:
+            raise ControlError(f"Broyden gain must lie in (0, 2) for a contracting update, got {gain}")
+        self.gain = gain
+        self.mu = _nonneg_float(mu, "mu", strict=True)
+        super().__init__(m, n, J0)
+
+    def update(self, q, x) -> np.ndarray:
+        """Rank-one update with the pair from the previous call; return J (m, n)."""
+        pair = self._pair(q, x)
+        if pair is None:
+            return self.J
+        dq, dx = pair
+        r = dx - self.J @ dq
+        self.J += np.multiply.outer(r, dq * (self.gain / (dq @ dq + self.mu)))
+        self.n_updates += 1
+        return self.J
+
+
+def _solve_right_spd(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """X with X A = B for symmetric positive definite A (n, n), B (m, n)."""
+    n = A.shape[0]
+    if n == 1:
+        return B / A[0, 0]
+    if n == 2:  # closed form: no LAPACK call overhead
+        a, b, d = A[0, 0], A[0, 1], A[1, 1]
+        det = a * d - b * b
+        inv = np.array([[d, -b], [-b, a]]) / det
+        return B @ inv
+    return np.linalg.solve(A, B.T).T
+
+
+class PerturbationTorque:
+    """Low-amplitude, high-frequency probing torque for Jacobian estimation and RLS excitation.
+
+        tau_p,j(t) = a_j sin(2 pi f_j t + phi_j)        [N m]
+
+    amplitude : (n,) or scalar a_j [N m].  frequencies : (n,) f_j [Hz]; default spread evenly
+    over ``band`` (default 40..80 Hz, distinct per joint so the window sees every direction).
+    phases : (n,) [rad]; default drawn from ``seed``.  Callable: ``tau_p(t) -> (n,)``.
+    """
+
+    def __init__(self, n: int, amplitude, *, frequencies=None, band=(40.0, 80.0), phases=None, seed: int = 0):
+        self.n = _positive_int(n, "n")
+        a = np.broadcast_to(np.asarray(amplitude, dtype=float), (self.n,)).copy()
+        if not np.isfinite(a).all() or np.any(a < 0):
+            raise ControlError(f"perturbation amplitude must be finite and >= 0 N m, got {amplitude!r}")
+        self.amplitude = a
+        if frequencies is None:
+            lo, hi = (float(b) for b in band)
+            if not 0 < lo <= hi:
+                raise ControlError(f"perturbation band must be 0 < low <= high [Hz], got {band!r}")
+            # spread over the band; irrational-ish offsets keep the joints from phase locking
+            f = lo + (hi - lo) * (np.arange(self.n) + 0.5) / self.n
+            f = f * (1.0 + 0.013 * np.sqrt(np.arange(1, self.n + 1)))
+        else:
+            f = np.broadcast_to(np.asarray(frequencies, dtype=float), (self.n,)).copy()
+        if not np.isfinite(f).all() or np.any(f <= 0):
+            raise ControlError(f"perturbation frequencies must be > 0 Hz, got {frequencies!r}")
+        self.frequencies = f
+        self._omega = 2 * np.pi * f
+        if phases is None:
+            phases = np.random.default_rng(seed).uniform(0, 2 * np.pi, self.n)
+        self.phases = np.broadcast_to(np.asarray(phases, dtype=float), (self.n,)).copy()
+        self._buf = np.empty(self.n)
+
+    def __call__(self, t: float) -> np.ndarray:
+        """Torque (n,) [N m] at time t [s] (a fresh array)."""
+        b = np.multiply(self._omega, t, out=self._buf)
+        b += self.phases
+        np.sin(b, out=b)
+        return b * self.amplitude

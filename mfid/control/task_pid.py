@@ -1,0 +1,316 @@
+"""Task-space virtual spring-damper PID with tanh gain scheduling (the seed paper's eqs. 5-7).
+
+With the task error ``e = x_des - x`` [m] and ``ed = xd_des - J qd`` [m/s] (J the estimated
+Jacobian, so no kinematic model is needed)::
+
+    Kp(e) = Kp0 (1 + alpha tanh(|e| / eps))        Kd(ed) = Kd0 (1 + alpha_d tanh(|ed| / eps_d))
+    z    <- clip(z + e dt, -z_max, z_max)           (frozen while the torque saturates: anti-windup)
+    F     = Kp(e) e + Kd(ed) ed + Ki z              [N]
+    tau   = J^T F   (or J^+ F)  [+ N^T (Kp_null (q_null - q) - Kd_null qd) when n > m]
+    tau   = sat(tau + tau_p(t) + noise)             [N m]
+
+Gains act per task axis (``|e|`` is taken elementwise).  ``sat`` is ``L tanh(tau / L)`` (the
+paper's, ``saturation="tanh"``), ``"soft"`` (identity up to 80 % of L, tanh beyond: no distortion
+of moderate torques), ``"clip"`` or None.  ``tau_p`` is the perturbation that feeds the Jacobian
+estimator; the optional noise is uniform in +-``torque_noise`` [N m] (the paper's 0.001 N m).
+``N = I - J^+ J`` is the task null-space projector (redundant arms, n > m).
+
+In joint space (``space="joint"``, the paper's Table II) the "task" is q itself, J = I, and the
+gains are in N m/rad, N m s/rad, N m/(rad s).
+
+Controller interface (as :class:`~mfid.control.joint_pid.JointPID`): ``command(meas) -> tau``;
+after each call the attributes ``x_des`` (target), ``e``, ``J`` (the Jacobian used, live array),
+``F``, ``z`` and ``tau_command`` hold the values of that step for logging.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from mfid.control.jacobian import (
+    BroydenJacobianEstimator,
+    ControlError,
+    PerturbationTorque,
+    WindowedJacobianEstimator,
+)
+from mfid.plant import Measurement
+
+__all__ = ["TaskSpacePID", "saturate", "SATURATIONS", "MAPPINGS"]
+
+SATURATIONS = ("tanh", "soft", "clip", None)
+MAPPINGS = ("transpose", "pinv")
+_SOFT_KNEE = 0.8  # "soft" saturation: identity below this fraction of the limit
+
+
+def saturate(tau: np.ndarray, limit: np.ndarray, kind: str | None) -> np.ndarray:
+    """Saturate tau (n,) to +-limit (n,) [N m]: "tanh" L tanh(tau/L), "soft" (identity up to
+    0.8 L, then tanh to L; C1), "clip", or None (unchanged).  Returns a new array."""
+    if kind is None:
+        return tau.copy()
+    if kind == "tanh":
+        return limit * np.tanh(tau / limit)
+    if kind == "clip":
+        return np.clip(tau, -limit, limit)
+    if kind == "soft":
+        knee = _SOFT_KNEE * limit
+        a = np.abs(tau)
+        over = a - knee
+        if not np.any(over > 0):
+            return tau.copy()
+        span = limit - knee
+        soft = knee + span * np.tanh(np.maximum(over, 0.0) / span)
+        return np.where(over > 0, np.sign(tau) * soft, tau)
+    raise ControlError(f"unknown saturation {kind!r}: expected one of {SATURATIONS}")
+
+
+def _gain(value, size: int, name: str) -> np.ndarray:
+    g = np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy() if np.ndim(value) <= 1 else None
+    if g is None or g.shape != (size,):
+        raise ControlError(f"{name} must be a scalar or ({size},), got {np.shape(value)}")
+    if not np.isfinite(g).all() or np.any(g < 0):
+        raise ControlError(f"{name} must be finite and >= 0, got {value!r}")
+    return g
+
+
+class TaskSpacePID:
+    """Task-space (or joint-space) PID of eqs. 5-7; see the module docstring.
+
+    Parameters
+    ----------
+    reference : callable t -> (x_des, xd_des, xdd_des), each (m,) [m, m/s, m/s^2]
+        (joint space: (q_des, qd_des, qdd_des), each (n,)).
+    kp, kd, ki : base gains Kp0 [N/m], Kd0 [N s/m], Ki [N/(m s)], scalar or (m,).
+    dt : control period [s].  n : joints.  m : task dimension (ignored in joint space).
+    space : "task" or "joint".
+    jacobian : "estimate" (default: :class:`WindowedJacobianEstimator` with ``jacobian_options``),
+        "broyden", "identity" (J = I, the paper's basic adaptive PID; needs m == n), an estimator
+        object with ``update(q, x) -> J``, or a callable ``q -> J`` (for analysis with a known J).
+    mapping : "transpose" (J^T F) or "pinv" (damped J^+ F, damping ``pinv_damping`` [m]).
+    alpha, eps : Kp scheduling, eps in task units (> 0).  alpha_d, eps_d : Kd scheduling
+        (default alpha_d = alpha, eps_d = 10 eps per second).
+    z_max : (m,) or scalar clamp of the integral [m s] (default inf).
+    torque_limit : (n,) or scalar [N m] for ``saturation`` (None: no saturation).
+    perturbation : None, a callable t -> (n,) [N m], or a scalar/(n,) amplitude [N m] for a
+        :class:`PerturbationTorque` (default: 1 % of the torque limit with an estimated
+        Jacobian, none otherwise).
+    torque_noise : uniform noise amplitude [N m] added to the command (default 0).
+    null_kp, null_kd : null-space posture gains [N m/rad], [N m s/rad] (n > m only); q_null (n,)
+        posture (default: the first measured q).
+    seed : seed of the torque noise and of the perturbation phases.
+    Raises ControlError for bad settings.
+    """
+
+    def __init__(
+        self,
+        reference: Callable,
+        kp,
+        kd,
+        ki=0.0,
+        *,
+        dt: float,
+        n: int,
+        m: int | None = None,
+        space: str = "task",
+        jacobian="estimate",
+        jacobian_options: dict | None = None,
+        mapping: str = "transpose",
+        pinv_damping: float = 1e-3,
+        alpha: float = 0.0,
+        eps: float = 0.01,
+        alpha_d: float | None = None,
+        eps_d: float | None = None,
+        z_max=np.inf,
+        torque_limit=None,
+        saturation: str | None = "tanh",
+        perturbation="auto",
+        torque_noise: float = 0.0,
+        null_kp: float = 0.0,
+        null_kd: float = 0.0,
+        q_null=None,
+        seed: int = 0,
+    ):
+        if not callable(reference):
+            raise ControlError("reference must be a callable t -> (x_des, xd_des, xdd_des)")
+        if space not in ("task", "joint"):
+            raise ControlError(f"space must be 'task' or 'joint', got {space!r}")
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ControlError(f"dt must be a positive number of seconds, got {dt!r}")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ControlError(f"n must be a positive integer, got {n!r}")
+        self.reference = reference
+        self.space = space
+        self.dt = float(dt)
+        self.n = int(n)
+        self.m = self.n if space == "joint" else (self.n if m is None else int(m))
+        m = self.m
+        self.kp, self.kd, self.ki = (_gain(g, m, name) for g, name in ((kp, "kp"), (kd, "kd"), (ki, "ki")))
+        for name, v in (("alpha", alpha), ("eps", eps), ("pinv_damping", pinv_damping)):
+            if not (math.isfinite(v) and v >= 0) or (name == "eps" and v == 0):
+                raise ControlError(f"{name} must be a finite number {'>' if name == 'eps' else '>='} 0, got {v!r}")
+        self.alpha, self.eps = float(alpha), float(eps)
+        self.alpha_d = self.alpha if alpha_d is None else float(alpha_d)
+        self.eps_d = 10.0 * self.eps if eps_d is None else float(eps_d)
+        if not (self.alpha_d >= 0 and self.eps_d > 0):
+            raise ControlError(f"alpha_d must be >= 0 and eps_d > 0, got {alpha_d!r}, {eps_d!r}")
+        self.z_max = np.broadcast_to(np.asarray(z_max, dtype=float), (m,)).copy()
+        if np.any(self.z_max < 0):
+            raise ControlError(f"z_max must be >= 0, got {z_max!r}")
+        if mapping not in MAPPINGS:
+            raise ControlError(f"unknown mapping {mapping!r}: expected one of {MAPPINGS}")
+        self.mapping = mapping
+        self.pinv_damping = float(pinv_damping)
+        if saturation not in SATURATIONS:
+            raise ControlError(f"unknown saturation {saturation!r}: expected one of {SATURATIONS}")
+        self.saturation = saturation
+        if torque_limit is None:
+            self.torque_limit = None
+            self.saturation = None
+        else:
+            L = np.broadcast_to(np.asarray(torque_limit, dtype=float), (self.n,)).copy()
+            if np.any(~(L > 0)):
+                raise ControlError(f"torque_limit must be > 0 N m, got {torque_limit!r}")
+            self.torque_limit = L
+            if not np.isfinite(L).all():
+                self.saturation = "clip" if saturation is not None else None
+        if not (math.isfinite(torque_noise) and torque_noise >= 0):
+            raise ControlError(f"torque_noise must be >= 0 N m, got {torque_noise!r}")
+        self.torque_noise = float(torque_noise)
+        self.null_kp, self.null_kd = float(null_kp), float(null_kd)
+        if self.null_kp < 0 or self.null_kd < 0:
+            raise ControlError("null-space gains must be >= 0")
+        self.q_null = None if q_null is None else np.asarray(q_null, dtype=float).copy()
+        self.seed = int(seed)
+        self._setup_jacobian(jacobian, jacobian_options or {})
+        self._setup_perturbation(perturbation)
+        self._rng = np.random.default_rng(seed)
+        self.reset()
+
+    # ---------------------------------------------------------------- set-up
+    def _setup_jacobian(self, jacobian, options):
+        n, m = self.n, self.m
+        self.estimator = None
+        self._jac_fn = None
+        if self.space == "joint":
+            if jacobian not in ("estimate", "identity", None):
+                raise ControlError("in joint space the Jacobian is the identity: leave jacobian at its default")
+            self.jacobian_kind = "identity"
+        elif isinstance(jacobian, str):
+            if jacobian == "identity":
+                if m != n:
+                    raise ControlError(f"jacobian='identity' needs m == n, got m = {m}, n = {n}")
+            elif jacobian == "estimate":
+                self.estimator = WindowedJacobianEstimator(m, n, **options)
+            elif jacobian == "broyden":
+                self.estimator = BroydenJacobianEstimator(m, n, **options)
+            else:
+                raise ControlError(f"unknown jacobian {jacobian!r}: expected 'estimate', 'broyden', 'identity', "
+                                   "an estimator object or a callable q -> J")
+            self.jacobian_kind = jacobian
+        elif hasattr(jacobian, "update"):
+            self.estimator = jacobian
+            self.jacobian_kind = type(jacobian).__name__
+        elif callable(jacobian):
+            self._jac_fn = jacobian
+            self.jacobian_kind = "callable"
+        else:
+            raise ControlError(f"jacobian must be a string, an estimator or a callable, got {jacobian!r}")
+
+    def _setup_perturbation(self, perturbation):
+        if isinstance(perturbation, str):
+            if perturbation != "auto":
+                raise ControlError(f"perturbation must be 'auto', None, a callable or an amplitude, got {perturbation!r}")
+            if self.estimator is None:
+                perturbation = None
+            else:
+                L = self.torque_limit if self.torque_limit is not None else np.ones(self.n)
+                perturbation = 0.01 * np.where(np.isfinite(L), L, 1.0)
+        if perturbation is None or callable(perturbation):
+            self.perturbation = perturbation
+        else:
+            self.perturbation = PerturbationTorque(self.n, perturbation, seed=self.seed)
+
+    def reset(self):
+        """Clear the integral, the estimator and the step attributes."""
+        m, n = self.m, self.n
+        self.z = np.zeros(m)
+        self.e = np.zeros(m)
+        self.F = np.zeros(m)
+        self.x_des = None
+        self._saturated = False
+        self.tau_command = np.zeros(n)
+        if self.estimator is not None:
+            self.estimator.reset()
+            self.J = self.estimator.J
+        else:
+            self.J = np.eye(m, n)
+        self._eye_n = np.eye(n)
+        return self
+
+    # ---------------------------------------------------------------- one step
+    def _update_jacobian(self, meas: Measurement) -> np.ndarray:
+        if self.estimator is not None:
+            self.J = self.estimator.update(meas.q, meas.x)
+        elif self._jac_fn is not None:
+            self.J = np.asarray(self._jac_fn(meas.q), dtype=float)
+        return self.J
+
+    def _pinv(self, J: np.ndarray) -> np.ndarray:
+        """Damped pseudo-inverse J^T (J J^T + d^2 I)^-1, (n, m)."""
+        JJt = J @ J.T
+        JJt.flat[:: self.m + 1] += self.pinv_damping**2
+        return np.linalg.solve(JJt, J).T
+
+    def _feedback(self, meas: Measurement):
+        """PID force, its joint torque and the step's reference; sets the logged attributes."""
+        J = self._update_jacobian(meas)
+        x_des, xd_des, xdd_des = self.reference(meas.t)
+        if self.space == "joint":
+            x, xd = meas.q, meas.qd
+        else:
+            x, xd = meas.x, J @ meas.qd
+        e = x_des - x
+        ed = xd_des - xd
+        kp = self.kp * (1.0 + self.alpha * np.tanh(np.abs(e) / self.eps)) if self.alpha else self.kp
+        kd = self.kd * (1.0 + self.alpha_d * np.tanh(np.abs(ed) / self.eps_d)) if self.alpha_d else self.kd
+        if not self._saturated:  # conditional integration (anti-windup), then clamp
+            z = self.z + e * self.dt
+            np.clip(z, -self.z_max, self.z_max, out=z)
+            self.z = z
+        F = kp * e + kd * ed + self.ki * self.z
+        if self.space == "joint":
+            tau = F.copy()
+            Jp = None
+        elif self.mapping == "transpose":
+            tau = J.T @ F
+            Jp = None
+        else:
+            Jp = self._pinv(J)
+            tau = Jp @ F
+        if self.n > self.m and (self.null_kp or self.null_kd):
+            if self.q_null is None:
+                self.q_null = np.array(meas.q, dtype=float)
+            Jp = self._pinv(J) if Jp is None else Jp
+            u = self.null_kp * (self.q_null - meas.q) - self.null_kd * meas.qd
+            tau += u - J.T @ (Jp.T @ u)  # N^T u, N = I - J^+ J
+        self.x_des, self.e, self.F = x_des, e, F
+        return tau, J, (x_des, xd_des, xdd_des), e, ed
+
+    def _finish(self, tau: np.ndarray, t: float) -> np.ndarray:
+        """Add perturbation and noise, saturate; record saturation for the anti-windup."""
+        if self.perturbation is not None:
+            tau = tau + self.perturbation(t)
+        if self.torque_noise:
+            tau = tau + self._rng.uniform(-self.torque_noise, self.torque_noise, self.n)
+        if self.torque_limit is not None:
+            self._saturated = bool(np.any(np.abs(tau) > 0.9 * self.torque_limit))
+            tau = saturate(tau, self.torque_limit, self.saturation)
+        self.tau_command = tau
+        return tau
+
+    def command(self, meas: Measurement) -> np.ndarray:
+        """Torque (n,) [N m] for the measurement (q, qd, x at t); see the module docstring."""
+        tau, _, _, _, _ = self._feedback(meas)
+        return self._finish(tau, meas.t)
