@@ -1,10 +1,18 @@
 """Data collection harness: run a controller against the black-box plant and log a Dataset.
 
 The harness (not the controller) owns ground truth: it tunes the excitation controller's gains from
-the URDF's nominal inertia at the start state, as an engineer would from a data sheet, and writes
-the simulator's true values into `true_` columns for analysis.  Logged channels are what a real
-robot gives: measured q, qd, the applied torque tau (with noise), the end-effector position x, and
-qdd from central differences of the measured qd (low-pass filtered when qd is noisy).
+the URDF's nominal inertia at the start state, as an engineer would from a data sheet, solves the
+start posture of task-space scenarios by inverse kinematics on the URDF, hands the true robot to
+the model-based baselines ("ctc", "adaptive") only, and writes the simulator's true values into
+`true_` columns for analysis.  Logged channels are what a real robot gives: measured q, qd, the
+applied torque tau (with noise), the end-effector position x, and qdd from central differences of
+the measured qd (low-pass filtered when qd is noisy).
+
+Closed-loop scenarios (:mod:`mfid.control.scenarios`) run through :func:`run_scenario`, which
+returns the log arrays and a summary (tracking RMSE over the whole run and after the warm-up,
+maximum error, torque RMS, Jacobian-estimate error against the truth, RLS update fraction, and
+compute time per control step for the controller alone, the plant alone, and both).
+:func:`seed_sweep` and :func:`benchmark_closed_loop` are the long runs of the validation scripts.
 """
 
 from __future__ import annotations
@@ -15,15 +23,35 @@ import numpy as np
 
 from mfid._version import __version__
 from mfid.control import JointPID, gains_from_inertia, random_fourier_trajectory
+from mfid.control.jacobian import ControlError
+from mfid.control.scenarios import CONTROLLER_KINDS, Scenario, get_scenario, make_controller
 from mfid.errors import MfidError
 from mfid.io import Dataset
 from mfid.plant import Noise, Plant
 from mfid.robots import Robot, load_robot
 from mfid.signals import accelerations
 
-__all__ = ["collect", "run_excitation", "format_collect_summary", "CONTROLLERS"]
+__all__ = [
+    "collect",
+    "run_excitation",
+    "run_scenario",
+    "ScenarioRun",
+    "seed_sweep",
+    "benchmark_closed_loop",
+    "inverse_kinematics",
+    "format_collect_summary",
+    "CONTROLLERS",
+    "DEFAULT_SCENARIO",
+    "NOISY",
+]
 
-CONTROLLERS = ("excite",)
+CONTROLLERS = ("excite",) + CONTROLLER_KINDS
+#: Scenario used by `collect` for a closed-loop controller when none is named, per robot.
+DEFAULT_SCENARIO = {"planar2": "paper-b", "ur5": "ur5-task", "panda": "panda-task"}
+#: Measurement noise of the "noisy" runs (seed sweeps): q [rad], qd [rad/s], tau [N m], x [m].
+NOISY = Noise(q=1e-5, qd=1e-3, tau=0.01, x=1e-5)
+#: A run counts as diverged when the tracking error exceeds this (task [m] or joint [rad]).
+DIVERGED_ERROR = 0.5
 #: qdd cutoff used when q or qd is noisy [Hz]: 40x the highest harmonic of the default excitation (the
 #: closed loop moves faster than the reference: at 5 Hz the fitted parameters were 20x worse on planar2)
 NOISY_QDD_CUTOFF_HZ = 20.0

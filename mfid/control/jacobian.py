@@ -41,6 +41,7 @@ __all__ = [
     "PerturbationTorque",
     "jacobian_relative_error",
     "linear_weights",
+    "inv_spd",
 ]
 
 
@@ -173,12 +174,13 @@ class WindowedJacobianEstimator(_PairEstimator):
         DX[-1] = dx
         np.multiply(DQ, self._w_col, out=self._WDQ)
         A, B = self._A, self._B
-        np.dot(self._WDQ.T, DQ, out=A)  # DQ^T W DQ
+        self._WDQ.T.dot(DQ, out=A)  # DQ^T W DQ
         A += self._muI
-        np.dot(DX.T, self._WDQ, out=B)  # DX^T W DQ
-        B += self.mu * self.J
+        DX.T.dot(self._WDQ, out=B)  # DX^T W DQ
+        self.J *= self.mu
+        B += self.J
         # J A = B, A symmetric positive definite
-        self.J[...] = _solve_right_spd(A, B)
+        B.dot(inv_spd(A), out=self.J)
         self.n_updates += 1
         return self.J
 
@@ -210,17 +212,23 @@ class BroydenJacobianEstimator(_PairEstimator):
         return self.J
 
 
-def _solve_right_spd(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """X with X A = B for symmetric positive definite A (n, n), B (m, n)."""
+def inv_spd(A: np.ndarray) -> np.ndarray:
+    """Inverse of a small symmetric positive definite matrix (closed form up to 3 x 3, no LAPACK
+    call overhead; LAPACK above)."""
     n = A.shape[0]
     if n == 1:
-        return B / A[0, 0]
-    if n == 2:  # closed form: no LAPACK call overhead
-        a, b, d = A[0, 0], A[0, 1], A[1, 1]
+        return 1.0 / A
+    if n == 2:
+        (a, b), (_, d) = A.tolist()
         det = a * d - b * b
-        inv = np.array([[d, -b], [-b, a]]) / det
-        return B @ inv
-    return np.linalg.solve(A, B.T).T
+        return np.array([[d / det, -b / det], [-b / det, a / det]])
+    if n == 3:
+        (a, b, c), (_, d, e), (_, _, f) = A.tolist()
+        A00, A01, A02 = d * f - e * e, c * e - b * f, b * e - c * d
+        A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
+        det = a * A00 + b * A01 + c * A02
+        return np.array([[A00, A01, A02], [A01, A11, A12], [A02, A12, A22]]) / det
+    return np.linalg.inv(A)
 
 
 class PerturbationTorque:

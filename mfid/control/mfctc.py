@@ -46,6 +46,8 @@ from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 
 __all__ = ["FastRegressor", "ModelFreeCTC"]
 
+_BILINEAR_MAX_ENTRIES = 20_000  # dense bilinear path of FastRegressor up to this size of B
+
 
 class FastRegressor:
     """Single-state evaluation of a :class:`DynamicsInformedRegressor`, equal to its
@@ -143,9 +145,65 @@ class FastRegressor:
         if not self.linear and "M" in blocks:
             self._M0, self._M1 = blocks["M"].start, blocks["M"].stop
         self._q2 = np.empty((1, n))
+        self._bilinear = None
+        if self.linear:
+            self._setup_bilinear()
+
+    def _setup_bilinear(self):
+        """Linear basis: every entry of Y is a bilinear form in v = [1, q, qd, qdd, tanh(qd/w)],
+        so ``vec(Y) = B (v kron v)``; for small problems one dense product (B (n p, L^2)) beats
+        the scatter path."""
+        n, p, o = self.n, self.p, self._o
+        L = 1 + 3 * n + (n if self._has_coulomb else 0)
+        if n * p * L * L > _BILINEAR_MAX_ENTRIES:
+            return
+        iq, iqd, iqdd, ith = 1, 1 + n, 1 + 2 * n, 1 + 3 * n
+
+        def phi_index(k):
+            return 0 if k == 0 else iq + k - 1
+
+        terms = {}  # src index -> [(i1, i2, coef)]
+        for j in range(n):
+            for k in range(self.pb):
+                t = [(iqdd + j, phi_index(k), 1.0)]
+                if k >= 1:
+                    t.append((iqd + j, iqd + k - 1, 1.0))
+                terms[o["U"] + j * self.pb + k] = t
+        for u, (a, b) in enumerate(zip(self._ia, self._ib)):
+            terms[o["w"] + u] = [(iqd + a, iqd + b, -0.5 * self._fac[u])]
+        for j in range(n):
+            terms[o["qd"] + j] = [(0, iqd + j, 1.0)]
+            terms[o["q"] + j] = [(0, iq + j, 1.0)]
+            terms[o["th"] + j] = [(0, ith + j, 1.0)]
+        for k in range(self.pb):
+            terms[o["phi"] + k] = [(0, phi_index(k), 1.0)]
+        terms[o["one"]] = [(0, 0, 1.0)]
+        B = np.zeros((n * p, L * L))
+        for tgt, src in ((self._t1, self._s1), (self._t2, self._s2)):
+            for t, s_ in zip(tgt.tolist(), src.tolist()):
+                for i1, i2, c in terms[s_]:
+                    B[t, i1 * L + i2] += c
+        self._bilinear = B
+        self._v = np.zeros(L)
+        self._v[0] = 1.0
+        self._vv = np.empty((L, L))
+        self._vvf = self._vv.reshape(-1)
+        self._vq = self._v[iq:iqd]
+        self._vqd = self._v[iqd:iqdd]
+        self._vqdd = self._v[iqdd:ith]
+        self._vth = self._v[ith:]
 
     def __call__(self, q, qd, qdd) -> np.ndarray:
         """Y(q, qd, qdd) (n, p) for one state (rad, rad/s, rad/s^2): the live buffer."""
+        if self._bilinear is not None:
+            self._vq[:] = q
+            self._vqd[:] = qd
+            self._vqdd[:] = qdd
+            if self._has_coulomb:
+                np.tanh(qd / self._width, out=self._vth)
+            np.multiply.outer(self._v, self._v, out=self._vv)
+            self._bilinear.dot(self._vvf, out=self._Yf)
+            return self._Y
         src, n = self._src, self.n
         if self.linear:
             phi = self._sphi

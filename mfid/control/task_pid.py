@@ -35,6 +35,7 @@ from mfid.control.jacobian import (
     ControlError,
     PerturbationTorque,
     WindowedJacobianEstimator,
+    inv_spd,
 )
 from mfid.plant import Measurement
 
@@ -186,6 +187,14 @@ class TaskSpacePID:
         self._setup_jacobian(jacobian, jacobian_options or {})
         self._setup_perturbation(perturbation)
         self._rng = np.random.default_rng(seed)
+        self._kp_alpha = self.kp * self.alpha
+        self._kd_alpha = self.kd * self.alpha_d
+        self._inv_eps = 1.0 / self.eps
+        self._inv_eps_d = 1.0 / self.eps_d
+        self._has_integral = bool(np.any(self.ki > 0))
+        self._clamp = bool(np.isfinite(self.z_max).any())
+        self._null = self.n > self.m and (self.null_kp > 0 or self.null_kd > 0)
+        self._inv_limit = None if self.torque_limit is None else 1.0 / self.torque_limit
         self.reset()
 
     # ---------------------------------------------------------------- set-up
@@ -237,7 +246,8 @@ class TaskSpacePID:
         m, n = self.m, self.n
         self.z = np.zeros(m)
         self.e = np.zeros(m)
-        self.F = np.zeros(m)
+        self._F = np.zeros(m)
+        self._buf = np.zeros(m)
         self.x_des = None
         self._saturated = False
         self.tau_command = np.zeros(n)
@@ -246,8 +256,12 @@ class TaskSpacePID:
             self.J = self.estimator.J
         else:
             self.J = np.eye(m, n)
-        self._eye_n = np.eye(n)
         return self
+
+    @property
+    def F(self) -> np.ndarray:
+        """Task-space PID force of the last step (m,) [N] (joint space: torque [N m])."""
+        return self._F.copy()
 
     # ---------------------------------------------------------------- one step
     def _update_jacobian(self, meas: Measurement) -> np.ndarray:
@@ -259,54 +273,78 @@ class TaskSpacePID:
 
     def _pinv(self, J: np.ndarray) -> np.ndarray:
         """Damped pseudo-inverse J^T (J J^T + d^2 I)^-1, (n, m)."""
-        JJt = J @ J.T
+        JJt = J.dot(J.T)
         JJt.flat[:: self.m + 1] += self.pinv_damping**2
-        return np.linalg.solve(JJt, J).T
+        return J.T.dot(inv_spd(JJt))
 
     def _feedback(self, meas: Measurement):
         """PID force, its joint torque and the step's reference; sets the logged attributes."""
         J = self._update_jacobian(meas)
         x_des, xd_des, xdd_des = self.reference(meas.t)
         if self.space == "joint":
-            x, xd = meas.q, meas.qd
+            e = x_des - meas.q
+            ed = xd_des - meas.qd
         else:
-            x, xd = meas.x, J @ meas.qd
-        e = x_des - x
-        ed = xd_des - xd
-        kp = self.kp * (1.0 + self.alpha * np.tanh(np.abs(e) / self.eps)) if self.alpha else self.kp
-        kd = self.kd * (1.0 + self.alpha_d * np.tanh(np.abs(ed) / self.eps_d)) if self.alpha_d else self.kd
-        if not self._saturated:  # conditional integration (anti-windup), then clamp
-            z = self.z + e * self.dt
-            np.clip(z, -self.z_max, self.z_max, out=z)
-            self.z = z
-        F = kp * e + kd * ed + self.ki * self.z
+            e = x_des - meas.x
+            ed = xd_des - J.dot(meas.qd)
+        F = self._F
+        buf = self._buf
+        if self.alpha:  # Kp(e) e = (Kp0 + Kp0 alpha tanh(|e| / eps)) e
+            np.abs(e, out=buf)
+            buf *= self._inv_eps
+            np.tanh(buf, out=buf)
+            buf *= self._kp_alpha
+            buf += self.kp
+            np.multiply(buf, e, out=F)
+        else:
+            np.multiply(self.kp, e, out=F)
+        if self.alpha_d:
+            np.abs(ed, out=buf)
+            buf *= self._inv_eps_d
+            np.tanh(buf, out=buf)
+            buf *= self._kd_alpha
+            buf += self.kd
+            buf *= ed
+        else:
+            np.multiply(self.kd, ed, out=buf)
+        F += buf
+        if self._has_integral:
+            if not self._saturated:  # conditional integration (anti-windup), then clamp
+                z = self.z
+                z += e * self.dt
+                if self._clamp:
+                    np.clip(z, -self.z_max, self.z_max, out=z)
+            np.multiply(self.ki, self.z, out=buf)
+            F += buf
+        Jp = None
         if self.space == "joint":
             tau = F.copy()
-            Jp = None
         elif self.mapping == "transpose":
-            tau = J.T @ F
-            Jp = None
+            tau = J.T.dot(F)
         else:
             Jp = self._pinv(J)
-            tau = Jp @ F
-        if self.n > self.m and (self.null_kp or self.null_kd):
+            tau = Jp.dot(F)
+        if self._null:
             if self.q_null is None:
                 self.q_null = np.array(meas.q, dtype=float)
             Jp = self._pinv(J) if Jp is None else Jp
             u = self.null_kp * (self.q_null - meas.q) - self.null_kd * meas.qd
-            tau += u - J.T @ (Jp.T @ u)  # N^T u, N = I - J^+ J
-        self.x_des, self.e, self.F = x_des, e, F
+            tau += u - J.T.dot(Jp.T.dot(u))  # N^T u, N = I - J^+ J
+        self.x_des, self.e = x_des, e
         return tau, J, (x_des, xd_des, xdd_des), e, ed
 
     def _finish(self, tau: np.ndarray, t: float) -> np.ndarray:
         """Add perturbation and noise, saturate; record saturation for the anti-windup."""
         if self.perturbation is not None:
-            tau = tau + self.perturbation(t)
+            tau += self.perturbation(t)
         if self.torque_noise:
-            tau = tau + self._rng.uniform(-self.torque_noise, self.torque_noise, self.n)
+            tau += self._rng.uniform(-self.torque_noise, self.torque_noise, self.n)
         if self.torque_limit is not None:
-            self._saturated = bool(np.any(np.abs(tau) > 0.9 * self.torque_limit))
-            tau = saturate(tau, self.torque_limit, self.saturation)
+            ratio = (tau * self._inv_limit).tolist()
+            peak = max(abs(r) for r in ratio)
+            self._saturated = peak > 0.9
+            if self.saturation == "tanh" or peak > _SOFT_KNEE:
+                tau = saturate(tau, self.torque_limit, self.saturation)
         self.tau_command = tau
         return tau
 
@@ -314,3 +352,4 @@ class TaskSpacePID:
         """Torque (n,) [N m] for the measurement (q, qd, x at t); see the module docstring."""
         tau, _, _, _, _ = self._feedback(meas)
         return self._finish(tau, meas.t)
+
