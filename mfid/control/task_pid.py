@@ -39,11 +39,13 @@ from mfid.control.jacobian import (
 )
 from mfid.plant import Measurement
 
-__all__ = ["TaskSpacePID", "saturate", "SATURATIONS", "MAPPINGS"]
+__all__ = ["TaskSpacePID", "saturate", "SATURATIONS", "MAPPINGS", "PERTURBATION_FRACTION"]
 
 SATURATIONS = ("tanh", "soft", "clip", None)
 MAPPINGS = ("transpose", "pinv")
 _SOFT_KNEE = 0.8  # "soft" saturation: identity below this fraction of the limit
+#: Default perturbation amplitude with an estimated Jacobian, as a fraction of the torque limit.
+PERTURBATION_FRACTION = 0.03
 
 
 def saturate(tau: np.ndarray, limit: np.ndarray, kind: str | None) -> np.ndarray:
@@ -95,7 +97,7 @@ class TaskSpacePID:
     z_max : (m,) or scalar clamp of the integral [m s] (default inf).
     torque_limit : (n,) or scalar [N m] for ``saturation`` (None: no saturation).
     perturbation : None, a callable t -> (n,) [N m], or a scalar/(n,) amplitude [N m] for a
-        :class:`PerturbationTorque` (default: 1 % of the torque limit with an estimated
+        :class:`PerturbationTorque` (default "auto": 3 % of the torque limit with an estimated
         Jacobian, none otherwise).
     torque_noise : uniform noise amplitude [N m] added to the command (default 0).
     null_kp, null_kd : null-space posture gains [N m/rad], [N m s/rad] (n > m only); q_null (n,)
@@ -235,7 +237,7 @@ class TaskSpacePID:
                 perturbation = None
             else:
                 L = self.torque_limit if self.torque_limit is not None else np.ones(self.n)
-                perturbation = 0.01 * np.where(np.isfinite(L), L, 1.0)
+                perturbation = PERTURBATION_FRACTION * np.where(np.isfinite(L), L, 1.0)
         if perturbation is None or callable(perturbation):
             self.perturbation = perturbation
         else:
