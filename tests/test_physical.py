@@ -137,7 +137,7 @@ def test_normal_equations_are_chunked_sums():
 def test_regressor_input_errors():
     robot, reg, _ = _setup("ur5")
     q, qd, qdd = robot.random_states(4, np.random.default_rng(0))
-    with pytest.raises(ModelError, match="shape"):
+    with pytest.raises(ModelError, match="5 columns but the regressor has n = 6"):
         reg.regressor(q[:, :5], qd, qdd)
     with pytest.raises(ModelError, match="same shape"):
         reg.regressor(q, qd[:3], qdd)

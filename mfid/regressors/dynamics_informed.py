@@ -30,6 +30,7 @@ import math
 import numpy as np
 from scipy.linalg.blas import dsyrk as _dsyrk
 
+from mfid.regressors._states import check_states
 from mfid.errors import DatasetError, ModelError
 from mfid.regressors.bases import Basis, make_basis
 
@@ -295,37 +296,8 @@ class DynamicsInformedRegressor:
         return theta
 
     def _check_states(self, **arrays) -> tuple[list[np.ndarray], bool]:
-        """Validate named state arrays of equal shape (n,) or (N, n); return them as batches."""
-        out, shape0, name0 = [], None, None
-        for name, x in arrays.items():
-            x = np.asarray(x, dtype=float)
-            if x.ndim == 1:
-                if x.shape[0] != self.n:
-                    raise ModelError(
-                        f"{name} has {x.shape[0]} entries but the regressor has n = {self.n} joints"
-                    )
-            elif x.ndim == 2:
-                if x.shape[1] != self.n:
-                    raise ModelError(
-                        f"{name} has {x.shape[1]} columns but the regressor has n = {self.n} joints"
-                    )
-            else:
-                raise ModelError(f"{name} must have shape (n,) or (N, n), got shape {x.shape}")
-            if shape0 is None:
-                shape0, name0 = x.shape, name
-            elif x.shape != shape0:
-                raise ModelError(
-                    f"{name} has shape {x.shape} but {name0} has shape {shape0}: "
-                    f"{', '.join(arrays)} must have the same shape"
-                )
-            if not np.isfinite(x).all():
-                bad = np.argwhere(~np.isfinite(np.atleast_2d(x)))[0]
-                raise DatasetError(
-                    f"{name} contains NaN or inf (sample {bad[0]}, joint {bad[1] + 1}); "
-                    "drop or repair those samples first"
-                )
-            out.append(np.atleast_2d(x))
-        return out, len(shape0) == 1
+        """2-D float copies of the named (n,) or (N, n) arrays and whether the input was 1-D."""
+        return check_states(self.n, **arrays)
 
     def _sym(self, t: np.ndarray) -> np.ndarray:
         """Symmetric (..., n, n) matrix from upper-triangle values (..., n(n+1)/2)."""

@@ -32,6 +32,7 @@ import dataclasses
 import numpy as np
 import scipy.linalg
 
+from mfid.regressors._states import check_states
 from mfid.errors import DatasetError, ModelError
 from mfid.regressors.dynamics_informed import NormalEquations
 
@@ -150,30 +151,9 @@ class PhysicalRegressor:
         return out
 
     # --- input checks ------------------------------------------------------------------
-    def _check_states(self, **arrays):
+    def _check_states(self, **arrays) -> tuple[list[np.ndarray], bool]:
         """2-D float copies of the named (n,) or (N, n) arrays and whether the input was 1-D."""
-        out, shape0, name0 = [], None, None
-        for name, x in arrays.items():
-            x = np.asarray(x, dtype=float)
-            if x.ndim not in (1, 2) or x.shape[-1] != self.n:
-                raise ModelError(
-                    f"{name} must have shape (n,) or (N, n) with n = {self.n} joints, got {x.shape}"
-                )
-            if shape0 is None:
-                shape0, name0 = x.shape, name
-            elif x.shape != shape0:
-                raise ModelError(
-                    f"{name} has shape {x.shape} but {name0} has shape {shape0}: "
-                    f"{', '.join(arrays)} must have the same shape"
-                )
-            if not np.isfinite(x).all():
-                bad = np.argwhere(~np.isfinite(np.atleast_2d(x)))[0]
-                raise DatasetError(
-                    f"{name} contains NaN or inf (sample {bad[0]}, joint {bad[1] + 1}); "
-                    "drop or repair those samples first"
-                )
-            out.append(np.atleast_2d(x))
-        return out, len(shape0) == 1
+        return check_states(self.n, **arrays)
 
     # --- regressor -----------------------------------------------------------------------
     def regressor(self, q, qd, qdd) -> np.ndarray:
