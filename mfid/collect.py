@@ -45,6 +45,7 @@ __all__ = [
     "CONTROLLERS",
     "DEFAULT_SCENARIO",
     "NOISY",
+    "NOISY_MFCTC_OPTIONS",
 ]
 
 CONTROLLERS = ("excite",) + CONTROLLER_KINDS
@@ -52,6 +53,10 @@ CONTROLLERS = ("excite",) + CONTROLLER_KINDS
 DEFAULT_SCENARIO = {"planar2": "paper-b", "ur5": "ur5-task", "panda": "panda-task"}
 #: Measurement noise of the "noisy" runs (seed sweeps): q [rad], qd [rad/s], tau [N m], x [m].
 NOISY = Noise(q=1e-5, qd=1e-3, tau=0.01, x=1e-5)
+#: MF-CTC settings for noisy measurements (measured on 10 seeds of paper-b with NOISY: median RMSE
+#: after warm-up 0.44 mm instead of 4.6 mm with the paper's consecutive pairs): Jacobian pairs 10
+#: steps apart with a matching Tikhonov weight, regression signals low-passed at 50 Hz.
+NOISY_MFCTC_OPTIONS = {"jacobian_options": {"lag": 10, "mu": 1e-7}, "regression_cutoff_hz": 50.0}
 #: A run counts as diverged when the tracking error exceeds this (task [m] or joint [rad]).
 DIVERGED_ERROR = 0.5
 #: qdd cutoff used when q or qd is noisy [Hz]: 40x the highest harmonic of the default excitation (the
@@ -168,6 +173,7 @@ def run_scenario(
     gains=None,
     controller_options: dict | None = None,
     jacobian_error: bool = True,
+    clock: str = "cpu",
 ) -> ScenarioRun:
     """Run one closed-loop scenario (name or :class:`~mfid.control.scenarios.Scenario`).
 
@@ -184,8 +190,13 @@ def run_scenario(
     that makes the plant state non-finite, or whose error exceeds ``DIVERGED_ERROR``, is
     reported with ``summary["diverged"] = True`` (the log is cut where the plant failed).
     Timing: ``controller_seconds_per_step`` (command() alone), ``plant_seconds_per_step``
-    (plant.step alone) and their sum ``seconds_per_step``; logging is excluded.
+    (plant.step alone) and their sum ``seconds_per_step``; logging is excluded.  ``clock="cpu"``
+    (default) measures this thread's CPU time (``time.thread_time``, about 1 us per reading, so
+    other processes on a shared machine do not inflate the figures); ``"wall"`` uses
+    ``time.perf_counter``.
     """
+    if clock not in ("cpu", "wall"):
+        raise ControlError(f"clock must be 'cpu' or 'wall', got {clock!r}")
     sc = get_scenario(scenario)
     if duration is not None:
         _check_positive("duration", duration)
@@ -219,7 +230,7 @@ def run_scenario(
         log["tau_model"] = np.zeros((N, n))
     gt = plant.ground_truth
     meas = plant.measure()
-    pc = time.perf_counter
+    pc = time.thread_time if clock == "cpu" else time.perf_counter
     t_ctrl = t_plant = 0.0
     steps, failure = N, None
     for k in range(N):
@@ -259,6 +270,7 @@ def run_scenario(
         log["true_J_err"] = np.linalg.norm(Js - J_true, axis=(1, 2)) / np.linalg.norm(J_true, axis=(1, 2))
     summary = _scenario_summary(sc, controller, log, rob, steps, N, t_ctrl, t_plant, failure, seed, noise, pay,
                                 ctrl)
+    summary["timing_clock"] = "thread CPU time" if clock == "cpu" else "wall time"
     return ScenarioRun(sc, controller, log, summary, ctrl, plant)
 
 
@@ -316,10 +328,11 @@ def _scenario_summary(sc, kind, log, rob, steps, N, t_ctrl, t_plant, failure, se
 def seed_sweep(scenario="paper-b", controller: str = "mfctc", seeds=range(50), *, noise: Noise | None = NOISY,
                **run_options) -> dict:
     """Run ``scenario`` for every seed (with measurement ``noise``, default ``NOISY``) and collect
-    the divergence flags and tracking RMSEs.  Returns {"seeds", "diverged" (list of bool),
-    "rmse_after_warmup" (list), "max_error" (list), "n_diverged", "worst_rmse_after_warmup",
-    "median_rmse_after_warmup"} (the long run of the validation scripts: 50 seeds of paper-b take
-    about a minute per 10 seeds on a slow core)."""
+    the divergence flags and tracking RMSEs.  ``run_options`` go to :func:`run_scenario` (e.g.
+    ``payload=(5.0, 0.5)``, ``controller_options=NOISY_MFCTC_OPTIONS``).  Returns {"seeds",
+    "diverged" (list of bool), "rmse_after_warmup" (list), "max_error" (list), "n_diverged",
+    "worst_rmse_after_warmup", "median_rmse_after_warmup"}: the long run of the validation
+    scripts (50 seeds of paper-b with MF-CTC: 207 s on this machine)."""
     out = {"scenario": get_scenario(scenario).name, "controller": controller, "seeds": [], "diverged": [],
            "rmse_after_warmup": [], "max_error": []}
     for sd in seeds:
@@ -338,15 +351,17 @@ def seed_sweep(scenario="paper-b", controller: str = "mfctc", seeds=range(50), *
 
 def benchmark_closed_loop(cases=(("paper-b", "pid-jac"), ("paper-b", "mfctc"), ("panda-task", "pid-jac"),
                                  ("panda-task", "mfctc")), *, duration: float = 2.0, repeats: int = 3,
-                          seed: int = 0) -> list[dict]:
+                          seed: int = 0, clock: str = "cpu") -> list[dict]:
     """Time closed loops: per case the best of ``repeats`` runs of ``duration`` seconds.  Returns rows
     {scenario, robot, controller, controller_ms_per_step, plant_ms_per_step, total_ms_per_step,
-    real_time_factor, controller_real_time_factor} (milliseconds per 1 ms control step)."""
+    real_time_factor, controller_real_time_factor} (milliseconds per 1 ms control step).
+    Run it with ``OPENBLAS_NUM_THREADS=1``: OpenBLAS threads on small matrices slow the 7-DoF RLS
+    several-fold on a loaded 2-core machine."""
     rows = []
     for name, kind in cases:
         best = None
         for _ in range(repeats):
-            sm = run_scenario(name, kind, seed=seed, duration=duration, jacobian_error=False).summary
+            sm = run_scenario(name, kind, seed=seed, duration=duration, jacobian_error=False, clock=clock).summary
             if best is None or sm["seconds_per_step"] < best["seconds_per_step"]:
                 best = sm
         rows.append({

@@ -1,7 +1,8 @@
 """Online task-space Jacobian estimation from measured joint and end-effector positions.
 
 The estimators see only measured ``q`` (n,) [rad] and ``x`` (m,) [m]; each step forms the pair
-``dq_k = q_k - q_(k-1)``, ``dx_k = x_k - x_(k-1)`` (``dx ~ J dq``).
+``dq_k = q_k - q_(k-L)``, ``dx_k = x_k - x_(k-L)`` (``dx ~ J dq``; lag L = 1 by default, as in
+the paper).
 
 **Windowed weighted Tikhonov least squares** (the seed paper's eqs. 3-4), over the last ``W``
 pairs (default 8) with weights ``w_i`` rising linearly from 0.5 (oldest) to 1.5 (newest)::
@@ -90,36 +91,43 @@ def jacobian_relative_error(J_est, J_true) -> float:
 
 
 class _PairEstimator:
-    """Common state: previous measurement, pair formation, the estimate J (m, n)."""
+    """Common state: the last ``lag`` measurements, pair formation, the estimate J (m, n)."""
 
-    def __init__(self, m: int, n: int, J0):
+    def __init__(self, m: int, n: int, J0, lag: int = 1):
         self.m = _positive_int(m, "m (task dimension)")
         self.n = _positive_int(n, "n (joints)")
+        self.lag = _positive_int(lag, "lag")
         self._J0 = _initial_jacobian(J0, self.m, self.n)
         self.reset()
 
     def reset(self, J0=None):
         """Forget the data; start again from ``J0`` (default: the constructor's, zeros if none)."""
         self.J = (self._J0 if J0 is None else _initial_jacobian(J0, self.m, self.n)).copy()
-        self._q_prev = None
-        self._x_prev = None
+        self._Qh = np.zeros((self.lag, self.n))  # ring of the last `lag` measurements
+        self._Xh = np.zeros((self.lag, self.m))
+        self._seen = 0
         self.n_updates = 0
         return self
 
     def _pair(self, q, x):
-        """Return (dq, dx) from the previous measurement, or None on the first call."""
-        q = np.asarray(q, dtype=float)
-        x = np.asarray(x, dtype=float)
-        if q.shape != (self.n,) or x.shape != (self.m,):
-            raise ControlError(f"estimator expects q of shape ({self.n},) and x of shape ({self.m},), "
-                               f"got {q.shape} and {x.shape}")
-        if self._q_prev is None:
-            self._q_prev, self._x_prev = q.copy(), x.copy()
+        """(dq, dx) between this measurement and the one ``lag`` steps back (the oldest one while
+        fewer are stored), or None on the first call."""
+        if self._seen == 0:
+            q = np.asarray(q, dtype=float)
+            x = np.asarray(x, dtype=float)
+            if q.shape != (self.n,) or x.shape != (self.m,):
+                raise ControlError(f"estimator expects q of shape ({self.n},) and x of shape ({self.m},), "
+                                   f"got {q.shape} and {x.shape}")
+            self._Qh[:] = q
+            self._Xh[:] = x
+            self._seen = 1
             return None
-        dq = q - self._q_prev
-        dx = x - self._x_prev
-        self._q_prev[...] = q
-        self._x_prev[...] = x
+        i = self._seen % self.lag
+        dq = q - self._Qh[i]
+        dx = x - self._Xh[i]
+        self._Qh[i] = q
+        self._Xh[i] = x
+        self._seen += 1
         return dq, dx
 
 
@@ -129,13 +137,19 @@ class WindowedJacobianEstimator(_PairEstimator):
     m, n : task dimension and joints.  window : pairs W (default 8).  weights : (first, last)
     of the linear ramp, oldest to newest (default (0.5, 1.5)), or an explicit (W,) array.
     mu : Tikhonov weight [rad^2] toward the previous estimate (default 1e-12, i.e. 1 urad of
-    joint displacement; raise it with noisy q/x).  J0 : (m, n) initial estimate (default zeros).
+    joint displacement; raise it with noisy q/x).  lag : steps between the two samples of a pair
+    (default 1, the paper's consecutive samples; with measurement noise a lag of ~10 raises the
+    signal tenfold at the same noise).  q_noise : std of the q measurement noise [rad] for
+    bias compensation (errors in dq shrink the estimate: ``DQ^T W DQ`` is reduced by its expected
+    noise part ``sum(w) 2 q_noise^2 I``; keep ``mu`` above that amount).  J0 : (m, n) initial
+    estimate (default zeros).
 
     ``update(q, x)`` returns the estimate J (m, n) [m/rad] (the live array: copy it to keep it).
     Per step: two small matrix products and an n x n Cholesky solve, on preallocated buffers.
     """
 
-    def __init__(self, m: int, n: int, *, window: int = 8, weights=(0.5, 1.5), mu: float = 1e-12, J0=None):
+    def __init__(self, m: int, n: int, *, window: int = 8, weights=(0.5, 1.5), mu: float = 1e-12, lag: int = 1,
+                 q_noise: float = 0.0, J0=None):
         window = _positive_int(window, "window")
         if isinstance(weights, tuple) and len(weights) == 2:
             w = linear_weights(window, *weights)
@@ -147,40 +161,44 @@ class WindowedJacobianEstimator(_PairEstimator):
         self.window = window
         self.weights = w
         self.mu = _nonneg_float(mu, "mu (Tikhonov weight)", strict=True)
-        super().__init__(m, n, J0)
+        self.q_noise = _nonneg_float(q_noise, "q_noise (std of the q measurement noise, rad)")
+        super().__init__(m, n, J0, lag)
 
     def reset(self, J0=None):
         super().reset(J0)
         W, m, n = self.window, self.m, self.n
-        self._DQ = np.zeros((W, n))  # oldest first; rows not yet filled are zero (no information)
-        self._DX = np.zeros((W, m))
-        self._WDQ = np.empty((W, n))
-        self._A = np.empty((n, n))
-        self._B = np.empty((m, n))
-        self._muI = self.mu * np.eye(n)
+        # one buffer of pairs [dq, dx] per row, oldest first; rows not yet filled are zero
+        self._D = np.zeros((W, n + m))
+        self._WD = np.empty((W, n + m))
+        self._M = np.empty((n + m, n + m))  # [[DQ^T W DQ, .], [DX^T W DQ, .]]
+        self._A = self._M[:n, :n]
+        self._B = self._M[n:, :n]
+        self._muI = (self.mu - 2.0 * self.q_noise**2 * self.weights.sum()) * np.eye(n)
         self._w_col = self.weights[:, None].copy()
         return self
 
     def update(self, q, x) -> np.ndarray:
-        """Add the pair from the previous call to this (q (n,) rad, x (m,) m); return J (m, n)."""
-        pair = self._pair(q, x)
-        if pair is None:
+        """Add the pair from ``lag`` calls ago to this one (q (n,) rad, x (m,) m); return J (m, n)."""
+        if self._seen == 0:
+            self._pair(q, x)
             return self.J
-        dq, dx = pair
-        DQ, DX = self._DQ, self._DX
-        DQ[:-1] = DQ[1:]  # shift the window (numpy buffers overlapping copies)
-        DX[:-1] = DX[1:]
-        DQ[-1] = dq
-        DX[-1] = dx
-        np.multiply(DQ, self._w_col, out=self._WDQ)
+        D, n = self._D, self.n
+        D[:-1] = D[1:]  # shift the window (numpy buffers overlapping copies)
+        i = self._seen % self.lag
+        row = D[-1]
+        Qi, Xi = self._Qh[i], self._Xh[i]
+        np.subtract(q, Qi, out=row[:n])
+        np.subtract(x, Xi, out=row[n:])
+        Qi[...] = q
+        Xi[...] = x
+        self._seen += 1
+        np.multiply(D, self._w_col, out=self._WD)
+        self._WD.T.dot(D, out=self._M)
         A, B = self._A, self._B
-        self._WDQ.T.dot(DQ, out=A)  # DQ^T W DQ
-        A += self._muI
-        DX.T.dot(self._WDQ, out=B)  # DX^T W DQ
+        A += self._muI  # mu I - bias compensation
         self.J *= self.mu
-        B += self.J
-        # J A = B, A symmetric positive definite
-        B.dot(inv_spd(A), out=self.J)
+        B += self.J  # DX^T W DQ + mu J_(k-1)
+        B.dot(inv_spd(A), out=self.J)  # J A = B, A symmetric positive definite
         self.n_updates += 1
         return self.J
 
@@ -189,16 +207,16 @@ class BroydenJacobianEstimator(_PairEstimator):
     """Broyden's rank-one secant update (module docstring), the peer of the windowed estimator.
 
     gain in (0, 2) (default 1: the new pair is matched exactly when mu = 0); mu [rad^2]
-    regularizes tiny steps (default 1e-12).  ``update(q, x)`` returns J (m, n) (live array).
+    regularizes tiny steps (default 1e-12); lag as in :class:`WindowedJacobianEstimator`.  ``update(q, x)`` returns J (m, n) (live array).
     """
 
-    def __init__(self, m: int, n: int, *, gain: float = 1.0, mu: float = 1e-12, J0=None):
+    def __init__(self, m: int, n: int, *, gain: float = 1.0, mu: float = 1e-12, lag: int = 1, J0=None):
         gain = _nonneg_float(gain, "gain", strict=True)
         if not gain < 2.0:
             raise ControlError(f"Broyden gain must lie in (0, 2) for a contracting update, got {gain}")
         self.gain = gain
         self.mu = _nonneg_float(mu, "mu", strict=True)
-        super().__init__(m, n, J0)
+        super().__init__(m, n, J0, lag)
 
     def update(self, q, x) -> np.ndarray:
         """Rank-one update with the pair from the previous call; return J (m, n)."""

@@ -70,9 +70,14 @@ def saturate(tau: np.ndarray, limit: np.ndarray, kind: str | None) -> np.ndarray
 
 
 def _gain(value, size: int, name: str) -> np.ndarray:
-    g = np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy() if np.ndim(value) <= 1 else None
-    if g is None or g.shape != (size,):
-        raise ControlError(f"{name} must be a scalar or ({size},), got {np.shape(value)}")
+    try:
+        g = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ControlError(f"{name} must be a number or an array of numbers, got {value!r}") from None
+    if g.ndim == 0:
+        g = np.full(size, float(g))
+    if g.shape != (size,):
+        raise ControlError(f"{name} must be a scalar or ({size},), got shape {g.shape}")
     if not np.isfinite(g).all() or np.any(g < 0):
         raise ControlError(f"{name} must be finite and >= 0, got {value!r}")
     return g
@@ -189,10 +194,10 @@ class TaskSpacePID:
         self._setup_jacobian(jacobian, jacobian_options or {})
         self._setup_perturbation(perturbation)
         self._rng = np.random.default_rng(seed)
-        self._kp_alpha = self.kp * self.alpha
-        self._kd_alpha = self.kd * self.alpha_d
-        self._inv_eps = 1.0 / self.eps
-        self._inv_eps_d = 1.0 / self.eps_d
+        self._k2 = np.concatenate([self.kp, self.kd])
+        self._kalpha2 = np.concatenate([self.kp * self.alpha, self.kd * self.alpha_d])
+        self._inv_eps2 = np.concatenate([np.full(self.m, 1.0 / self.eps), np.full(self.m, 1.0 / self.eps_d)])
+        self._scheduled = bool(self.alpha or self.alpha_d)
         self._has_integral = bool(np.any(self.ki > 0))
         self._clamp = bool(np.isfinite(self.z_max).any())
         self._null = self.n > self.m and (self.null_kp > 0 or self.null_kd > 0)
@@ -247,9 +252,10 @@ class TaskSpacePID:
         """Clear the integral, the estimator and the step attributes."""
         m, n = self.m, self.n
         self.z = np.zeros(m)
-        self.e = np.zeros(m)
+        self._E = np.zeros(2 * m)
+        self._Ev, self._EDv = self._E[:m], self._E[m:]
+        self._Gbuf = np.zeros(2 * m)
         self._F = np.zeros(m)
-        self._buf = np.zeros(m)
         self.x_des = None
         self._saturated = False
         self.tau_command = np.zeros(n)
@@ -259,6 +265,11 @@ class TaskSpacePID:
         else:
             self.J = np.eye(m, n)
         return self
+
+    @property
+    def e(self) -> np.ndarray:
+        """Task error x_des - x of the last step (m,) [m] (joint space: [rad]), measured."""
+        return self._Ev
 
     @property
     def F(self) -> np.ndarray:
@@ -283,41 +294,34 @@ class TaskSpacePID:
         """PID force, its joint torque and the step's reference; sets the logged attributes."""
         J = self._update_jacobian(meas)
         x_des, xd_des, xdd_des = self.reference(meas.t)
+        m = self.m
+        E = self._E  # [e, ed] in one buffer: the scheduling of Kp and Kd is one vector operation
+        e, ed = self._Ev, self._EDv
         if self.space == "joint":
-            e = x_des - meas.q
-            ed = xd_des - meas.qd
+            np.subtract(x_des, meas.q, out=e)
+            np.subtract(xd_des, meas.qd, out=ed)
         else:
-            e = x_des - meas.x
-            ed = xd_des - J.dot(meas.qd)
+            np.subtract(x_des, meas.x, out=e)
+            np.subtract(xd_des, J.dot(meas.qd), out=ed)
+        G = self._Gbuf
+        if self._scheduled:  # K(e) e = K0 (1 + alpha tanh(|e| / eps)) e, Kp and Kd at once
+            np.abs(E, out=G)
+            G *= self._inv_eps2
+            np.tanh(G, out=G)
+            G *= self._kalpha2
+            G += self._k2
+            G *= E
+        else:
+            np.multiply(self._k2, E, out=G)
         F = self._F
-        buf = self._buf
-        if self.alpha:  # Kp(e) e = (Kp0 + Kp0 alpha tanh(|e| / eps)) e
-            np.abs(e, out=buf)
-            buf *= self._inv_eps
-            np.tanh(buf, out=buf)
-            buf *= self._kp_alpha
-            buf += self.kp
-            np.multiply(buf, e, out=F)
-        else:
-            np.multiply(self.kp, e, out=F)
-        if self.alpha_d:
-            np.abs(ed, out=buf)
-            buf *= self._inv_eps_d
-            np.tanh(buf, out=buf)
-            buf *= self._kd_alpha
-            buf += self.kd
-            buf *= ed
-        else:
-            np.multiply(self.kd, ed, out=buf)
-        F += buf
+        np.add(G[:m], G[m:], out=F)
         if self._has_integral:
             if not self._saturated:  # conditional integration (anti-windup), then clamp
                 z = self.z
                 z += e * self.dt
                 if self._clamp:
                     np.clip(z, -self.z_max, self.z_max, out=z)
-            np.multiply(self.ki, self.z, out=buf)
-            F += buf
+            F += self.ki * self.z
         Jp = None
         if self.space == "joint":
             tau = F.copy()
@@ -332,7 +336,7 @@ class TaskSpacePID:
             Jp = self._pinv(J) if Jp is None else Jp
             u = self.null_kp * (self.q_null - meas.q) - self.null_kd * meas.qd
             tau += u - J.T.dot(Jp.T.dot(u))  # N^T u, N = I - J^+ J
-        self.x_des, self.e = x_des, e
+        self.x_des = x_des
         return tau, J, (x_des, xd_des, xdd_des), e, ed
 
     def _finish(self, tau: np.ndarray, t: float) -> np.ndarray:
