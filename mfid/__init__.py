@@ -8,6 +8,7 @@ from importlib import import_module
 
 from mfid._version import __version__
 from mfid.errors import (
+    ControlError,
     DatasetError,
     ExcitationError,
     MfidError,
@@ -35,6 +36,7 @@ __all__ = [
     "ModelError",
     "ExcitationError",
     "SolverError",
+    "ControlError",
 ]
 
 

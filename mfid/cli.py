@@ -73,6 +73,8 @@ def _cmd_collect(args) -> int:
         noise_q=args.noise_q,
         noise_qd=args.noise_qd,
         noise_tau=args.noise_tau,
+        noise_x=args.noise_x,
+        scenario=args.scenario,
         seed=args.seed,
     )
     path = ds.write(args.out)
@@ -167,13 +169,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("collect", help="simulate a robot under a controller and log a dataset")
     p.add_argument("--robot", default="planar2", help="robot name (see `mfid robots`) or URDF path")
-    p.add_argument("--controller", default="excite", choices=["excite"],
-                   help="excite: Fourier-series excitation tracked by a joint-space PD controller")
+    p.add_argument("--controller", default="excite", choices=["excite", "pid", "pid-jac", "mfctc", "ctc", "adaptive"],
+                   help="excite: Fourier excitation tracked by a joint PID; pid (identity Jacobian), pid-jac "
+                        "(estimated Jacobian), mfctc (model-free CTC), ctc (analytic CTC, ground truth), "
+                        "adaptive (Slotine-Li): closed-loop runs of --scenario")
+    p.add_argument("--scenario", default=None,
+                   help="closed-loop scenario: paper-a, paper-b, paper-c, ur5-task, panda-task "
+                        "(default per robot: planar2 paper-b, ur5 ur5-task, panda panda-task)")
     p.add_argument("--duration", type=float, default=10.0, help="seconds to simulate [s]")
     p.add_argument("--dt", type=float, default=1e-3, help="integration and logging step [s]")
     p.add_argument("--noise-q", type=float, default=0.0, help="std of position noise [rad]")
     p.add_argument("--noise-qd", type=float, default=0.0, help="std of velocity noise [rad/s]")
     p.add_argument("--noise-tau", type=float, default=0.0, help="std of torque noise [N m]")
+    p.add_argument("--noise-x", type=float, default=0.0, help="std of end-effector position noise [m]")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--out", required=True, help="output file (.csv, .csv.gz or .parquet)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -355,8 +355,8 @@ def benchmark_closed_loop(cases=(("paper-b", "pid-jac"), ("paper-b", "mfctc"), (
     """Time closed loops: per case the best of ``repeats`` runs of ``duration`` seconds.  Returns rows
     {scenario, robot, controller, controller_ms_per_step, plant_ms_per_step, total_ms_per_step,
     real_time_factor, controller_real_time_factor} (milliseconds per 1 ms control step).
-    Run it with ``OPENBLAS_NUM_THREADS=1``: OpenBLAS threads on small matrices slow the 7-DoF RLS
-    several-fold on a loaded 2-core machine."""
+    (The MF-CTC's RLS runs its BLAS calls single-threaded by itself; ``OPENBLAS_NUM_THREADS=1``
+    changes nothing else measurable here.)"""
     rows = []
     for name, kind in cases:
         best = None
@@ -396,7 +396,7 @@ def collect(
     ``CONTROLLER_KINDS`` ("pid", "pid-jac", "mfctc", "ctc", "adaptive") run on ``scenario`` (a
     name of :mod:`mfid.control.scenarios`; default ``DEFAULT_SCENARIO[robot]``).
     qdd is differentiated from the measured qd: plain central differences when q and qd are
-    noise-free, else after a zero-phase Butterworth at `qdd_cutoff_hz` ("auto": 5 Hz).
+    noise-free, else after a zero-phase Butterworth at `qdd_cutoff_hz` ("auto": 20 Hz).
     The summary holds tracking RMSE per joint (or task axis), the maximum error, torque RMS and
     compute time; closed-loop runs add the keys of :func:`run_scenario`.
     Extra keyword arguments go to the excitation (``excite`` only; unknown ones raise TypeError).

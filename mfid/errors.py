@@ -14,6 +14,7 @@ __all__ = [
     "ModelError",
     "ExcitationError",
     "SolverError",
+    "ControlError",
 ]
 
 
@@ -39,3 +40,7 @@ class ExcitationError(MfidError, ValueError):
 
 class SolverError(MfidError, RuntimeError):
     """A numerical solver failed or returned an unusable status."""
+
+
+class ControlError(MfidError, ValueError):
+    """A controller, estimator or scenario setting is invalid (gains, shapes, names)."""

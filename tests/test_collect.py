@@ -102,4 +102,4 @@ def test_unknown_keyword_raises_type_error():
     with pytest.raises(TypeError):
         collect("planar2", duration=1.0, nosuch=1)
     with pytest.raises(mfid.MfidError, match="unknown controller"):
-        collect("planar2", "pid", duration=1.0)
+        collect("planar2", "nosuch", duration=1.0)

@@ -19,19 +19,14 @@ PAPER_B_RATIO = 0.5  # must-show: MF-CTC RMSE after 1 s <= 0.5 x PID with the es
 PAPER_C_RATIO = 2.0  # must-show: MF-CTC RMSE within 2 x analytic CTC
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 6, 7])
-@pytest.mark.parametrize(
-    "basis, flags",
-    [
-        ("linear", {}),
-        ("linear", dict(damping=False, coulomb=True, offset=True)),
-        ("poly:2", dict(stiffness=True)),
-        ("trig:2", dict(coulomb=True, offset=True)),
-    ],
-)
+_CASES = [("linear", {}), ("linear", dict(damping=False, coulomb=True, offset=True)),
+          ("poly:2", dict(stiffness=True)), ("trig:2", dict(coulomb=True, offset=True))]
+
+
+# large non-linear bases (n >= 6) are slow to build and covered by n <= 3
+@pytest.mark.parametrize("n, basis, flags", [(n, b, f) for n in (1, 2, 3, 6, 7) for b, f in _CASES
+                                              if n < 6 or b == "linear"])
 def test_fast_regressor_equals_library_regressor(n, basis, flags):
-    if n >= 6 and basis != "linear":
-        pytest.skip("large non-linear bases: covered by n <= 3")
     reg = DynamicsInformedRegressor(n, basis, **flags)
     fast = FastRegressor(reg)
     rng = np.random.default_rng(n)

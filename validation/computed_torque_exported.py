@@ -126,7 +126,7 @@ def main(argv=None) -> str:
             progress.step(f"CTC with {label}: tracking RMSE {vec(1e3 * rmse)} mrad ({time.perf_counter() - t0:.1f} s)")
     n = cad.n
     header = ["model in the controller"] + [f"joint {j + 1} [mrad]" for j in range(n)] + ["all joints [mrad]",
-                                                                                         "max |e| [mrad]"]
+                                                                                         "max abs error [mrad]"]
     a, b, c = (rows[i][-2] for i in range(3))
     bar_chart(figure_path(name, args.out), [f"j{j + 1}" for j in range(n)],
               {k: 1e3 * v for k, v in rmse_all.items()}, ylabel="tracking RMSE [mrad]",

@@ -323,8 +323,9 @@ def sarcos(quick: bool, progress: Progress) -> dict:
         t0 = time.perf_counter()
         label = f"{method} {basis}"
         if method == "batch" and basis == "poly:2":
-            # the constrained batch fit with 1288 parameters did not finish in 25 minutes on this machine
-            # (cvxpy/Clarabel SDP); its unconstrained least-squares core is what fits in the time budget
+            # identify(train, "batch", basis="poly:2") (1288 parameters, cvxpy/Clarabel SDP) did not finish on
+            # this machine: killed after ~17 min (100 constraint states) and ~12 min (10 states); its
+            # unconstrained least-squares core (same regressor and normal equations) is what fits the budget
             reg = DynamicsInformedRegressor(ds.n, basis)
             theta = least_squares(reg.normal_equations(train.q, train.qd, train.qdd, train.tau))
             pred = reg.regressor(test.q, test.qd, test.qdd) @ theta
@@ -370,7 +371,9 @@ def sarcos_text(r: dict, quick: bool) -> list[str]:
         "The published figures train on the 44,484-row SARCOS training file, which we do not have, and test on "
         "this file; ours train on 70 % of this file and test on the remaining 30 % (later rows, partly other "
         "motions), so the comparison is indicative only. The GPML linear-regression baseline is the closest "
-        "like-for-like row for the linear basis.",
+        "like-for-like row for the linear basis. The constrained batch fit with the poly:2 basis (1288 parameters) "
+        "did not finish within ~15 minutes on this machine; the poly:2 row is its unconstrained least-squares "
+        "core (no M >= eps I constraints), which overfits 3114 rows.",
     ]
 
 

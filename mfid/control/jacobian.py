@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from mfid.errors import MfidError
+from mfid.errors import ControlError
 
 __all__ = [
     "ControlError",
@@ -46,8 +46,6 @@ __all__ = [
 ]
 
 
-class ControlError(MfidError, ValueError):
-    """A controller, estimator or scenario setting is invalid (gains, shapes, names)."""
 
 
 def _positive_int(value, name: str, minimum: int = 1) -> int:

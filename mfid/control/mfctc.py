@@ -66,6 +66,32 @@ _BILINEAR_MAX_ENTRIES = 20_000  # dense bilinear path of FastRegressor up to thi
 _BLAS_MIN_P = 64  # ForgettingRLS: BLAS symmetric (upper-triangle) path from this many parameters
 
 
+_THREAD_SETTERS = None
+
+
+def _blas_thread_setters() -> list:
+    """``openblas_set_num_threads_local`` of the OpenBLAS builds bundled with numpy and scipy
+    (found once; empty if absent).  The setting is per calling thread and is restored after use."""
+    global _THREAD_SETTERS
+    if _THREAD_SETTERS is None:
+        import ctypes
+        from pathlib import Path
+
+        import scipy
+
+        found = []
+        for mod, folder in ((np, "numpy.libs"), (scipy, "scipy.libs")):
+            for lib in sorted((Path(mod.__file__).parent.parent / folder).glob("*openblas*.so*")):
+                try:
+                    f = ctypes.CDLL(str(lib)).openblas_set_num_threads_local
+                except (OSError, AttributeError):
+                    continue
+                f.restype, f.argtypes = ctypes.c_int, [ctypes.c_int]
+                found.append(f)
+        _THREAD_SETTERS = found
+    return _THREAD_SETTERS
+
+
 def _sym_upper(A: np.ndarray) -> np.ndarray:
     """Symmetric matrix from the upper triangle of A."""
     U = np.triu(A)
@@ -372,12 +398,27 @@ class ForgettingRLS:
         return np.asarray(Y, dtype=float) @ self._theta
 
     def update(self, Y: np.ndarray, tau: np.ndarray) -> bool:
-        """One sample Y (n, p), tau (n,); returns whether theta and P changed."""
+        """One sample Y (n, p), tau (n,); returns whether theta and P changed.
+
+        For p >= 64 the BLAS calls run single-threaded (OpenBLAS's per-thread setting, restored
+        afterwards): with two threads on a busy 2-core machine a 7-DoF update took 33 ms
+        instead of 0.6 ms."""
         if self._Ps is None:
             Y = np.asarray(Y, dtype=float)
             if Y.ndim != 2:
                 raise ControlError(f"update expects Y of shape (n, p), got {Y.shape}")
             self._init(*Y.shape)
+        if not self._blas:
+            return self._update(Y, tau)
+        setters = _blas_thread_setters()
+        old = [f(1) for f in setters]
+        try:
+            return self._update(Y, tau)
+        finally:
+            for f, o in zip(setters, old):
+                f(o)
+
+    def _update(self, Y: np.ndarray, tau: np.ndarray) -> bool:
         Ps, lam, sig = self._Ps, self.lam, self._sigma
         if self._blas:
             A = _dsymm(1.0, Ps, Y.T, side=0, lower=0)  # P_s Y^T from the upper triangle

@@ -1,0 +1,151 @@
+"""Smoke tests of the validation scripts: each runs its `main(["--quick", "--out", tmp])` and the tables come out
+with the expected rows and columns (the full runs and their figures live in validation/results/).
+
+The quick modes are sized so that this whole file stays around a minute on a loaded 2-core machine.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+VALIDATION_DIR = Path(__file__).resolve().parents[1] / "validation"
+SHARED_DATA = (VALIDATION_DIR.parent / ".." / "shared" / "data").resolve()
+if str(VALIDATION_DIR) not in sys.path:
+    sys.path.insert(0, str(VALIDATION_DIR))  # the scripts import _common from their folder
+
+
+def _load(name: str):
+    """Import validation/<name>.py under a private module name (no clash with mfid.report etc.)."""
+    spec = importlib.util.spec_from_file_location(f"_validation_{name}", VALIDATION_DIR / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _tables(text: str) -> list[tuple[list[str], list[list[str]]]]:
+    """Markdown tables of `text` as (header, rows) of stripped cells; checks each row's width."""
+    tables, block = [], []
+    for line in text.splitlines() + [""]:
+        if line.startswith("|"):
+            block.append(line)
+            continue
+        if block:
+            cells = [[c.strip() for c in row.strip().strip("|").split("|")] for row in block]
+            header, sep, rows = cells[0], cells[1], cells[2:]
+            assert all(set(c) <= set("-") for c in sep), f"bad separator row {block[1]!r}"
+            for row in rows:
+                assert len(row) == len(header), f"row {row} has {len(row)} cells, header {len(header)}"
+            tables.append((header, rows))
+            block = []
+    return tables
+
+
+def _table_with(text: str, column: str):
+    found = [t for t in _tables(text) if column in t[0]]
+    assert found, f"no table with a column {column!r}"
+    return found[0]
+
+
+def _run(name: str, tmp_path: Path, *extra: str) -> str:
+    text = _load(name).main(["--quick", "--out", str(tmp_path), *extra])
+    assert isinstance(text, str) and text.startswith("# ")
+    assert (tmp_path / f"{name}_quick.md").read_text().strip() == text.strip()
+    return text
+
+
+def _pngs(tmp_path: Path) -> list[str]:
+    return sorted(p.name for p in tmp_path.glob("*.png"))
+
+
+def _float(cell: str) -> float:
+    return float(cell)
+
+
+def test_monte_carlo_crb(tmp_path):
+    text = _run("monte_carlo_crb", tmp_path)
+    header, rows = _table_with(text, "median efficiency")
+    assert header[:5] == ["estimator", "median efficiency", "min efficiency", "trace ratio tr(CRB)/sum MSE",
+                          "mean NEES / r"]
+    assert [r[0] for r in rows] == ["OLS", "WLS (noise from OLS residuals)", "WLS, true noise levels (oracle)"]
+    eff = {r[0]: _float(r[1]) for r in rows}
+    assert eff["WLS (noise from OLS residuals)"] > eff["OLS"]  # tenfold heteroscedastic noise
+    assert _pngs(tmp_path) == ["monte_carlo_crb_quick.png"]
+
+
+def test_exact_recovery(tmp_path):
+    text = _run("exact_recovery", tmp_path)
+    header, rows = _table_with(text, "base-parameter error")
+    assert {"robot", "method", "held-out torque error", "exported URDF vs model"} <= set(header)
+    col = {h: i for i, h in enumerate(header)}
+    methods = ["ols", "wls", "physical", "physical, Clarabel tol 1e-12"]
+    assert [(r[col["robot"]], r[col["method"]]) for r in rows] == [
+        (robot, m) for robot in ("ur5", "panda", "kinova", "z1") for m in methods]
+    for r in rows:
+        assert _float(r[col["held-out torque error"]]) < 1e-6  # quick logs: 2 s, still near exact
+        if r[col["method"]] == "physical":
+            assert _float(r[col["exported URDF vs model"]]) < 1e-9
+            assert _float(r[col["min pseudo-inertia eigenvalue"]]) >= 0
+    assert _pngs(tmp_path) == ["exact_recovery_quick.png"]
+
+
+def test_computed_torque_exported(tmp_path):
+    text = _run("computed_torque_exported", tmp_path)
+    header, rows = _table_with(text, "all joints [mrad]")
+    assert header[0] == "model in the controller" and len(header) == 1 + 6 + 2
+    assert [r[0] for r in rows] == ["(a) CAD URDF (no payload)", "(b) exported identified URDF + sidecar",
+                                    "(c) true model (payload included)"]
+    rmse = [_float(r[-2]) for r in rows]
+    assert rmse[2] < rmse[0]  # the true model tracks better than the CAD model
+    assert "(target 1e-09: met)" in text  # the exported URDF reproduces the identified model's torques
+    assert _pngs(tmp_path) == ["computed_torque_exported_quick.png"]
+
+
+def test_benchmark_identification(tmp_path):
+    text = _run("benchmark_identification", tmp_path)
+    header, rows = _table_with(text, "ratio to the reference loop")
+    assert header == ["stage", "time [s]", "per sample [us]", "ratio to the reference loop"]
+    stages = [r[0] for r in rows]
+    assert stages[0] == "reference: plain loop of pin.computeJointTorqueRegressor" and _float(rows[0][3]) == 1.0
+    assert "mfid: regressor + normal equations + base parameters + WLS" in stages
+    assert all(_float(r[1]) >= 0 for r in rows)
+    assert "10000 random states" in text
+
+
+def test_report(tmp_path):
+    text = _run("report", tmp_path)
+    header, rows = _table_with(text, "true model NRMSE (noise floor)")
+    assert header == ["robot", "noise", "OLS NRMSE", "WLS NRMSE", "physical NRMSE", "RLS NRMSE", "batch NRMSE",
+                      "true model NRMSE (noise floor)"]
+    assert [r[:2] for r in rows] == [["planar2", "low"], ["planar2", "high"]]
+    assert all(cell != "failed" for r in rows for cell in r)
+    header, rows = _table_with(text, "M PD fraction")
+    assert {"torque NRMSE", "base-param error", "M error", "C qd error", "G error", "fit [s]"} <= set(header)
+    assert [(r[1], r[2]) for r in rows] == [(lev, m) for lev in ("low", "high")
+                                           for m in ("OLS", "WLS", "physical", "RLS", "batch")]
+    assert _pngs(tmp_path) == [f"report_quick_{k}.png" for k in ("G", "M", "fit_s", "nrmse")]
+
+
+@pytest.mark.skipif(not (SHARED_DATA / "panda_gaz2019_exciting.csv.gz").is_file(),
+                    reason="the shared real logs (../shared/data) are not present beside the project")
+def test_real_logs(tmp_path):
+    text = _run("real_logs", tmp_path)
+    tables = _tables(text)
+    panda = _table_with(text, "joint 7")
+    labels = [r[0] for r in panda[1]]
+    for needed in ("CAD (URDF inertials, no friction)", "mfid OLS", "mfid WLS", "mfid physically consistent",
+                   "published, same log, last 30 % (Gaz et al. released model)",
+                   "published, Table IV, 10 other validation trajectories",
+                   "physically consistent beats the published same-data model?"):
+        assert needed in labels, needed
+    assert panda[0] == ["model"] + [f"joint {j}" for j in range(1, 8)] + ["mean"]
+    ur10 = next(t for t in tables if t[0][:2] == ["model", "quantity"])
+    assert len(ur10[0]) == 2 + 6
+    assert {"CAD (URDF inertials, no payload, no friction)", "mfid physically consistent"} <= {r[0] for r in ur10[1]}
+    assert "variance explained (test)" in {r[1] for r in ur10[1]}
+    sarcos = _table_with(text, "joint-1 SMSE")
+    assert "GPML Table 2.1: linear regression" in [r[0] for r in sarcos[1]]
+    assert _pngs(tmp_path) == [f"real_logs_quick_{k}.png" for k in ("panda", "sarcos", "ur10")]
