@@ -1,8 +1,12 @@
 """`mfid demo`: the pipeline on the built-in planar2 arm, end to end, with a printed summary.
 
-collect (excitation on the black-box plant) -> identify (kinematics-free RLS and constrained batch)
--> validate on the held-out last 30 % against Pinocchio's ground truth -> export model files -> a
-summary table and a figure of the held-out torques.
+1. control: the paper's model-free computed-torque controller (online Jacobian estimate, task-space
+   PID, RLS-learned dynamics) on scenario paper-b, beside PID with the estimated Jacobian;
+2. collect an excitation log on the black-box plant (the MF-CTC log carries an unmeasured
+   disturbance and moves slowly along one path: not identification data);
+3. identify (kinematics-free RLS and constrained batch; physical with the known kinematics), validate
+   on the held-out last 30 % against Pinocchio's ground truth, export the models (JSON, URDF);
+4. a summary table and figures (XY path of the controllers, held-out torques).
 """
 
 from __future__ import annotations
@@ -13,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mfid.collect import collect, format_collect_summary
+from mfid.collect import collect, format_collect_summary, run_scenario
+from mfid.export import export_urdf
 from mfid.identify import identify, prepare
 from mfid.models import ExtrapolationWarning
 from mfid.robots import load_robot
@@ -27,7 +32,30 @@ DEMO_FITS = (
     ("constrained batch, linear", "batch", "linear"),
     ("RLS, trig:2 basis", "rls", "trig:2"),
     ("constrained batch, trig:2", "batch", "trig:2"),
+    ("physical (LMI), known URDF", "physical", None),
 )
+#: controllers compared on paper-b
+DEMO_CONTROLLERS = (("PID, estimated Jacobian", "pid-jac"), ("model-free CTC (paper)", "mfctc"))
+
+
+def _path_figure(path: Path, runs: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    first = next(iter(runs.values()))
+    ax.plot(first.log["target"][:, 0], first.log["target"][:, 1], "k--", lw=1.5, label="target")
+    for label, run in runs.items():
+        ax.plot(run.log["true_x"][:, 0], run.log["true_x"][:, 1], lw=1, label=label)
+        ax2.semilogy(run.log["t"], np.linalg.norm(run.log["error"], axis=1) + 1e-12, lw=1, label=label)
+    ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.axis("equal"), ax.legend(fontsize=8)
+    ax2.set_xlabel("t [s]"), ax2.set_ylabel("|x_des - x| [m]"), ax2.legend(fontsize=8)
+    fig.suptitle("planar2, scenario paper-b (disturbance from t = 5 s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _figure(path: Path, t, tau, preds: dict) -> None:
@@ -57,6 +85,9 @@ def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     robot = load_robot("planar2")
+    runs = {label: run_scenario("paper-b", kind, seed=seed) for label, kind in DEMO_CONTROLLERS}
+    path_fig = out / "demo_paper_b.png"
+    _path_figure(path_fig, runs)
     ds, summary = collect(robot, "excite", duration=duration, seed=seed, noise_q=1e-5, noise_qd=1e-4,
                           noise_tau=0.01)
     summary["out"] = str(ds.write(out / "planar2_excite.parquet"))
@@ -64,27 +95,43 @@ def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict
     rows, preds, fits = [], {}, {}
     q, qd, qdd, tau = prepare(test)[:4]
     for label, method, basis in DEMO_FITS:
-        model = identify(train, method, basis=basis)
-        path = model.save(out / f"model_{method}_{basis.replace(':', '')}.json")
+        kw = {"basis": basis} if basis else {"robot": robot}
+        model = identify(train, method, **kw)
+        stem = f"model_{method}" + (f"_{basis.replace(':', '')}" if basis else "")
+        path = model.save(out / f"{stem}.json")
+        if method == "physical":
+            export_urdf(model, out / "planar2_identified.urdf")
         v = validate(model, test, robot)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
             preds[label] = model.inverse_dynamics(q, qd, qdd)
         fits[label] = {"model": str(path), "validation": v, "info": model.info}
-        rows.append((label, model.regressor.p, v["torque_nrmse"], v["ground_truth"], v["consistency"],
+        rows.append((label, model.info["parameters"], v["torque_nrmse"], v["ground_truth"], v["consistency"],
                      model.info["fit_time_s"]))
     fig = out / "demo_torques.png"
     _figure(fig, test.t[: q.shape[0]], tau, preds)
-    lines = ["mfid demo: planar2, the paper's 2-link arm (Table I)", "", "1. collect", format_collect_summary(summary),
-             "", f"2. identify on the first 70 % ({train.N} samples), validate on the last 30 % ({test.N} samples)",
-             "", f"{'model':<28} {'p':>3}  {'held-out NRMSE':>16}  {'M err':>7} {'C qd err':>8} {'G err':>7}"
-             f"  {'M > 0':>6}  {'skew':>8}  {'fit [s]':>7}"]
+    lines = ["mfid demo: planar2, the paper's 2-link arm (Table I)", "",
+             "1. control, scenario paper-b (task-space line, disturbance from t = 5 s, 10 s)",
+             f"{'controller':<28} {'RMSE after 1 s [mm]':>20} {'max error [mm]':>15} {'Jacobian error':>15}"
+             f" {'us per step':>12}"]
+    for label, run in runs.items():
+        sm = run.summary
+        jerr = sm.get("jacobian_error_median")
+        lines.append(f"{label:<28} {1e3 * sm['tracking_rmse_total_after_warmup']:>20.3f} "
+                     f"{1e3 * sm['tracking_max_error']:>15.3f} "
+                     f"{'-' if jerr is None else f'{100 * jerr:.2f} %':>15} {1e6 * sm['seconds_per_step']:>12.0f}")
+    lines += ["", "2. collect", format_collect_summary(summary), "",
+              f"3. identify on the first 70 % ({train.N} samples), validate on the last 30 % ({test.N} samples)",
+              "", f"{'model':<28} {'p':>3}  {'held-out NRMSE':>16}  {'M err':>7} {'C qd err':>8} {'G err':>7}"
+              f"  {'M > 0':>6}  {'skew':>8}  {'fit [s]':>7}"]
     for label, p, nrmse, gt, cons, fit_s in rows:
         lines.append(f"{label:<28} {p:>3}  {'/'.join(f'{x:.3f}' for x in nrmse):>16}  {gt['M_error']:>7.3f} "
                      f"{gt['Cqd_error']:>8.3f} {gt['G_error']:>7.3f}  {100 * cons['M_positive_definite_fraction']:>5.0f}%"
                      f"  {cons['skew_residual']:>8.1e}  {fit_s:>7.2f}")
     lines += ["", "NRMSE: torque RMSE / RMS per joint; errors of M, C qd, G relative to Pinocchio's at the held-out "
               "states;", "M > 0: held-out states with M positive definite; skew: ||N + N^T|| / ||dM/dt||, N = dM/dt - 2C.",
-              "", f"3. wrote models, the dataset and {fig} to {out}/",
+              "", f"4. wrote the models (JSON; URDF of the physical one), the dataset and the figures {path_fig.name}, "
+              f"{fig.name} to {out}/",
               f"done in {time.perf_counter() - t_start:.1f} s"]
-    return {"collect": summary, "fits": fits, "figure": str(fig), "text": "\n".join(lines)}
+    return {"control": {label: run.summary for label, run in runs.items()}, "collect": summary, "fits": fits,
+            "figures": [str(path_fig), str(fig)], "text": "\n".join(lines)}

@@ -117,13 +117,14 @@ def test_benchmark_identification(tmp_path):
 
 def test_report(tmp_path):
     text = _run("report", tmp_path)
-    header, rows = _table_with(text, "true model NRMSE (noise floor)")
+    header, rows = _table_with(text, "true model NRMSE (same data)")
     assert header == ["robot", "noise", "OLS NRMSE", "WLS NRMSE", "physical NRMSE", "RLS NRMSE", "batch NRMSE",
-                      "true model NRMSE (noise floor)"]
+                      "true model NRMSE (same data)", "true model pooled NRMSE"]
     assert [r[:2] for r in rows] == [["planar2", "low"], ["planar2", "high"]]
     assert all(cell != "failed" for r in rows for cell in r)
     header, rows = _table_with(text, "M PD fraction")
-    assert {"torque NRMSE", "base-param error", "M error", "C qd error", "G error", "fit [s]"} <= set(header)
+    assert {"torque NRMSE", "pooled NRMSE", "base-param error", "M error", "C qd error", "G error",
+            "fit [s]"} <= set(header)
     assert [(r[1], r[2]) for r in rows] == [(lev, m) for lev in ("low", "high")
                                            for m in ("OLS", "WLS", "physical", "RLS", "batch")]
     assert _pngs(tmp_path) == [f"report_quick_{k}.png" for k in ("G", "M", "fit_s", "nrmse")]

@@ -45,6 +45,10 @@ METHODS = ("ols", "wls", "physical")
 TARGET = 1e-8
 URDF_TARGET = 1e-9
 FRICTION = "viscous,coulomb,offset"
+#: PID bandwidth of the excitation [Hz]: collect()'s default 4 Hz makes the Panda and Kinova loops chatter
+#: (torque saturation, qdd ~1e3 rad/s^2); the ground-truth columns would still be exact, but 2 Hz gives the
+#: smooth excitation an identification experiment would use
+EXCITATION_BANDWIDTH_HZ = 2.0
 #: Clarabel settings for the tight physical fit (defaults are about 1e-8)
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12, "tol_ktratio": 1e-10}
 
@@ -56,7 +60,7 @@ def _rel(a, b) -> float:
 def noise_free_log(name: str, duration: float, seed: int, f_base: float) -> tuple[Dataset, dict]:
     """Ground-truth columns of a simulated excitation log as a Dataset (q, qd, qdd, tau exact)."""
     with robust_friction_flow():  # z1: see _common.robust_friction_flow (plant bug workaround)
-        log, summary = collect(name, duration=duration, seed=seed, f_base=f_base)
+        log, summary = collect(name, duration=duration, seed=seed, f_base=f_base, bandwidth_hz=EXCITATION_BANDWIDTH_HZ)
     ds = Dataset.from_arrays(q=log.true("q"), qd=log.true("qd"), qdd=log.true("qdd"), tau=log.true("tau"), t=log.t,
                              meta={"robot": name, "source": "simulated, ground-truth columns"})
     return ds, summary
@@ -153,7 +157,7 @@ def main(argv=None) -> str:
         "# Exact recovery from noise-free simulated logs",
         "",
         "Excitation logs on the black-box plant (Fourier series, 5 harmonics, base frequency "
-        f"{f_base:g} Hz, joint PID, 1 kHz, seed {args.seed}), durations "
+        f"{f_base:g} Hz, joint PID with a {EXCITATION_BANDWIDTH_HZ:g} Hz bandwidth, 1 kHz, seed {args.seed}), durations "
         + ", ".join(f"{r} {durations[r]:g} s" for r in ROBOTS)
         + "; identified from the ground-truth columns (true q, qd, qdd and applied torque) of the first 70 %, "
         f"scored on the last 30 %. Friction model {FRICTION} (the true offsets are zero). Errors are relative "

@@ -29,11 +29,14 @@ Run:  python validation/real_logs.py [--quick]
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
+from mfid.export import export_urdf
 from mfid.identify import identify, prepare
 from mfid.io import read_dataset
 from mfid.models import ExtrapolationWarning
@@ -43,8 +46,8 @@ from mfid.robots import load_robot
 from mfid.signals import accelerations
 from mfid.validation import validate
 
-from _common import (Progress, add_output_arguments, bar_chart, blas_threads, figure_path, markdown_table,
-                     output_name, shared, vec, write_result)
+from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
+                     figure_path, load_exported_urdf, markdown_table, output_name, shared, vec, write_result)
 
 FRICTION = "viscous,coulomb,offset"
 PANDA_FILE = "panda_gaz2019_exciting.csv.gz"
@@ -108,6 +111,13 @@ def panda(quick: bool, progress: Progress) -> dict:
         progress.step(f"Panda {label}: held-out RMSE {vec(rows[label])} N m ({fit_s:.1f} s)")
     out = {"rmse": rows, "cad": cad, "diag": diag, "train_N": train.N, "test_N": test.N, "N": raw.N, "dt": dt,
            "qdd": how, "trim": trim}
+    # the physically consistent model exported to URDF (+ sidecar) and loaded back by Pinocchio
+    with tempfile.TemporaryDirectory() as tmp:
+        path = export_urdf(models["physically consistent"], Path(tmp) / "panda_identified.urdf")
+        loaded, side = load_exported_urdf(path)
+        ref = _predict(models["physically consistent"], test.q, test.qd, test.qdd)
+        out["urdf_roundtrip"] = float(np.linalg.norm(exported_inverse_dynamics(loaded, side, test.q, test.qd, test.qdd)
+                                                     - ref) / np.linalg.norm(ref))
     # the same model without the last 0.4 s of the log (the filter's edge transient at the end)
     v = validate(models["physically consistent"], test.slice(0, test.N - trim), robot)
     out["end_trimmed"] = (np.array(v["torque_rmse"]), np.array(v["urdf_torque_rmse"]), v["samples"])
@@ -199,9 +209,17 @@ def panda_text(r: dict, quick: bool) -> list[str]:
                   f"samples; CAD on those: {vec(r['strict'][1])} N m)."]
     lines += [
         "",
-        "Kinematics-free RLS over the whole log (linear basis, lam = 1): one-step-ahead a-priori RMSE "
-        f"{vec(r['kf']['apriori'])} N m (after the first 10 %: {vec(r['kf']['apriori_after_warmup'])} N m): the "
-        "online prediction error of a model that has only seen the past samples.",
+        "Kinematics-free RLS over the whole log (linear basis, 308 parameters, lam = 1): one-step-ahead a-priori "
+        f"RMSE {vec(r['kf']['apriori'])} N m (after the first 10 %: {vec(r['kf']['apriori_after_warmup'])} N m): the "
+        "online prediction error of a model that has seen every earlier sample, up to the one before. Trained on "
+        "the first 70 % only, the same RLS and the constrained batch fit (rows above) predict the last 30 % much "
+        "worse although the test joint angles lie inside their training region: the log does not pin down the "
+        "kinematics-free parameters for motions it has not yet shown, and the online a-priori error profits from "
+        "adapting to the immediately preceding samples. With the URDF kinematics (physical rows) the same data "
+        "generalize.",
+        "",
+        f"The physically consistent model exported to URDF (+ friction sidecar) and loaded back with `load_robot` "
+        f"reproduces its torques on the test samples to {r['urdf_roundtrip']:.1e} (relative).",
         "",
         "Diagnostics of the physical fits (held-out states):",
         "",
@@ -306,6 +324,8 @@ def ur10_text(r: dict, quick: bool) -> list[str]:
               "(lag-1 close to 1): a systematic misfit, not noise. As the data README says, the logged torques "
               "lack the gravity load implied by the UR10's kinematics (near-static joint 2 logs a few N m where "
               "gravity needs tens): they are probably gravity-compensated controller torques or scaled currents. "
+              "A physically consistent model cannot follow them: links of positive mass have a gravity load "
+              "(its near-static G above), and the unconstrained OLS/WLS fits do not generalize either. "
               "This log checks that the toolkit reports a misfit clearly; it is not an accuracy benchmark."]
     return lines
 

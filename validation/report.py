@@ -44,6 +44,11 @@ DURATIONS = {"planar2": 20.0, "ur5": 15.0, "panda": 15.0, "z1": 10.0}
 LEVELS = {"low": (1e-5, 1e-4, 0.01), "high": (1e-4, 1e-3, 0.1)}
 TAU_SCALE = {"planar2": 1.0, "ur5": 5.0, "panda": 2.0, "z1": 1.0}
 FRICTION = "viscous,coulomb,offset"
+#: closed-loop bandwidth of the excitation PID [Hz].  WORKAROUND: collect()'s default 4 Hz (gains from
+#: diag M(q0)) makes the Panda and Kinova loops chatter at 1 kHz (true qdd RMS ~2000-3000 rad/s^2 on
+#: Panda joints 1 and 3, 25 % of the steps torque-saturated): their logs are then useless for
+#: identification from differentiated qdd.  At 2 Hz every log here is clean (no saturation).
+EXCITATION_BANDWIDTH_HZ = 2.0
 METHODS = ("OLS", "WLS", "physical", "RLS", "batch")
 PHYSICAL = ("OLS", "WLS", "physical")
 
@@ -62,17 +67,20 @@ def run_case(robot_name: str, level: str, duration: float, f_base: float, seed: 
     t0 = time.perf_counter()
     with robust_friction_flow():  # z1: see _common.robust_friction_flow (plant bug workaround)
         log, summary = collect(robot_name, duration=duration, noise_q=nq, noise_qd=nqd,
-                               noise_tau=ntau * TAU_SCALE[robot_name], seed=seed, f_base=f_base)
+                               noise_tau=ntau * TAU_SCALE[robot_name], seed=seed, f_base=f_base,
+                               bandwidth_hz=EXCITATION_BANDWIDTH_HZ)
     sim_s = time.perf_counter() - t0
     train, test = log.split(0.7)
     progress.note(f"{robot_name} {level}: simulated {duration:g} s log in {sim_s:.1f} s "
-                  f"({1e3 * summary['seconds_per_step']:.2f} ms per step)")
+                  f"({1e3 * summary['seconds_per_step']:.2f} ms per step, torque saturated at "
+                  f"{100 * summary['saturated_fraction']:.1f} % of the steps)")
     results = []
     for label in METHODS:
         method, kw = _method_kwargs(label, robot_name, robot)
         res = {"robot": robot_name, "noise": level, "method": label,
                "detail": kw.get("basis", FRICTION if label in PHYSICAL else ""), "sim_s": sim_s,
-               "duration": duration}
+               "duration": duration, "saturated": summary["saturated_fraction"],
+               "tracking": float(np.max(summary["tracking_rmse"]))}
         t0 = time.perf_counter()
         try:
             model = identify(train, method, **kw)
@@ -91,8 +99,10 @@ def run_case(robot_name: str, level: str, duration: float, f_base: float, seed: 
             progress.step(f"{robot_name} {level} {label}: CRASHED {res['error']}")
             continue
         g, c = v["ground_truth"], v["consistency"]
-        res.update({"nrmse": float(np.mean(v["torque_nrmse"])), "urdf_nrmse": float(np.mean(
-            np.asarray(v["urdf_torque_rmse"]) / np.asarray(v["torque_rms"]))),
+        rmse, rms, urdf = (np.asarray(v[k]) for k in ("torque_rmse", "torque_rms", "urdf_torque_rmse"))
+        res.update({"nrmse": float(np.mean(v["torque_nrmse"])), "urdf_nrmse": float(np.mean(urdf / rms)),
+            "pooled": float(np.linalg.norm(rmse) / np.linalg.norm(rms)),
+            "urdf_pooled": float(np.linalg.norm(urdf) / np.linalg.norm(rms)),
             "M": g["M_error"], "Cqd": g["Cqd_error"], "G": g["G_error"],
             "pd": c["M_positive_definite_fraction"], "rank": model.info.get("rank"),
             "p": model.info.get("parameters")})
@@ -116,26 +126,28 @@ def _fmt(x, spec=".3g"):
 
 
 def tables(results) -> tuple[str, str]:
-    header = ["robot", "noise", "method", "basis / friction", "rank/p", "torque NRMSE", "base-param error",
+    header = ["robot", "noise", "method", "basis / friction", "rank/p", "torque NRMSE", "pooled NRMSE",
+              "base-param error",
               "NEES", "M error", "C qd error", "G error", "M PD fraction", "PSD pseudo-inertias", "fit [s]"]
     rows = []
     for r in results:
         if "error" in r:
             rows.append([r["robot"], r["noise"], r["method"], r["detail"], "-", r["error"], "-", "-", "-", "-", "-",
-                         "-", "-", r["fit_s"]])
+                         "-", "-", "-", r["fit_s"]])
             continue
         rows.append([r["robot"], r["noise"], r["method"], r["detail"], f"{r['rank']}/{r['p']}", r["nrmse"],
-                     r.get("base_err", "-"), r.get("nees", "-"), r["M"], r["Cqd"], r["G"], r["pd"],
+                     r["pooled"], r.get("base_err", "-"), r.get("nees", "-"), r["M"], r["Cqd"], r["G"], r["pd"],
                      r.get("links", "-"), r["fit_s"]])
-    # pivot: NRMSE per case (rows) and method (columns), with the URDF's own NRMSE (the noise floor)
+    # pivot: NRMSE per case (rows) and method (columns), with the true model's NRMSE on the same data
     cases = list(dict.fromkeys((r["robot"], r["noise"]) for r in results))
-    piv_header = ["robot", "noise"] + [f"{m} NRMSE" for m in METHODS] + ["true model NRMSE (noise floor)"]
+    piv_header = ["robot", "noise"] + [f"{m} NRMSE" for m in METHODS] + ["true model NRMSE (same data)",
+                                                                           "true model pooled NRMSE"]
     piv = []
     for rob, lev in cases:
         sel = {r["method"]: r for r in results if (r["robot"], r["noise"]) == (rob, lev)}
-        floor = next((r["urdf_nrmse"] for r in sel.values() if "urdf_nrmse" in r), None)
+        ok = [r for r in sel.values() if "urdf_nrmse" in r]
         piv.append([rob, lev] + [sel[m]["nrmse"] if m in sel and "nrmse" in sel[m] else "failed" for m in METHODS]
-                   + [floor if floor is not None else "-"])
+                   + ([ok[0]["urdf_nrmse"], ok[0]["urdf_pooled"]] if ok else ["-", "-"]))
     return markdown_table(header, rows), markdown_table(piv_header, piv)
 
 
@@ -185,12 +197,13 @@ def main(argv=None) -> str:
     full_table, pivot = tables(results)
     figs = figures(results, name, args.out)
     failed = [f"{r['robot']} {r['noise']} {r['method']}" for r in results if "error" in r]
-    sim = {(r["robot"], r["noise"]): r["sim_s"] for r in results}
+    sim = {(r["robot"], r["noise"]): (r["sim_s"], r["saturated"], r["tracking"]) for r in results}
     text = "\n".join([
         "# Validation report: identification methods on simulated arms" + (" (QUICK)" if args.quick else ""),
         "",
         "Excitation logs on the black-box plant (Fourier series, 5 harmonics, base frequency "
-        f"{f_base:g} Hz, joint PID, 1 kHz, seed {args.seed}): "
+        f"{f_base:g} Hz, joint PID with a {EXCITATION_BANDWIDTH_HZ:g} Hz closed-loop bandwidth (collect's default 4 Hz "
+        f"makes the Panda loop chatter), 1 kHz, seed {args.seed}): "
         + ", ".join(f"{r} {durations[r]:g} s" for r in robots)
         + (" (z1 is short because its stiff-friction plant costs ~2-4 ms per step)" if "z1" in robots else "")
         + ". Noise std (q [rad], qd [rad/s], tau [N m] x robot scale "
@@ -200,9 +213,13 @@ def main(argv=None) -> str:
         "70 %, scored on the last 30 %. Physical methods: URDF kinematics, friction " + FRICTION
         + "; RLS: linear basis, lam = 1; batch: linear basis (trig:2 on planar2), M(q) >= 1e-6 I on the training "
         "states. Errors relative (Frobenius / 2-norm over up to 2000 held-out true states). NRMSE = RMSE / RMS of "
-        "the measured torque, mean over joints; the true model's NRMSE on the same data is the floor set by the "
-        "noise and by differentiating qd. NEES = e^T Sigma^-1 e / r with the fit's own covariance (about 1 when "
-        "the Cramér-Rao bound describes the error).",
+        "the measured torque, mean over joints (dominated by the light wrist joints, whose torques are close to the "
+        "noise); pooled NRMSE = ||RMSE|| / ||RMS|| over the joints (dominated by the heavy ones). The true model "
+        "evaluated on the same measured data shows what the noise and the differentiated qd allow: a fit can go "
+        "slightly below it by absorbing part of the qdd filter's bias. NEES = e^T Sigma^-1 e / r with the fit's own "
+        "covariance: about 1 when the Cramér-Rao bound describes the error; far above 1 the error is a bias (here "
+        "mostly from qdd differentiated from the noisy qd: errors in the variables, which the torque-noise CRB does "
+        "not cover).",
         "",
         "## Held-out torque NRMSE per method",
         "",
@@ -214,8 +231,11 @@ def main(argv=None) -> str:
         "",
         ("Every case ran." if not failed else "Failed cases (reported, not hidden): " + ", ".join(failed) + "."),
         "",
-        "Simulation time per log: " + ", ".join(f"{r} {lev} {s:.0f} s" for (r, lev), s in sim.items())
-        + f". Total {progress.elapsed():.0f} s.",
+        "Logs (simulation time; fraction of torque-saturated steps; worst joint's PID tracking RMSE): "
+        + ", ".join(f"{r} {lev} {s:.0f} s, {100 * sat:.1f} %, {trk:.3g} rad" for (r, lev), (s, sat, trk) in sim.items())
+        + f". Total {progress.elapsed():.0f} s."
+        + (" On z1 the last joint (inertia ~1e-3 kg m^2 against its URDF Coulomb friction) sticks and slips under the "
+           "PID: the worst tracking RMSE is that joint's." if "z1" in robots else ""),
         "",
         "Figures: " + ", ".join(f"`{p.name}`" for p in figs) + ".",
         "",
