@@ -76,6 +76,7 @@ def _cmd_collect(args) -> int:
         noise_x=args.noise_x,
         scenario=args.scenario,
         seed=args.seed,
+        **({"optimize": True} if args.optimize else {}),
     )
     path = ds.write(args.out)
     summary["out"] = str(path)
@@ -182,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-qd", type=float, default=0.0, help="std of velocity noise [rad/s]")
     p.add_argument("--noise-tau", type=float, default=0.0, help="std of torque noise [N m]")
     p.add_argument("--noise-x", type=float, default=0.0, help="std of end-effector position noise [m]")
+    p.add_argument("--optimize", action="store_true",
+                   help="excite: optimise the Fourier coefficients for the condition number of the base "
+                        "regressor (SLSQP, 2 starts; about a minute for planar2, a few for 6-7 DoF)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--out", required=True, help="output file (.csv, .csv.gz or .parquet)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

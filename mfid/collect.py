@@ -81,17 +81,18 @@ def run_excitation(
     max_velocity: float = 2.0,
     bandwidth_hz: float = 4.0,
     plant_kwargs: dict | None = None,
+    trajectory=None,
 ):
-    """Track a random Fourier excitation with joint PID on the plant.
+    """Track a Fourier excitation (random, or the given `trajectory`) with joint PID on the plant.
 
-    max_velocity [rad/s] caps the URDF velocity limits for the excitation.
+    max_velocity [rad/s] caps the URDF velocity limits for the random excitation.
     Returns a dict of arrays: t (N,), q, qd, tau (measured), q_des, x, and true_q, true_qd,
     true_qdd, true_tau (applied torque) (N, n); plus the trajectory and the gains.
     """
     rng_traj, _ = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     vel = np.minimum(robot.velocity_limit, max_velocity)
-    traj = random_fourier_trajectory(robot.lower, robot.upper, vel, rng=rng_traj, harmonics=harmonics,
-                                     f_base=f_base)
+    traj = trajectory if trajectory is not None else random_fourier_trajectory(
+        robot.lower, robot.upper, vel, rng=rng_traj, harmonics=harmonics, f_base=f_base)
     q0, qd0, _ = traj.evaluate(0.0)
     kp, kd, ki = gains_from_inertia(np.diag(robot.mass_matrix(q0)), bandwidth_hz=bandwidth_hz)
     plant = Plant(robot, dt=dt, q0=q0, qd0=qd0, noise=noise, seed=seed + 1, **(plant_kwargs or {}))
@@ -388,6 +389,7 @@ def collect(
     noise_x: float = 0.0,
     seed: int = 0,
     qdd_cutoff_hz: float | None = "auto",
+    optimize: bool = False,
     **excitation_kwargs,
 ):
     """Simulate `robot` (name, URDF path or Robot) under `controller` and return (Dataset, summary).
@@ -418,6 +420,12 @@ def collect(
                         "'excite' tracks a random Fourier trajectory")
     rob = robot if isinstance(robot, Robot) else load_robot(robot)
     noise = Noise(q=noise_q, qd=noise_qd, tau=noise_tau, x=noise_x)
+    design = None
+    if optimize:
+        from mfid.excitation_design import optimize_excitation
+
+        traj, design = optimize_excitation(rob, seed=seed, starts=2, max_iter=30)
+        excitation_kwargs["trajectory"] = traj
     run = run_excitation(rob, duration=duration, dt=dt, noise=noise, seed=seed, **excitation_kwargs)
     log = run["log"]
     qdd, qdd_method = _qdd(log, noise_q, noise_qd, qdd_cutoff_hz)
@@ -439,6 +447,8 @@ def collect(
         "gains": {k: v.tolist() for k, v in run["gains"].items()},
         "mfid_version": __version__,
     }
+    if design is not None:
+        meta["excitation_design"] = {k: v for k, v in design.items() if k != "runs"}
     ds = Dataset.from_arrays(t=log["t"], q=log["q"], qd=log["qd"], qdd=qdd, tau=log["tau"], x=log["x"],
                              q_des=log["q_des"], extra=extra, meta=meta)
     err = log["q_des"] - log["true_q"]
@@ -458,6 +468,8 @@ def collect(
         "real_time_factor": dt / run["seconds_per_step"],
         "qdd": qdd_method,
     }
+    if design is not None:
+        summary["excitation_design"] = design
     return ds, summary
 
 
@@ -548,6 +560,10 @@ def format_collect_summary(s: dict) -> str:
                      f"{s['tracking_rmse_total_after_warmup']:.3g} after {s['warmup']:g} s"
                      + ("  DIVERGED" if s.get("diverged") else ""))
     lines.append(f"  torque RMS per joint [N m]:    {fmt(s['tau_rms'])}  saturated {100 * s['saturated_fraction']:.1f} % of steps")
+    if s.get("excitation_design"):
+        d = s["excitation_design"]
+        lines.append(f"  optimised excitation: cond(W_b) {', '.join(f'{r['initial']:.3g} -> {r['optimised']:.3g}' for r in d['runs'])} "
+                     f"(base rank {d['base_rank']}, {d['seconds']:.0f} s)")
     if s.get("jacobian_error_median") is not None:
         lines.append(f"  Jacobian estimate error: median {100 * s['jacobian_error_median']:.2g} %, "
                      f"90th percentile {100 * s['jacobian_error_p90']:.2g} %")

@@ -26,3 +26,12 @@ def test_criteria():
     assert excitation_criterion(W, "logdet") == pytest.approx(-np.linalg.slogdet(W.T @ W / 50)[1])
     with pytest.raises(mfid.MfidError, match="criterion"):
         excitation_criterion(W, "nope")
+
+
+def test_collect_with_optimised_excitation():
+    from mfid.collect import collect
+
+    ds, summary = collect("planar2", duration=1.0, optimize=True, seed=2)
+    design = summary["excitation_design"]
+    assert design["best"] < min(r["initial"] for r in design["runs"])
+    assert ds.meta["excitation_design"]["base_rank"] == design["base_rank"]
