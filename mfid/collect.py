@@ -562,8 +562,8 @@ def format_collect_summary(s: dict) -> str:
     lines.append(f"  torque RMS per joint [N m]:    {fmt(s['tau_rms'])}  saturated {100 * s['saturated_fraction']:.1f} % of steps")
     if s.get("excitation_design"):
         d = s["excitation_design"]
-        lines.append(f"  optimised excitation: cond(W_b) {', '.join(f'{r['initial']:.3g} -> {r['optimised']:.3g}' for r in d['runs'])} "
-                     f"(base rank {d['base_rank']}, {d['seconds']:.0f} s)")
+        starts = ", ".join(f"{r['initial']:.3g} -> {r['optimised']:.3g}" for r in d["runs"])
+        lines.append(f"  optimised excitation: cond(W_b) {starts} (base rank {d['base_rank']}, {d['seconds']:.0f} s)")
     if s.get("jacobian_error_median") is not None:
         lines.append(f"  Jacobian estimate error: median {100 * s['jacobian_error_median']:.2g} %, "
                      f"90th percentile {100 * s['jacobian_error_p90']:.2g} %")

@@ -32,7 +32,7 @@ from mfid.plant import Plant
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 from mfid.robots import load_robot
 
-from _common import add_output_arguments, figure_path, markdown_table, output_name, write_result
+from _common import add_output_arguments, blas_threads, figure_path, markdown_table, output_name, write_result
 
 LABELS = {"pid": "PID (identity J)", "pid-jac": "PID (estimated J)", "mfctc": "MF-CTC", "ctc": "analytic CTC",
           "pid-fixedJ": "PID (fixed J)"}
@@ -164,8 +164,9 @@ def cost_table(steps, rls_updates, lib_updates):
             sec, done = _time_controller(rob, sc, kind, steps)
             times[kind] = sec
             print(f"  {label}: {kind} {1e6 * sec:.1f} us/step over {done} steps", flush=True)
-        rls_s = _time_rls(n, p, rls_updates, rng)
-        lib_s = _time_rls(n, p, lib_updates, rng, kind="floor")
+        with blas_threads(1):  # ForgettingRLS does this itself for p >= 64; the library RLS does not
+            rls_s = _time_rls(n, p, rls_updates, rng)
+            lib_s = _time_rls(n, p, lib_updates, rng, kind="floor")
         times["rls"], times["rls-lib"] = rls_s, lib_s
         raw.append(dict(label=label, n=n, m=m, p=p, times=times))
         cell = lambda k: f"{flops(k, n, m, p):.3g} / {1e6 * times[k]:.1f}" if k in times else "-"  # noqa: E731
@@ -311,6 +312,12 @@ def _cost_figure(path, raw, recall_raw):
 
 
 # ----------------------------------------------------------------------------- claims
+def _window_rmse(run, t0, t1):
+    t = run.log["t"]
+    sel = (t >= t0) & (t < t1)
+    return float(np.sqrt(np.mean(np.sum(run.log["error"][sel] ** 2, axis=1))))
+
+
 def _agree(ok: bool, partly: bool = False) -> str:
     return "yes" if ok else ("partly" if partly else "**no**")
 
@@ -322,11 +329,17 @@ def claims(runs, cost_raw, recall_raw):
         a, b = runs[("paper-a", g, "pid")], runs[("paper-a", g, "pid-jac")]
         gain = 100 * (1 - _rmse(b) / _rmse(a))
         ratio = _ctrl_us(b) / _ctrl_us(a)
-        close = abs(gain - 32) <= 16 and 1.4 <= ratio <= 4.2
+        close = abs(gain - 32) <= 16 and 2.1 <= ratio <= 3.5  # +-50 % of 32 %, +-25 % of 2.8x
         rows.append([f"paper-a {g}: Jacobian estimation improves tracking by 32 % at 2.8x the compute",
                      f"RMSE {1e3 * _rmse(a):.2f} -> {1e3 * _rmse(b):.2f} mm ({gain:+.0f} %), "
                      f"compute {_ctrl_us(a):.0f} -> {_ctrl_us(b):.0f} us/step ({ratio:.2f}x)",
                      _agree(close, gain > 0)])
+    gains = [100 * (1 - _rmse(runs[("paper-a", g, "pid-jac")]) / _rmse(runs[("paper-a", g, "pid")]))
+             for g in ("A1", "A2", "axes")]
+    ratios = [_ctrl_us(runs[("paper-a", g, "pid-jac")]) / _ctrl_us(runs[("paper-a", g, "pid")]) for g in ("A1", "A2", "axes")]
+    notes.append(f"paper-a: Jacobian estimation changes the RMSE by {min(gains):+.0f} % to {max(gains):+.0f} % depending on "
+                 f"the gain set (paper: 32 %), at {min(ratios):.2f}-{max(ratios):.2f}x the controller time per step "
+                 "(paper: 2.8x; our time is mostly interpreter overhead, the flop ratio is in the cost table).")
     # 1b. the same on paper-b
     a, b = runs[("paper-b", None, "pid")], runs[("paper-b", None, "pid-jac")]
     gain = 100 * (1 - _rmse(b) / _rmse(a))
@@ -345,16 +358,24 @@ def claims(runs, cost_raw, recall_raw):
     # 3. analytic CTC beats MF-CTC
     for sc in ("paper-b", "paper-c"):
         mf, ctc = runs[(sc, None, "mfctc")], runs[(sc, None, "ctc")]
-        unit, k = ("mm", 1e3) if sc == "paper-b" else ("mrad", 1e3)
+        k = 1e3
+        unit = "mm" if sc == "paper-b" else "mrad"
+        extra = ""
+        if sc == "paper-b" and mf.log["t"][-1] > 5.0:
+            extra = (f"; before the disturbance (1-5 s): CTC {k * _window_rmse(ctc, 1.0, 5.0):.3g} vs MF-CTC "
+                     f"{k * _window_rmse(mf, 1.0, 5.0):.3g} mm")
         rows.append([f"{sc}: analytic CTC beats MF-CTC" + (" (must show: MF-CTC within 2x CTC)" if sc == "paper-c" else ""),
                      f"RMSE after 1 s: CTC {k * _rmse(ctc):.3g} vs MF-CTC {k * _rmse(mf):.3g} {unit} "
-                     f"(MF-CTC / CTC = {_rmse(mf) / _rmse(ctc):.3g})", _agree(_rmse(ctc) < _rmse(mf))])
+                     f"(MF-CTC / CTC = {_rmse(mf) / _rmse(ctc):.3g}){extra}", _agree(_rmse(ctc) < _rmse(mf))])
         if _rmse(ctc) >= _rmse(mf):
+            why = ("the analytic CTC knows the rigid-body dynamics but not the disturbance torque [0.5 sin 2t, 0.3 cos 3t] "
+                   "from t = 5 s, which MF-CTC's RLS (memory 50 ms at lam = 0.98) absorbs into its model; MF-CTC also "
+                   "keeps the PID feedback J^T F on top of its feed-forward" if sc == "paper-b" else
+                   "the analytic CTC has the exact dynamics, so its residual comes from its outer loop "
+                   "(Kp = 50 1/s^2, Kd = 10 1/s) acting on the discretisation error; MF-CTC's learned feed-forward "
+                   "plus the PID feedback leaves less; not investigated further")
             notes.append(f"On {sc} MF-CTC tracks better than the analytic CTC ({k * _rmse(mf):.3g} vs "
-                         f"{k * _rmse(ctc):.3g} {unit}): the paper's ranking CTC > MF-CTC does not hold here. The "
-                         "analytic CTC uses its scenario's outer-loop gains on exact dynamics, whereas MF-CTC adds the "
-                         "PID feedback J^T F on top of a learned feed-forward (and the learned model absorbs the "
-                         "unmodelled disturbance on paper-b).")
+                         f"{k * _rmse(ctc):.3g} {unit}): we do not reproduce the paper's ranking CTC > MF-CTC ({why}).")
     # 4. cost scaling
     ns = [c["n"] for c in cost_raw]
     ps = [c["p"] for c in cost_raw]
@@ -366,14 +387,16 @@ def claims(runs, cost_raw, recall_raw):
     rows.append(["PID arithmetic cost O(n)",
                  f"flops 2nm + 20m = {flops('pid-fixedJ', 2, 2, 0):.0f} -> {flops('pid-fixedJ', 7, 3, 0):.0f} (n = 2 -> 7); "
                  f"measured {1e6 * t('pid-fixedJ')[0]:.0f} -> {1e6 * t('pid-fixedJ')[-1]:.0f} us, exponent in n {k_pid:.2f}",
-                 _agree(k_pid <= 1.3)])
+                 "yes (flops); measured time is overhead-bound" if k_pid <= 1.3 else "**no**"])
     rows.append(["CTC arithmetic cost O(n^2)",
                  f"matrix form 4n^2 + n flops; ours runs RNEA (O(n)); measured {1e6 * t('ctc')[0]:.0f} -> "
-                 f"{1e6 * t('ctc')[-1]:.0f} us, exponent in n {k_ctc:.2f}", _agree(k_ctc <= 2.3)])
+                 f"{1e6 * t('ctc')[-1]:.0f} us, exponent in n {k_ctc:.2f}",
+                 "yes (flops; RNEA is even O(n)); measured time is overhead-bound" if k_ctc <= 2.3 else "**no**"])
     rows.append(["RLS arithmetic cost O(p^2)",
                  f"Kalman update ~ 3np^2 + 3n^2p (+ floor 8p^3/(3K)); p = {ps} for n = {ns}; measured "
                  f"{', '.join(f'{1e6 * x:.0f}' for x in t('rls'))} us; exponent in p (p >= 64) {k_rls:.2f} "
-                 f"(flop formula {k_rls_fl:.2f}: n grows with p)", _agree(k_rls <= 2.6, k_rls <= 3.0)])
+                 f"(flop formula {k_rls_fl:.2f}: n grows with p)",
+                 "partly: O(p^2) per output, O(n p^2) per update; measured growth slower" if k_rls <= 2.6 else "**no**"])
     notes.append(f"Cost: the RLS update grows like p^{k_rls:.1f} across the arms, not p^2, because the number of joints n "
                  "grows with p (p ~ 6 n^2 for the linear dynamics-informed basis): the update costs O(n p^2) = O(n^5). "
                  "Below ~100 parameters interpreter overhead (a few us per numpy call) dominates every controller, so "
