@@ -81,7 +81,7 @@ def test_exact_recovery(tmp_path):
     header, rows = _table_with(text, "base-parameter error")
     assert {"robot", "method", "held-out torque error", "exported URDF vs model"} <= set(header)
     col = {h: i for i, h in enumerate(header)}
-    methods = ["ols", "wls", "physical", "physical, Clarabel tol 1e-12"]
+    methods = ["ols", "wls", "physical", "physical, Clarabel tol 1e-11"]
     assert [(r[col["robot"]], r[col["method"]]) for r in rows] == [
         (robot, m) for robot in ("ur5", "panda", "kinova", "z1") for m in methods]
     for r in rows:

@@ -50,7 +50,8 @@ FRICTION = "viscous,coulomb,offset"
 #: smooth excitation an identification experiment would use
 EXCITATION_BANDWIDTH_HZ = 2.0
 #: Clarabel settings for the tight physical fit (defaults are about 1e-8)
-TIGHT_CLARABEL = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12, "tol_ktratio": 1e-10}
+#: (1e-12 made Clarabel stop "optimal_inaccurate" on kinova, and the SCS fallback is less accurate)
+TIGHT_CLARABEL = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}
 
 
 def _rel(a, b) -> float:
@@ -95,19 +96,20 @@ def run(robots, duration: float, f_base: float, seed: int, progress: Progress, t
                 e_urdf = _rel(exported_inverse_dynamics(loaded, side, test.q, test.qd, test.qdd), pred)
             ok = e_base <= TARGET and e_tau <= TARGET and (method != "physical" or (e_urdf <= URDF_TARGET
                                                                                      and min_eig >= 0))
+            solver = (f"{model.info['solver']} {model.info['status']}" if method == "physical" else "closed form")
             rows.append([name, friction, f"{train.N}/{test.N}", method, f"{model.info['rank']}/{model.info['parameters']}",
-                         model.info["condition_number_normalized"], e_base, e_tau, min_eig,
+                         model.info["condition_number_normalized"], solver, e_base, e_tau, min_eig,
                          e_urdf if method == "physical" else "-", fit_s, "yes" if ok else "NO"])
             progress.step(f"{name} {method}: base error {e_base:.2e}, held-out torque error {e_tau:.2e}"
                           + (f", URDF round trip {e_urdf:.2e}" if method == "physical" else "")
                           + f" (simulated {duration:g} s in {sim_s:.1f} s, fit {fit_s:.1f} s)")
         rows.append(_tight_physical(robot, name, friction, train, test))
-        progress.step(f"{name} {rows[-1][3]}: base error {rows[-1][6]:.2e}, held-out torque error {rows[-1][7]:.2e}")
+        progress.step(f"{name} {rows[-1][3]}: base error {rows[-1][7]:.2e}, held-out torque error {rows[-1][8]:.2e}")
     return rows
 
 
 def _tight_physical(robot, name, friction, train, test):
-    """The physically consistent fit through the estimator API with Clarabel tolerances 1e-12.
+    """The physically consistent fit through the estimator API with Clarabel tolerances 1e-11.
 
     identify() solves with Clarabel's default tolerances (about 1e-8) and has no argument to pass
     solver options; on an ill-conditioned log (kinova, cond ~ 6e4) that tolerance shows in the
@@ -124,8 +126,9 @@ def _tight_physical(robot, name, friction, train, test):
     e_tau = _rel(reg.regressor(test.q, test.qd, test.qdd) @ est.parameters_, test.tau)
     min_eig = float(est.pseudo_inertia_eigenvalues_.min())
     ok = e_base <= TARGET and e_tau <= TARGET and min_eig >= 0
-    return [name, friction, f"{train.N}/{test.N}", "physical, Clarabel tol 1e-12", f"{base.rank}/{reg.p}",
-            est.condition_number_normalized_, e_base, e_tau, min_eig, "-", fit_s, "yes" if ok else "NO"]
+    return [name, friction, f"{train.N}/{test.N}", "physical, Clarabel tol 1e-11", f"{base.rank}/{reg.p}",
+            est.condition_number_normalized_, " then ".join(f"{a} {b}" for a, b in est.attempts_), e_base, e_tau,
+            min_eig, "-", fit_s, "yes" if ok else "NO"]
 
 
 def main(argv=None) -> str:
@@ -144,14 +147,14 @@ def main(argv=None) -> str:
     with blas_threads(1), tempfile.TemporaryDirectory() as tmp:
         for r in ROBOTS:
             rows += run([r], durations[r], f_base, args.seed, progress, Path(tmp))
-    header = ["robot", "URDF friction", "train/test samples", "method", "rank/p", "cond (normalized)",
+    header = ["robot", "URDF friction", "train/test samples", "method", "rank/p", "cond (normalized)", "solver",
               "base-parameter error", "held-out torque error", "min pseudo-inertia eigenvalue",
               "exported URDF vs model", "fit [s]", f"all <= {TARGET:g}"]
     failed = [f"{r[0]} {r[3]}" for r in rows if r[-1] != "yes"]
-    labels = [f"{r[0]}\n{r[3].replace(', Clarabel tol 1e-12', ' (tol 1e-12)')}" for r in rows]
+    labels = [f"{r[0]}\n{r[3].replace(', Clarabel tol 1e-11', ' (tol 1e-11)')}" for r in rows]
     bar_chart(figure_path(name, args.out), labels,
-              {"base parameters": [r[6] for r in rows], "held-out torques": [r[7] for r in rows],
-               "exported URDF vs model": [r[9] if r[3] == "physical" else np.nan for r in rows]},
+              {"base parameters": [r[7] for r in rows], "held-out torques": [r[8] for r in rows],
+               "exported URDF vs model": [r[10] if r[3] == "physical" else np.nan for r in rows]},
               ylabel="relative error", title="Exact recovery from noise-free logs", log=True)
     text = "\n".join([
         "# Exact recovery from noise-free simulated logs",
@@ -173,7 +176,7 @@ def main(argv=None) -> str:
         "The physically consistent fit is an interior-point (Clarabel) solution: `identify(..., 'physical')` "
         "uses Clarabel's default tolerances (about 1e-8), which cap its accuracy at about 1e-9 to 1e-8 relative "
         "and more on ill-conditioned logs; identify() has no argument to tighten them. The row 'physical, "
-        "Clarabel tol 1e-12' is the same estimator called through `PhysicallyConsistentLeastSquares` with "
+        "Clarabel tol 1e-11' is the same estimator called through `PhysicallyConsistentLeastSquares` with "
         f"solver_options {TIGHT_CLARABEL}: the remaining error is then the round-off of the normal equations "
         "(about machine epsilon times the squared condition number).",
         "",

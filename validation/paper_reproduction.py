@@ -11,7 +11,7 @@ regressors of the controller's size p, and adaptive recall (MF-CTC ``recall_thre
 
 Every claim is printed next to our measurement with a column "agree?"; where we disagree we say so.
 
-Run:  python validation/paper_reproduction.py            (about 5 min; writes validation/results/paper_reproduction.md
+Run:  python validation/paper_reproduction.py            (about 70 s; writes validation/results/paper_reproduction.md
                                                            and paper_*.png)
       python validation/paper_reproduction.py --quick    (short runs: paper_reproduction_quick.md, paper_*_quick.png)
 """
@@ -360,13 +360,15 @@ def claims(runs, cost_raw, recall_raw):
         mf, ctc = runs[(sc, None, "mfctc")], runs[(sc, None, "ctc")]
         k = 1e3
         unit = "mm" if sc == "paper-b" else "mrad"
-        extra = ""
+        extra, verdict = "", _agree(_rmse(ctc) < _rmse(mf))
+        pre = None
         if sc == "paper-b" and mf.log["t"][-1] > 5.0:
-            extra = (f"; before the disturbance (1-5 s): CTC {k * _window_rmse(ctc, 1.0, 5.0):.3g} vs MF-CTC "
-                     f"{k * _window_rmse(mf, 1.0, 5.0):.3g} mm")
+            pre = (_window_rmse(ctc, 1.0, 5.0), _window_rmse(mf, 1.0, 5.0))
+            extra = f"; before the disturbance (1-5 s): CTC {k * pre[0]:.3g} vs MF-CTC {k * pre[1]:.3g} mm"
+            verdict += f" after 1 s; {'yes' if pre[0] < pre[1] else 'no'} before the disturbance (1-5 s)"
         rows.append([f"{sc}: analytic CTC beats MF-CTC" + (" (must show: MF-CTC within 2x CTC)" if sc == "paper-c" else ""),
                      f"RMSE after 1 s: CTC {k * _rmse(ctc):.3g} vs MF-CTC {k * _rmse(mf):.3g} {unit} "
-                     f"(MF-CTC / CTC = {_rmse(mf) / _rmse(ctc):.3g}){extra}", _agree(_rmse(ctc) < _rmse(mf))])
+                     f"(MF-CTC / CTC = {_rmse(mf) / _rmse(ctc):.3g}){extra}", verdict])
         if _rmse(ctc) >= _rmse(mf):
             why = ("the analytic CTC knows the rigid-body dynamics but not the disturbance torque [0.5 sin 2t, 0.3 cos 3t] "
                    "from t = 5 s, which MF-CTC's RLS (memory 50 ms at lam = 0.98) absorbs into its model; MF-CTC also "
@@ -374,6 +376,9 @@ def claims(runs, cost_raw, recall_raw):
                    "the analytic CTC has the exact dynamics, so its residual comes from its outer loop "
                    "(Kp = 50 1/s^2, Kd = 10 1/s) acting on the discretisation error; MF-CTC's learned feed-forward "
                    "plus the PID feedback leaves less; not investigated further")
+            if pre is not None and pre[0] < pre[1]:
+                why += (f"; without the disturbance (1-5 s) the paper's ranking does hold: CTC {k * pre[0]:.3g} vs "
+                        f"MF-CTC {k * pre[1]:.3g} mm")
             notes.append(f"On {sc} MF-CTC tracks better than the analytic CTC ({k * _rmse(mf):.3g} vs "
                          f"{k * _rmse(ctc):.3g} {unit}): we do not reproduce the paper's ranking CTC > MF-CTC ({why}).")
     # 4. cost scaling
@@ -397,10 +402,12 @@ def claims(runs, cost_raw, recall_raw):
                  f"{', '.join(f'{1e6 * x:.0f}' for x in t('rls'))} us; exponent in p (p >= 64) {k_rls:.2f} "
                  f"(flop formula {k_rls_fl:.2f}: n grows with p)",
                  "partly: O(p^2) per output, O(n p^2) per update; measured growth slower" if k_rls <= 2.6 else "**no**"])
-    notes.append(f"Cost: the RLS update grows like p^{k_rls:.1f} across the arms, not p^2, because the number of joints n "
-                 "grows with p (p ~ 6 n^2 for the linear dynamics-informed basis): the update costs O(n p^2) = O(n^5). "
-                 "Below ~100 parameters interpreter overhead (a few us per numpy call) dominates every controller, so "
-                 "the measured exponents of the PID and CTC are far below their flop counts' exponents.")
+    notes.append(f"Cost: the measured RLS update time grows like p^{k_rls:.1f} across these arms, well below its flop count "
+                 f"(p^{k_rls_fl:.1f}: O(p^2) per torque component times n, and n grows with p, p ~ 6 n^2 for the linear "
+                 "dynamics-informed basis, so O(n p^2) = O(n^5) per update); at these sizes (at most 2.8 Mflop, about "
+                 "0.4 ms) per-call overhead and memory traffic, not arithmetic, set the time. Below ~100 parameters "
+                 "interpreter overhead (a few us per numpy call) dominates every controller, so the measured exponents "
+                 "of the PID and CTC are far below their flop counts' exponents.")
     # 5. adaptive recall
     for sc in ("paper-b", "panda-task"):
         rr = [r for r in recall_raw if r["scenario"] == sc]
@@ -409,11 +416,15 @@ def claims(runs, cost_raw, recall_raw):
         rows.append([f"{sc}: adaptive recall saves computation (Figs. 8-9)",
                      f"best variant '{best['variant']}': update fraction {best['fraction']:.3f}, controller time "
                      f"{100 * best['saved']:.0f} % lower, RMSE {1e3 * base['rmse']:.3g} -> {1e3 * best['rmse']:.3g} mm",
-                     _agree(best["saved"] >= 0.2, best["saved"] > 0.02)])
+                     "yes" if best["saved"] >= 0.2 and best["rmse"] <= 2 * base["rmse"] else
+                     (f"partly: saves {100 * best['saved']:.0f} % of the step at {best['rmse'] / base['rmse']:.0f}x the RMSE"
+                      if best["saved"] > 0.02 else "**no**")])
+    skip = {p_: rls_flops(n_, p_, skipped=True) / rls_flops(n_, p_) for n_, p_ in ((2, 18), (7, 308))}
     notes.append("Adaptive recall: a skipped sample still pays P Y^T, Y P Y^T and the Cholesky factor (the gate needs "
-                 "e^T S^-1 e), about 2/3 of the update's flops, so even a 3 % update fraction saves at most about a "
-                 "third of the RLS time, and the RLS is only part of the controller step. On paper-b recall also "
-                 "loses tracking accuracy (see the recall table).")
+                 f"e^T S^-1 e): {100 * skip[18]:.0f} % of an update's flops for planar2 (p = 18), {100 * skip[308]:.0f} % "
+                 "for the Panda (p = 308), so even a 1 % update fraction saves only about half of the RLS flops, and the "
+                 "RLS is only part of the controller step. With the default uncertainty gate the Panda still updates on "
+                 "most samples; where recall does skip most samples the tracking RMSE grows (recall table).")
     return rows, notes
 
 
