@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DatasetError, ExcitationError, ModelError, SolverError
+from .._blas import single_threaded_blas
 
 __all__ = [
     "RecursiveLeastSquares",
@@ -663,6 +664,7 @@ class RecursiveLeastSquares:
         self.reset()
         return self.partial_fit(Y, tau)
 
+    @single_threaded_blas
     def partial_fit(self, Y: Any, tau: Any) -> RecursiveLeastSquares:
         """Like :meth:`fit` but continue from the current state (chunked logs).  Returns self."""
         Y, tau = _check_batch(Y, tau)

@@ -33,6 +33,7 @@ from scipy.linalg.blas import dsyrk as _dsyrk
 from mfid.regressors._states import check_states
 from mfid.errors import DatasetError, ModelError
 from mfid.regressors.bases import Basis, make_basis
+from mfid._blas import single_threaded_blas
 
 __all__ = [
     "DynamicsInformedRegressor",
@@ -353,6 +354,7 @@ class DynamicsInformedRegressor:
         per_sample = 8 * self.n * self.p * 3  # Y, weighted Y, M-block temporaries
         return max(1, int(_CHUNK_BYTES // per_sample))
 
+    @single_threaded_blas
     def normal_equations(
         self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None
     ) -> NormalEquations:

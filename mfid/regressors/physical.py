@@ -35,6 +35,7 @@ import scipy.linalg
 from mfid.regressors._states import check_states
 from mfid.errors import DatasetError, ModelError
 from mfid.regressors.dynamics_informed import NormalEquations
+from mfid._blas import single_threaded_blas
 
 __all__ = [
     "PhysicalRegressor",
@@ -198,6 +199,7 @@ class PhysicalRegressor:
         """Samples per chunk in :meth:`normal_equations` so a chunk's arrays are about 50 MB."""
         return max(1, int(_CHUNK_BYTES // (8 * self.n * self.p * 2)))
 
+    @single_threaded_blas
     def joint_normal_equations(
         self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None
     ) -> list[NormalEquations]:
