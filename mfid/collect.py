@@ -79,7 +79,7 @@ def run_excitation(
     harmonics: int = 5,
     f_base: float = 0.1,
     max_velocity: float = 2.0,
-    bandwidth_hz: float = 4.0,
+    bandwidth_hz: float = 2.0,
     plant_kwargs: dict | None = None,
     trajectory=None,
 ):

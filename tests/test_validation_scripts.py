@@ -150,3 +150,20 @@ def test_real_logs(tmp_path):
     sarcos = _table_with(text, "joint-1 SMSE")
     assert "GPML Table 2.1: linear regression" in [r[0] for r in sarcos[1]]
     assert _pngs(tmp_path) == [f"real_logs_quick_{k}.png" for k in ("panda", "sarcos", "ur10")]
+
+
+@pytest.mark.skipif(not SHARED_DATA.is_dir(), reason="../shared/data (the DeLaN data set) is not present")
+def test_delan_2link():
+    text = _load("delan_2link").main()
+    header, rows = _table_with(text, "torque MSE")
+    assert any(r[0] == "mfid batch trig:2" for r in rows) and any("DeLaN" in r[0] for r in rows)
+    batch = next(r for r in rows if r[0] == "mfid batch trig:2")
+    assert float(batch[header.index("torque MSE")]) < 4.327e-4  # better than the published DeLaN figure
+
+
+def test_closed_loop_robustness_quick():
+    text = _load("closed_loop_robustness").main(["--quick"])
+    header, rows = _table_with(text, "diverged")
+    assert len(rows) == 2 and all(r[header.index("diverged")] == "0" for r in rows)
+    header, rows = _table_with(text, "real-time factor")
+    assert {r[2] for r in rows} == {"pid", "pid-jac", "mfctc"}

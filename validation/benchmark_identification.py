@@ -35,6 +35,12 @@ from mfid.robots import load_robot
 from _common import add_output_arguments, blas_threads, markdown_table, output_name, write_result
 
 NOISE_TAU = 0.1  # N m
+try:  # does the library limit BLAS threads around its hot loops itself?
+    import mfid._blas  # noqa: F401
+
+    _LIBRARY_LIMITS_BLAS = True
+except ImportError:  # pragma: no cover - older mfid
+    _LIBRARY_LIMITS_BLAS = False
 
 
 def reference_loop(robot, q, qd, qdd) -> float:
@@ -96,11 +102,12 @@ def main(argv=None) -> str:
                   flush=True)
     threaded = None
     if not args.quick and not args.no_threaded:
-        # the same normal equations with OpenBLAS at its default thread count (outside blas_threads)
+        # the same normal equations outside this script's blas_threads(1): the library's own BLAS policy
+        # (since mfid._blas it limits BLAS to one thread itself; before, threaded OpenBLAS ran here)
         t0 = time.perf_counter()
         reg.joint_normal_equations(q, qd, qdd, tau)
         threaded = time.perf_counter() - t0
-        print(f"mfid regressor + normal equations, default BLAS threads: {threaded:.2f} s", flush=True)
+        print(f"mfid regressor + normal equations, without the script's BLAS limit: {threaded:.2f} s", flush=True)
     stages = list(runs[0]["times"])
     best = {k: min(run["times"][k] for run in runs) for k in stages}
     ref = min(ref_times)
@@ -118,8 +125,8 @@ def main(argv=None) -> str:
               build_fit / ref],
              ["mfid: everything above, including the LMI fit", total, 1e6 * total / N, total / ref]]
     if threaded is not None:
-        rows.append(["mfid: regressor + normal equations, OpenBLAS at its default thread count", threaded,
-                     1e6 * threaded / N, threaded / ref])
+        rows.append(["mfid: regressor + normal equations, without the script's BLAS limit (library default)",
+                     threaded, 1e6 * threaded / N, threaded / ref])
     header = ["stage", "time [s]", "per sample [us]", "ratio to the reference loop"]
     text = "\n".join([
         "# Benchmark: identification of a 7-DoF arm (Panda) from 10^5 samples" if not args.quick else
@@ -142,10 +149,12 @@ def main(argv=None) -> str:
         "each chunk is transposed and seven per-joint Gram matrices (p x p) are accumulated. The first physically consistent fit of a process also pays cvxpy's import and "
         "problem compilation (about 2 s); the best-of-repeats time is the steady state."
         + ("" if threaded is None else
-           f" With OpenBLAS at its default thread count the normal equations took {threaded:.1f} s, "
-           f"{threaded / best['regressor + normal equations']:.1f}x the single-thread time, on this shared "
-           "2-core machine (threaded BLAS on small per-chunk products); the library does not limit BLAS threads "
-           "itself."),
+           f" Called without this script's one-thread limit, the normal equations took {threaded:.1f} s, "
+           f"{threaded / best['regressor + normal equations']:.1f}x the limited time"
+           + (": the library limits BLAS to one thread itself (mfid._blas, threadpoolctl). Before it did, "
+              "threaded OpenBLAS made them about 9x slower on this shared 2-core machine (19.1 s against 2.1 s "
+              "for these 10^5 samples): many small per-chunk products." if _LIBRARY_LIMITS_BLAS else
+              " (threaded OpenBLAS on many small per-chunk products).")),
         "",
         "Sanity of the fits (relative base-parameter error against the URDF): "
         + ", ".join(f"{k.upper() if k != 'physical' else 'physical'} {v:.2e}" for k, v in err.items()) + ".",

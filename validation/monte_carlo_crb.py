@@ -107,7 +107,10 @@ def main(argv=None) -> str:
         f"OLS: median {res['OLS'].median_efficiency:.3f}, trace ratio {res['OLS'].trace_ratio:.3f}. "
         f"The minimum over the {out['rank']} parameters ({wls.min_efficiency:.3f} for WLS) is limited by the Monte Carlo "
         f"noise: each empirical variance has a relative standard error sqrt(2/T) = {floor:.3f} with T = {n_trials}, "
-        f"and the efficient oracle's minimum is {oracle.min_efficiency:.3f}."
+        f"and the efficient oracle's minimum is {oracle.min_efficiency:.3f}. The trace ratio is dominated by the few "
+        "parameters with the largest variances; "
+        f"the whitened mean NEES / r ({res['OLS'].mean_nees / out['rank']:.2f} for OLS, "
+        f"{wls.mean_nees / out['rank']:.2f} for WLS) shows OLS's excess error over all directions."
     )
     _figure(res, figure_path(name, args.out))
     text = "\n".join([

@@ -199,8 +199,11 @@ class Plant:
 
         v = qd.copy()
         value = phi(v)
+        scale = 1.0 + np.max(np.abs(M @ qd)) + h * np.max(D + F)
         for _ in range(_NEWTON_ITER):
             grad = M @ (v - qd) + h * (D * v + F * np.tanh(v / w))
+            if np.max(np.abs(grad)) <= 1e-14 * scale:  # stationary to round-off
+                return v
             hess = M + h * np.diag(D + F / w / np.cosh(v / w) ** 2)
             step = np.linalg.solve(hess, grad)
             alpha = 1.0
@@ -210,6 +213,8 @@ class Plant:
                 if trial_value <= value - 0.25 * alpha * (grad @ step) or alpha < 1e-8:
                     break
                 alpha *= 0.5
+            if alpha < 1e-8:  # no decrease representable: Phi is flat to round-off here
+                return v if np.max(np.abs(step)) <= 1e-9 * (1.0 + np.max(np.abs(v))) else trial
             v, value = trial, trial_value
             if np.max(np.abs(alpha * step)) <= _NEWTON_TOL * (1.0 + np.max(np.abs(v))):
                 return v

@@ -61,12 +61,10 @@ def check_units(q, qd, tau, t=None, effort_limit=None) -> list[UnitIssue]:
         tmax = np.max(np.abs(tau), axis=0)
         for j in range(tau.shape[1]):
             if np.isfinite(lim[j]) and lim[j] > 0:
+                # only too large: a light wrist joint may well stay far below its limit
                 if tmax[j] > 20 * lim[j]:
                     issues.append(UnitIssue(f"tau_{j + 1}", f"|tau| reaches {tmax[j]:.4g}, {tmax[j] / lim[j]:.0f}x the "
                                             f"effort limit {lim[j]:.4g} N m: wrong scale (N mm? mN m?)"))
-                elif 0 < tmax[j] < 1e-3 * lim[j]:
-                    issues.append(UnitIssue(f"tau_{j + 1}", f"|tau| stays below {tmax[j]:.3g}, under 1/1000 of the "
-                                            f"effort limit {lim[j]:.4g} N m: wrong scale (kN m? currents?)"))
     return issues
 
 

@@ -1,0 +1,62 @@
+"""Closed-loop robustness and speed of the model-free CTC (issue 5 must-shows).
+
+- 50 seeds of paper-b with measurement noise (q 1e-5 rad, qd 1e-3 rad/s, tau 0.01 N m, x 1e-5 m), and the
+  same with a +50 % payload (0.5 kg) on the last link from t = 5 s: divergences and tracking RMSE.
+- Speed of the closed loops (plant included) against PID in the same run: real-time factor at dt = 1 ms.
+
+Run:  python validation/closed_loop_robustness.py [--quick]   (writes validation/results/closed_loop_robustness.md)
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from mfid.collect import benchmark_closed_loop, seed_sweep
+
+from _common import markdown_table, write_result
+
+
+def main(argv=None) -> str:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="3 seeds, 1 s benchmark runs")
+    args = parser.parse_args(argv)
+    seeds = range(3) if args.quick else range(50)
+    t0 = time.perf_counter()
+    rows = []
+    for label, opts in (("noise", {}), ("noise + 50 % payload at 5 s", {"payload": (5.0, 0.5)})):
+        s = seed_sweep("paper-b", "mfctc", seeds=seeds, **opts)
+        rows.append([label, len(s["seeds"]), s["n_diverged"], 1e3 * s["median_rmse_after_warmup"],
+                     1e3 * s["worst_rmse_after_warmup"], 1e3 * max(s["max_error"])])
+        print(rows[-1], flush=True)
+    bench = benchmark_closed_loop((("paper-b", "pid"), ("paper-b", "pid-jac"), ("paper-b", "mfctc"),
+                                   ("panda-task", "pid-jac"), ("panda-task", "mfctc")),
+                                  duration=1.0 if args.quick else 2.0, repeats=1 if args.quick else 3)
+    brows = [[b["scenario"], b["robot"], b["controller"], b["controller_ms_per_step"], b["plant_ms_per_step"],
+              b["total_ms_per_step"], b["real_time_factor"]] for b in bench]
+    text = "\n".join([
+        "# Model-free CTC: robustness over seeds and closed-loop speed",
+        "",
+        "## paper-b with measurement noise (MF-CTC, default settings)",
+        "",
+        markdown_table(["case", "seeds", "diverged", "median RMSE after 1 s [mm]", "worst RMSE after 1 s [mm]",
+                        "max error [mm]"], rows),
+        "",
+        "## Speed at dt = 1 ms (best of repeats, thread CPU time; targets: planar2 MF-CTC >= 10x, Panda >= 1x)",
+        "",
+        markdown_table(["scenario", "robot", "controller", "controller [ms/step]", "plant [ms/step]",
+                        "total [ms/step]", "real-time factor"], brows),
+        "",
+        f"Run time {time.perf_counter() - t0:.0f} s. Reproduce: `python validation/closed_loop_robustness.py"
+        f"{' --quick' if args.quick else ''}`.",
+    ])
+    return text
+
+
+if __name__ == "__main__":
+    import sys
+
+    text = main()
+    print(text)
+    quick = "--quick" in sys.argv
+    print(f"\nwrote {write_result('closed_loop_robustness' + ('_quick' if quick else ''), text)}")
