@@ -42,63 +42,19 @@ def write_result(name: str, text: str, folder=None) -> Path:
 # helpers added for the physical-identification scripts (real_logs, monte_carlo_crb, report, ...)
 # ---------------------------------------------------------------------------------------------
 
-import contextlib  # noqa: E402
-import ctypes  # noqa: E402
 import re  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
-_SET_THREADS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads64_",
-                "openblas_set_num_threads")
-_GET_THREADS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads", "openblas_get_num_threads64_",
-                "openblas_get_num_threads")
-
-
-def _openblas_libraries():
-    """ctypes handles of the OpenBLAS libraries loaded in this process (Linux; [] elsewhere)."""
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return []
-    libs = []
-    for path in sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps))):
-        try:
-            libs.append(ctypes.CDLL(path))
-        except OSError:
-            pass
-    return libs
-
-
-def _symbol(lib, names):
-    for name in names:
-        fn = getattr(lib, name, None)
-        if fn is not None:
-            return fn
-    return None
-
-
-@contextlib.contextmanager
 def blas_threads(n: int = 1):
-    """Limit OpenBLAS (numpy's and scipy's) to n threads inside the block, restoring the previous count.
+    """Context manager: BLAS (numpy's and scipy's) limited to n threads inside the block (threadpoolctl).
 
-    Why: the identifiers do many small (100-1000)^2 matrix products (RLS updates, 70-column normal
-    equations).  On this 2-core machine shared with other jobs, threaded OpenBLAS made the RLS 5x
-    slower (2.8 s vs 0.55 s for 1000 samples of a 308-parameter model).  A no-op where OpenBLAS is
-    not found (other BLAS, other OS); the environment variable OPENBLAS_NUM_THREADS does the same
-    but only before numpy is imported.
-    """
-    saved = []
-    for lib in _openblas_libraries():
-        set_fn, get_fn = _symbol(lib, _SET_THREADS), _symbol(lib, _GET_THREADS)
-        if set_fn is None or get_fn is None:
-            continue
-        saved.append((set_fn, int(get_fn())))
-        set_fn(int(n))
-    try:
-        yield
-    finally:
-        for set_fn, k in saved:
-            set_fn(k)
+    Why: the identifiers do many small (100-1000)^2 matrix products; on a 2-core machine threaded
+    OpenBLAS made them several times slower.  The library limits its own hot loops (mfid/_blas.py);
+    the scripts also wrap their other small-matrix work."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=int(n), user_api="blas")
 
 
 class Progress:
@@ -173,70 +129,6 @@ def add_output_arguments(parser) -> None:
 def output_name(name: str, quick: bool) -> str:
     """`name`, or `name_quick` for --quick runs."""
     return f"{name}_quick" if quick else name
-
-
-@contextlib.contextmanager
-def robust_friction_flow():
-    """WORKAROUND for a library bug (reported, not fixed here): mfid/plant/plant.py,
-    Plant._friction_flow (the implicit friction half-step used on z1 and xarm7) raises
-    "implicit friction step did not converge ... reduce dt" although Newton has converged: near
-    the minimum, the Armijo test compares changes of Phi (~1e-3) of order 1e-22, below round-off,
-    so the backtracking shrinks alpha at random and the damped step alpha * step never gets under
-    the 1e-13 relative tolerance within 30 iterations (|grad| ~ 1e-14 by then).  collect("z1", ...)
-    failed this way for seeds 0, 2, 3, 5, 6, 7, 11 within 10 s.
-
-    Inside this block Plant._friction_flow is the same Newton iteration except that, when the
-    predicted decrease grad . step is below the round-off of Phi, the full Newton step is taken
-    (quadratic convergence region) instead of a line search.  Results are unchanged where the
-    library's iteration converges (the final iterates differ at round-off level)."""
-    import numpy as np
-    import pinocchio as pin
-
-    from mfid.errors import MfidError
-    from mfid.plant import plant as plant_module
-
-    original = plant_module.Plant._friction_flow
-    tol, iters = plant_module._NEWTON_TOL, plant_module._NEWTON_ITER
-    eps = np.finfo(float).eps
-
-    def friction_flow(self, q, qd, h):
-        cfg = q if self._plain else self._config(q)
-        M = pin.crba(self._model, self._data, cfg)
-        M = np.triu(M) + np.triu(M, 1).T
-        D, F, w = self._damping, self._coulomb if self._has_coulomb else np.zeros(self.n), self._width
-
-        def phi(v):
-            dv = v - qd
-            logcosh = np.logaddexp(v / w, -v / w) - np.log(2.0)
-            return 0.5 * dv @ M @ dv + h * np.sum(0.5 * D * v * v + F * w * logcosh)
-
-        v = qd.copy()
-        value = phi(v)
-        for _ in range(iters):
-            grad = M @ (v - qd) + h * (D * v + F * np.tanh(v / w))
-            hess = M + h * np.diag(D + F / w / np.cosh(v / w) ** 2)
-            step = np.linalg.solve(hess, grad)
-            alpha = 1.0
-            if grad @ step <= 64 * eps * (abs(value) + 1e-300):
-                trial = v - step  # decrease below round-off: plain Newton step
-                trial_value = phi(trial)
-            else:
-                while True:
-                    trial = v - alpha * step
-                    trial_value = phi(trial)
-                    if trial_value <= value - 0.25 * alpha * (grad @ step) or alpha < 1e-8:
-                        break
-                    alpha *= 0.5
-            v, value = trial, trial_value
-            if np.max(np.abs(alpha * step)) <= tol * (1.0 + np.max(np.abs(v))):
-                return v
-        raise MfidError(f"plant: implicit friction step did not converge at t = {self.t:.4f} s: reduce dt")
-
-    plant_module.Plant._friction_flow = friction_flow
-    try:
-        yield
-    finally:
-        plant_module.Plant._friction_flow = original
 
 
 def load_exported_urdf(path):

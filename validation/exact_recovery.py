@@ -37,7 +37,7 @@ from mfid.robots import load_robot
 from mfid.validation import validate
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
-                     figure_path, load_exported_urdf, markdown_table, output_name, robust_friction_flow,
+                     figure_path, load_exported_urdf, markdown_table, output_name,
                      write_result)
 
 ROBOTS = ("ur5", "panda", "kinova", "z1")
@@ -60,8 +60,7 @@ def _rel(a, b) -> float:
 
 def noise_free_log(name: str, duration: float, seed: int, f_base: float) -> tuple[Dataset, dict]:
     """Ground-truth columns of a simulated excitation log as a Dataset (q, qd, qdd, tau exact)."""
-    with robust_friction_flow():  # z1: see _common.robust_friction_flow (plant bug workaround)
-        log, summary = collect(name, duration=duration, seed=seed, f_base=f_base, bandwidth_hz=EXCITATION_BANDWIDTH_HZ)
+    log, summary = collect(name, duration=duration, seed=seed, f_base=f_base, bandwidth_hz=EXCITATION_BANDWIDTH_HZ)
     ds = Dataset.from_arrays(q=log.true("q"), qd=log.true("qd"), qdd=log.true("qdd"), tau=log.true("tau"), t=log.t,
                              meta={"robot": name, "source": "simulated, ground-truth columns"})
     return ds, summary

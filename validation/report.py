@@ -35,7 +35,7 @@ from mfid.robots import load_robot
 from mfid.validation import validate
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, figure_path, markdown_table,
-                     output_name, robust_friction_flow, write_result)
+                     output_name, write_result)
 
 ROBOTS = ("planar2", "ur5", "panda", "z1")
 #: log length per robot [s] (z1: the stiff-friction plant is slow)
@@ -65,10 +65,9 @@ def run_case(robot_name: str, level: str, duration: float, f_base: float, seed: 
     robot = load_robot(robot_name)
     nq, nqd, ntau = LEVELS[level]
     t0 = time.perf_counter()
-    with robust_friction_flow():  # z1: see _common.robust_friction_flow (plant bug workaround)
-        log, summary = collect(robot_name, duration=duration, noise_q=nq, noise_qd=nqd,
-                               noise_tau=ntau * TAU_SCALE[robot_name], seed=seed, f_base=f_base,
-                               bandwidth_hz=EXCITATION_BANDWIDTH_HZ)
+    log, summary = collect(robot_name, duration=duration, noise_q=nq, noise_qd=nqd,
+                           noise_tau=ntau * TAU_SCALE[robot_name], seed=seed, f_base=f_base,
+                           bandwidth_hz=EXCITATION_BANDWIDTH_HZ)
     sim_s = time.perf_counter() - t0
     train, test = log.split(0.7)
     progress.note(f"{robot_name} {level}: simulated {duration:g} s log in {sim_s:.1f} s "
