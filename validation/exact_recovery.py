@@ -45,7 +45,7 @@ METHODS = ("ols", "wls", "physical")
 TARGET = 1e-8
 URDF_TARGET = 1e-9
 FRICTION = "viscous,coulomb,offset"
-#: PID bandwidth of the excitation [Hz]: collect()'s default 4 Hz makes the Panda and Kinova loops chatter
+#: PID bandwidth of the excitation [Hz]: collect()'s default (4 Hz made the Panda and Kinova loops chatter)
 #: (torque saturation, qdd ~1e3 rad/s^2); the ground-truth columns would still be exact, but 2 Hz gives the
 #: smooth excitation an identification experiment would use
 EXCITATION_BANDWIDTH_HZ = 2.0

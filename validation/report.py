@@ -44,10 +44,8 @@ DURATIONS = {"planar2": 20.0, "ur5": 15.0, "panda": 15.0, "z1": 10.0}
 LEVELS = {"low": (1e-5, 1e-4, 0.01), "high": (1e-4, 1e-3, 0.1)}
 TAU_SCALE = {"planar2": 1.0, "ur5": 5.0, "panda": 2.0, "z1": 1.0}
 FRICTION = "viscous,coulomb,offset"
-#: closed-loop bandwidth of the excitation PID [Hz].  WORKAROUND: collect()'s default 4 Hz (gains from
-#: diag M(q0)) makes the Panda and Kinova loops chatter at 1 kHz (true qdd RMS ~2000-3000 rad/s^2 on
-#: Panda joints 1 and 3, 25 % of the steps torque-saturated): their logs are then useless for
-#: identification from differentiated qdd.  At 2 Hz every log here is clean (no saturation).
+#: closed-loop bandwidth of the excitation PID [Hz] (collect()'s default; 4 Hz made the Panda and Kinova
+#: loops chatter at 1 kHz, with 25 % of the steps torque-saturated).
 EXCITATION_BANDWIDTH_HZ = 2.0
 METHODS = ("OLS", "WLS", "physical", "RLS", "batch")
 PHYSICAL = ("OLS", "WLS", "physical")
@@ -201,8 +199,7 @@ def main(argv=None) -> str:
         "# Validation report: identification methods on simulated arms" + (" (QUICK)" if args.quick else ""),
         "",
         "Excitation logs on the black-box plant (Fourier series, 5 harmonics, base frequency "
-        f"{f_base:g} Hz, joint PID with a {EXCITATION_BANDWIDTH_HZ:g} Hz closed-loop bandwidth (collect's default 4 Hz "
-        f"makes the Panda loop chatter), 1 kHz, seed {args.seed}): "
+        f"{f_base:g} Hz, joint PID with a {EXCITATION_BANDWIDTH_HZ:g} Hz closed-loop bandwidth, 1 kHz, seed {args.seed}): "
         + ", ".join(f"{r} {durations[r]:g} s" for r in robots)
         + (" (z1 is short because its stiff-friction plant costs ~2-4 ms per step)" if "z1" in robots else "")
         + ". Noise std (q [rad], qd [rad/s], tau [N m] x robot scale "
