@@ -85,9 +85,13 @@ def identify_physical(
     base_states: int = 500,
     seed: int = 0,
     eps: float = 1e-8,
+    solver_options: dict | None = None,
     check_units_against_limits: bool = True,
 ) -> PhysicalModel:
     """Identify inertial and friction parameters of `robot` (name, URDF path or Robot) from `ds`.
+
+    solver_options: per-solver cvxpy options of the "physical" fit, e.g. {"CLARABEL": {"tol_gap_abs": 1e-11,
+    "tol_gap_rel": 1e-11, "tol_feas": 1e-11}} (Clarabel's defaults cap the accuracy near 1e-9 relative).
 
     Raises DatasetError (bad data, implausible units), ExcitationError (unexcited base parameters,
     naming them), SolverError (the LMI fit failed).
@@ -115,6 +119,7 @@ def identify_physical(
         est = PhysicallyConsistentLeastSquares(
             reg.n_links, nonnegative=reg.nonnegative_indices, eps=eps,
             prior=None if prior_weight is None else reg.true_parameters(), prior_weight=prior_weight,
+            solver_options=solver_options,
         ).fit(eqs, base)
         pi = est.parameters_
     fit_s = time.perf_counter() - t0

@@ -111,3 +111,12 @@ def test_cli_identify_validate_export(tmp_path):
     assert _cli("identify", str(train), "--method", "rls", "--out", str(kf)).returncode == 0
     r = _cli("export", str(kf), "--format", "urdf", "--out", str(tmp_path / "kf.urdf"))
     assert r.returncode == 2 and "only physical models" in r.stderr
+
+
+def test_solver_options_tighten_the_physical_fit():
+    robot = load_robot("ur5")
+    ds = _dataset(robot, 400, seed=10)
+    tight = {"CLARABEL": {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}}
+    errs = [validate(identify(ds, "physical", robot="ur5", solver_options=so), ds, robot)["physical"]
+            ["base_parameter_error"] for so in (None, tight)]
+    assert errs[1] < 1e-10 and errs[1] < errs[0]
