@@ -434,7 +434,7 @@ def collect(
         for j in range(rob.n):
             extra[f"{block}_{j + 1}"] = log[block][:, j]
     meta = {
-        "robot": rob.name if rob.source is None or rob.name in _catalog_names() else rob.source,
+        "robot": rob.reload_name,
         "n": rob.n,
         "joint_names": rob.joint_names,
         "dt": dt,
@@ -537,11 +537,6 @@ def _scenario_list():
     from mfid.control.scenarios import scenario_names
 
     return scenario_names()
-
-def _catalog_names():
-    from mfid.robots import robot_names
-
-    return robot_names()
 
 
 def format_collect_summary(s: dict) -> str:

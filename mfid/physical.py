@@ -53,17 +53,6 @@ def physical_regressor_for(robot: Robot, friction) -> PhysicalRegressor:
     return PhysicalRegressor(robot, friction=terms, armature=armature)
 
 
-def _robot_spec(robot: Robot) -> dict:
-    return {"name": robot.name if robot.source is None or robot.name in _names() else robot.source,
-            "end_effector": robot.end_effector_frame}
-
-
-def _names():
-    from mfid.robots import robot_names
-
-    return robot_names()
-
-
 def anchored_standard_parameters(K, beta, reference) -> np.ndarray:
     """Standard parameters that reproduce the base parameters beta = K pi exactly, closest (minimum-norm
     correction) to the reference (URDF) values: pi = pi_ref + K^+ (beta - K pi_ref).  Keeps every link
@@ -153,7 +142,7 @@ def identify_physical(
         "std": np.asarray(est.std_).tolist(),
         "relative_std_percent": np.asarray(est.relative_std_).tolist(),
     }
-    model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec=_robot_spec(rob), base=base_info,
+    model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame}, base=base_info,
                           consistent=method == "physical", info=info)
     model.info["training_rmse"] = torque_rmse(model, q, qd, qdd, tau).tolist()
     return model

@@ -183,3 +183,13 @@ def test_unreadable_urdf(tmp_path):
     bad.write_text("<robot name='x'><link name='a'></robot>")
     with pytest.raises(mfid.RobotError, match="cannot read"):
         load_robot(str(bad))
+
+
+def test_reload_name_distinguishes_catalog_and_urdf_paths():
+    from mfid.robots.catalog import example_robot_data_dir
+
+    assert load_robot("panda").reload_name == "panda"
+    path = example_robot_data_dir() / "panda_description/urdf/panda.urdf"
+    plain = load_robot(str(path))  # same file, fingers NOT locked: must not be recorded as "panda"
+    assert plain.reload_name == str(path.resolve())
+    assert load_robot(plain.reload_name).n == plain.n == 9

@@ -6,7 +6,7 @@ import numpy as np
 
 from mfid.errors import DatasetError, ModelError
 
-__all__ = ["check_states"]
+__all__ = ["check_states", "check_weights"]
 
 
 def check_states(n: int, **arrays) -> tuple[list[np.ndarray], bool]:
@@ -31,3 +31,18 @@ def check_states(n: int, **arrays) -> tuple[list[np.ndarray], bool]:
                                "drop or repair those samples first")
         out.append(np.atleast_2d(x))
     return out, len(shape0) == 1
+
+
+def check_weights(weights, N: int, n: int):
+    """None, or least-squares weights as an (N, n) array from per-joint (n,) or per-sample (N, n) input;
+    finite and non-negative (ModelError otherwise)."""
+    if weights is None:
+        return None
+    W = np.asarray(weights, dtype=float)
+    if W.shape == (n,):
+        W = np.broadcast_to(W, (N, n))
+    elif W.shape != (N, n):
+        raise ModelError(f"weights have shape {W.shape}: expected per joint ({n},) or per sample and joint ({N}, {n})")
+    if not np.isfinite(W).all() or (W < 0).any():
+        raise ModelError("weights must be finite and non-negative")
+    return W

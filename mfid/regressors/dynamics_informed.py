@@ -30,7 +30,7 @@ import math
 import numpy as np
 from scipy.linalg.blas import dsyrk as _dsyrk
 
-from mfid.regressors._states import check_states
+from mfid.regressors._states import check_states, check_weights
 from mfid.errors import DatasetError, ModelError
 from mfid.regressors.bases import Basis, make_basis
 from mfid._blas import single_threaded_blas
@@ -367,19 +367,7 @@ class DynamicsInformedRegressor:
         """
         (q, qd, qdd, tau), _ = self._check_states(q=q, qd=qd, qdd=qdd, tau=tau)
         N, n = q.shape
-        if weights is None:
-            W = None
-        else:
-            W = np.asarray(weights, dtype=float)
-            if W.shape == (n,):
-                W = np.broadcast_to(W, (N, n))
-            elif W.shape != (N, n):
-                raise ModelError(
-                    f"weights have shape {W.shape}: expected per joint ({n},) or per sample "
-                    f"and joint ({N}, {n})"
-                )
-            if not np.isfinite(W).all() or (W < 0).any():
-                raise ModelError("weights must be finite and non-negative")
+        W = check_weights(weights, N, n)
         if chunk_size is None:
             chunk_size = self.default_chunk_size()
         if (

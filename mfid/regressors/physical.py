@@ -32,7 +32,7 @@ import dataclasses
 import numpy as np
 import scipy.linalg
 
-from mfid.regressors._states import check_states
+from mfid.regressors._states import check_states, check_weights
 from mfid.errors import DatasetError, ModelError
 from mfid.regressors.dynamics_informed import NormalEquations
 from mfid._blas import single_threaded_blas
@@ -215,7 +215,7 @@ class PhysicalRegressor:
         """
         (q, qd, qdd, tau), _ = self._check_states(q=q, qd=qd, qdd=qdd, tau=tau)
         N, n = q.shape
-        W = _check_weights(weights, N, n)
+        W = check_weights(weights, N, n)
         chunk = self.default_chunk_size() if chunk_size is None else _check_chunk(chunk_size)
         p = self.p
         A = np.zeros((n, p, p))
@@ -422,21 +422,6 @@ def _parse_friction(friction) -> tuple:
             "(armature is the separate armature=True switch)"
         )
     return tuple(k for k in allowed if k in items)
-
-
-def _check_weights(weights, N, n):
-    if weights is None:
-        return None
-    W = np.asarray(weights, dtype=float)
-    if W.shape == (n,):
-        W = np.broadcast_to(W, (N, n))
-    elif W.shape != (N, n):
-        raise ModelError(
-            f"weights have shape {W.shape}: expected per joint ({n},) or per sample and joint ({N}, {n})"
-        )
-    if not np.isfinite(W).all() or (W < 0).any():
-        raise ModelError("weights must be finite and non-negative")
-    return W
 
 
 def _check_chunk(chunk_size) -> int:

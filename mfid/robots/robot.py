@@ -47,9 +47,11 @@ class Robot:
         task_axes=(0, 1, 2),
         source: str | None = None,
         coulomb_width: float = COULOMB_WIDTH,
+        catalog_name: str | None = None,
     ):
         self.name = name
         self.source = source  # URDF path, or None for built-ins
+        self.catalog_name = catalog_name  # the short name when loaded from the catalog
         self.model = pin.Model(model)
         parent_id = _frame_id(self.model, end_effector, name)
         self.end_effector_frame = end_effector
@@ -99,6 +101,11 @@ class Robot:
         self.damping = np.array(m.damping, dtype=float)
         self.coulomb = np.array(m.friction, dtype=float)
         self.armature = np.array(m.armature, dtype=float)
+
+    @property
+    def reload_name(self) -> str:
+        """What `load_robot` needs to load this robot again: its catalog name, else its URDF path."""
+        return self.catalog_name or self.source or self.name
 
     def __repr__(self):
         return f"Robot({self.name!r}, n={self.n}, end_effector={self.end_effector_frame!r})"
@@ -293,7 +300,8 @@ def _read_urdf(path: Path) -> pin.Model:
         raise RobotError(f"{path}: Pinocchio cannot read this URDF ({' '.join(str(exc).split())})") from exc
 
 
-def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, ee_offset, gravity=None) -> Robot:
+def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, ee_offset, gravity=None,
+           catalog: bool = False) -> Robot:
     model = pin.buildModelFromXML(planar2_urdf()) if urdf is None else _read_urdf(urdf)
     lock = tuple(spec.lock if lock is None else lock)
     if lock:
@@ -318,6 +326,7 @@ def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, e
         ee_offset=spec.ee_offset if ee_offset is None else ee_offset,
         task_axes=spec.task_axes,
         source=None if urdf is None else str(urdf),
+        catalog_name=spec.name if catalog else None,
     )
 
 
@@ -334,7 +343,7 @@ def load_robot(name: str, *, end_effector: str | None = None, lock=None, ee_offs
     if key in CATALOG:
         spec = CATALOG[key]
         urdf = None if spec.urdf is None else example_robot_data_dir() / spec.urdf
-        return _build(spec, urdf, end_effector, lock, ee_offset, gravity)
+        return _build(spec, urdf, end_effector, lock, ee_offset, gravity, catalog=True)
     path = Path(key).expanduser()
     if path.suffix.lower() == ".urdf" or path.exists():
         if not path.is_file():
