@@ -9,7 +9,13 @@ sat() clips to the torque limit.  Integration: classical RK4.  When joint fricti
 (friction slope over the smallest inertia, h * lam > 0.5: small wrist inertias with URDF damping
 and Coulomb friction, as on z1 and xarm7), Strang splitting instead: a backward-Euler half step
 of the friction flow M qdd = -f(qd) (L-stable, solved by Newton), an RK4 step of the rest, and
-another friction half step.  Without friction both reduce to RK4.  Measurements are q, qd, tau (the applied, saturated torque)
+another friction half step.  Without friction both reduce to RK4.
+
+Engines: ``"compiled"`` runs the whole RK4 step in one numba call on the articulated-body
+kernel of :mod:`mfid.robots.kernel` (read from the Pinocchio model and checked against it at
+construction; about 10x faster than the Pinocchio path for small arms, equal to rounding);
+``"pinocchio"`` evaluates ``pin.aba`` per RK4 stage (and is the only engine for the split
+friction step); ``"auto"`` (default) takes the compiled one where it applies.  Measurements are q, qd, tau (the applied, saturated torque)
 and the end-effector position x, each with seeded Gaussian noise.  The controller sees only
 `Measurement`s; ground truth (true state, true robot, disturbance) lives in `plant.ground_truth`,
 which exists for analysis and logging harnesses, never for controllers.
@@ -24,9 +30,13 @@ import numpy as np
 import pinocchio as pin
 
 from mfid.errors import MfidError
+from mfid.plant.compiled import rk4_steps
 from mfid.robots import Robot
+from mfid.robots.kernel import CompiledDynamics, KernelUnsupported
 
-__all__ = ["Plant", "Measurement", "Noise", "GroundTruth"]
+__all__ = ["Plant", "Measurement", "Noise", "GroundTruth", "ENGINES"]
+
+ENGINES = ("auto", "compiled", "pinocchio")
 
 _NEWTON_TOL = 1e-13  # relative, on the velocity of the implicit friction step
 _NEWTON_ITER = 30
@@ -48,9 +58,10 @@ class Noise:
                 raise MfidError(f"noise on {name} must be a finite standard deviation >= 0, got {v}")
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Measurement:
-    """What the controller gets at time t [s]: q (n,), qd (n,), tau (n,) applied at the last step, x (m,)."""
+    """What the controller gets at time t [s]: q (n,), qd (n,), tau (n,) applied at the last step, x (m,).
+    Read-only by convention (not frozen: a frozen dataclass costs 1.2 us more per step)."""
 
     t: float
     q: np.ndarray
@@ -93,6 +104,8 @@ class Plant:
     noise : Noise; seed : int for the measurement noise generator.
     tau_dist : callable t -> (n,) unmeasured disturbance torque [N m].
     payload : (t_change [s], mass [kg]) extra point mass on the last link from t_change on.
+    engine : "auto" (default), "compiled" or "pinocchio" (module docstring); ``plant.engine``
+    tells which one runs.
     """
 
     def __init__(
@@ -112,9 +125,12 @@ class Plant:
         seed: int = 0,
         tau_dist: Callable[[float], np.ndarray] | None = None,
         payload: tuple[float, float] | None = None,
+        engine: str = "auto",
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise MfidError(f"plant step dt must be > 0 s, got {dt}")
+        if engine not in ENGINES:
+            raise MfidError(f"unknown plant engine {engine!r}: expected one of {', '.join(ENGINES)}")
         if not isinstance(substeps, (int, np.integer)) or substeps < 1:
             raise MfidError(f"substeps must be an integer >= 1, got {substeps!r}")
         n = robot.n
@@ -150,9 +166,18 @@ class Plant:
             raise MfidError(f"initial state must have shape ({n},), got q0 {q.shape}, qd0 {qd.shape}")
         self.ground_truth = GroundTruth(robot=robot, q=q, qd=qd, qdd=np.zeros(n), tau_applied=np.zeros(n),
                                         tau_dist=np.zeros(n))
-        self._bind(robot)
         self.substeps = int(substeps)
         self.split_friction = self._friction_is_stiff(q)
+        if engine == "compiled" and self.split_friction:
+            raise MfidError(f"plant engine 'compiled' cannot integrate the stiff friction of {robot.name} "
+                            "(split friction step): use engine='pinocchio' or 'auto'")
+        self._engine_setting = "pinocchio" if self.split_friction else engine
+        self._friction2 = np.vstack([self._damping, self._coulomb])
+        self._Kk = np.zeros((n, n)) if self._K is None else self._K
+        self._state = np.empty((2, n))
+        self._dist = np.zeros((2 * self.substeps + 1, n))
+        self._dist_end = (None, None)  # (t, tau_dist(t)) of the last step's end: the next one's start
+        self._bind(robot)
 
     def _friction_is_stiff(self, q) -> bool:
         """h * max friction slope / smallest eigenvalue of M(q0) > 0.5 (RK4 is stable to 2.78)."""
@@ -168,6 +193,14 @@ class Plant:
         self._plain = not robot._cont_q  # configuration == q: skip the conversion
         self._ee_id = robot._ee_id
         self._axes = list(robot.task_axes)
+        self._kernel = None
+        if self._engine_setting != "pinocchio":
+            try:
+                self._kernel = CompiledDynamics(robot)
+            except KernelUnsupported:
+                if self._engine_setting == "compiled":
+                    raise
+        self.engine = "pinocchio" if self._kernel is None else "compiled"
 
     def _friction(self, qd):
         f = self._damping * qd
@@ -238,17 +271,21 @@ class Plant:
         qd = qd + (h / 6) * (k1v + 2 * (k2v + k3v) + k4v)
         return q, qd
 
-    def _disturbance(self, t):
+    def _disturbance(self, t, check_finite: bool = True):
         if self._tau_dist is None:
             return 0.0
         d = np.asarray(self._tau_dist(t), dtype=float)
-        if d.shape != (self.n,) or not np.all(np.isfinite(d)):
-            raise MfidError(f"tau_dist(t) must return a finite array of shape ({self.n},), got {d}")
+        if d.shape != (self.n,) or (check_finite and not np.isfinite(d.sum())):
+            self._bad_disturbance(d)
         return d
 
-    def _measure(self) -> Measurement:
+    def _bad_disturbance(self, d):
+        raise MfidError(f"tau_dist(t) must return a finite array of shape ({self.n},), got {d}")
+
+    def _measure(self, x=None) -> Measurement:
         gt, nz, rng = self.ground_truth, self.noise, self._rng
-        x = self._robot_x(gt.q)
+        if x is None:
+            x = self._robot_x(gt.q)
         return Measurement(
             t=self.t,
             q=gt.q + nz.q * rng.standard_normal(self.n) if nz.q else gt.q.copy(),
@@ -270,13 +307,15 @@ class Plant:
     def step(self, tau) -> Measurement:
         """Apply torque tau (n,) [N m] (saturated) for one step dt; return the new measurement."""
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n,) or not np.isfinite(tau.sum()):
-            raise MfidError(f"plant.step: torque must be a finite array of shape ({self.n},), got {tau}")
         gt = self.ground_truth
         if self._payload is not None and not gt.payload_added and self.t >= self._payload[0] - 1e-12:
             gt.robot = self._robot.with_payload(self._payload[1])
             gt.payload_added = True
             self._bind(gt.robot)
+        if self._kernel is not None and tau.shape == (self.n,):
+            return self._step_compiled(tau)
+        if tau.shape != (self.n,) or not np.isfinite(tau.sum()):
+            self._bad_torque(tau)
         applied = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
         h = self.dt / self.substeps
         q, qd, t = gt.q, gt.qd, self.t
@@ -296,6 +335,40 @@ class Plant:
         gt.q, gt.qd = q, qd
         gt.tau_applied = applied
         return self._measure()
+
+    def _bad_torque(self, tau):
+        raise MfidError(f"plant.step: torque must be a finite array of shape ({self.n},), got {tau}")
+
+    def _step_compiled(self, tau) -> Measurement:
+        """:meth:`step` in one call of :func:`mfid.plant.compiled.rk4_steps`."""
+        gt, n, t = self.ground_truth, self.n, self.t
+        h = self.dt / self.substeps
+        dist = self._dist
+        if self._tau_dist is not None:
+            t_end, d_end = self._dist_end
+            dist[0] = d_end if t_end == t else self._disturbance(t, False)
+            for j in range(1, dist.shape[0]):
+                dist[j] = self._disturbance(t + 0.5 * j * h, False)  # finite: checked by the kernel
+            self._dist_end = (t + self.dt, dist[-1].copy())
+        state = self._state
+        state[0] = gt.q
+        state[1] = gt.qd
+        applied, qdd, x = np.empty(n), np.empty(n), np.empty(self.m)
+        status = rk4_steps(state, tau, self.torque_limit, dist, h, self.substeps, self._friction2, self._width,
+                           self._has_coulomb, self._Kk, self._q_rest, self._K is not None, self._kernel.args,
+                           self._kernel.ee, applied, qdd, x)
+        if status == 1:
+            self._bad_torque(tau)
+        if status == 3:
+            self._bad_disturbance(dist)
+        if status == 2:
+            raise MfidError(f"plant diverged at t = {t:.4f} s (state not finite): reduce gains or dt")
+        self.t = t + self.dt
+        gt.tau_dist = dist[0].copy()
+        gt.qdd = qdd
+        gt.q, gt.qd = state[0].copy(), state[1].copy()
+        gt.tau_applied = applied
+        return self._measure(x)
 
     def energy(self) -> float:
         """True mechanical energy (kinetic + gravity potential + spring) [J], for analysis."""
