@@ -35,16 +35,18 @@ def _accel(q, qd, u, friction, width, has_coulomb, K, q_rest, has_K, model, net,
 
 
 @njit(cache=True)
-def rk4_steps(state, tau, limit, dist, h, substeps, friction, width, has_coulomb, K, q_rest, has_K, model, ee,
-              applied, qdd0, x):
-    """Advance state (2, n) = [q; qd] in place by ``substeps`` RK4 steps of h [s] under the held
-    torque ``applied`` = clip(tau, -limit, limit) (n,) plus ``dist`` (2 substeps + 1, n).  Writes
-    applied, qdd0 (n,), the acceleration at the start, and x (m,), the end-effector position
-    afterwards.  model = (body_f, body_i, gravity, ws) and ee = (ee_f, ee_i) as in
+def rk4_steps(q0, qd0, tau, limit, dist, h, substeps, friction, width, has_coulomb, K, q_rest, has_K, model, ee,
+              out, x):
+    """``substeps`` RK4 steps of h [s] from (q0, qd0) (n,) under the held torque
+    applied = clip(tau, -limit, limit) (n,) plus ``dist`` (2 substeps + 1, n).  Writes out (8, n)
+    = [q, qd, qdd0, applied, q, qd, applied, dist[0]] (the new state, the acceleration at the
+    start, the applied torque, copies of q, qd, applied for the measurement, the disturbance at
+    the start) and x (m,), the new
+    end-effector position.  model = (body_f, body_i, gravity, ws) and ee = (ee_f, ee_i) as in
     :mod:`mfid.robots.kernel`; friction (2, n): viscous D and Coulomb F_c; K (n, n), q_rest (n,).
-    Returns 0, or 1 (tau not finite: nothing done), 2 (the state became non-finite) or 3 (dist
-    not finite: nothing done)."""
-    n = state.shape[1]
+    Returns 0, or 1 (tau not finite), 2 (the state became non-finite) or 3 (dist not finite)."""
+    n = q0.shape[0]
+    applied = out[3]
     for i in range(n):
         if not np.isfinite(tau[i]):
             return 1
@@ -53,13 +55,12 @@ def rk4_steps(state, tau, limit, dist, h, substeps, friction, width, has_coulomb
         for i in range(n):
             if not np.isfinite(dist[j, i]):
                 return 3
-    buf = np.empty((13, n))
-    q, qd, u0, um, u1, k1v, k2v, k3v, k4v, k2q, k3q, k4q, qs = (buf[0], buf[1], buf[2], buf[3], buf[4], buf[5],
-                                                              buf[6], buf[7], buf[8], buf[9], buf[10], buf[11],
-                                                              buf[12])
-    net = np.empty(n)
-    q[:] = state[0]
-    qd[:] = state[1]
+    buf = np.empty((12, n))
+    u0, um, u1, k1v, k2v, k3v, k4v, k2q, k3q, k4q, qs, net = (buf[0], buf[1], buf[2], buf[3], buf[4], buf[5],
+                                                            buf[6], buf[7], buf[8], buf[9], buf[10], buf[11])
+    q, qd = out[0], out[1]
+    q[:] = q0
+    qd[:] = qd0
     for s in range(substeps):
         for i in range(n):
             u0[i] = applied[i] + dist[2 * s, i]
@@ -67,7 +68,7 @@ def rk4_steps(state, tau, limit, dist, h, substeps, friction, width, has_coulomb
             u1[i] = applied[i] + dist[2 * s + 2, i]
         _accel(q, qd, u0, friction, width, has_coulomb, K, q_rest, has_K, model, net, k1v)
         if s == 0:
-            qdd0[:] = k1v
+            out[2] = k1v
         for i in range(n):
             k2q[i] = qd[i] + (0.5 * h) * k1v[i]
             qs[i] = q[i] + (0.5 * h) * qd[i]
@@ -83,11 +84,13 @@ def rk4_steps(state, tau, limit, dist, h, substeps, friction, width, has_coulomb
         for i in range(n):
             q[i] = q[i] + (h / 6) * (qd[i] + 2 * (k2q[i] + k3q[i]) + k4q[i])
             qd[i] = qd[i] + (h / 6) * (k1v[i] + 2 * (k2v[i] + k3v[i]) + k4v[i])
-    state[0] = q
-    state[1] = qd
     for i in range(n):
         if not (np.isfinite(q[i]) and np.isfinite(qd[i])):
             return 2
+    out[4] = q
+    out[5] = qd
+    out[6] = applied
+    out[7] = dist[0]
     body_f, body_i, gravity, ws = model
     frame_position(q, body_f, body_i, ee[0], ee[1], ws, x)
     return 0

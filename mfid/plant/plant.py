@@ -176,7 +176,7 @@ class Plant:
         self._Kk = np.zeros((n, n)) if self._K is None else self._K
         self._state = np.empty((2, n))
         self._dist = np.zeros((2 * self.substeps + 1, n))
-        self._dist_end = (None, None)  # (t, tau_dist(t)) of the last step's end: the next one's start
+        self._dist_end = None  # time of dist[-1], the disturbance at the last step's end
         self._bind(robot)
 
     def _friction_is_stiff(self, q) -> bool:
@@ -274,7 +274,9 @@ class Plant:
     def _disturbance(self, t, check_finite: bool = True):
         if self._tau_dist is None:
             return 0.0
-        d = np.asarray(self._tau_dist(t), dtype=float)
+        d = self._tau_dist(t)
+        if type(d) is not np.ndarray or d.dtype != np.float64:
+            d = np.asarray(d, dtype=float)
         if d.shape != (self.n,) or (check_finite and not np.isfinite(d.sum())):
             self._bad_disturbance(d)
         return d
@@ -344,31 +346,27 @@ class Plant:
         gt, n, t = self.ground_truth, self.n, self.t
         h = self.dt / self.substeps
         dist = self._dist
-        if self._tau_dist is not None:
-            t_end, d_end = self._dist_end
-            dist[0] = d_end if t_end == t else self._disturbance(t, False)
+        if self._tau_dist is not None:  # finite: checked by the kernel
+            if self._dist_end != t:
+                dist[-1] = self._disturbance(t, False)
+            dist[0] = dist[-1]  # the last step's end is this one's start
             for j in range(1, dist.shape[0]):
-                dist[j] = self._disturbance(t + 0.5 * j * h, False)  # finite: checked by the kernel
-            self._dist_end = (t + self.dt, dist[-1].copy())
-        state = self._state
-        state[0] = gt.q
-        state[1] = gt.qd
-        applied, qdd, x = np.empty(n), np.empty(n), np.empty(self.m)
-        status = rk4_steps(state, tau, self.torque_limit, dist, h, self.substeps, self._friction2, self._width,
+                dist[j] = self._disturbance(t + 0.5 * j * h, False)
+            self._dist_end = t + self.dt
+        out, x = np.empty((8, n)), np.empty(self.m)
+        status = rk4_steps(gt.q, gt.qd, tau, self.torque_limit, dist, h, self.substeps, self._friction2, self._width,
                            self._has_coulomb, self._Kk, self._q_rest, self._K is not None, self._kernel.args,
-                           self._kernel.ee, applied, qdd, x)
-        if status == 1:
-            self._bad_torque(tau)
-        if status == 3:
-            self._bad_disturbance(dist)
-        if status == 2:
-            raise MfidError(f"plant diverged at t = {t:.4f} s (state not finite): reduce gains or dt")
+                           self._kernel.ee, out, x)
+        if status:
+            if status == 2:
+                raise MfidError(f"plant diverged at t = {t:.4f} s (state not finite): reduce gains or dt")
+            self._bad_torque(tau) if status == 1 else self._bad_disturbance(dist)
         self.t = t + self.dt
-        gt.tau_dist = dist[0].copy()
-        gt.qdd = qdd
-        gt.q, gt.qd = state[0].copy(), state[1].copy()
-        gt.tau_applied = applied
-        return self._measure(x)
+        gt.q, gt.qd, gt.qdd, gt.tau_applied, gt.tau_dist = out[0], out[1], out[2], out[3], out[7]
+        nz = self.noise
+        if nz.q or nz.qd or nz.tau or nz.x:
+            return self._measure(x)
+        return Measurement(t=self.t, q=out[4], qd=out[5], tau=out[6], x=x)
 
     def energy(self) -> float:
         """True mechanical energy (kinetic + gravity potential + spring) [J], for analysis."""
