@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from mfid.control import _kernels
 from mfid.errors import ControlError
 
 __all__ = [
@@ -143,7 +144,8 @@ class WindowedJacobianEstimator(_PairEstimator):
     estimate (default zeros).
 
     ``update(q, x)`` returns the estimate J (m, n) [m/rad] (the live array: copy it to keep it).
-    Per step: two small matrix products and an n x n Cholesky solve, on preallocated buffers.
+    Per step: one compiled call (:func:`mfid.control._kernels.windowed_jacobian_step`) on
+    preallocated buffers.
     """
 
     def __init__(self, m: int, n: int, *, window: int = 8, weights=(0.5, 1.5), mu: float = 1e-12, lag: int = 1,
@@ -167,36 +169,19 @@ class WindowedJacobianEstimator(_PairEstimator):
         W, m, n = self.window, self.m, self.n
         # one buffer of pairs [dq, dx] per row, oldest first; rows not yet filled are zero
         self._D = np.zeros((W, n + m))
-        self._WD = np.empty((W, n + m))
-        self._M = np.empty((n + m, n + m))  # [[DQ^T W DQ, .], [DX^T W DQ, .]]
-        self._A = self._M[:n, :n]
-        self._B = self._M[n:, :n]
-        self._muI = (self.mu - 2.0 * self.q_noise**2 * self.weights.sum()) * np.eye(n)
-        self._w_col = self.weights[:, None].copy()
+        self._work = np.empty((2 * n + m, n))  # kernel scratch: DQ^T W DQ + diag I, DX^T W DQ + mu J, inverse
+        self._diag = self.mu - 2.0 * self.q_noise**2 * self.weights.sum()  # mu minus the bias compensation
         return self
 
     def update(self, q, x) -> np.ndarray:
-        """Add the pair from ``lag`` calls ago to this one (q (n,) rad, x (m,) m); return J (m, n)."""
+        """Add the pair from ``lag`` calls ago to this one (q (n,) rad, x (m,) m); return J (m, n).
+        The first call checks shapes; later ones expect float64 arrays (a wrong size raises)."""
         if self._seen == 0:
             self._pair(q, x)
             return self.J
-        D, n = self._D, self.n
-        D[:-1] = D[1:]  # shift the window (numpy buffers overlapping copies)
-        i = self._seen % self.lag
-        row = D[-1]
-        Qi, Xi = self._Qh[i], self._Xh[i]
-        np.subtract(q, Qi, out=row[:n])
-        np.subtract(x, Xi, out=row[n:])
-        Qi[...] = q
-        Xi[...] = x
+        _kernels.windowed_jacobian_step(self._D, self.weights, self._Qh, self._Xh, self._seen % self.lag, q, x,
+                                        self._diag, self.mu, self.J, self._work)
         self._seen += 1
-        np.multiply(D, self._w_col, out=self._WD)
-        self._WD.T.dot(D, out=self._M)
-        A, B = self._A, self._B
-        A += self._muI  # mu I - bias compensation
-        self.J *= self.mu
-        B += self.J  # DX^T W DQ + mu J_(k-1)
-        B.dot(inv_spd(A), out=self.J)  # J A = B, A symmetric positive definite
         self.n_updates += 1
         return self.J
 
@@ -229,22 +214,12 @@ class BroydenJacobianEstimator(_PairEstimator):
 
 
 def inv_spd(A: np.ndarray) -> np.ndarray:
-    """Inverse of a small symmetric positive definite matrix (closed form up to 3 x 3, no LAPACK
-    call overhead; LAPACK above)."""
-    n = A.shape[0]
-    if n == 1:
-        return 1.0 / A
-    if n == 2:
-        (a, b), (_, d) = A.tolist()
-        det = a * d - b * b
-        return np.array([[d / det, -b / det], [-b / det, a / det]])
-    if n == 3:
-        (a, b, c), (_, d, e), (_, _, f) = A.tolist()
-        A00, A01, A02 = d * f - e * e, c * e - b * f, b * e - c * d
-        A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
-        det = a * A00 + b * A01 + c * A02
-        return np.array([[A00, A01, A02], [A01, A11, A12], [A02, A12, A22]]) / det
-    return np.linalg.inv(A)
+    """Inverse (k, k) of a small symmetric positive definite matrix A (k, k): closed form up to
+    3 x 3 (from the upper triangle), LAPACK above (:func:`mfid.control._kernels.spd_inverse`)."""
+    A = np.ascontiguousarray(A, dtype=float)
+    out = np.empty_like(A)
+    _kernels.spd_inverse(A, out)
+    return out
 
 
 class PerturbationTorque:
@@ -279,11 +254,9 @@ class PerturbationTorque:
         if phases is None:
             phases = np.random.default_rng(seed).uniform(0, 2 * np.pi, self.n)
         self.phases = np.broadcast_to(np.asarray(phases, dtype=float), (self.n,)).copy()
-        self._buf = np.empty(self.n)
 
     def __call__(self, t: float) -> np.ndarray:
         """Torque (n,) [N m] at time t [s] (a fresh array)."""
-        b = np.multiply(self._omega, t, out=self._buf)
-        b += self.phases
-        np.sin(b, out=b)
-        return b * self.amplitude
+        tau = np.zeros(self.n)
+        _kernels.add_sinusoids(tau, self._omega, self.phases, self.amplitude, float(t))
+        return tau

@@ -38,10 +38,9 @@ the feedback is J^T F alone, so "same P and D gains" compares like with like); p
 give the classical CTC outer loop on top.
 
 :class:`FastRegressor` reproduces ``DynamicsInformedRegressor.regressor(q, qd, qdd)`` for one
-state: for the linear basis and small n every entry is a bilinear form in
-v = [1, q, qd, qdd, tanh(qd/w)], so vec(Y) = B (v kron v) is one dense product (6 us for
-planar2); otherwise precomputed gather/scatter index arrays (about 15 numpy calls, 25 us for
-n = 7); no per-call allocation of Y.
+state by one compiled gather/scatter from precomputed index arrays; no per-call allocation of Y.
+The per-step numerics (Jacobian window, PID law, regressor, small-p RLS, qdd_ref) are compiled
+kernels of :mod:`mfid.control._kernels`.
 """
 
 from __future__ import annotations
@@ -52,7 +51,8 @@ import numpy as np
 from scipy.linalg.blas import dsymm as _dsymm
 from scipy.linalg.blas import dsyrk as _dsyrk
 
-from mfid.control.jacobian import ControlError, inv_spd
+from mfid.control import _kernels
+from mfid.control.jacobian import ControlError
 from mfid.control.task_pid import TaskSpacePID
 from mfid.estimators.rls import RecursiveLeastSquares
 from mfid.plant import Measurement
@@ -62,7 +62,7 @@ __all__ = ["FastRegressor", "ModelFreeCTC", "ForgettingRLS", "RLS_KINDS"]
 
 RLS_KINDS = ("periodic-floor", "floor")
 
-_BILINEAR_MAX_ENTRIES = 20_000  # dense bilinear path of FastRegressor up to this size of B
+_EMPTY, _EMPTY2 = np.zeros(0), np.zeros((0, 0))  # "absent" array arguments of the kernels
 _BLAS_MIN_P = 64  # ForgettingRLS: BLAS symmetric (upper-triangle) path from this many parameters
 
 
@@ -103,9 +103,10 @@ class FastRegressor:
     ``regressor(q, qd, qdd)`` (n, p) to rounding.
 
     ``__call__(q, qd, qdd)`` returns the live (n, p) buffer (overwritten by the next call: copy
-    it to keep it).  The linear basis ``[1, q]`` has constant dphi and uses a pure gather/scatter
-    path; other bases evaluate phi and dphi through the basis (one batched call) first.
-    No input checks (hot path): shapes must be (n,).
+    it to keep it).  One compiled gather/scatter (:func:`mfid.control._kernels.dynamics_regressor`)
+    from precomputed index arrays; the linear basis ``[1, q]`` has constant dphi, other bases
+    evaluate phi and dphi through the basis (one batched numpy call) first.  Inputs: float64
+    arrays of shape (n,) (a wrong size raises ControlError; no other checks, hot path).
     """
 
     def __init__(self, regressor: DynamicsInformedRegressor):
@@ -116,12 +117,9 @@ class FastRegressor:
         self.n, self.p, self.pb = n, p, pb
         ia, ib, off = regressor._ia, regressor._ib, regressor._off
         nu = ia.size
-        self._ia, self._ib = ia, ib
-        self._fac = np.where(off, 2.0, 1.0)
         self.linear = regressor.basis.spec == "linear"
         blocks = regressor.blocks
         self._Y = np.zeros((n, p))
-        self._Yf = self._Y.reshape(-1)
         # source vector layout: [U (n*pb) | -w/2 (nu) | qd (n) | q (n) | phi (pb) | tanh (n) | 1]
         o_U, o_w = 0, n * pb
         o_qd = o_w + nu
@@ -131,7 +129,6 @@ class FastRegressor:
         o_one = o_th + n
         self._src = np.zeros(o_one + 1)
         self._src[o_one] = 1.0
-        self._o = dict(U=o_U, w=o_w, qd=o_qd, q=o_q, phi=o_phi, th=o_th, one=o_one)
         tgt1, src1 = [], []  # assigned
         tgt2, src2 = [], []  # added on top (overlaps)
         if "M" in blocks:
@@ -179,119 +176,39 @@ class FastRegressor:
                 src1.append(o_one)
         if len(set(tgt1)) != len(tgt1) or len(set(tgt2)) != len(tgt2):  # pragma: no cover - construction bug
             raise RuntimeError("FastRegressor: overlapping scatter targets")
-        self._t1, self._s1 = np.array(tgt1, dtype=np.intp), np.array(src1, dtype=np.intp)
-        self._t2, self._s2 = np.array(tgt2, dtype=np.intp), np.array(src2, dtype=np.intp)
-        self._U = self._src[o_U:o_w].reshape(n, pb)
-        self._mw = self._src[o_w:o_qd]
-        self._sqd = self._src[o_qd:o_q]
-        self._sq = self._src[o_q:o_phi]
-        self._sphi = self._src[o_phi:o_th]
-        self._sth = self._src[o_th:o_one]
-        self._has_coulomb = "coulomb" in blocks
-        self._width = regressor.coulomb_width
-        self._wbuf = np.empty(nu)
-        self._tmp = np.empty((n, pb))
-        if not self.linear and "M" in blocks:
-            self._M0, self._M1 = blocks["M"].start, blocks["M"].stop
+        self._t1, self._s1 = np.array(tgt1, dtype=np.int64), np.array(src1, dtype=np.int64)
+        self._t2, self._s2 = np.array(tgt2, dtype=np.int64), np.array(src2, dtype=np.int64)
+        has_m = "M" in blocks
+        m0, m1 = (blocks["M"].start, blocks["M"].stop) if has_m else (0, 0)
+        header = np.zeros(_kernels.REG_HEADER, dtype=np.int64)
+        header[[_kernels.REG_N, _kernels.REG_PB, _kernels.REG_NU, _kernels.REG_N1, _kernels.REG_N2, _kernels.REG_M0,
+                _kernels.REG_M1, _kernels.REG_LINEAR, _kernels.REG_COULOMB]] = (
+            n, pb, nu, self._t1.size, self._t2.size, m0, m1, self.linear, "coulomb" in blocks)
+        self._idx = np.concatenate([header, np.asarray(ia, dtype=np.int64), np.asarray(ib, dtype=np.int64),
+                                    self._t1, self._s1, self._t2, self._s2])
+        self._width = float(regressor.coulomb_width)
         self._q2 = np.empty((1, n))
-        self._bilinear = None
-        if self.linear:
-            self._setup_bilinear()
-
-    def _setup_bilinear(self):
-        """Linear basis: every entry of Y is a bilinear form in v = [1, q, qd, qdd, tanh(qd/w)],
-        so ``vec(Y) = B (v kron v)``; for small problems one dense product (B (n p, L^2)) beats
-        the scatter path."""
-        n, p, o = self.n, self.p, self._o
-        L = 1 + 3 * n + (n if self._has_coulomb else 0)
-        if n * p * L * L > _BILINEAR_MAX_ENTRIES:
-            return
-        iq, iqd, iqdd, ith = 1, 1 + n, 1 + 2 * n, 1 + 3 * n
-
-        def phi_index(k):
-            return 0 if k == 0 else iq + k - 1
-
-        terms = {}  # src index -> [(i1, i2, coef)]
-        for j in range(n):
-            for k in range(self.pb):
-                t = [(iqdd + j, phi_index(k), 1.0)]
-                if k >= 1:
-                    t.append((iqd + j, iqd + k - 1, 1.0))
-                terms[o["U"] + j * self.pb + k] = t
-        for u, (a, b) in enumerate(zip(self._ia, self._ib)):
-            terms[o["w"] + u] = [(iqd + a, iqd + b, -0.5 * self._fac[u])]
-        for j in range(n):
-            terms[o["qd"] + j] = [(0, iqd + j, 1.0)]
-            terms[o["q"] + j] = [(0, iq + j, 1.0)]
-            terms[o["th"] + j] = [(0, ith + j, 1.0)]
-        for k in range(self.pb):
-            terms[o["phi"] + k] = [(0, phi_index(k), 1.0)]
-        terms[o["one"]] = [(0, 0, 1.0)]
-        B = np.zeros((n * p, L * L))
-        for tgt, src in ((self._t1, self._s1), (self._t2, self._s2)):
-            for t, s_ in zip(tgt.tolist(), src.tolist()):
-                for i1, i2, c in terms[s_]:
-                    B[t, i1 * L + i2] += c
-        self._bilinear = B
-        self._v = np.zeros(L)
-        self._v[0] = 1.0
-        self._vv = np.empty((L, L))
-        self._vvf = self._vv.reshape(-1)
-        self._vq = self._v[iq:iqd]
-        self._vqd = self._v[iqd:iqdd]
-        self._vqdd = self._v[iqdd:ith]
-        self._vth = self._v[ith:]
 
     def __call__(self, q, qd, qdd) -> np.ndarray:
         """Y(q, qd, qdd) (n, p) for one state (rad, rad/s, rad/s^2): the live buffer."""
-        if self._bilinear is not None:
-            self._vq[:] = q
-            self._vqd[:] = qd
-            self._vqdd[:] = qdd
-            if self._has_coulomb:
-                np.tanh(qd / self._width, out=self._vth)
-            np.multiply.outer(self._v, self._v, out=self._vv)
-            self._bilinear.dot(self._vvf, out=self._Yf)
-            return self._Y
-        src, n = self._src, self.n
+        self._evaluate(q, qd, qdd, _EMPTY, _EMPTY)
+        return self._Y
+
+    def predict(self, q, qd, qdd, theta) -> np.ndarray:
+        """Y(q, qd, qdd) theta (n,) [N m] (a new array) for theta (p,) float64; Y is left in the
+        live buffer as by a call."""
+        out = np.empty(self.n)
+        self._evaluate(q, qd, qdd, theta, out)
+        return out
+
+    def _evaluate(self, q, qd, qdd, theta, out):
         if self.linear:
-            phi = self._sphi
-            phi[0] = 1.0
-            phi[1:] = q
-            U = self._U  # U[j, k] = qdd_j phi_k + qd_j s_k, s = dphi qd = [0, qd]
-            np.multiply.outer(qdd, phi, out=U)
-            np.multiply.outer(qd, qd, out=self._tmp[:, :n])
-            U[:, 1:] += self._tmp[:, :n]
+            phi, dphi = _EMPTY, _EMPTY2
         else:
             self._q2[0] = q
             phi_b, dphi_b = self.reg.basis._phi_dphi_batch(self._q2)
             phi, dphi = phi_b[0], dphi_b[0]  # (pb,), (pb, n)
-            self._sphi[:] = phi
-            s = dphi @ qd
-            U = self._U
-            np.multiply.outer(qdd, phi, out=U)
-            np.multiply.outer(qd, s, out=self._tmp)
-            U += self._tmp
-        w = self._wbuf
-        np.multiply(qd[self._ia], qd[self._ib], out=w)
-        np.multiply(w, self._fac, out=w)
-        np.multiply(w, -0.5, out=self._mw)
-        self._sqd[:] = qd
-        self._sq[:] = q
-        if self._has_coulomb:
-            np.tanh(qd / self._width, out=self._sth)
-        Yf = self._Yf
-        if not self.linear and "M" in self.reg.blocks:
-            self._Y[:, self._M0:self._M1] = 0.0  # the dense term below is added, not assigned
-        Yf[self._t1] = src[self._s1]
-        if self._t2.size:
-            Yf[self._t2] += src[self._s2]
-        if not self.linear and "M" in self.reg.blocks:
-            # -1/2 w_u dphi[k, i] on every (i, u, k) of the M block (dense for non-linear bases)
-            nu, pb = w.size, self.pb
-            YM = self._Y[:, self._M0:self._M1].reshape(n, nu, pb)
-            YM += self._mw[None, :, None] * dphi.T[:, None, :]
-        return self._Y
+        _kernels.dynamics_regressor(q, qd, qdd, phi, dphi, self._idx, self._src, self._Y, self._width, theta, out)
 
 
 class ForgettingRLS:
@@ -368,13 +285,15 @@ class ForgettingRLS:
         self._pmax = self.p_max if self.p_max is not None else p * self.alpha
         if self._floor_setting == "auto":  # the floor's O(p^3) solve every K updates: K grows with p
             self.floor_every = 50 if p < 150 else 100
-        self._A = np.empty((p, n))
         self._B = np.empty((n, p))
-        self._BtB = np.empty((p, p))
         self._Linv = np.zeros((n, n))
         self._z = np.empty(n)
         self._eye_p = np.eye(p)
-        self._lamI = self.lam * np.eye(n)
+        # adaptive recall for the kernels: threshold, max interval (inf: none), uncertainty (-1: none)
+        self._recall = (self.recall_threshold is not None,
+                        0.0 if self.recall_threshold is None else float(self.recall_threshold),
+                        np.inf if self.recall_max_interval is None else float(self.recall_max_interval),
+                        -1.0 if self.recall_uncertainty is None else float(self.recall_uncertainty))
 
     @property
     def theta(self) -> np.ndarray:
@@ -419,56 +338,39 @@ class ForgettingRLS:
                 f(o)
 
     def _update(self, Y: np.ndarray, tau: np.ndarray) -> bool:
+        if not self._blas:  # one compiled call on the full P_s
+            self.n_samples_ += 1
+            updated, self._sigma, self._since = _kernels.rls_update_small(
+                self._Ps, self._theta, Y, tau, self.lam, self._sigma, *self._recall, self._since)
+            if not updated:
+                return False
+            return self._updated()
         Ps, lam, sig = self._Ps, self.lam, self._sigma
-        if self._blas:
-            A = _dsymm(1.0, Ps, Y.T, side=0, lower=0)  # P_s Y^T from the upper triangle
-        else:
-            A = self._A
-            Ps.dot(Y.T, out=A)  # P_s Y^T   (P = sig P_s)
+        A = _dsymm(1.0, Ps, Y.T, side=0, lower=0)  # P_s Y^T from the upper triangle   (P = sig P_s)
         S_s = Y.dot(A)
         e = tau - Y.dot(self._theta)
         n = S_s.shape[0]
         self.n_samples_ += 1
         # S = lam I + sig S_s = L L^T; R = sqrt(sig) L^-1 so that B = R (Y P_s) gives P_s - B^T B
-        if n == 2:
-            (a, b), (_, d) = S_s.tolist()
-            l11 = math.sqrt(lam + sig * a)
-            l21 = sig * b / l11
-            l22 = math.sqrt(lam + sig * d - l21 * l21)
-            i11, i22 = 1.0 / l11, 1.0 / l22
-            i21 = -l21 * i11 * i22
-            e0, e1 = e.tolist()
-            z0, z1 = i11 * e0, i21 * e0 + i22 * e1
-            stat = z0 * z0 + z1 * z1
-            if self.recall_threshold is not None and self._gate(stat, sig * (a + d), n):
-                return False
-            Linv = self._Linv
-            Linv[0, 0], Linv[1, 0], Linv[1, 1] = i11, i21, i22
-            z = self._z
-            z[0], z[1] = z0, z1
-        else:
-            L = np.linalg.cholesky(self._lamI + sig * S_s)
-            Linv = np.linalg.inv(L)
-            z = Linv.dot(e)
-            if self.recall_threshold is not None and self._gate(float(z.dot(z)), sig * float(np.trace(S_s)), n):
-                return False
+        Linv, z = self._Linv, self._z
+        stat = _kernels.rls_innovation(S_s, e, lam, sig, Linv, z)
+        if self.recall_threshold is not None and self._gate(stat, sig * float(np.trace(S_s)), n):
+            return False
         # theta += P Y^T S^-1 e = sig A L^-T L^-1 e
         self._theta += A.dot(Linv.T.dot(z)) * sig
         Linv.dot(A.T, out=self._B)  # L^-1 Y P_s
-        B = self._B
-        if self._blas:  # upper triangle of P_s - sig B^T B, in place
-            _dsyrk(-sig, B.T, beta=1.0, c=Ps, trans=0, lower=0, overwrite_c=1)
-        else:
-            np.dot(B.T, B, out=self._BtB)  # symmetric rank-n product
-            self._BtB *= sig
-            Ps -= self._BtB
+        _dsyrk(-sig, self._B.T, beta=1.0, c=Ps, trans=0, lower=0, overwrite_c=1)  # upper triangle of P_s - sig B^T B
         sig /= lam
         if sig > 1e8:
             Ps *= sig
             sig = 1.0
         self._sigma = sig
+        return self._updated()
+
+    def _updated(self) -> bool:
+        """Count an update; apply the floor every ``floor_every`` of them."""
         self.n_updates_ += 1
-        if lam < 1.0 and self.n_updates_ % self.floor_every == 0:
+        if self.lam < 1.0 and self.n_updates_ % self.floor_every == 0:
             self._floor()
         return True
 
@@ -483,15 +385,11 @@ class ForgettingRLS:
         self.n_floor_ += 1
 
     def _gate(self, stat: float, trace_s: float, n: int) -> bool:
-        """True if the sample is skipped by adaptive recall."""
-        self._since += 1
-        m = self.recall_max_interval
-        if stat <= self.recall_threshold and (m is None or self._since < m):
-            u = self.recall_uncertainty
-            if u is None or trace_s <= u * n * self.lam:
-                return True
-        self._since = 0
-        return False
+        """True if the sample is skipped by adaptive recall (:func:`mfid.control._kernels.recall_gate`)."""
+        _, thr, max_interval, uncertainty = self._recall
+        skip, self._since = _kernels.recall_gate(stat, trace_s, n, self.lam, thr, max_interval, uncertainty,
+                                                 self._since)
+        return skip
 
 
 class _LowPass:
@@ -601,13 +499,16 @@ class ModelFreeCTC(TaskSpacePID):
         if hasattr(self.rls, "reset"):
             self.rls.reset()
         self._theta = np.zeros(p)
-        self._prev = None  # (q, qd) filtered, of the previous step
+        self._prev = None  # (2, n): [q, qd] (filtered) of the previous step
+        self._mid = np.zeros((3, n))  # regression sample: mid-interval q, qd and mean qdd
+        self._mq, self._mqd, self._mqdd = self._mid
         self._filtered = self.regression_cutoff_hz is not None
         self._inv_dt = 1.0 / self.dt
         self._lp_q = _LowPass(self.dt, self.regression_cutoff_hz)
         self._lp_qd = _LowPass(self.dt, self.regression_cutoff_hz)
         self._lp_tau = _LowPass(self.dt, self.regression_cutoff_hz)
-        self._J_prev = None
+        self._J_prev = np.zeros((self.m, n))
+        self._jdot_started = False
         self._Jdot = np.zeros((self.m, n))
         self._a_jdot = None if self.jdot_cutoff_hz is None else \
             self.dt / (self.dt + 1.0 / (2 * math.pi * self.jdot_cutoff_hz))
@@ -615,7 +516,6 @@ class ModelFreeCTC(TaskSpacePID):
         self.tau_model = np.zeros(n)
         self.qdd_ref = np.zeros(n)
         self.n_rls_updates = 0
-        self._qdd_meas = np.zeros(n)
         return self
 
     @property
@@ -631,24 +531,16 @@ class ModelFreeCTC(TaskSpacePID):
         else:
             q, qd, tau = meas.q, meas.qd, meas.tau
         if self._prev is None:
-            self._prev = (np.array(q, dtype=float), np.array(qd, dtype=float))
+            self._prev = np.array([q, qd], dtype=float)
             self.rls_updated = False
             return
-        q0, qd0 = self._prev
-        qdd = self._qdd_meas
-        np.subtract(qd, qd0, out=qdd)
-        qdd *= self._inv_dt
-        q0 += q
-        q0 *= 0.5
-        qd0 += qd
-        qd0 *= 0.5
-        Y = self.fast(q0, qd0, qdd)  # mid-interval state, mean acceleration
+        _kernels.midpoint_sample(self._prev, q, qd, self._mid, self._inv_dt)
+        Y = self.fast(self._mq, self._mqd, self._mqdd)  # mid-interval state, mean acceleration
         self.rls_updated = bool(self.rls.update(Y, tau))
         if self.rls_updated:
             self.n_rls_updates += 1
-            self._theta = self.rls.theta
-        q0[...] = q
-        qd0[...] = qd
+            # the live estimate of ForgettingRLS (changed only by its updates) spares a copy per step
+            self._theta = self.rls._theta if type(self.rls) is ForgettingRLS else np.asarray(self.rls.theta, float)
 
     # ---------------------------------------------------------------- control
     def _reference_acceleration(self, meas, J, ref, e, ed) -> np.ndarray:
@@ -657,29 +549,24 @@ class ModelFreeCTC(TaskSpacePID):
             a = a + self.kp_acc * e + self.kd_acc * ed
         if self.space == "joint":
             return a
-        if self._a_jdot is not None:
-            if self._J_prev is None:
-                self._J_prev = J.copy()
-                self._dJ = np.empty_like(J)
-            else:  # Jdot <- Jdot + a_f ((J - J_prev) / dt - Jdot)
-                dJ = self._dJ
-                np.subtract(J, self._J_prev, out=dJ)
-                dJ *= self._a_jdot / self.dt
-                self._Jdot *= 1.0 - self._a_jdot
-                self._Jdot += dJ
-                self._J_prev[...] = J
-            a = a - self._Jdot.dot(meas.qd)
-        # damped pseudo-inverse applied to a: J^T (J J^T + d^2 I)^-1 a
-        JJt = J.dot(J.T)
-        JJt.flat[:: self.m + 1] += self.pinv_damping**2
-        return J.T.dot(inv_spd(JJt).dot(a))
+        if self._a_jdot is None:
+            mode = 0
+        elif self._jdot_started:
+            mode = 2
+        else:
+            mode, self._jdot_started = 1, True
+        a_f = 0.0 if self._a_jdot is None else self._a_jdot
+        out = np.empty(self.n)
+        _kernels.reference_acceleration(J, self._J_prev, self._Jdot, meas.qd, a, mode, a_f / self.dt, 1.0 - a_f,
+                                        self.pinv_damping**2, out)
+        return out
 
     def command(self, meas: Measurement) -> np.ndarray:
         """tau = Y(q, qd, qdd_ref) theta + J^T F (+ perturbation), saturated: (n,) [N m]."""
         self._learn(meas)
         tau, J, ref, e, ed = self._feedback(meas)
         qdd_ref = self._reference_acceleration(meas, J, ref, e, ed)
-        Y = self.fast(meas.q, meas.qd, qdd_ref)
-        tau_model = Y @ self._theta
+        tau_model = self.fast.predict(meas.q, meas.qd, qdd_ref, self._theta)
         self.tau_model, self.qdd_ref = tau_model, qdd_ref
-        return self._finish(tau + tau_model, meas.t)
+        tau += tau_model
+        return self._finish(tau, meas.t)

@@ -30,12 +30,12 @@ from typing import Callable
 
 import numpy as np
 
+from mfid.control import _kernels
 from mfid.control.jacobian import (
     BroydenJacobianEstimator,
     ControlError,
     PerturbationTorque,
     WindowedJacobianEstimator,
-    inv_spd,
 )
 from mfid.plant import Measurement
 
@@ -43,30 +43,22 @@ __all__ = ["TaskSpacePID", "saturate", "SATURATIONS", "MAPPINGS", "PERTURBATION_
 
 SATURATIONS = ("tanh", "soft", "clip", None)
 MAPPINGS = ("transpose", "pinv")
-_SOFT_KNEE = 0.8  # "soft" saturation: identity below this fraction of the limit
+_EMPTY = np.zeros(0)  # "absent" array argument of the kernels
 #: Default perturbation amplitude with an estimated Jacobian, as a fraction of the torque limit.
 PERTURBATION_FRACTION = 0.03
 
 
 def saturate(tau: np.ndarray, limit: np.ndarray, kind: str | None) -> np.ndarray:
     """Saturate tau (n,) to +-limit (n,) [N m]: "tanh" L tanh(tau/L), "soft" (identity up to
-    0.8 L, then tanh to L; C1), "clip", or None (unchanged).  Returns a new array."""
-    if kind is None:
-        return tau.copy()
-    if kind == "tanh":
-        return limit * np.tanh(tau / limit)
-    if kind == "clip":
-        return np.clip(tau, -limit, limit)
-    if kind == "soft":
-        knee = _SOFT_KNEE * limit
-        a = np.abs(tau)
-        over = a - knee
-        if not np.any(over > 0):
-            return tau.copy()
-        span = limit - knee
-        soft = knee + span * np.tanh(np.maximum(over, 0.0) / span)
-        return np.where(over > 0, np.sign(tau) * soft, tau)
-    raise ControlError(f"unknown saturation {kind!r}: expected one of {SATURATIONS}")
+    0.8 L, then tanh to L; C1), "clip", or None (unchanged).  Returns a new array
+    (:func:`mfid.control._kernels.saturate_inplace`)."""
+    if kind not in _kernels.SATURATION_CODES:
+        raise ControlError(f"unknown saturation {kind!r}: expected one of {SATURATIONS}")
+    out = np.array(tau, dtype=float)
+    if kind is not None:
+        L = np.ascontiguousarray(np.broadcast_to(np.asarray(limit, dtype=float), out.shape)).reshape(-1)
+        _kernels.saturate_inplace(out.reshape(-1), L, _kernels.SATURATION_CODES[kind])
+    return out
 
 
 def _gain(value, size: int, name: str) -> np.ndarray:
@@ -194,14 +186,6 @@ class TaskSpacePID:
         self._setup_jacobian(jacobian, jacobian_options or {})
         self._setup_perturbation(perturbation)
         self._rng = np.random.default_rng(seed)
-        self._k2 = np.concatenate([self.kp, self.kd])
-        self._kalpha2 = np.concatenate([self.kp * self.alpha, self.kd * self.alpha_d])
-        self._inv_eps2 = np.concatenate([np.full(self.m, 1.0 / self.eps), np.full(self.m, 1.0 / self.eps_d)])
-        self._scheduled = bool(self.alpha or self.alpha_d)
-        self._has_integral = bool(np.any(self.ki > 0))
-        self._clamp = bool(np.isfinite(self.z_max).any())
-        self._null = self.n > self.m and (self.null_kp > 0 or self.null_kd > 0)
-        self._inv_limit = None if self.torque_limit is None else 1.0 / self.torque_limit
         self.reset()
 
     # ---------------------------------------------------------------- set-up
@@ -248,14 +232,37 @@ class TaskSpacePID:
         else:
             self.perturbation = PerturbationTorque(self.n, perturbation, seed=self.seed)
 
+    def _pack_settings(self):
+        """The settings of the compiled PID law (:func:`mfid.control._kernels.task_pid_law`), read
+        from the attributes (by the constructor and by :meth:`reset`)."""
+        m = self.m
+        self._has_integral = bool(np.any(self.ki > 0))
+        self._null = self.n > self.m and (self.null_kp > 0 or self.null_kd > 0)
+        scalars = dict(
+            dt=self.dt, d2=self.pinv_damping**2, null_kp=self.null_kp, null_kd=self.null_kd,
+            mode=(_kernels.PID_JOINT if self.space == "joint" else
+                  _kernels.PID_TRANSPOSE if self.mapping == "transpose" else _kernels.PID_PINV),
+            scheduled=bool(self.alpha or self.alpha_d), clamp=bool(np.isfinite(self.z_max).any()), null=self._null,
+        )
+        self._P = np.concatenate([
+            self.kp, self.kd, self.kp * self.alpha, self.kd * self.alpha_d,
+            np.full(m, 1.0 / self.eps), np.full(m, 1.0 / self.eps_d), self.ki, self.z_max,
+            [float(scalars[k]) for k in _kernels.PID_SCALARS],
+        ])
+        if self.torque_limit is None:
+            self._limit = self._inv_limit = _EMPTY
+        else:
+            self._limit, self._inv_limit = self.torque_limit, 1.0 / self.torque_limit
+        self._sat_code = _kernels.SATURATION_CODES[self.saturation]
+
     def reset(self):
-        """Clear the integral, the estimator and the step attributes."""
+        """Clear the integral, the estimator and the step attributes (and re-read the settings)."""
         m, n = self.m, self.n
-        self.z = np.zeros(m)
-        self._E = np.zeros(2 * m)
-        self._Ev, self._EDv = self._E[:m], self._E[m:]
-        self._Gbuf = np.zeros(2 * m)
-        self._F = np.zeros(m)
+        self._pack_settings()
+        self._S = np.zeros((4, m))  # rows e, ed, z, F of the last step
+        self._Ev, self._EDv = self._S[0], self._S[1]
+        self._ref_checked = False
+        self._ref_coerce = False
         self.x_des = None
         self._saturated = False
         self.tau_command = np.zeros(n)
@@ -274,83 +281,74 @@ class TaskSpacePID:
     @property
     def F(self) -> np.ndarray:
         """Task-space PID force of the last step (m,) [N] (joint space: torque [N m])."""
-        return self._F.copy()
+        return self._S[3].copy()
+
+    @property
+    def z(self) -> np.ndarray:
+        """Integral of the task error (m,) [m s] (the live array; assigning copies into it)."""
+        return self._S[2]
+
+    @z.setter
+    def z(self, value):
+        self._S[2] = value
 
     # ---------------------------------------------------------------- one step
     def _update_jacobian(self, meas: Measurement) -> np.ndarray:
         if self.estimator is not None:
             self.J = self.estimator.update(meas.q, meas.x)
         elif self._jac_fn is not None:
-            self.J = np.asarray(self._jac_fn(meas.q), dtype=float)
+            self.J = np.ascontiguousarray(self._jac_fn(meas.q), dtype=float)
         return self.J
 
-    def _pinv(self, J: np.ndarray) -> np.ndarray:
-        """Damped pseudo-inverse J^T (J J^T + d^2 I)^-1, (n, m)."""
-        JJt = J.dot(J.T)
-        JJt.flat[:: self.m + 1] += self.pinv_damping**2
-        return J.T.dot(inv_spd(JJt))
+    def _reference(self, t: float):
+        """The reference (x_des, xd_des, xdd_des) at t.  The first call checks that it returns
+        three (m,) arrays; array-likes that are not float64 (m,) arrays (lists, scalars that
+        broadcast) are converted on every step from then on."""
+        ref = self.reference(t)
+        if self._ref_checked and not self._ref_coerce:
+            return ref
+        m = self.m
+        try:
+            if len(ref) != 3:
+                raise TypeError
+            conv = tuple(np.array(np.broadcast_to(np.asarray(r, dtype=float), (m,))) for r in ref)
+        except (TypeError, ValueError):
+            raise ControlError(f"reference(t) must return (x_des, xd_des, xdd_des), three ({m},) arrays; "
+                               f"got {ref!r}") from None
+        if not self._ref_checked:
+            self._ref_checked = True
+            self._ref_coerce = not all(type(r) is np.ndarray and r.dtype == np.float64 and r.shape == (m,)
+                                       and r.flags.c_contiguous for r in ref)
+        return conv if self._ref_coerce else ref
 
     def _feedback(self, meas: Measurement):
         """PID force, its joint torque and the step's reference; sets the logged attributes."""
         J = self._update_jacobian(meas)
-        x_des, xd_des, xdd_des = self.reference(meas.t)
-        m = self.m
-        E = self._E  # [e, ed] in one buffer: the scheduling of Kp and Kd is one vector operation
-        e, ed = self._Ev, self._EDv
-        if self.space == "joint":
-            np.subtract(x_des, meas.q, out=e)
-            np.subtract(xd_des, meas.qd, out=ed)
-        else:
-            np.subtract(x_des, meas.x, out=e)
-            np.subtract(xd_des, J.dot(meas.qd), out=ed)
-        G = self._Gbuf
-        if self._scheduled:  # K(e) e = K0 (1 + alpha tanh(|e| / eps)) e, Kp and Kd at once
-            np.abs(E, out=G)
-            G *= self._inv_eps2
-            np.tanh(G, out=G)
-            G *= self._kalpha2
-            G += self._k2
-            G *= E
-        else:
-            np.multiply(self._k2, E, out=G)
-        F = self._F
-        np.add(G[:m], G[m:], out=F)
-        if self._has_integral:
-            if not self._saturated:  # conditional integration (anti-windup), then clamp
-                z = self.z
-                z += e * self.dt
-                if self._clamp:
-                    np.clip(z, -self.z_max, self.z_max, out=z)
-            F += self.ki * self.z
-        Jp = None
-        if self.space == "joint":
-            tau = F.copy()
-        elif self.mapping == "transpose":
-            tau = J.T.dot(F)
-        else:
-            Jp = self._pinv(J)
-            tau = Jp.dot(F)
-        if self._null:
-            if self.q_null is None:
-                self.q_null = np.array(meas.q, dtype=float)
-            Jp = self._pinv(J) if Jp is None else Jp
-            u = self.null_kp * (self.q_null - meas.q) - self.null_kd * meas.qd
-            tau += u - J.T.dot(Jp.T.dot(u))  # N^T u, N = I - J^+ J
+        ref = self._reference(meas.t)
+        x_des = ref[0]
+        integral = (_kernels.INTEGRAL_NONE if not self._has_integral else
+                    _kernels.INTEGRAL_HOLD if self._saturated else _kernels.INTEGRAL_RUN)
+        if self._null and self.q_null is None:
+            self.q_null = np.array(meas.q, dtype=float)
+        tau = np.empty(self.n)
+        _kernels.task_pid_law(J, meas.q, meas.qd, meas.x, x_des, ref[1], self.q_null if self._null else _EMPTY,
+                              self._P, self._S, integral, tau)
         self.x_des = x_des
-        return tau, J, (x_des, xd_des, xdd_des), e, ed
+        return tau, J, ref, self._Ev, self._EDv
 
     def _finish(self, tau: np.ndarray, t: float) -> np.ndarray:
-        """Add perturbation and noise, saturate; record saturation for the anti-windup."""
-        if self.perturbation is not None:
-            tau += self.perturbation(t)
-        if self.torque_noise:
-            tau += self._rng.uniform(-self.torque_noise, self.torque_noise, self.n)
-        if self.torque_limit is not None:
-            ratio = (tau * self._inv_limit).tolist()
-            peak = max(abs(r) for r in ratio)
-            self._saturated = peak > 0.9
-            if self.saturation == "tanh" or peak > _SOFT_KNEE:
-                tau = saturate(tau, self.torque_limit, self.saturation)
+        """Add perturbation and noise, saturate (in place on tau, a float64 (n,) array); record
+        saturation for the anti-windup."""
+        p = self.perturbation
+        if type(p) is PerturbationTorque:
+            omega, phase, amp = p._omega, p.phases, p.amplitude
+        else:
+            omega = phase = amp = _EMPTY
+            if p is not None:
+                tau += p(t)
+        noise = self._rng.uniform(-self.torque_noise, self.torque_noise, self.n) if self.torque_noise else _EMPTY
+        self._saturated = _kernels.finish_torque(tau, omega, phase, amp, float(t), noise, self._limit,
+                                                 self._inv_limit, self._sat_code)
         self.tau_command = tau
         return tau
 

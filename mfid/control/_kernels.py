@@ -1,0 +1,549 @@
+"""Compiled per-step numerics of the model-free controllers (numba, ``@njit(cache=True)``).
+
+Each kernel is the one implementation of its equation: the classes of :mod:`mfid.control.jacobian`,
+:mod:`mfid.control.task_pid` and :mod:`mfid.control.mfctc` keep their settings, checks and logged
+attributes and call these on preallocated float64 buffers (a numpy call costs about 1 us, a kernel
+call about 0.5 us plus 0.1 us per array argument; returning a new array from a kernel costs another
+1 us, so outputs are passed in).  The arithmetic is that of the numpy code they replaced, in the
+same order up to the summation order of matrix products, so results agree with it to rounding.
+Sizes are checked against the buffers (``ControlError``): a wrong-sized input raises instead of
+writing out of bounds.
+
+Saturation codes (``SATURATION_CODES``): 0 none, 1 "tanh", 2 "clip", 3 "soft".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from mfid.errors import ControlError
+
+__all__ = [
+    "SATURATION_CODES",
+    "SOFT_KNEE",
+    "spd_inverse",
+    "spd_solve_right",
+    "damped_gram_inverse",
+    "windowed_jacobian_step",
+    "add_sinusoids",
+    "saturate_inplace",
+    "finish_torque",
+    "task_pid_law",
+    "reference_acceleration",
+    "midpoint_sample",
+    "dynamics_regressor",
+    "recall_gate",
+    "rls_innovation",
+    "rls_update_small",
+]
+
+SATURATION_CODES = {None: 0, "tanh": 1, "clip": 2, "soft": 3}
+#: "soft" saturation: identity below this fraction of the limit, tanh to the limit beyond.
+SOFT_KNEE = 0.8
+
+#: task_pid_law: mapping modes (settings entry) and integral codes (argument)
+PID_JOINT, PID_TRANSPOSE, PID_PINV = 0, 1, 2
+INTEGRAL_NONE, INTEGRAL_HOLD, INTEGRAL_RUN = 0, 1, 2
+#: task_pid_law: the scalar settings after the 8 m per-axis ones, in this order
+PID_SCALARS = ("dt", "d2", "null_kp", "null_kd", "mode", "scheduled", "clamp", "null")
+
+
+# ----------------------------------------------------------------------------- small linear algebra
+@njit(cache=True)
+def _matvec(A, x, out, trans):
+    """out = A x (trans False: A (r, c), x (c,), out (r,)) or A^T x (trans True: x (r,), out (c,))."""
+    r, c = A.shape
+    for i in range(c if trans else r):
+        s = 0.0
+        for j in range(r if trans else c):
+            s += (A[j, i] if trans else A[i, j]) * x[j]
+        out[i] = s
+
+
+@njit(cache=True)
+def _matmul(A, B, out, trans_a, trans_b):
+    """out = op(A) op(B), op = transpose where the flag is set; out (r, c)."""
+    r, c = out.shape
+    inner = A.shape[0] if trans_a else A.shape[1]
+    for i in range(r):
+        for j in range(c):
+            s = 0.0
+            for k in range(inner):
+                s += (A[k, i] if trans_a else A[i, k]) * (B[j, k] if trans_b else B[k, j])
+            out[i, j] = s
+
+
+@njit(cache=True)
+def spd_inverse(A, out):
+    """out = A^-1 (k, k) for a symmetric positive definite A (k, k): closed form (from the upper
+    triangle) for k <= 3, LAPACK LU inverse above."""
+    k = A.shape[0]
+    if k == 1:
+        out[0, 0] = 1.0 / A[0, 0]
+    elif k == 2:
+        a, b, d = A[0, 0], A[0, 1], A[1, 1]
+        det = a * d - b * b
+        out[0, 0] = d / det
+        out[0, 1] = -b / det
+        out[1, 0] = -b / det
+        out[1, 1] = a / det
+    elif k == 3:
+        a, b, c, d, e, f = A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2]
+        A00, A01, A02 = d * f - e * e, c * e - b * f, b * e - c * d
+        A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
+        det = a * A00 + b * A01 + c * A02
+        out[0, 0], out[0, 1], out[0, 2] = A00 / det, A01 / det, A02 / det
+        out[1, 0], out[1, 1], out[1, 2] = A01 / det, A11 / det, A12 / det
+        out[2, 0], out[2, 1], out[2, 2] = A02 / det, A12 / det, A22 / det
+    else:
+        out[:, :] = np.linalg.inv(A)
+
+
+@njit(cache=True)
+def spd_solve_right(A, B, out, scratch):
+    """out = B A^-1 (r, k) for a symmetric positive definite A (k, k) and B (r, k): through the
+    closed-form inverse (:func:`spd_inverse`) for k <= 3, else by Cholesky A = L L^T and two
+    triangular solves per row (backward stable; the explicit inverse times B loses digits to
+    cancellation when A is ill-conditioned), falling back to the LU inverse if A is not positive
+    definite.  scratch (k, k) is overwritten."""
+    k = A.shape[0]
+    if k <= 3:
+        spd_inverse(A, scratch)
+        _matmul(B, scratch, out, False, False)
+        return
+    L = scratch
+    for i in range(k):
+        for j in range(i + 1):
+            s = A[j, i]  # upper triangle, as the closed forms
+            for c in range(j):
+                s -= L[i, c] * L[j, c]
+            if i == j:
+                if not s > 0.0:
+                    _matmul(B, np.linalg.inv(A), out, False, False)
+                    return
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    for r in range(B.shape[0]):
+        y = out[r]
+        for i in range(k):  # L y = b
+            s = B[r, i]
+            for c in range(i):
+                s -= L[i, c] * y[c]
+            y[i] = s / L[i, i]
+        for i in range(k - 1, -1, -1):  # L^T out = y
+            s = y[i]
+            for c in range(i + 1, k):
+                s -= L[c, i] * y[c]
+            y[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def damped_gram_inverse(J, d2, out):
+    """out = (J J^T + d2 I)^-1 (m, m) for J (m, n); d2 = damping^2 [m^2]."""
+    m = J.shape[0]
+    G = np.empty((m, m))
+    _matmul(J, J, G, False, True)
+    for i in range(m):
+        G[i, i] += d2
+    spd_inverse(G, out)
+
+
+# ----------------------------------------------------------------------------- Jacobian estimator
+@njit(cache=True)
+def windowed_jacobian_step(D, w, Qh, Xh, slot, q, x, diag, mu, J, work):
+    """One step of the windowed weighted Tikhonov least squares (eqs. 3-4)::
+
+        D <- [D[1:]; dq, dx],   dq = q - Qh[slot],  dx = x - Xh[slot];   Qh[slot], Xh[slot] <- q, x
+        J <- (mu J + DX^T W DQ) (diag I + DQ^T W DQ)^-1                                  (m, n)
+
+    D (W, n + m): pairs [dq, dx] per row, oldest first; w (W,) weights; Qh (lag, n), Xh (lag, m):
+    ring of past measurements; q (n,) [rad], x (m,) [m]; diag = mu - bias compensation [rad^2];
+    J (m, n) updated in place (:func:`spd_solve_right`); work (2 n + m, n) scratch."""
+    W = D.shape[0]
+    m, n = J.shape
+    if q.shape[0] != n or x.shape[0] != m:
+        raise ControlError("windowed Jacobian estimator: q or x has the wrong size")
+    for r in range(W - 1):
+        D[r] = D[r + 1]
+    last = W - 1
+    for c in range(n):
+        D[last, c] = q[c] - Qh[slot, c]
+        Qh[slot, c] = q[c]
+    for c in range(m):
+        D[last, n + c] = x[c] - Xh[slot, c]
+        Xh[slot, c] = x[c]
+    A = work[:n]
+    B = work[n:n + m]
+    for i in range(n + m):  # rows [DQ^T W DQ; DX^T W DQ] (upper triangle of the first n, mirrored)
+        for j in range(i if i < n else 0, n):
+            s = 0.0
+            for r in range(W):
+                s += D[r, i] * w[r] * D[r, j]
+            if i < n:
+                A[i, j] = s
+                A[j, i] = s
+            else:
+                B[i - n, j] = s + J[i - n, j] * mu
+    for i in range(n):
+        A[i, i] += diag
+    spd_solve_right(A, B, J, work[n + m:])
+
+
+# ----------------------------------------------------------------------------- torque finishing
+@njit(cache=True)
+def add_sinusoids(tau, omega, phase, amplitude, t):
+    """tau_j += a_j sin(omega_j t + phi_j) [N m] in place; tau, omega [rad/s], phase [rad],
+    amplitude [N m] all (n,)."""
+    for j in range(tau.shape[0]):
+        tau[j] += amplitude[j] * math.sin(omega[j] * t + phase[j])
+
+
+@njit(cache=True)
+def saturate_inplace(tau, limit, kind):
+    """tau (k,) <- sat(tau) within +-limit (k,) [N m]: kind 0 none, 1 L tanh(tau / L), 2 clip,
+    3 soft (identity up to SOFT_KNEE L, then knee + span tanh((|tau| - knee) / span), C1)."""
+    if tau.shape[0] != limit.shape[0]:
+        raise ControlError("saturation: tau and limit differ in size")
+    for j in range(tau.shape[0]):
+        L = limit[j]
+        v = tau[j]
+        if kind == 1:
+            tau[j] = L * math.tanh(v / L)
+        elif kind == 2:
+            tau[j] = min(max(v, -L), L)
+        elif kind == 3:
+            knee = SOFT_KNEE * L
+            over = abs(v) - knee
+            if over > 0:
+                span = L - knee
+                tau[j] = np.sign(v) * (knee + span * math.tanh(over / span))
+
+
+@njit(cache=True)
+def finish_torque(tau, omega, phase, amplitude, t, noise, limit, inv_limit, kind):
+    """Last stage of the PID command, in place on tau (n,) [N m]::
+
+        tau += a sin(omega t + phi) (if amplitude has n entries) + noise (if it has n entries)
+        peak = max_j |tau_j / L_j|;  tau <- sat(tau) if kind is tanh or peak > SOFT_KNEE
+
+    limit, inv_limit (n,) or empty (no saturation).  Returns peak > 0.9 (the anti-windup flag)."""
+    n = tau.shape[0]
+    if amplitude.shape[0] == n:
+        add_sinusoids(tau, omega, phase, amplitude, t)
+    if noise.shape[0] == n:
+        for j in range(n):
+            tau[j] += noise[j]
+    if limit.shape[0] == 0:
+        return False
+    if limit.shape[0] != n:
+        raise ControlError("torque limit and torque differ in size")
+    peak = 0.0
+    for j in range(n):
+        peak = max(peak, abs(tau[j] * inv_limit[j]))
+    if kind == 1 or peak > SOFT_KNEE:
+        saturate_inplace(tau, limit, kind)
+    return peak > 0.9
+
+
+# ----------------------------------------------------------------------------- task-space PID
+@njit(cache=True)
+def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
+    """PID force and joint torque of eqs. 5-7, written to tau (n,) [N m]::
+
+        e = x_des - x, ed = xd_des - J qd        (mode 0, joint space: e = x_des - q, ed = xd_des - qd)
+        [Kp e, Kd ed] = (K0 alpha tanh(|E| / eps) + K0) E,   E = [e, ed]   (K0 E if not scheduled)
+        z <- clip(z + e dt, -z_max, z_max)  (integral 2; clip if clamp);  F = Kp e + Kd ed + Ki z
+        tau = F (mode 0), J^T F (mode 1) or J^+ F (mode 2);  J^+ = J^T (J J^T + d^2 I)^-1
+        tau += u - J^T (J^+^T u),  u = Kn (q_null - q) - Dn qd    (if null)
+
+    J (m, n); q, qd (n,); x, x_des, xd_des (m,); q_null (n,) (read if null); P: settings
+    [K0 (2m) | K0 alpha (2m) | 1/eps (2m) | Ki (m) | z_max (m) | PID_SCALARS]; S (4, m): rows
+    e, ed, z, F, written (z also read).  integral 0: none, 1: F += Ki z with z held (saturated)."""
+    m, n = J.shape
+    o = 8 * m
+    if S.shape[1] != m or P.shape[0] != o + len(PID_SCALARS) or tau.shape[0] != n:
+        raise ControlError("task-space PID: the Jacobian has the wrong shape")
+    dt, d2, null_kp, null_kd = P[o], P[o + 1], P[o + 2], P[o + 3]
+    mode, scheduled, clamp, null = int(P[o + 4]), P[o + 5] != 0, P[o + 6] != 0, P[o + 7] != 0
+    if q.shape[0] != n or qd.shape[0] != n or x_des.shape[0] != m or xd_des.shape[0] != m:
+        raise ControlError("task-space PID: q, qd (n,) or x_des, xd_des (m,) have the wrong size")
+    if null and q_null.shape[0] != n:
+        raise ControlError("task-space PID: q_null must have n entries")
+    e, ed, z, F = S[0], S[1], S[2], S[3]
+    if mode == PID_JOINT:
+        for i in range(m):
+            e[i] = x_des[i] - q[i]
+            ed[i] = xd_des[i] - qd[i]
+    else:
+        if x.shape[0] != m:
+            raise ControlError("task-space PID: x has the wrong size")
+        _matvec(J, qd, ed, False)
+        for i in range(m):
+            e[i] = x_des[i] - x[i]
+            ed[i] = xd_des[i] - ed[i]
+    for i in range(m):
+        if scheduled:
+            gp = (math.tanh(abs(e[i]) * P[4 * m + i]) * P[2 * m + i] + P[i]) * e[i]
+            gd = (math.tanh(abs(ed[i]) * P[5 * m + i]) * P[3 * m + i] + P[m + i]) * ed[i]
+        else:
+            gp = P[i] * e[i]
+            gd = P[m + i] * ed[i]
+        F[i] = gp + gd
+    if integral != INTEGRAL_NONE:
+        for i in range(m):
+            if integral == INTEGRAL_RUN:
+                z[i] += e[i] * dt
+                if clamp:
+                    z[i] = min(max(z[i], -P[7 * m + i]), P[7 * m + i])
+            F[i] += P[6 * m + i] * z[i]
+    if mode == PID_JOINT:
+        tau[:] = F
+        return
+    if mode == PID_TRANSPOSE and not null:
+        _matvec(J, F, tau, True)
+        return
+    G = np.empty((m, m))
+    damped_gram_inverse(J, d2, G)
+    Jp = np.empty((n, m))  # J^+ = J^T G
+    _matmul(J, G, Jp, True, False)
+    if mode == PID_TRANSPOSE:
+        _matvec(J, F, tau, True)
+    else:
+        _matvec(Jp, F, tau, False)
+    if null:
+        u = np.empty(n)
+        for j in range(n):
+            u[j] = null_kp * (q_null[j] - q[j]) - null_kd * qd[j]
+        v = np.empty(m)
+        _matvec(Jp, u, v, True)
+        Jtv = np.empty(n)
+        _matvec(J, v, Jtv, True)
+        for j in range(n):
+            tau[j] += u[j] - Jtv[j]
+
+
+# ----------------------------------------------------------------------------- model-free CTC
+@njit(cache=True)
+def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, out):
+    """Desired joint acceleration through the estimated Jacobian, written to out (n,) [rad/s^2]::
+
+        Jdot <- c_old Jdot + c_new (J - J_prev),  J_prev <- J      (jdot_mode 2; c_new = a_f / dt,
+                                                                    c_old = 1 - a_f)
+        J_prev <- J                                                 (jdot_mode 1: first step)
+        qdd_ref = J^T (J J^T + d2 I)^-1 (a - Jdot qd)               (without Jdot qd if jdot_mode 0)
+
+    J, J_prev, Jdot (m, n); qd (n,) [rad/s]; a (m,) [m/s^2]."""
+    m, n = J.shape
+    if J_prev.shape != J.shape or Jdot.shape != J.shape or out.shape[0] != n:
+        raise ControlError("reference acceleration: the Jacobian changed shape")
+    if qd.shape[0] != n or a.shape[0] != m:
+        raise ControlError("reference acceleration: qd (n,) or the target acceleration (m,) has the wrong size")
+    if jdot_mode == 2:
+        for i in range(m):
+            for j in range(n):
+                Jdot[i, j] = Jdot[i, j] * c_old + (J[i, j] - J_prev[i, j]) * c_new
+    b = np.zeros(m)
+    if jdot_mode >= 1:
+        J_prev[:, :] = J
+        _matvec(Jdot, qd, b, False)
+    for i in range(m):
+        b[i] = a[i] - b[i]
+    G = np.empty((m, m))
+    damped_gram_inverse(J, d2, G)
+    y = np.empty(m)
+    _matvec(G, b, y, False)
+    _matvec(J, y, out, True)
+
+
+@njit(cache=True)
+def midpoint_sample(prev, q, qd, mid, inv_dt):
+    """Regression sample of the interval just ended::
+
+        mid = [(q_prev + q) / 2, (qd_prev + qd) / 2, (qd - qd_prev) / dt];   prev <- [q, qd]
+
+    prev (2, n) = [q_prev, qd_prev]; q (n,) [rad], qd (n,) [rad/s]; mid (3, n); inv_dt [1/s]."""
+    n = prev.shape[1]
+    if q.shape[0] != n or qd.shape[0] != n:
+        raise ControlError("regression sample: q or qd has the wrong size")
+    for i in range(n):
+        mid[2, i] = (qd[i] - prev[1, i]) * inv_dt
+        mid[0, i] = (prev[0, i] + q[i]) * 0.5
+        mid[1, i] = (prev[1, i] + qd[i]) * 0.5
+        prev[0, i] = q[i]
+        prev[1, i] = qd[i]
+
+
+#: dynamics_regressor: positions in the header of ``idx``
+REG_N, REG_PB, REG_NU, REG_N1, REG_N2, REG_M0, REG_M1, REG_LINEAR, REG_COULOMB, REG_HEADER = range(10)
+
+
+@njit(cache=True)
+def dynamics_regressor(q, qd, qdd, phi, dphi, idx, src, Y, width, theta, out):
+    """Dynamics-informed regressor Y(q, qd, qdd) (n, p) for one state, written to Y; and
+    out = Y theta (n,) if theta has p entries.
+
+    The source vector src = [U (n pb) | -w/2 (nu) | qd (n) | q (n) | phi (pb) | tanh(qd / width) (n)
+    | 1] holds every distinct entry::
+
+        U[j, k] = qdd_j phi_k + qd_j s_k,  s = dphi qd;   w_u = f_u qd_a qd_b  (f_u = 2 if a != b)
+
+    and vec(Y) is a gather/scatter of it: ``Y.flat[t1] = src[s1]; Y.flat[t2] += src[s2]``; for a
+    non-linear basis the Christoffel term ``Y[i, M0 + u pb + k] += -w_u / 2 dphi[k, i]`` is added
+    densely (M block zeroed first).  Linear basis (header flag): phi = [1, q], s = [0, qd], built
+    here, and the dphi term is part of the scatter (phi, dphi unused).  idx (int64) = [header
+    (REG_*) | ia (nu) | ib (nu) | t1 | s1 | t2 | s2]; phi (pb,), dphi (pb, n) for the other bases."""
+    n, pb, nu, n1, n2 = idx[REG_N], idx[REG_PB], idx[REG_NU], idx[REG_N1], idx[REG_N2]
+    m0, m1, linear, coulomb = idx[REG_M0], idx[REG_M1], idx[REG_LINEAR], idx[REG_COULOMB]
+    p = Y.shape[1]
+    if q.shape[0] != n or qd.shape[0] != n or qdd.shape[0] != n:
+        raise ControlError("regressor: q, qd, qdd must have n entries")
+    o_w = n * pb
+    o_qd = o_w + nu
+    o_q = o_qd + n
+    o_phi = o_q + n
+    o_th = o_phi + pb
+    ia = idx[REG_HEADER:REG_HEADER + nu]
+    ib = idx[REG_HEADER + nu:REG_HEADER + 2 * nu]
+    o1 = REG_HEADER + 2 * nu
+    o2 = o1 + 2 * n1
+    if linear:
+        src[o_phi] = 1.0
+        for j in range(n):
+            src[o_phi + 1 + j] = q[j]
+        for j in range(n):
+            src[j * pb] = qdd[j] * src[o_phi]
+            for k in range(1, pb):
+                src[j * pb + k] = qdd[j] * src[o_phi + k] + qd[j] * qd[k - 1]
+    else:
+        s = np.empty(pb)
+        _matvec(dphi, qd, s, False)
+        for k in range(pb):
+            src[o_phi + k] = phi[k]
+        for j in range(n):
+            for k in range(pb):
+                src[j * pb + k] = qdd[j] * phi[k] + qd[j] * s[k]
+    for u in range(nu):
+        a, b = ia[u], ib[u]
+        f = 2.0 if a != b else 1.0
+        src[o_w + u] = qd[a] * qd[b] * f * -0.5
+    for j in range(n):
+        src[o_qd + j] = qd[j]
+        src[o_q + j] = q[j]
+        if coulomb:
+            src[o_th + j] = math.tanh(qd[j] / width)
+    Yf = Y.reshape(n * p)
+    dense_m = not linear and m1 > m0
+    if dense_m:
+        Y[:, m0:m1] = 0.0
+    for r in range(n1):
+        Yf[idx[o1 + r]] = src[idx[o1 + n1 + r]]
+    for r in range(n2):
+        Yf[idx[o2 + r]] += src[idx[o2 + n2 + r]]
+    if dense_m:
+        for i in range(n):
+            for u in range(nu):
+                for k in range(pb):
+                    Y[i, m0 + u * pb + k] += src[o_w + u] * dphi[k, i]
+    if theta.shape[0] == p:
+        _matvec(Y, theta, out, False)
+
+
+# ----------------------------------------------------------------------------- RLS
+@njit(cache=True)
+def recall_gate(stat, trace_s, n, lam, threshold, max_interval, uncertainty, since):
+    """Adaptive recall: returns (skip, since).  since += 1; the sample is skipped if
+    ``stat <= threshold``, ``since < max_interval`` (inf: no limit) and ``trace_s <= uncertainty n lam``
+    (uncertainty < 0: no such condition); otherwise since = 0 and it updates."""
+    since += 1
+    if stat <= threshold and since < max_interval:
+        if uncertainty < 0 or trace_s <= uncertainty * n * lam:
+            return True, since
+    return False, 0
+
+
+@njit(cache=True)
+def rls_innovation(S_s, e, lam, sig, Linv, z):
+    """With S = lam I + sig S_s = L L^T (Cholesky; S_s (n, n) read from its lower triangle):
+    Linv = L^-1 (n, n), z = L^-1 e (n,); returns the statistic z^T z = e^T S^-1 e."""
+    n = e.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = sig * S_s[i, j] + (lam if i == j else 0.0)
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    for i in range(n):
+        Linv[i, i] = 1.0 / L[i, i]
+        for j in range(i):
+            s = 0.0
+            for k in range(j, i):
+                s += L[i, k] * Linv[k, j]
+            Linv[i, j] = -s * Linv[i, i]
+        for j in range(i + 1, n):
+            Linv[i, j] = 0.0
+    _matvec(Linv, e, z, False)
+    stat = 0.0
+    for i in range(n):
+        stat += z[i] * z[i]
+    return stat
+
+
+@njit(cache=True)
+def rls_update_small(Ps, theta, Y, tau, lam, sig, recall, threshold, max_interval, uncertainty, since):
+    """One exponentially weighted RLS sample (Kalman form, P = sig P_s) on the full P_s (p, p)::
+
+        A = P_s Y^T,  S = lam I + sig Y A = L L^T,  e = tau - Y theta,  z = L^-1 e
+        (skip if ``recall`` and :func:`recall_gate` says so)
+        theta += sig A L^-T z;   P_s -= sig B^T B,  B = L^-1 A^T;   sig /= lam
+        (sig > 1e8: P_s *= sig, sig = 1)
+
+    Y (n, p), tau (n,), theta (p,).  Returns (updated, sig, since)."""
+    n, p = Y.shape
+    if Ps.shape[0] != p or theta.shape[0] != p or tau.shape[0] != n:
+        raise ControlError("RLS: Y, tau do not match the sizes of the first sample")
+    A = np.empty((p, n))
+    _matmul(Ps, Y, A, False, True)
+    S_s = np.empty((n, n))
+    _matmul(Y, A, S_s, False, False)
+    e = np.empty(n)
+    _matvec(Y, theta, e, False)
+    for a in range(n):
+        e[a] = tau[a] - e[a]
+    Linv = np.empty((n, n))
+    z = np.empty(n)
+    stat = rls_innovation(S_s, e, lam, sig, Linv, z)
+    if recall:
+        tr = 0.0
+        for a in range(n):
+            tr += S_s[a, a]
+        skip, since = recall_gate(stat, sig * tr, n, lam, threshold, max_interval, uncertainty, since)
+        if skip:
+            return False, sig, since
+    v = np.empty(n)  # L^-T z
+    _matvec(Linv, z, v, True)
+    dtheta = np.empty(p)
+    _matvec(A, v, dtheta, False)
+    for i in range(p):
+        theta[i] += dtheta[i] * sig
+    B = np.empty((n, p))
+    _matmul(Linv, A, B, False, True)
+    BtB = np.empty((p, p))
+    _matmul(B, B, BtB, True, False)
+    for i in range(p):
+        for j in range(p):
+            Ps[i, j] -= BtB[i, j] * sig
+    sig /= lam
+    if sig > 1e8:
+        for i in range(p):
+            for j in range(p):
+                Ps[i, j] *= sig
+        sig = 1.0
+    return True, sig, since
