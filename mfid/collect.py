@@ -175,6 +175,7 @@ def run_scenario(
     controller_options: dict | None = None,
     jacobian_error: bool = True,
     clock: str = "cpu",
+    engine: str = "auto",
 ) -> ScenarioRun:
     """Run one closed-loop scenario (name or :class:`~mfid.control.scenarios.Scenario`).
 
@@ -186,6 +187,7 @@ def run_scenario(
     controller_options : extra keyword arguments of the controller.
     jacobian_error : compute ``true_J_err`` (relative Frobenius error of the controller's J against
     the true J at the true q) after the run.
+    engine : the plant's integration engine (:data:`mfid.plant.ENGINES`; default "auto").
 
     The tracking error is measured against the *true* position (no measurement noise).  A run
     that makes the plant state non-finite, or whose error exceeds ``DIVERGED_ERROR``, is
@@ -216,7 +218,7 @@ def run_scenario(
     dist = sc.disturbance if isinstance(disturbance, str) and disturbance == "scenario" else disturbance
     limit = sc.torque_limit if sc.torque_limit is not None else "urdf"
     plant = Plant(rob, dt=sc.dt, q0=q0, noise=noise, seed=plant_seed, tau_dist=dist, payload=pay,
-                  torque_limit=limit)
+                  torque_limit=limit, engine=engine)
     ctrl = make_controller(controller, sc, robot=rob, reference=ref, x0=x0, seed=ctrl_seed, gains=gains,
                            truth=rob, **(controller_options or {}))
     N = int(round(sc.duration / sc.dt))
@@ -272,6 +274,7 @@ def run_scenario(
     summary = _scenario_summary(sc, controller, log, rob, steps, N, t_ctrl, t_plant, failure, seed, noise, pay,
                                 ctrl)
     summary["timing_clock"] = "thread CPU time" if clock == "cpu" else "wall time"
+    summary["plant_engine"] = plant.engine
     return ScenarioRun(sc, controller, log, summary, ctrl, plant)
 
 
@@ -353,20 +356,26 @@ def seed_sweep(scenario="paper-b", controller: str = "mfctc", seeds=range(50), *
 def benchmark_closed_loop(cases=(("paper-b", "pid-jac"), ("paper-b", "mfctc"), ("panda-task", "pid-jac"),
                                  ("panda-task", "mfctc")), *, duration: float = 2.0, repeats: int = 3,
                           seed: int = 0, clock: str = "cpu") -> list[dict]:
-    """Time closed loops: per case the best of ``repeats`` runs of ``duration`` seconds.  Returns rows
-    {scenario, robot, controller, controller_ms_per_step, plant_ms_per_step, total_ms_per_step,
-    real_time_factor, controller_real_time_factor} (milliseconds per 1 ms control step).
+    """Time closed loops: per case (scenario, controller[, plant engine]) the best of ``repeats`` runs
+    of ``duration`` seconds.  Returns rows {scenario, robot, controller, engine, controller_ms_per_step,
+    plant_ms_per_step, total_ms_per_step, real_time_factor, controller_real_time_factor}
+    (milliseconds per 1 ms control step).  Each case first runs 50 ms untimed (compilation).
     (The MF-CTC's RLS runs its BLAS calls single-threaded by itself; ``OPENBLAS_NUM_THREADS=1``
     changes nothing else measurable here.)"""
     rows = []
-    for name, kind in cases:
+    for case in cases:
+        name, kind, engine = (*case, "auto") if len(case) == 2 else case
+        # warm-up: compiled kernels are compiled (or loaded from the cache) on their first call
+        run_scenario(name, kind, seed=seed, duration=0.05, jacobian_error=False, engine=engine)
         best = None
         for _ in range(repeats):
-            sm = run_scenario(name, kind, seed=seed, duration=duration, jacobian_error=False, clock=clock).summary
+            sm = run_scenario(name, kind, seed=seed, duration=duration, jacobian_error=False, clock=clock,
+                              engine=engine).summary
             if best is None or sm["seconds_per_step"] < best["seconds_per_step"]:
                 best = sm
         rows.append({
             "scenario": best["scenario"], "robot": best["robot"], "controller": kind,
+            "engine": best["plant_engine"],
             "controller_ms_per_step": 1e3 * best["controller_seconds_per_step"],
             "plant_ms_per_step": 1e3 * best["plant_seconds_per_step"],
             "total_ms_per_step": 1e3 * best["seconds_per_step"],

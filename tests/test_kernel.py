@@ -10,6 +10,7 @@ from mfid.robots.kernel import CompiledDynamics, KernelUnsupported
 
 KERNEL_TOL = 1e-10  # relative to 1 + max |reference|: forward dynamics and end-effector position
 ENGINE_TOL = 1e-11  # relative: 500 plant steps, compiled engine vs Pinocchio engine
+CLOSED_LOOP_TOL = 1e-6  # relative: 300 MF-CTC steps amplify the engines' 1e-16 differences (RLS, high gains)
 
 PRISMATIC_URDF = """<?xml version="1.0"?>
 <robot name="slider_arm">
@@ -129,3 +130,16 @@ def test_compiled_engine_rejects_bad_torque_and_disturbance_without_stepping():
     with pytest.raises(MfidError, match="tau_dist"):
         nan_dist.step(np.zeros(2))
     assert nan_dist.t == 0.0
+
+
+def test_closed_loop_logs_equal_for_both_engines_and_benchmark_reports_engine():
+    from mfid.collect import benchmark_closed_loop, run_scenario
+
+    a = run_scenario("paper-b", "mfctc", duration=0.3, engine="pinocchio")
+    b = run_scenario("paper-b", "mfctc", duration=0.3, engine="compiled")
+    assert (a.summary["plant_engine"], b.summary["plant_engine"]) == ("pinocchio", "compiled")
+    for key in ("q", "qd", "tau", "true_qdd", "error"):
+        assert np.max(np.abs(a.log[key] - b.log[key])) <= CLOSED_LOOP_TOL * (1 + np.max(np.abs(a.log[key])))
+    rows = benchmark_closed_loop((("paper-c", "pid", "pinocchio"), ("paper-c", "pid")), duration=0.1, repeats=1)
+    assert [r["engine"] for r in rows] == ["pinocchio", "compiled"]
+    assert all(r["total_ms_per_step"] > 0 and r["real_time_factor"] > 0 for r in rows)
