@@ -38,12 +38,16 @@ __all__ = [
     "recall_gate",
     "rls_innovation",
     "rls_update_small",
+    "regression_step",
+    "model_feedforward",
 ]
 
 SATURATION_CODES = {None: 0, "tanh": 1, "clip": 2, "soft": 3}
 #: "soft" saturation: identity below this fraction of the limit, tanh to the limit beyond.
 SOFT_KNEE = 0.8
 
+#: rls_update_small: the entries of ``settings``
+RLS_SETTINGS = ("lam", "recall", "threshold", "max_interval", "uncertainty")
 #: task_pid_law: mapping modes (settings entry) and integral codes (argument)
 PID_JOINT, PID_TRANSPOSE, PID_PINV = 0, 1, 2
 INTEGRAL_NONE, INTEGRAL_HOLD, INTEGRAL_RUN = 0, 1, 2
@@ -64,15 +68,13 @@ def _matvec(A, x, out, trans):
 
 
 @njit(cache=True)
-def _matmul(A, B, out, trans_a, trans_b):
-    """out = op(A) op(B), op = transpose where the flag is set; out (r, c)."""
-    r, c = out.shape
-    inner = A.shape[0] if trans_a else A.shape[1]
-    for i in range(r):
-        for j in range(c):
+def _matmul_nt(A, B, out):
+    """out = A B^T (r, c): out[i, j] = sum_k A[i, k] B[j, k] (rows against rows, contiguous)."""
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
             s = 0.0
-            for k in range(inner):
-                s += (A[k, i] if trans_a else A[i, k]) * (B[j, k] if trans_b else B[k, j])
+            for k in range(A.shape[1]):
+                s += A[i, k] * B[j, k]
             out[i, j] = s
 
 
@@ -112,7 +114,7 @@ def spd_solve_right(A, B, out, scratch):
     k = A.shape[0]
     if k <= 3:
         spd_inverse(A, scratch)
-        _matmul(B, scratch, out, False, False)
+        _matmul_nt(B, np.ascontiguousarray(scratch.T), out)
         return
     L = scratch
     for i in range(k):
@@ -122,7 +124,7 @@ def spd_solve_right(A, B, out, scratch):
                 s -= L[i, c] * L[j, c]
             if i == j:
                 if not s > 0.0:
-                    _matmul(B, np.linalg.inv(A), out, False, False)
+                    _matmul_nt(B, np.ascontiguousarray(np.linalg.inv(A).T), out)
                     return
                 L[i, i] = math.sqrt(s)
             else:
@@ -146,7 +148,7 @@ def damped_gram_inverse(J, d2, out):
     """out = (J J^T + d2 I)^-1 (m, m) for J (m, n); d2 = damping^2 [m^2]."""
     m = J.shape[0]
     G = np.empty((m, m))
-    _matmul(J, J, G, False, True)
+    _matmul_nt(J, J, G)
     for i in range(m):
         G[i, i] += d2
     spd_inverse(G, out)
@@ -309,7 +311,7 @@ def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
     G = np.empty((m, m))
     damped_gram_inverse(J, d2, G)
     Jp = np.empty((n, m))  # J^+ = J^T G
-    _matmul(J, G, Jp, True, False)
+    _matmul_nt(np.ascontiguousarray(J.T), np.ascontiguousarray(G.T), Jp)
     if mode == PID_TRANSPOSE:
         _matvec(J, F, tau, True)
     else:
@@ -497,22 +499,24 @@ def rls_innovation(S_s, e, lam, sig, Linv, z):
 
 
 @njit(cache=True)
-def rls_update_small(Ps, theta, Y, tau, lam, sig, recall, threshold, max_interval, uncertainty, since):
+def rls_update_small(Ps, theta, Y, tau, settings, sig, since):
     """One exponentially weighted RLS sample (Kalman form, P = sig P_s) on the full P_s (p, p)::
 
         A = P_s Y^T,  S = lam I + sig Y A = L L^T,  e = tau - Y theta,  z = L^-1 e
-        (skip if ``recall`` and :func:`recall_gate` says so)
+        (skip if recall is on and :func:`recall_gate` says so)
         theta += sig A L^-T z;   P_s -= sig B^T B,  B = L^-1 A^T;   sig /= lam
         (sig > 1e8: P_s *= sig, sig = 1)
 
-    Y (n, p), tau (n,), theta (p,).  Returns (updated, sig, since)."""
+    Y (n, p), tau (n,), theta (p,); settings = RLS_SETTINGS (lam, recall (0/1), threshold,
+    max_interval, uncertainty) as in :func:`recall_gate`.  Returns (updated, sig, since)."""
     n, p = Y.shape
     if Ps.shape[0] != p or theta.shape[0] != p or tau.shape[0] != n:
         raise ControlError("RLS: Y, tau do not match the sizes of the first sample")
+    lam = settings[0]
     A = np.empty((p, n))
-    _matmul(Ps, Y, A, False, True)
+    _matmul_nt(Ps, Y, A)
     S_s = np.empty((n, n))
-    _matmul(Y, A, S_s, False, False)
+    _matmul_nt(Y, np.ascontiguousarray(A.T), S_s)
     e = np.empty(n)
     _matvec(Y, theta, e, False)
     for a in range(n):
@@ -520,11 +524,11 @@ def rls_update_small(Ps, theta, Y, tau, lam, sig, recall, threshold, max_interva
     Linv = np.empty((n, n))
     z = np.empty(n)
     stat = rls_innovation(S_s, e, lam, sig, Linv, z)
-    if recall:
+    if settings[1] != 0:
         tr = 0.0
         for a in range(n):
             tr += S_s[a, a]
-        skip, since = recall_gate(stat, sig * tr, n, lam, threshold, max_interval, uncertainty, since)
+        skip, since = recall_gate(stat, sig * tr, n, lam, settings[2], settings[3], settings[4], since)
         if skip:
             return False, sig, since
     v = np.empty(n)  # L^-T z
@@ -534,12 +538,16 @@ def rls_update_small(Ps, theta, Y, tau, lam, sig, recall, threshold, max_interva
     for i in range(p):
         theta[i] += dtheta[i] * sig
     B = np.empty((n, p))
-    _matmul(Linv, A, B, False, True)
-    BtB = np.empty((p, p))
-    _matmul(B, B, BtB, True, False)
-    for i in range(p):
-        for j in range(p):
-            Ps[i, j] -= BtB[i, j] * sig
+    _matmul_nt(Linv, A, B)
+    for i in range(p):  # P_s - sig B^T B, symmetric: upper triangle mirrored
+        for j in range(i, p):
+            s = 0.0
+            for k in range(n):
+                s += B[k, i] * B[k, j]
+            s *= sig
+            Ps[i, j] -= s
+            if j != i:
+                Ps[j, i] -= s
     sig /= lam
     if sig > 1e8:
         for i in range(p):
@@ -547,3 +555,36 @@ def rls_update_small(Ps, theta, Y, tau, lam, sig, recall, threshold, max_interva
                 Ps[i, j] *= sig
         sig = 1.0
     return True, sig, since
+
+
+@njit(cache=True)
+def regression_step(prev, q, qd, tau, inv_dt, mid, phi, dphi, idx, src, Y, width, Ps, theta, settings, sig, since):
+    """The model-free CTC's learning step in one call: :func:`midpoint_sample` (mid-interval
+    state and mean acceleration of the interval just ended, prev <- [q, qd]), the regressor
+    Y(mid) (:func:`dynamics_regressor`, written to Y) and the RLS sample (Y, tau)
+    (:func:`rls_update_small`).  Returns (updated, sig, since) of the RLS."""
+    midpoint_sample(prev, q, qd, mid, inv_dt)
+    dynamics_regressor(mid[0], mid[1], mid[2], phi, dphi, idx, src, Y, width, theta[:0], theta[:0])
+    return rls_update_small(Ps, theta, Y, tau, settings, sig, since)
+
+
+@njit(cache=True)
+def model_feedforward(J, J_prev, Jdot, q, qd, a, jdot_mode, c_new, c_old, d2, phi, dphi, idx, src, Y, width, theta,
+                      qdd_ref, tau_model, tau):
+    """The model-free CTC's model term in one call::
+
+        qdd_ref = a (jdot_mode -1, joint space), else :func:`reference_acceleration`
+        tau_model = Y(q, qd, qdd_ref) theta   (:func:`dynamics_regressor`, Y left in Y);  tau += tau_model
+
+    qdd_ref, tau_model, tau (n,) written; the other arguments as in the two kernels."""
+    if jdot_mode < 0:
+        if a.shape[0] != qdd_ref.shape[0]:
+            raise ControlError("model feedforward: the target acceleration must have n entries")
+        qdd_ref[:] = a
+    else:
+        reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, qdd_ref)
+    if theta.shape[0] != Y.shape[1] or tau.shape[0] != tau_model.shape[0]:
+        raise ControlError("model feedforward: theta must have p entries")
+    dynamics_regressor(q, qd, qdd_ref, phi, dphi, idx, src, Y, width, theta, tau_model)
+    for i in range(tau.shape[0]):
+        tau[i] += tau_model[i]

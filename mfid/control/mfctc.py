@@ -191,24 +191,17 @@ class FastRegressor:
 
     def __call__(self, q, qd, qdd) -> np.ndarray:
         """Y(q, qd, qdd) (n, p) for one state (rad, rad/s, rad/s^2): the live buffer."""
-        self._evaluate(q, qd, qdd, _EMPTY, _EMPTY)
+        phi, dphi = self._basis(q)
+        _kernels.dynamics_regressor(q, qd, qdd, phi, dphi, self._idx, self._src, self._Y, self._width, _EMPTY, _EMPTY)
         return self._Y
 
-    def predict(self, q, qd, qdd, theta) -> np.ndarray:
-        """Y(q, qd, qdd) theta (n,) [N m] (a new array) for theta (p,) float64; Y is left in the
-        live buffer as by a call."""
-        out = np.empty(self.n)
-        self._evaluate(q, qd, qdd, theta, out)
-        return out
-
-    def _evaluate(self, q, qd, qdd, theta, out):
+    def _basis(self, q):
+        """(phi (pb,), dphi (pb, n)) at q for the kernel; empty for the linear basis (built there)."""
         if self.linear:
-            phi, dphi = _EMPTY, _EMPTY2
-        else:
-            self._q2[0] = q
-            phi_b, dphi_b = self.reg.basis._phi_dphi_batch(self._q2)
-            phi, dphi = phi_b[0], dphi_b[0]  # (pb,), (pb, n)
-        _kernels.dynamics_regressor(q, qd, qdd, phi, dphi, self._idx, self._src, self._Y, self._width, theta, out)
+            return _EMPTY, _EMPTY2
+        self._q2[0] = q
+        phi_b, dphi_b = self.reg.basis._phi_dphi_batch(self._q2)
+        return phi_b[0], dphi_b[0]
 
 
 class ForgettingRLS:
@@ -289,11 +282,14 @@ class ForgettingRLS:
         self._Linv = np.zeros((n, n))
         self._z = np.empty(n)
         self._eye_p = np.eye(p)
-        # adaptive recall for the kernels: threshold, max interval (inf: none), uncertainty (-1: none)
-        self._recall = (self.recall_threshold is not None,
-                        0.0 if self.recall_threshold is None else float(self.recall_threshold),
-                        np.inf if self.recall_max_interval is None else float(self.recall_max_interval),
-                        -1.0 if self.recall_uncertainty is None else float(self.recall_uncertainty))
+        # settings of the kernels (_kernels.RLS_SETTINGS): lam, adaptive recall on/off, threshold,
+        # max interval (inf: none), uncertainty (-1: none)
+        self._settings = np.array([
+            self.lam, self.recall_threshold is not None,
+            0.0 if self.recall_threshold is None else self.recall_threshold,
+            np.inf if self.recall_max_interval is None else self.recall_max_interval,
+            -1.0 if self.recall_uncertainty is None else self.recall_uncertainty,
+        ], dtype=float)
 
     @property
     def theta(self) -> np.ndarray:
@@ -339,12 +335,8 @@ class ForgettingRLS:
 
     def _update(self, Y: np.ndarray, tau: np.ndarray) -> bool:
         if not self._blas:  # one compiled call on the full P_s
-            self.n_samples_ += 1
-            updated, self._sigma, self._since = _kernels.rls_update_small(
-                self._Ps, self._theta, Y, tau, self.lam, self._sigma, *self._recall, self._since)
-            if not updated:
-                return False
-            return self._updated()
+            return self._record(*_kernels.rls_update_small(self._Ps, self._theta, Y, tau, self._settings,
+                                                           self._sigma, self._since))
         Ps, lam, sig = self._Ps, self.lam, self._sigma
         A = _dsymm(1.0, Ps, Y.T, side=0, lower=0)  # P_s Y^T from the upper triangle   (P = sig P_s)
         S_s = Y.dot(A)
@@ -374,6 +366,12 @@ class ForgettingRLS:
             self._floor()
         return True
 
+    def _record(self, updated: bool, sigma: float, since: int) -> bool:
+        """Book-keeping after a compiled sample (:func:`mfid.control._kernels.rls_update_small`)."""
+        self.n_samples_ += 1
+        self._sigma, self._since = sigma, since
+        return self._updated() if updated else False
+
     def _floor(self):
         """P <- P (I + g P)^-1, g = (1 - lam^K) / p_max, symmetrized."""
         g = (1.0 - self.lam ** self.floor_every) / self._pmax
@@ -386,7 +384,7 @@ class ForgettingRLS:
 
     def _gate(self, stat: float, trace_s: float, n: int) -> bool:
         """True if the sample is skipped by adaptive recall (:func:`mfid.control._kernels.recall_gate`)."""
-        _, thr, max_interval, uncertainty = self._recall
+        _, _, thr, max_interval, uncertainty = self._settings
         skip, self._since = _kernels.recall_gate(stat, trace_s, n, self.lam, thr, max_interval, uncertainty,
                                                  self._since)
         return skip
@@ -512,6 +510,8 @@ class ModelFreeCTC(TaskSpacePID):
         self._Jdot = np.zeros((self.m, n))
         self._a_jdot = None if self.jdot_cutoff_hz is None else \
             self.dt / (self.dt + 1.0 / (2 * math.pi * self.jdot_cutoff_hz))
+        a_f = 0.0 if self._a_jdot is None else self._a_jdot  # Jdot <- (1 - a_f) Jdot + a_f / dt (J - J_prev)
+        self._c_new, self._c_old, self._d2 = a_f / self.dt, 1.0 - a_f, self.pinv_damping**2
         self.rls_updated = False
         self.tau_model = np.zeros(n)
         self.qdd_ref = np.zeros(n)
@@ -534,39 +534,42 @@ class ModelFreeCTC(TaskSpacePID):
             self._prev = np.array([q, qd], dtype=float)
             self.rls_updated = False
             return
-        _kernels.midpoint_sample(self._prev, q, qd, self._mid, self._inv_dt)
-        Y = self.fast(self._mq, self._mqd, self._mqdd)  # mid-interval state, mean acceleration
-        self.rls_updated = bool(self.rls.update(Y, tau))
+        rls, fast = self.rls, self.fast
+        if fast.linear and type(rls) is ForgettingRLS and rls._Ps is not None and not rls._blas:
+            # the same three steps as below, in one compiled call
+            self.rls_updated = rls._record(*_kernels.regression_step(
+                self._prev, q, qd, tau, self._inv_dt, self._mid, _EMPTY, _EMPTY2, fast._idx, fast._src, fast._Y,
+                fast._width, rls._Ps, rls._theta, rls._settings, rls._sigma, rls._since))
+        else:
+            _kernels.midpoint_sample(self._prev, q, qd, self._mid, self._inv_dt)
+            Y = fast(self._mq, self._mqd, self._mqdd)  # mid-interval state, mean acceleration
+            self.rls_updated = bool(rls.update(Y, tau))
         if self.rls_updated:
             self.n_rls_updates += 1
             # the live estimate of ForgettingRLS (changed only by its updates) spares a copy per step
             self._theta = self.rls._theta if type(self.rls) is ForgettingRLS else np.asarray(self.rls.theta, float)
 
     # ---------------------------------------------------------------- control
-    def _reference_acceleration(self, meas, J, ref, e, ed) -> np.ndarray:
+    def command(self, meas: Measurement) -> np.ndarray:
+        """tau = Y(q, qd, qdd_ref) theta + J^T F (+ perturbation), saturated: (n,) [N m]."""
+        self._learn(meas)
+        tau, J, ref, e, ed = self._feedback(meas)
         a = ref[2]
         if self.kp_acc or self.kd_acc:
             a = a + self.kp_acc * e + self.kd_acc * ed
         if self.space == "joint":
-            return a
-        if self._a_jdot is None:
+            mode = -1
+        elif self._a_jdot is None:
             mode = 0
         elif self._jdot_started:
             mode = 2
         else:
             mode, self._jdot_started = 1, True
-        a_f = 0.0 if self._a_jdot is None else self._a_jdot
-        out = np.empty(self.n)
-        _kernels.reference_acceleration(J, self._J_prev, self._Jdot, meas.qd, a, mode, a_f / self.dt, 1.0 - a_f,
-                                        self.pinv_damping**2, out)
-        return out
-
-    def command(self, meas: Measurement) -> np.ndarray:
-        """tau = Y(q, qd, qdd_ref) theta + J^T F (+ perturbation), saturated: (n,) [N m]."""
-        self._learn(meas)
-        tau, J, ref, e, ed = self._feedback(meas)
-        qdd_ref = self._reference_acceleration(meas, J, ref, e, ed)
-        tau_model = self.fast.predict(meas.q, meas.qd, qdd_ref, self._theta)
+        fast = self.fast
+        phi, dphi = fast._basis(meas.q)
+        qdd_ref, tau_model = np.empty(self.n), np.empty(self.n)
+        _kernels.model_feedforward(J, self._J_prev, self._Jdot, meas.q, meas.qd, a, mode, self._c_new, self._c_old,
+                                   self._d2, phi, dphi, fast._idx, fast._src, fast._Y, fast._width, self._theta,
+                                   qdd_ref, tau_model, tau)
         self.tau_model, self.qdd_ref = tau_model, qdd_ref
-        tau += tau_model
         return self._finish(tau, meas.t)
