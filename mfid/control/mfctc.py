@@ -229,7 +229,9 @@ class ForgettingRLS:
     ``recall_max_interval`` skipped samples, or while ``tr(Y P Y^T) > recall_uncertainty n lam``;
     skipped samples change nothing.  ``update(Y, tau) -> bool``, ``theta``, ``P`` (copies),
     ``predict(Y)``, ``reset()``, ``n_samples_``, ``n_updates_``, ``n_floor_``.
-    Per-sample shapes are not checked (hot path).
+    Below 64 parameters a sample is one compiled call (:func:`mfid.control._kernels.rls_update_small`,
+    the full P_s); from 64 on, BLAS on the upper triangle.  After the first sample Y and tau must
+    be float64 arrays (hot path; a size other than the first sample's raises ControlError).
     """
 
     def __init__(self, lam: float = 0.98, *, alpha: float = 1e4, p_max: float | None = None, floor_every="auto",
@@ -319,7 +321,7 @@ class ForgettingRLS:
         afterwards): with two threads on a busy 2-core machine a 7-DoF update took 33 ms
         instead of 0.6 ms."""
         if self._Ps is None:
-            Y = np.asarray(Y, dtype=float)
+            Y, tau = np.asarray(Y, dtype=float), np.asarray(tau, dtype=float)
             if Y.ndim != 2:
                 raise ControlError(f"update expects Y of shape (n, p), got {Y.shape}")
             self._init(*Y.shape)
@@ -418,8 +420,9 @@ class ModelFreeCTC(TaskSpacePID):
     rls : "periodic-floor" (default: :class:`ForgettingRLS`, the information floor applied every
         ``floor_every`` updates) or "floor" (:class:`~mfid.estimators.rls.RecursiveLeastSquares`,
         the floor step on every step: an O(p^3) solve per step once unexcited directions reach
-        p_max, which at lam = 0.98 they do within a few steps; measured single-threaded 74 us vs
-        16 us per update for planar2 (p = 18), 6.5 ms vs 0.42 ms for a 7-DoF arm (p = 308)).
+        p_max, which at lam = 0.98 they do within a few steps; measured single-threaded 13 us vs
+        6 us per update for planar2 (p = 18, the compiled kernel), 6.5 ms vs 0.42 ms for a 7-DoF arm
+        (p = 308)).
     alpha_rls : initial covariance P0 = alpha_rls I.  p_max : floor level (default trace(P0)).
     recall_threshold, recall_max_interval : adaptive recall (event-triggered updates); None
         updates every step.

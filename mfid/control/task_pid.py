@@ -101,6 +101,11 @@ class TaskSpacePID:
         posture (default: the first measured q).
     seed : seed of the torque noise and of the perturbation phases.
     Raises ControlError for bad settings.
+
+    Each step is two compiled calls (:func:`mfid.control._kernels.task_pid_law` and
+    :func:`~mfid.control._kernels.finish_torque`) besides the Jacobian estimator's.  The settings
+    are packed for them by the constructor and by :meth:`reset`: after changing a gain, limit or
+    ``dt`` attribute, call ``reset()``.  Measurements: float64 arrays (sizes checked).
     """
 
     def __init__(
