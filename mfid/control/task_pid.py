@@ -52,7 +52,7 @@ def saturate(tau: np.ndarray, limit: np.ndarray, kind: str | None) -> np.ndarray
     """Saturate tau (n,) to +-limit (n,) [N m]: "tanh" L tanh(tau/L), "soft" (identity up to
     0.8 L, then tanh to L; C1), "clip", or None (unchanged).  Returns a new array
     (:func:`mfid.control._kernels.saturate_inplace`)."""
-    if kind not in _kernels.SATURATION_CODES:
+    if not (kind is None or isinstance(kind, str)) or kind not in _kernels.SATURATION_CODES:
         raise ControlError(f"unknown saturation {kind!r}: expected one of {SATURATIONS}")
     out = np.array(tau, dtype=float)
     if kind is not None:
