@@ -55,9 +55,15 @@ def saturate(tau: np.ndarray, limit: np.ndarray, kind: str | None) -> np.ndarray
     if not (kind is None or isinstance(kind, str)) or kind not in _kernels.SATURATION_CODES:
         raise ControlError(f"unknown saturation {kind!r}: expected one of {SATURATIONS}")
     out = np.array(tau, dtype=float)
-    if kind is not None:
-        L = np.ascontiguousarray(np.broadcast_to(np.asarray(limit, dtype=float), out.shape)).reshape(-1)
-        _kernels.saturate_inplace(out.reshape(-1), L, _kernels.SATURATION_CODES[kind])
+    if kind is None:
+        return out
+    L = limit
+    if not (type(L) is np.ndarray and L.dtype == np.float64 and L.shape == out.shape and L.flags.c_contiguous):
+        L = np.ascontiguousarray(np.broadcast_to(np.asarray(limit, dtype=float), out.shape))
+    if out.ndim == 1:
+        _kernels.saturate_inplace(out, L, _kernels.SATURATION_CODES[kind])
+    else:
+        _kernels.saturate_inplace(out.reshape(-1), L.reshape(-1), _kernels.SATURATION_CODES[kind])
     return out
 
 
