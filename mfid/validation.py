@@ -78,7 +78,13 @@ def physical_checks(model, robot=None) -> dict:
         e = beta - beta_true
         cov = np.asarray(model.base["covariance"], dtype=float)
         out["base_parameter_error"] = float(np.linalg.norm(e) / np.linalg.norm(beta_true))
-        out["nees"] = float(e @ np.linalg.solve(cov, e) / e.size)
+        try:  # a noise-free OLS fit has RSS = 0 and so a zero covariance: no NEES then
+            chol = np.linalg.cholesky(cov)
+            z = np.linalg.solve(chol, e)
+            out["nees"] = float(z @ z / e.size)
+        except np.linalg.LinAlgError:
+            out["nees"] = float("nan")
+            out["nees_note"] = "covariance not positive definite (zero residual, e.g. noise-free data): NEES undefined"
         rel = np.asarray(model.base.get("relative_std_percent", []), dtype=float)
         if rel.size:
             out["relative_std_percent_median"] = float(np.median(rel[np.isfinite(rel)]))

@@ -2,7 +2,9 @@
 
 - 50 seeds of paper-b with measurement noise (q 1e-5 rad, qd 1e-3 rad/s, tau 0.01 N m, x 1e-5 m), and the
   same with a +50 % payload (0.5 kg) on the last link from t = 5 s: divergences and tracking RMSE.
-- Speed of the closed loops (plant included) against PID in the same run: real-time factor at dt = 1 ms.
+- Speed of the closed loops (plant included) against PID in the same run, and against the same loop on the
+  Pinocchio plant engine (the reference: the compiled engine must equal it and be faster): real-time factor
+  at dt = 1 ms.
 
 Run:  python validation/closed_loop_robustness.py [--quick]   (writes validation/results/closed_loop_robustness.md)
 """
@@ -30,9 +32,11 @@ def main(argv=None) -> str:
                      1e3 * s["worst_rmse_after_warmup"], 1e3 * max(s["max_error"])])
         print(rows[-1], flush=True)
     bench = benchmark_closed_loop((("paper-b", "pid"), ("paper-b", "pid-jac"), ("paper-b", "mfctc"),
-                                   ("panda-task", "pid-jac"), ("panda-task", "mfctc")),
+                                   ("paper-b", "mfctc", "pinocchio"), ("panda-task", "pid-jac"),
+                                   ("panda-task", "mfctc"), ("panda-task", "mfctc", "pinocchio")),
                                   duration=1.0 if args.quick else 2.0, repeats=1 if args.quick else 3)
-    brows = [[b["scenario"], b["robot"], b["controller"], b["controller_ms_per_step"], b["plant_ms_per_step"],
+    brows = [[b["scenario"], b["robot"], b["controller"], b["engine"], b["controller_ms_per_step"],
+              b["plant_ms_per_step"],
               b["total_ms_per_step"], b["real_time_factor"]] for b in bench]
     text = "\n".join([
         "# Model-free CTC: robustness over seeds and closed-loop speed",
@@ -44,7 +48,7 @@ def main(argv=None) -> str:
         "",
         "## Speed at dt = 1 ms (best of repeats, thread CPU time; targets: planar2 MF-CTC >= 10x, Panda >= 1x)",
         "",
-        markdown_table(["scenario", "robot", "controller", "controller [ms/step]", "plant [ms/step]",
+        markdown_table(["scenario", "robot", "controller", "plant engine", "controller [ms/step]", "plant [ms/step]",
                         "total [ms/step]", "real-time factor"], brows),
         "",
         f"Run time {time.perf_counter() - t0:.0f} s. Reproduce: `python validation/closed_loop_robustness.py"
