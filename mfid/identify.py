@@ -39,7 +39,9 @@ TRIM_TIME_CONSTANTS = 4.0
 
 def _dt(ds: Dataset, dt: float | None) -> tuple[np.ndarray | None, float | None]:
     if ds.t is not None:
-        return ds.t, float(np.median(np.diff(ds.t)))
+        steps = np.diff(ds.t)
+        steps = steps[steps > 0]  # a trajectory label change may restart t
+        return ds.t, float(np.median(steps)) if steps.size else None
     if dt is None:
         dt = ds.meta.get("dt")
     return None, None if dt is None else float(dt)
@@ -47,28 +49,51 @@ def _dt(ds: Dataset, dt: float | None) -> tuple[np.ndarray | None, float | None]
 
 def prepare(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None):
     """Arrays (q, qd, qdd, tau) (N, n) for identification, and notes (dict) saying how qdd was got.
+    See :func:`prepare_rows`, which also returns the dataset rows kept."""
+    return prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)[:5]
+
+
+def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None):
+    """(q, qd, qdd, tau, notes, rows): :func:`prepare`'s arrays and the indices (N,) of the dataset
+    rows they come from.
 
     Uses the dataset's qdd when present.  Otherwise qdd is differentiated from qd after a zero-phase
     Butterworth (order 4) at qdd_cutoff_hz, and TRIM_TIME_CONSTANTS / cutoff seconds are dropped at
-    both ends.  Needs time stamps `t`, or dt (argument or metadata) for logs without them.
+    both ends, run by run when a ``trajectory`` column labels several runs (no filter or difference
+    crosses a label change; runs too short to filter are dropped and counted in the notes).  Needs
+    time stamps `t`, or dt (argument or metadata) for logs without them.
     """
     if ds.qdd is not None:
         return ds.q, ds.qd, ds.qdd, ds.tau, {"qdd": ds.meta.get("qdd", "from the dataset's qdd columns"),
-                                             "trimmed_samples": 0}
+                                             "trimmed_samples": 0}, np.arange(ds.N)
     t, step = _dt(ds, dt)
     if step is None:
         raise DatasetError(
             f"{ds.path or 'dataset'}: no qdd columns and no time stamps: give the sample time (--dt SECONDS) "
             "so that qdd can be differentiated from qd"
         )
-    spacing = t if t is not None else step
-    qdd, how = accelerations(ds.qd, spacing, cutoff_hz=qdd_cutoff_hz)
     trim = int(np.ceil(TRIM_TIME_CONSTANTS / qdd_cutoff_hz / step))
-    if ds.N <= 2 * trim + 10:
-        raise DatasetError(f"{ds.path or 'dataset'}: {ds.N} samples are too few to filter and trim "
-                           f"{trim} samples at each end: record a longer log or raise the cutoff")
-    sl = slice(trim, ds.N - trim)
-    return ds.q[sl], ds.qd[sl], qdd[sl], ds.tau[sl], {"qdd": how, "trimmed_samples": 2 * trim}
+    q, qd, tau = ds.q, ds.qd, ds.tau
+    parts, rows, dropped, how = [], [], 0, None
+    runs = ds.segments()
+    for a, b in runs:
+        if b - a <= 2 * trim + 10:
+            dropped += 1
+            continue
+        acc, how = accelerations(qd[a:b], t[a:b] if t is not None else step, cutoff_hz=qdd_cutoff_hz)
+        sl = slice(a + trim, b - trim)
+        parts.append((q[sl], qd[sl], acc[trim:b - a - trim], tau[sl]))
+        rows.append(np.arange(a + trim, b - trim))
+    if not parts:
+        what = f"{ds.N} samples are" if len(runs) == 1 else f"all {len(runs)} trajectories are"
+        raise DatasetError(f"{ds.path or 'dataset'}: {what} too few to filter and trim {trim} samples at each "
+                           "end: record a longer log or raise the cutoff")
+    q, qd, qdd, tau = (np.concatenate(x) for x in zip(*parts))
+    notes = {"qdd": how, "trimmed_samples": ds.N - q.shape[0]}
+    if len(runs) > 1:
+        notes["trajectories"] = len(runs)
+        notes["trajectories_dropped_too_short"] = dropped
+    return q, qd, qdd, tau, notes, np.concatenate(rows)
 
 
 def torque_rmse(model, q, qd, qdd, tau) -> np.ndarray:

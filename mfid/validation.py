@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 
 from mfid.errors import ModelError
-from mfid.identify import prepare
+from mfid.identify import prepare_rows
 from mfid.io import Dataset
 from mfid.models import ExtrapolationWarning
 
@@ -95,7 +95,7 @@ def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt:
     """Score `model` on `ds` (module docstring).  Raises ModelError if the joint counts differ."""
     if model.n != ds.n:
         raise ModelError(f"the model has {model.n} joints but the dataset has {ds.n}")
-    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)
+    q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ExtrapolationWarning)
         pred = model.inverse_dynamics(q, qd, qdd)
@@ -111,11 +111,10 @@ def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt:
     }
     if robot is not None and robot.n != ds.n:
         raise ModelError(f"robot {robot.name} has {robot.n} joints but the dataset has {ds.n}")
-    trimmed = notes["trimmed_samples"] // 2
     idx = np.linspace(0, q.shape[0] - 1, min(q.shape[0], MAX_STATES)).round().astype(int)
     if ds.has("true_q_1") and ds.has("true_qd_1"):
-        qs = ds.true("q")[trimmed:trimmed + q.shape[0]][idx]
-        qds = ds.true("qd")[trimmed:trimmed + q.shape[0]][idx]
+        qs = ds.true("q")[rows[idx]]
+        qds = ds.true("qd")[rows[idx]]
         out["states"] = "true"
     else:
         qs, qds = q[idx], qd[idx]

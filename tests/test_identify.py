@@ -199,3 +199,26 @@ def test_cli_identify(tmp_path, planar2):
     assert not (tmp_path / "x.json").exists()
     r = _cli("identify", str(data), "--method", "rls", "--forgetting", "1.5", "--out", str(tmp_path / "x.json"))
     assert r.returncode == 2 and "forgetting" in r.stderr
+
+
+def test_prepare_differentiates_each_trajectory_on_its_own():
+    """Two runs in one file, t restarting: qdd from qd per run (no difference across the label
+    change), each run trimmed at both ends; too-short runs are dropped and counted."""
+    from mfid.identify import prepare_rows
+    from mfid.io import Dataset
+
+    dt, w = 1e-3, 2 * np.pi * 0.5
+    t1 = np.arange(0, 2.0, dt)
+    runs = [(t1, 0.3 * np.sin(w * t1)), (t1, -0.5 + 0.2 * np.cos(w * t1)), (t1[:20], np.zeros(20))]
+    t = np.concatenate([r[0] for r in runs])
+    q = np.concatenate([r[1] for r in runs])[:, None]
+    qd = np.concatenate([np.gradient(r[1], dt) if r[1].size > 1 else r[1] for r in runs])[:, None]
+    ds = Dataset.from_arrays(q=q, qd=qd, tau=q, t=t, extra={"trajectory": np.repeat([1, 2, 3], [2000, 2000, 20])})
+    assert ds.segments() == [(0, 2000), (2000, 4000), (4000, 4020)]
+    q_, qd_, qdd_, tau_, notes, rows = prepare_rows(ds, qdd_cutoff_hz=10.0)
+    assert notes["trajectories"] == 3 and notes["trajectories_dropped_too_short"] == 1
+    assert np.array_equal(q_[:, 0], q[rows, 0])
+    assert rows.min() > 0 and rows.max() < 4000 and np.all(np.diff(rows) > 0)
+    # exact qdd of each sinusoid: a difference across the jump from run 1 to run 2 would be ~1e3 rad/s^2
+    qdd_true = np.where(rows < 2000, -0.3 * w**2 * np.sin(w * t[rows]), -0.2 * w**2 * np.cos(w * t[rows]))
+    assert np.max(np.abs(qdd_[:, 0] - qdd_true)) < 1e-2 * 0.3 * w**2

@@ -426,6 +426,17 @@ class Dataset:
     x_des = property(lambda self: self._block("x_des"), doc="Task-space target (N, m) [m], or None.")
     q_des = property(lambda self: self._block("q_des"), doc="Joint target (N, n) [rad], or None.")
 
+    def segments(self) -> list[tuple[int, int]]:
+        """Row ranges [start, stop) of the runs of the ``trajectory`` label (in file order), or the
+        whole log as one run when the column is absent."""
+        if SEGMENT_COLUMN not in self._frame.columns:
+            return [(0, self.N)]
+        label = self._frame[SEGMENT_COLUMN]
+        starts = np.flatnonzero(label.ne(label.shift()).to_numpy())
+        starts[0] = 0
+        stops = np.append(starts[1:], self.N)
+        return list(zip(starts.tolist(), stops.tolist()))
+
     def has(self, name: str) -> bool:
         """True if block ``name`` (``"t"``, ``"qdd"``, ``"x"``, ...) is present; for any other
         name, True if a column of that name is present (``"true_J_err"``, ``"trajectory"``)."""

@@ -11,21 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from mfid.io.dataset import BLOCKS, REQUIRED_BLOCKS, SEGMENT_COLUMN, Dataset
+from mfid.io.dataset import BLOCKS, REQUIRED_BLOCKS, Dataset
 
 __all__ = ["summarize", "format_summary", "UNITS"]
 
 UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N m",
          "x": "m", "x_des": "m", "q_des": "rad"}
 OPTIONAL_BLOCKS = ("t",) + tuple(b for b in BLOCKS if b not in REQUIRED_BLOCKS)
-
-
-def _segments(ds: Dataset) -> np.ndarray:
-    """Start index of each run (one run unless a ``trajectory`` column labels several)."""
-    if SEGMENT_COLUMN not in ds.columns:
-        return np.array([0])
-    label = ds._frame[SEGMENT_COLUMN]
-    return np.flatnonzero(label.ne(label.shift()).to_numpy())
 
 
 def summarize(ds: Dataset) -> dict[str, Any]:
@@ -40,7 +32,7 @@ def summarize(ds: Dataset) -> dict[str, Any]:
     (block -> ``{"min": [...], "max": [...]}``, one entry per column, joint 1 first),
     ``ground_truth`` and ``extra_columns`` (column names), ``meta``.
     """
-    starts = _segments(ds)
+    starts = np.array([a for a, _ in ds.segments()])
     t = ds.t
     duration = sampling = None
     if t is not None:
