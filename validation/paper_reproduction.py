@@ -339,7 +339,8 @@ def claims(runs, cost_raw, recall_raw):
     ratios = [_ctrl_us(runs[("paper-a", g, "pid-jac")]) / _ctrl_us(runs[("paper-a", g, "pid")]) for g in ("A1", "A2", "axes")]
     notes.append(f"paper-a: Jacobian estimation changes the RMSE by {min(gains):+.0f} % to {max(gains):+.0f} % depending on "
                  f"the gain set (paper: 32 %), at {min(ratios):.2f}-{max(ratios):.2f}x the controller time per step "
-                 "(paper: 2.8x; our time is mostly interpreter overhead, the flop ratio is in the cost table).")
+                 "(paper: 2.8x; our per-step numerics are compiled (numba), so the time is mostly the fixed cost of a few "
+                 "Python-level calls per step; the flop ratio is in the cost table).")
     # 1b. the same on paper-b
     a, b = runs[("paper-b", None, "pid")], runs[("paper-b", None, "pid-jac")]
     gain = 100 * (1 - _rmse(b) / _rmse(a))
@@ -406,8 +407,9 @@ def claims(runs, cost_raw, recall_raw):
                  f"(p^{k_rls_fl:.1f}: O(p^2) per torque component times n, and n grows with p, p ~ 6 n^2 for the linear "
                  "dynamics-informed basis, so O(n p^2) = O(n^5) per update); at these sizes (at most 2.8 Mflop, about "
                  "0.4 ms) per-call overhead and memory traffic, not arithmetic, set the time. Below ~100 parameters "
-                 "interpreter overhead (a few us per numpy call) dominates every controller, so the measured exponents "
-                 "of the PID and CTC are far below their flop counts' exponents.")
+                 "the fixed cost per step (Python-level calls into the compiled kernels, ~1 us each; the analytic CTC "
+                 "calls Pinocchio and numpy from Python, hence its ~90 us) dominates every controller, so the measured "
+                 "exponents of the PID and CTC are far below their flop counts' exponents.")
     # 5. adaptive recall
     for sc in ("paper-b", "panda-task"):
         rr = [r for r in recall_raw if r["scenario"] == sc]
