@@ -69,6 +69,25 @@ def _check_positive(name, value):
         raise MfidError(f"--{name} must be a positive number, got {value}")
 
 
+class _Tabulated:
+    """A reference t -> (q, qd, qdd) evaluated once, vectorized, on the plant's clock (t_0 = 0,
+    t_(k+1) = t_k + dt, accumulated as the plant does) and looked up there; other times are evaluated."""
+
+    def __init__(self, reference, N: int, dt: float):
+        grid, t = np.empty(N), 0.0
+        for k in range(N):
+            grid[k] = t
+            t = t + dt
+        self._ref, self._dt, self._grid = reference, dt, grid
+        self._table = reference(grid)
+
+    def __call__(self, t):
+        k = int(round(t / self._dt))
+        if 0 <= k < self._grid.size and self._grid[k] == t:
+            return self._table[0][k], self._table[1][k], self._table[2][k]
+        return self._ref(t)
+
+
 def run_excitation(
     robot: Robot,
     *,
@@ -96,8 +115,8 @@ def run_excitation(
     q0, qd0, _ = traj.evaluate(0.0)
     kp, kd, ki = gains_from_inertia(np.diag(robot.mass_matrix(q0)), bandwidth_hz=bandwidth_hz)
     plant = Plant(robot, dt=dt, q0=q0, qd0=qd0, noise=noise, seed=seed + 1, **(plant_kwargs or {}))
-    ctrl = JointPID(traj.evaluate, kp, kd, ki, dt=dt, z_max=np.full(robot.n, 0.5))
     N = int(round(duration / dt))
+    ctrl = JointPID(_Tabulated(traj.evaluate, N, dt), kp, kd, ki, dt=dt, z_max=np.full(robot.n, 0.5))
     n, m = robot.n, robot.m
     log = {k: np.empty((N, n)) for k in ("q", "qd", "tau", "q_des", "true_q", "true_qd", "true_qdd", "true_tau")}
     log["x"] = np.empty((N, m))
