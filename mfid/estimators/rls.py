@@ -187,7 +187,114 @@ def exponentially_weighted_lstsq(
 # --------------------------------------------------------------------------------------------
 
 
-class RecursiveLeastSquares:
+class _ReplayedRLS:
+    """What the recursive estimators share: ``fit`` (reset, then :meth:`partial_fit`), the fitted
+    attributes and ``summary``.
+
+    A subclass provides ``reset``, ``partial_fit`` (ending in :meth:`_store_replay`), ``theta``,
+    ``P``, ``_n_params()`` (p, or None while unknown), the settings ``lam``, ``dt``,
+    ``recall_threshold``, ``recall_max_interval`` and the state ``_n`` (outputs or None),
+    ``_p_max``, ``_n_seen``, ``_n_updates``, ``_n_bounded``, ``_sse``, ``_n_replayed`` (reset to
+    None / 0 by ``reset``).
+    """
+
+    def fit(self, Y: Any, tau: Any):
+        """Replay a log from the prior: ``Y`` (N, n, p), ``tau`` (N, n).  Returns self.
+
+        Sets ``apriori_error_`` (N, n): ``tau_k - Y_k theta_(k-1)``, the one-step-ahead error
+        before each update, and ``updated_`` (N,) bool.  Raises :class:`ModelError` for bad
+        shapes, :class:`~mfid.errors.DatasetError` for NaN/inf.
+        """
+        self.reset()
+        return self.partial_fit(Y, tau)
+
+    def _store_replay(self, err: np.ndarray, flags: np.ndarray):
+        """End of a replay: a-priori errors (N, n) and update flags (N,) kept; returns self."""
+        self.apriori_error_ = err
+        self.updated_ = flags
+        sse = np.einsum("ij,ij->j", err, err)
+        self._sse = sse if self._sse is None else self._sse + sse
+        self._n_replayed += err.shape[0]
+        return self
+
+    def _require_fitted(self, name: str) -> None:
+        if self._n_seen == 0:
+            raise AttributeError(
+                f"{name} is not available before the first sample (call fit or update)"
+            )
+
+    @property
+    def theta_(self) -> np.ndarray:
+        """Estimate after the last sample, (p,)."""
+        self._require_fitted("theta_")
+        return self.theta
+
+    @property
+    def P_(self) -> np.ndarray:
+        """Covariance factor after the last sample, (p, p)."""
+        self._require_fitted("P_")
+        return self.P
+
+    @property
+    def n_samples_(self) -> int:
+        """Samples processed since the last reset/fit."""
+        self._require_fitted("n_samples_")
+        return self._n_seen
+
+    @property
+    def n_updates_(self) -> int:
+        """Samples that updated theta and P."""
+        self._require_fitted("n_updates_")
+        return self._n_updates
+
+    @property
+    def update_fraction_(self) -> float:
+        """``n_updates_ / n_samples_`` (1 without a recall threshold)."""
+        self._require_fitted("update_fraction_")
+        return self._n_updates / self._n_seen
+
+    @property
+    def n_bounded_(self) -> int:
+        """Updates in which the information floor (``p_max``) acted."""
+        self._require_fitted("n_bounded_")
+        return self._n_bounded
+
+    def summary(self) -> dict:
+        """Plain dict of settings and diagnostics (JSON-serialisable).
+
+        Keys: ``lam``, ``memory_samples`` (``1/(1-lam)``), ``memory_seconds`` (needs ``dt``),
+        ``n_outputs``, ``n_params``, ``n_samples``, ``n_updates``, ``update_fraction``,
+        ``n_bounded``, ``p_max``, ``trace_P``, ``cond_P``, ``apriori_rmse`` (per output, over the
+        samples replayed by fit/partial_fit since the last reset; None if none).
+        """
+        lam = self.lam
+        out: dict[str, Any] = {
+            "lam": lam,
+            "memory_samples": lam_to_memory(lam),
+            "memory_seconds": None if self.dt is None else lam_to_memory(lam, self.dt),
+            "recall_threshold": self.recall_threshold,
+            "recall_max_interval": self.recall_max_interval,
+            "n_outputs": self._n,
+            "n_params": self._n_params(),
+            "n_samples": self._n_seen,
+            "n_updates": self._n_updates,
+            "update_fraction": self._n_updates / self._n_seen if self._n_seen else None,
+            "n_bounded": self._n_bounded,
+            "p_max": None if self._n_params() is None else self._p_max,
+            "trace_P": None,
+            "cond_P": None,
+            "apriori_rmse": None,
+        }
+        if self._n_params() is not None:
+            P = self.P
+            out["trace_P"] = float(np.trace(P))
+            out["cond_P"] = float(np.linalg.cond(P)) if np.isfinite(P).all() else math.inf
+        if self._n_replayed:
+            out["apriori_rmse"] = np.sqrt(self._sse / self._n_replayed).tolist()
+        return out
+
+
+class RecursiveLeastSquares(_ReplayedRLS):
     """Exponentially weighted recursive least squares, online (``update``) or replayed (``fit``).
 
     Model: ``tau_k = Y_k theta + v_k``, ``Y_k`` (n, p), ``tau_k`` (n,).  See the module docstring
@@ -238,27 +345,12 @@ class RecursiveLeastSquares:
         recall_max_interval: int | None = 100,
         recall_uncertainty: float | None = 1.0,
     ) -> None:
-        if dt is not None:
-            dt = _positive_float(dt, "dt")
-        if memory is not None:
-            if lam is not None:
-                raise ModelError(
-                    f"give either lam or memory, not both (got lam = {lam!r}, memory = {memory!r})"
-                )
-            if dt is None:
-                raise ModelError(
-                    "memory is in seconds and needs the sample time dt (lam = 1 - dt/memory)"
-                )
-            lam = memory_to_lam(memory, dt)
-        self.lam = 1.0 if lam is None else _check_lam(lam)
+        self.lam, self.dt = _check_lam_memory(lam, memory, dt)
         self.memory = memory
-        self.dt = dt
         if alpha is not None and P0 is not None:
             raise ModelError("give either alpha (P0 = alpha I) or an explicit P0, not both")
         if alpha is not None:
-            alpha = _positive_float(alpha, "alpha")
-            if math.isinf(alpha):
-                raise ModelError("alpha must be finite (P0 = alpha I), got inf")
+            alpha = _check_alpha(alpha)
         elif P0 is None:
             alpha = _DEFAULT_ALPHA
         self.alpha = alpha
@@ -271,42 +363,9 @@ class RecursiveLeastSquares:
         if not isinstance(symmetrize, (bool, np.bool_)):
             raise ModelError(f"symmetrize must be True or False, got {symmetrize!r}")
         self.symmetrize = bool(symmetrize)
-        if recall_threshold is not None:
-            try:
-                r = float(recall_threshold)
-            except (TypeError, ValueError):
-                r = math.nan
-            if not r >= 0.0:
-                raise ModelError(
-                    "recall_threshold must be None or a number >= 0 (a bound on e^T S^-1 e in "
-                    f"units of tau squared), got {recall_threshold!r}"
-                )
-            recall_threshold = r
-        self.recall_threshold = recall_threshold
-        if recall_max_interval is not None:
-            if (
-                isinstance(recall_max_interval, (bool, np.bool_))
-                or not isinstance(recall_max_interval, (int, np.integer))
-                or recall_max_interval < 1
-            ):
-                raise ModelError(
-                    "recall_max_interval must be None or an integer number of samples >= 1, "
-                    f"got {recall_max_interval!r}"
-                )
-            recall_max_interval = int(recall_max_interval)
-        self.recall_max_interval = recall_max_interval
-        if recall_uncertainty is not None:
-            try:
-                u = float(recall_uncertainty)
-            except (TypeError, ValueError):
-                u = math.nan
-            if not u > 0.0:
-                raise ModelError(
-                    "recall_uncertainty must be None or a number > 0 (update while "
-                    f"tr(Y P Y^T) > recall_uncertainty * n * lam), got {recall_uncertainty!r}"
-                )
-            recall_uncertainty = u
-        self.recall_uncertainty = recall_uncertainty
+        self.recall_threshold, self.recall_max_interval, self.recall_uncertainty = _check_recall(
+            recall_threshold, recall_max_interval, recall_uncertainty
+        )
         self.reset()
 
     # ---------------------------------------------------------------- state management
@@ -655,15 +714,6 @@ class RecursiveLeastSquares:
 
     # ---------------------------------------------------------------- offline API
 
-    def fit(self, Y: Any, tau: Any) -> RecursiveLeastSquares:
-        """Replay a log from the prior: ``Y`` (N, n, p), ``tau`` (N, n).  Returns self.
-
-        Sets ``apriori_error_`` (N, n): ``tau_k - Y_k theta_(k-1)``, the one-step-ahead error
-        before each update, and ``updated_`` (N,) bool.
-        """
-        self.reset()
-        return self.partial_fit(Y, tau)
-
     @single_threaded_blas
     def partial_fit(self, Y: Any, tau: Any) -> RecursiveLeastSquares:
         """Like :meth:`fit` but continue from the current state (chunked logs).  Returns self."""
@@ -697,90 +747,10 @@ class RecursiveLeastSquares:
                     add_err(w)
         err = np.array(errs, dtype=float).reshape(N, n)
         np.negative(err, out=err)
-        self.apriori_error_ = err
-        self.updated_ = np.array(flags, dtype=bool)
-        sse = np.einsum("ij,ij->j", err, err)
-        self._sse = sse if self._sse is None else self._sse + sse
-        self._n_replayed += N
-        return self
+        return self._store_replay(err, np.array(flags, dtype=bool))
 
-    # ---------------------------------------------------------------- fitted attributes
-
-    def _require_fitted(self, name: str) -> None:
-        if self._n_seen == 0:
-            raise AttributeError(
-                f"{name} is not available before the first sample (call fit or update)"
-            )
-
-    @property
-    def theta_(self) -> np.ndarray:
-        """Estimate after the last sample, (p,)."""
-        self._require_fitted("theta_")
-        return self.theta
-
-    @property
-    def P_(self) -> np.ndarray:
-        """Covariance factor after the last sample, (p, p)."""
-        self._require_fitted("P_")
-        return self.P
-
-    @property
-    def n_samples_(self) -> int:
-        """Samples processed since the last reset/fit."""
-        self._require_fitted("n_samples_")
-        return self._n_seen
-
-    @property
-    def n_updates_(self) -> int:
-        """Samples that updated theta and P."""
-        self._require_fitted("n_updates_")
-        return self._n_updates
-
-    @property
-    def update_fraction_(self) -> float:
-        """``n_updates_ / n_samples_`` (1 without a recall threshold)."""
-        self._require_fitted("update_fraction_")
-        return self._n_updates / self._n_seen
-
-    @property
-    def n_bounded_(self) -> int:
-        """Updates in which the information floor (``p_max``) acted."""
-        self._require_fitted("n_bounded_")
-        return self._n_bounded
-
-    def summary(self) -> dict:
-        """Plain dict of settings and diagnostics (JSON-serialisable).
-
-        Keys: ``lam``, ``memory_samples`` (``1/(1-lam)``), ``memory_seconds`` (needs ``dt``),
-        ``n_outputs``, ``n_params``, ``n_samples``, ``n_updates``, ``update_fraction``,
-        ``n_bounded``, ``p_max``, ``trace_P``, ``cond_P``, ``apriori_rmse`` (per output, over the
-        samples replayed by fit/partial_fit since the last reset; None if none).
-        """
-        lam = self.lam
-        out: dict[str, Any] = {
-            "lam": lam,
-            "memory_samples": lam_to_memory(lam),
-            "memory_seconds": None if self.dt is None else lam_to_memory(lam, self.dt),
-            "recall_threshold": self.recall_threshold,
-            "recall_max_interval": self.recall_max_interval,
-            "n_outputs": self._n,
-            "n_params": None if self._Z is None else self._p,
-            "n_samples": self._n_seen,
-            "n_updates": self._n_updates,
-            "update_fraction": self._n_updates / self._n_seen if self._n_seen else None,
-            "n_bounded": self._n_bounded,
-            "p_max": None if self._Z is None else self._p_max,
-            "trace_P": None,
-            "cond_P": None,
-            "apriori_rmse": None,
-        }
-        if self._Z is not None:
-            P = self.P
-            out["trace_P"] = float(np.trace(P))
-            out["cond_P"] = float(np.linalg.cond(P)) if np.isfinite(P).all() else math.inf
-        if self._n_replayed:
-            out["apriori_rmse"] = np.sqrt(self._sse / self._n_replayed).tolist()
-        return out
+    def _n_params(self) -> int | None:
+        return None if self._Z is None else self._p
 
     def __repr__(self) -> str:
         return (
@@ -850,6 +820,70 @@ def _check_lam(lam: Any) -> float:
             "memory=..., dt=... (lam = 1 - dt/memory)"
         )
     return v
+
+
+def _check_lam_memory(lam: Any, memory: Any, dt: Any) -> tuple[float, float | None]:
+    """(lam, dt) from ``lam`` or ``memory`` [s] with ``dt`` [s]; neither gives lam = 1."""
+    if dt is not None:
+        dt = _positive_float(dt, "dt")
+    if memory is not None:
+        if lam is not None:
+            raise ModelError(
+                f"give either lam or memory, not both (got lam = {lam!r}, memory = {memory!r})"
+            )
+        if dt is None:
+            raise ModelError(
+                "memory is in seconds and needs the sample time dt (lam = 1 - dt/memory)"
+            )
+        lam = memory_to_lam(memory, dt)
+    return (1.0 if lam is None else _check_lam(lam)), dt
+
+
+def _check_alpha(alpha: Any) -> float:
+    alpha = _positive_float(alpha, "alpha")
+    if math.isinf(alpha):
+        raise ModelError("alpha must be finite (P0 = alpha I), got inf")
+    return alpha
+
+
+def _check_recall(
+    recall_threshold: Any, recall_max_interval: Any, recall_uncertainty: Any
+) -> tuple[float | None, int | None, float | None]:
+    """The adaptive-recall settings, checked: (threshold, max_interval, uncertainty)."""
+    if recall_threshold is not None:
+        try:
+            r = float(recall_threshold)
+        except (TypeError, ValueError):
+            r = math.nan
+        if not r >= 0.0:
+            raise ModelError(
+                "recall_threshold must be None or a number >= 0 (a bound on e^T S^-1 e in "
+                f"units of tau squared), got {recall_threshold!r}"
+            )
+        recall_threshold = r
+    if recall_max_interval is not None:
+        if (
+            isinstance(recall_max_interval, (bool, np.bool_))
+            or not isinstance(recall_max_interval, (int, np.integer))
+            or recall_max_interval < 1
+        ):
+            raise ModelError(
+                "recall_max_interval must be None or an integer number of samples >= 1, "
+                f"got {recall_max_interval!r}"
+            )
+        recall_max_interval = int(recall_max_interval)
+    if recall_uncertainty is not None:
+        try:
+            u = float(recall_uncertainty)
+        except (TypeError, ValueError):
+            u = math.nan
+        if not u > 0.0:
+            raise ModelError(
+                "recall_uncertainty must be None or a number > 0 (update while "
+                f"tr(Y P Y^T) > recall_uncertainty * n * lam), got {recall_uncertainty!r}"
+            )
+        recall_uncertainty = u
+    return recall_threshold, recall_max_interval, recall_uncertainty
 
 
 def _check_theta0(theta0: Any, p: int | None) -> np.ndarray:
