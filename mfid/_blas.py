@@ -4,7 +4,9 @@ The normal equations (per-chunk p x p Gram updates) and the RLS recursion (p x p
 are sequences of small BLAS calls; threaded OpenBLAS makes them several times slower on a 2-core
 machine (measured: normal equations of 10^5 Panda samples 19.1 s threaded vs 2.1 s single-threaded,
 validation/benchmark_identification.py).  `single_threaded_blas` runs a function with BLAS limited to
-one thread (threadpoolctl) and restores the previous setting afterwards.
+one thread (threadpoolctl) and restores the previous setting afterwards.  A per-sample hot path
+uses `openblas_thread_setters` instead: entering threadpoolctl's context costs about 0.7 ms, a
+set-and-restore through the OpenBLAS per-thread setters 5 us (measured on the 2-core machine).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from functools import wraps
 
 from threadpoolctl import threadpool_limits
 
-__all__ = ["single_threaded_blas"]
+__all__ = ["single_threaded_blas", "openblas_thread_setters"]
 
 
 def single_threaded_blas(fn):
@@ -25,3 +27,31 @@ def single_threaded_blas(fn):
             return fn(*args, **kwargs)
 
     return wrapper
+
+
+_THREAD_SETTERS = None
+
+
+def openblas_thread_setters() -> list:
+    """``openblas_set_num_threads_local`` of the OpenBLAS builds bundled with numpy and scipy
+    (found once; empty if absent).  Each call ``f(k)`` sets the calling thread's BLAS threads and
+    returns the previous setting (restore it after use)."""
+    global _THREAD_SETTERS
+    if _THREAD_SETTERS is None:
+        import ctypes
+        from pathlib import Path
+
+        import numpy as np
+        import scipy
+
+        found = []
+        for mod, folder in ((np, "numpy.libs"), (scipy, "scipy.libs")):
+            for lib in sorted((Path(mod.__file__).parent.parent / folder).glob("*openblas*.so*")):
+                try:
+                    f = ctypes.CDLL(str(lib)).openblas_set_num_threads_local
+                except (OSError, AttributeError):
+                    continue
+                f.restype, f.argtypes = ctypes.c_int, [ctypes.c_int]
+                found.append(f)
+        _THREAD_SETTERS = found
+    return _THREAD_SETTERS

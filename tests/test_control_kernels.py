@@ -16,6 +16,7 @@ from mfid.control import (
     _kernels,
 )
 from mfid.control.jacobian import inv_spd, linear_weights
+from mfid.errors import ModelError
 from mfid.estimators import exponentially_weighted_lstsq
 from mfid.plant import Measurement
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
@@ -143,7 +144,7 @@ def test_rls_kernel_recall_equals_the_literal_update():
 def test_rls_sample_with_other_sizes_raises():
     rls = ForgettingRLS(0.98)
     rls.update(np.ones((2, 5)), np.ones(2))
-    with pytest.raises(ControlError, match="sizes of the first sample"):
+    with pytest.raises(ModelError, match="sizes of the first sample"):  # the estimator's error class
         rls.update(np.ones((2, 6)), np.ones(2))
 
 

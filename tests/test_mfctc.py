@@ -9,6 +9,7 @@ import pytest
 from mfid.collect import run_scenario
 from mfid.control import ControlError, FastRegressor, ForgettingRLS, ModelFreeCTC
 from mfid.control.scenarios import paper_c_reference
+from mfid.errors import ModelError
 from mfid.estimators.rls import RecursiveLeastSquares
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 
@@ -92,7 +93,7 @@ def test_bad_settings_raise():
         ModelFreeCTC(ref, 50, 10, dt=1e-3, n=2, space="joint", kp_acc=-1.0)
     with pytest.raises(ControlError, match="regression_cutoff_hz"):
         ModelFreeCTC(ref, 50, 10, dt=1e-3, n=2, space="joint", regression_cutoff_hz=900.0)
-    with pytest.raises(ControlError, match="lam"):
+    with pytest.raises(ModelError, match="lam"):  # the estimator (mfid.estimators) raises ModelError
         ForgettingRLS(1.5)
 
 

@@ -9,14 +9,11 @@ learned online by recursive least squares (forgetting factor lam, default 0.98 a
 optional adaptive recall), and J^T F the task-space PID of :mod:`mfid.control.task_pid` with the
 same gains as the PID baselines.
 
-The RLS is exponential forgetting with the information floor of
-:class:`~mfid.estimators.rls.RecursiveLeastSquares` (``rls="floor"`` uses that class itself).
-The default :class:`ForgettingRLS` applies the floor every K updates instead of every step: at
-lam = 0.98 (50 ms of memory) most of the p directions are unexcited, so the library's floor step
-(an O(p^3) solve) runs on every step and costs 124 ms per step for a 7-DoF arm (p = 308) with
-two BLAS threads on this machine.  Directional forgetting (O(n p^2), tried) keeps stale
-information in directions excited earlier and tracks the *local* linear-basis model about 8x
-worse on paper-b.
+The RLS is exponential forgetting with the information floor of Salgado, Goodwin and Middleton:
+the default :class:`~mfid.estimators.forgetting_rls.ForgettingRLS` (re-exported here) applies it
+every K updates, ``rls="floor"`` uses :class:`~mfid.estimators.rls.RecursiveLeastSquares`, which
+applies it on every step once reached (an O(p^3) solve per step at lam = 0.98; why the periodic
+floor is the default: :mod:`mfid.estimators.forgetting_rls`).
 
 Regression data (what a real robot has): at step k the plant reports q_k, qd_k and the torque
 tau_(k-1) applied (zero-order hold) over [t_(k-1), t_k).  The RLS gets
@@ -39,8 +36,10 @@ give the classical CTC outer loop on top.
 
 :class:`FastRegressor` reproduces ``DynamicsInformedRegressor.regressor(q, qd, qdd)`` for one
 state by one compiled gather/scatter from precomputed index arrays; no per-call allocation of Y.
-The per-step numerics (Jacobian window, PID law, regressor, small-p RLS, qdd_ref) are compiled
-kernels of :mod:`mfid.control._kernels`.
+The per-step numerics (Jacobian window, PID law, regressor, qdd_ref) are compiled kernels of
+:mod:`mfid.control._kernels`; with the linear basis and p < 64 the learning step is one call of
+:func:`mfid.control._kernels.regression_step` on the ForgettingRLS state (its small-p RLS sample
+is :func:`mfid.estimators._rls_kernels.rls_update_small`).
 """
 
 from __future__ import annotations
@@ -48,12 +47,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg.blas import dsymm as _dsymm
-from scipy.linalg.blas import dsyrk as _dsyrk
 
 from mfid.control import _kernels
 from mfid.control.jacobian import ControlError
 from mfid.control.task_pid import TaskSpacePID
+from mfid.estimators.forgetting_rls import ForgettingRLS
 from mfid.estimators.rls import RecursiveLeastSquares
 from mfid.plant import Measurement
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
@@ -63,39 +61,6 @@ __all__ = ["FastRegressor", "ModelFreeCTC", "ForgettingRLS", "RLS_KINDS"]
 RLS_KINDS = ("periodic-floor", "floor")
 
 _EMPTY, _EMPTY2 = np.zeros(0), np.zeros((0, 0))  # "absent" array arguments of the kernels
-_BLAS_MIN_P = 64  # ForgettingRLS: BLAS symmetric (upper-triangle) path from this many parameters
-
-
-_THREAD_SETTERS = None
-
-
-def _blas_thread_setters() -> list:
-    """``openblas_set_num_threads_local`` of the OpenBLAS builds bundled with numpy and scipy
-    (found once; empty if absent).  The setting is per calling thread and is restored after use."""
-    global _THREAD_SETTERS
-    if _THREAD_SETTERS is None:
-        import ctypes
-        from pathlib import Path
-
-        import scipy
-
-        found = []
-        for mod, folder in ((np, "numpy.libs"), (scipy, "scipy.libs")):
-            for lib in sorted((Path(mod.__file__).parent.parent / folder).glob("*openblas*.so*")):
-                try:
-                    f = ctypes.CDLL(str(lib)).openblas_set_num_threads_local
-                except (OSError, AttributeError):
-                    continue
-                f.restype, f.argtypes = ctypes.c_int, [ctypes.c_int]
-                found.append(f)
-        _THREAD_SETTERS = found
-    return _THREAD_SETTERS
-
-
-def _sym_upper(A: np.ndarray) -> np.ndarray:
-    """Symmetric matrix from the upper triangle of A."""
-    U = np.triu(A)
-    return U + np.triu(A, 1).T
 
 
 class FastRegressor:
@@ -202,194 +167,6 @@ class FastRegressor:
         self._q2[0] = q
         phi_b, dphi_b = self.reg.basis._phi_dphi_batch(self._q2)
         return phi_b[0], dphi_b[0]
-
-
-class ForgettingRLS:
-    """Exponentially weighted RLS (the library's Kalman form) with the information floor applied
-    in catch-up form every ``floor_every`` updates instead of on every step.
-
-    Per sample ``Y`` (n, p), ``tau`` (n,), with ``S = lam I + Y P Y^T`` and ``e = tau - Y theta``::
-
-        theta <- theta + P Y^T S^-1 e          P <- (P - P Y^T S^-1 Y P) / lam
-
-    and every K = ``floor_every`` updates ``H <- H + (1 - lam^K) I / p_max``, i.e.
-    ``P <- P (I + (1 - lam^K) P / p_max)^-1`` (Salgado, Goodwin and Middleton's floor
-    ``H <- lam H + (1 - lam) I / p_max + Y^T Y`` summed over K steps).  Unexcited directions grow at
-    most by lam^-K between floors (K = 50, lam = 0.98: 2.7x), so every eigenvalue of P stays below
-    about ``lam^-K p_max``.  :class:`~mfid.estimators.rls.RecursiveLeastSquares` applies the floor
-    step exactly on every step once the bound is reached, which costs an O(p^3) solve per step
-    (it always is reached at lam = 0.98: the local data excite few of the p directions); here it
-    costs O(p^3) / K.  The downdate is the symmetric ``P - B^T B`` with ``B = L^-1 Y P`` and
-    ``S = L L^T``; ``P = sigma P_s`` makes forgetting a scalar multiply.
-
-    lam in (0, 1]; alpha : P0 = alpha I; p_max : floor level (default trace(P0) = p alpha, as in
-    the library); floor_every : K >= 1, or "auto" (default): 50 below 150 parameters, else 100
-    (lam = 0.98: growth bound 2.7x and 7.5x; the 7-DoF floor solve takes about 7 ms).  Adaptive recall as in the library: with
-    ``recall_threshold = r`` a sample updates only if ``e^T S^-1 e > r``, after
-    ``recall_max_interval`` skipped samples, or while ``tr(Y P Y^T) > recall_uncertainty n lam``;
-    skipped samples change nothing.  ``update(Y, tau) -> bool``, ``theta``, ``P`` (copies),
-    ``predict(Y)``, ``reset()``, ``n_samples_``, ``n_updates_``, ``n_floor_``.
-    Below 64 parameters a sample is one compiled call (:func:`mfid.control._kernels.rls_update_small`,
-    the full P_s); from 64 on, BLAS on the upper triangle.  After the first sample Y and tau must
-    be float64 arrays (hot path; a size other than the first sample's raises ControlError).
-    """
-
-    def __init__(self, lam: float = 0.98, *, alpha: float = 1e4, p_max: float | None = None, floor_every="auto",
-                 theta0=None, recall_threshold=None, recall_max_interval: int | None = 100,
-                 recall_uncertainty: float | None = 1.0):
-        if not (isinstance(lam, (int, float)) and 0.0 < lam <= 1.0):
-            raise ControlError(f"lam (forgetting factor) must lie in (0, 1], got {lam!r}")
-        if not (math.isfinite(alpha) and alpha > 0):
-            raise ControlError(f"alpha (initial covariance alpha I) must be > 0, got {alpha!r}")
-        if p_max is not None and not (p_max > 0):
-            raise ControlError(f"p_max must be > 0 (or None for trace(P0)), got {p_max!r}")
-        if not (isinstance(floor_every, str) and floor_every == "auto") and (
-                isinstance(floor_every, bool) or not isinstance(floor_every, (int, np.integer)) or floor_every < 1):
-            raise ControlError(f"floor_every must be 'auto' or an integer >= 1, got {floor_every!r}")
-        if recall_threshold is not None and not (math.isfinite(recall_threshold) and recall_threshold >= 0):
-            raise ControlError(f"recall_threshold must be None or >= 0, got {recall_threshold!r}")
-        self.lam, self.alpha, self.p_max = float(lam), float(alpha), p_max
-        self._floor_setting = floor_every
-        self.floor_every = 50 if floor_every == "auto" else int(floor_every)
-        self.theta0 = None if theta0 is None else np.asarray(theta0, dtype=float).copy()
-        self.recall_threshold = recall_threshold
-        self.recall_max_interval = recall_max_interval
-        self.recall_uncertainty = recall_uncertainty
-        self.reset()
-
-    def reset(self):
-        """Back to the prior (theta0 or zeros, P = alpha I); shapes are fixed by the first sample."""
-        self._Ps = None
-        self._theta = None if self.theta0 is None else self.theta0.copy()
-        self._sigma = 1.0
-        self.n_samples_ = 0
-        self.n_updates_ = 0
-        self.n_floor_ = 0
-        self._since = 0
-        return self
-
-    def _init(self, n: int, p: int):
-        # large p: P_s Fortran-ordered with only its upper triangle maintained (BLAS dsymm / dsyrk:
-        # half the downdate flops, in place); small p: plain numpy on the full matrix
-        self._blas = p >= _BLAS_MIN_P
-        self._Ps = np.asfortranarray(self.alpha * np.eye(p)) if self._blas else self.alpha * np.eye(p)
-        if self._theta is None:
-            self._theta = np.zeros(p)
-        elif self._theta.shape != (p,):
-            raise ControlError(f"theta0 has shape {self._theta.shape}, the regressor has p = {p} columns")
-        self._pmax = self.p_max if self.p_max is not None else p * self.alpha
-        if self._floor_setting == "auto":  # the floor's O(p^3) solve every K updates: K grows with p
-            self.floor_every = 50 if p < 150 else 100
-        self._B = np.empty((n, p))
-        self._Linv = np.zeros((n, n))
-        self._z = np.empty(n)
-        self._eye_p = np.eye(p)
-        # settings of the kernels (_kernels.RLS_SETTINGS): lam, adaptive recall on/off, threshold,
-        # max interval (inf: none), uncertainty (-1: none)
-        self._settings = np.array([
-            self.lam, self.recall_threshold is not None,
-            0.0 if self.recall_threshold is None else self.recall_threshold,
-            np.inf if self.recall_max_interval is None else self.recall_max_interval,
-            -1.0 if self.recall_uncertainty is None else self.recall_uncertainty,
-        ], dtype=float)
-
-    @property
-    def theta(self) -> np.ndarray:
-        """Current estimate (p,) (a copy; empty before the first sample unless theta0 was given)."""
-        return np.zeros(0) if self._theta is None else self._theta.copy()
-
-    @property
-    def P(self) -> np.ndarray | None:
-        """Current covariance factor (p, p) (a copy)."""
-        if self._Ps is None:
-            return None
-        return self._sigma * (_sym_upper(self._Ps) if self._blas else self._Ps)
-
-    @property
-    def update_fraction_(self) -> float:
-        """n_updates_ / n_samples_ (1 without recall)."""
-        return self.n_updates_ / max(self.n_samples_, 1)
-
-    def predict(self, Y) -> np.ndarray:
-        """Y theta: (..., n, p) -> (..., n)."""
-        return np.asarray(Y, dtype=float) @ self._theta
-
-    def update(self, Y: np.ndarray, tau: np.ndarray) -> bool:
-        """One sample Y (n, p), tau (n,); returns whether theta and P changed.
-
-        For p >= 64 the BLAS calls run single-threaded (OpenBLAS's per-thread setting, restored
-        afterwards): with two threads on a busy 2-core machine a 7-DoF update took 33 ms
-        instead of 0.6 ms."""
-        if self._Ps is None:
-            Y, tau = np.asarray(Y, dtype=float), np.asarray(tau, dtype=float)
-            if Y.ndim != 2:
-                raise ControlError(f"update expects Y of shape (n, p), got {Y.shape}")
-            self._init(*Y.shape)
-        if not self._blas:
-            return self._update(Y, tau)
-        setters = _blas_thread_setters()
-        old = [f(1) for f in setters]
-        try:
-            return self._update(Y, tau)
-        finally:
-            for f, o in zip(setters, old):
-                f(o)
-
-    def _update(self, Y: np.ndarray, tau: np.ndarray) -> bool:
-        if not self._blas:  # one compiled call on the full P_s
-            return self._record(*_kernels.rls_update_small(self._Ps, self._theta, Y, tau, self._settings,
-                                                           self._sigma, self._since))
-        Ps, lam, sig = self._Ps, self.lam, self._sigma
-        A = _dsymm(1.0, Ps, Y.T, side=0, lower=0)  # P_s Y^T from the upper triangle   (P = sig P_s)
-        S_s = Y.dot(A)
-        e = tau - Y.dot(self._theta)
-        n = S_s.shape[0]
-        self.n_samples_ += 1
-        # S = lam I + sig S_s = L L^T; R = sqrt(sig) L^-1 so that B = R (Y P_s) gives P_s - B^T B
-        Linv, z = self._Linv, self._z
-        stat = _kernels.rls_innovation(S_s, e, lam, sig, Linv, z)
-        if self.recall_threshold is not None and self._gate(stat, sig * float(np.trace(S_s)), n):
-            return False
-        # theta += P Y^T S^-1 e = sig A L^-T L^-1 e
-        self._theta += A.dot(Linv.T.dot(z)) * sig
-        Linv.dot(A.T, out=self._B)  # L^-1 Y P_s
-        _dsyrk(-sig, self._B.T, beta=1.0, c=Ps, trans=0, lower=0, overwrite_c=1)  # upper triangle of P_s - sig B^T B
-        sig /= lam
-        if sig > 1e8:
-            Ps *= sig
-            sig = 1.0
-        self._sigma = sig
-        return self._updated()
-
-    def _updated(self) -> bool:
-        """Count an update; apply the floor every ``floor_every`` of them."""
-        self.n_updates_ += 1
-        if self.lam < 1.0 and self.n_updates_ % self.floor_every == 0:
-            self._floor()
-        return True
-
-    def _record(self, updated: bool, sigma: float, since: int) -> bool:
-        """Book-keeping after a compiled sample (:func:`mfid.control._kernels.rls_update_small`)."""
-        self.n_samples_ += 1
-        self._sigma, self._since = sigma, since
-        return self._updated() if updated else False
-
-    def _floor(self):
-        """P <- P (I + g P)^-1, g = (1 - lam^K) / p_max, symmetrized."""
-        g = (1.0 - self.lam ** self.floor_every) / self._pmax
-        P = (_sym_upper(self._Ps) if self._blas else self._Ps) * self._sigma
-        Pn = np.linalg.solve(self._eye_p + g * P, P)
-        Pn = 0.5 * (Pn + Pn.T)
-        self._Ps = np.asfortranarray(Pn) if self._blas else Pn
-        self._sigma = 1.0
-        self.n_floor_ += 1
-
-    def _gate(self, stat: float, trace_s: float, n: int) -> bool:
-        """True if the sample is skipped by adaptive recall (:func:`mfid.control._kernels.recall_gate`)."""
-        _, _, thr, max_interval, uncertainty = self._settings
-        skip, self._since = _kernels.recall_gate(stat, trace_s, n, self.lam, thr, max_interval, uncertainty,
-                                                 self._since)
-        return skip
 
 
 class _LowPass:

@@ -1,6 +1,7 @@
 """Estimators: arrays in, parameters out (no Pinocchio, no files)."""
 
 from .batch import LMI, ConstrainedLeastSquares, least_squares
+from .forgetting_rls import ForgettingRLS
 from .rls import (
     RecursiveLeastSquares,
     exponentially_weighted_lstsq,
@@ -14,6 +15,7 @@ __all__ = [
     "ConstrainedLeastSquares",
     "least_squares",
     "RecursiveLeastSquares",
+    "ForgettingRLS",
     "exponentially_weighted_lstsq",
     "lam_to_memory",
     "memory_to_lam",

@@ -188,11 +188,12 @@ def exponentially_weighted_lstsq(
 
 
 class _ReplayedRLS:
-    """What the recursive estimators share: ``fit`` (reset, then :meth:`partial_fit`), the fitted
-    attributes and ``summary``.
+    """What the recursive estimators share: ``fit`` (reset, then :meth:`partial_fit`), ``predict``,
+    the fitted attributes and ``summary``.
 
     A subclass provides ``reset``, ``partial_fit`` (ending in :meth:`_store_replay`), ``theta``,
-    ``P``, ``_n_params()`` (p, or None while unknown), the settings ``lam``, ``dt``,
+    ``P``, ``_n_params()`` (p, or None while unknown), ``_live_theta()`` (the state's (p,) estimate,
+    not a copy), the settings ``lam``, ``dt``,
     ``recall_threshold``, ``recall_max_interval`` and the state ``_n`` (outputs or None),
     ``_p_max``, ``_n_seen``, ``_n_updates``, ``_n_bounded``, ``_sse``, ``_n_replayed`` (reset to
     None / 0 by ``reset``).
@@ -216,6 +217,21 @@ class _ReplayedRLS:
         self._sse = sse if self._sse is None else self._sse + sse
         self._n_replayed += err.shape[0]
         return self
+
+    def predict(self, Y: Any) -> np.ndarray:
+        """``Y @ theta``: ``Y`` (..., n, p) -> (..., n), e.g. predicted torques in N m (zeros
+        while p is unknown).  Raises :class:`ModelError` for a last axis other than p."""
+        Y = np.asarray(Y, dtype=float)
+        p = self._n_params()
+        if p is None:
+            if Y.ndim < 1:
+                raise ModelError(f"predict expects Y of shape (..., n, p), got {Y.shape}")
+            return np.zeros(Y.shape[:-1])
+        if Y.ndim < 1 or Y.shape[-1] != p:
+            raise ModelError(
+                f"predict expects Y of shape (..., n, p) with p = {p}, got {Y.shape}"
+            )
+        return Y @ self._live_theta()
 
     def _require_fitted(self, name: str) -> None:
         if self._n_seen == 0:
@@ -679,19 +695,6 @@ class RecursiveLeastSquares(_ReplayedRLS):
         self._Y0P[...] = Y
         return self._step(self._Y0, self._Y0T, tau)[0]
 
-    def predict(self, Y: Any) -> np.ndarray:
-        """``Y @ theta``: ``Y`` (..., n, p) -> (..., n), e.g. predicted torques in N m."""
-        Y = np.asarray(Y, dtype=float)
-        if self._Z is None:
-            if Y.ndim < 1:
-                raise ModelError(f"predict expects Y of shape (..., n, p), got {Y.shape}")
-            return np.zeros(Y.shape[:-1])
-        if Y.ndim < 1 or Y.shape[-1] != self._p:
-            raise ModelError(
-                f"predict expects Y of shape (..., n, p) with p = {self._p}, got {Y.shape}"
-            )
-        return Y @ self._Z[: self._p, self._p]
-
     @property
     def theta(self) -> np.ndarray:
         """Current estimate, (p,) (a copy)."""
@@ -751,6 +754,9 @@ class RecursiveLeastSquares(_ReplayedRLS):
 
     def _n_params(self) -> int | None:
         return None if self._Z is None else self._p
+
+    def _live_theta(self) -> np.ndarray:
+        return self._Z[: self._p, self._p]
 
     def __repr__(self) -> str:
         return (
