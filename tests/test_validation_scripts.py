@@ -167,3 +167,12 @@ def test_closed_loop_robustness_quick():
     assert len(rows) == 2 and all(r[header.index("diverged")] == "0" for r in rows)
     header, rows = _table_with(text, "real-time factor")
     assert {r[2] for r in rows} == {"pid", "pid-jac", "mfctc"}
+
+
+def test_jacobian_noise(tmp_path):
+    text = _run("jacobian_noise", tmp_path)
+    header, rows = _table_with(text, "median J error")
+    assert {r[0] for r in rows} == {"0", "1e-05"}
+    paper = {r[0]: float(r[2]) for r in rows if r[1].startswith("windowed W = 8, lag 1")}
+    assert paper["0"] < 0.05 < paper["1e-05"]  # exact on clean signals, lost in 1e-5 noise
+    assert all(r[-1] == "no" for r in rows)
