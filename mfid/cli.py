@@ -95,7 +95,7 @@ def _cmd_identify(args) -> int:
     ds = read_dataset(args.dataset)
     kwargs = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
                   coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
-                  eps=args.eps, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
+                  floor_every=args.floor_every, eps=args.eps, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
     if args.method not in ("rls", "batch", "batch-free-c"):
         kwargs = dict(robot=args.robot, friction=args.friction, prior_weight=args.prior_weight,
                       qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
@@ -202,6 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--memory", type=float, default=None, metavar="SECONDS", help="RLS memory dt / (1 - lam) [s]")
     p.add_argument("--recall", type=float, default=None, metavar="THRESHOLD",
                    help="adaptive recall: update only when e^T S^-1 e exceeds THRESHOLD [N^2 m^2]")
+    p.add_argument("--floor-every", type=int, default=None, metavar="K",
+                   help="RLS with forgetting: apply the covariance floor every K updates (ForgettingRLS, an O(p^3) "
+                        "solve per K samples) instead of on every step once reached (default)")
     p.add_argument("--coulomb", action="store_true", help="add smoothed Coulomb friction per joint")
     p.add_argument("--no-damping", action="store_true", help="leave out the constant damping matrix D")
     p.add_argument("--no-stiffness", action="store_true", help="leave out the constant stiffness matrix K")

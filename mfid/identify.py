@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from mfid.errors import DatasetError, ExcitationError, MfidError
-from mfid.estimators import RecursiveLeastSquares
+from mfid.estimators import ForgettingRLS, RecursiveLeastSquares
 from mfid.estimators.batch import LMI, ConstrainedLeastSquares, compress
 from mfid.io import Dataset
 from mfid.models import DynamicsInformedModel, ValidityRegion
@@ -170,6 +170,7 @@ def identify(
     memory: float | None = None,
     recall: float | None = None,
     recall_max_interval: int = 100,
+    floor_every: int | None = None,
     alpha: float = 1e4,
     eps: float = 1e-6,
     n_constraint_states: int = 100,
@@ -183,7 +184,9 @@ def identify(
     method: "rls", "batch", "batch-free-c" (kinematics-free; `basis` "linear", "poly:D", "trig:D"),
     or a physical method ("ols", "wls", "physical") with `robot=` (see `mfid.physical`).
     forgetting (lam) or memory [s] for RLS (default lam = 1: no forgetting); recall: adaptive-recall
-    threshold on e^T S^-1 e [N^2 m^2]; eps: M(q_s) >= eps I [kg m^2] for the batch fits.
+    threshold on e^T S^-1 e [N^2 m^2]; floor_every: None (RecursiveLeastSquares: the covariance floor on
+    every step once reached) or K (ForgettingRLS: the floor every K updates, O(p^3) / K per step);
+    eps: M(q_s) >= eps I [kg m^2] for the batch fits.
     Raises DatasetError for unusable data, ExcitationError for unexcited data, SolverError.
     """
     if method not in KINEMATICS_FREE_METHODS:
@@ -215,7 +218,7 @@ def identify(
     }
     if method == "rls":
         theta, extra = _fit_rls(reg, q, qd, qdd, tau, ds, forgetting, memory, recall, recall_max_interval, alpha,
-                                dt)
+                                dt, floor_every)
         info.update(extra)
     else:
         if rank < reg.p and method == "batch":
@@ -266,14 +269,16 @@ def _fit_batch(reg, stats, q, qd, method, eps, n_constraint_states):
     }
 
 
-def _fit_rls(reg, q, qd, qdd, tau, ds, forgetting, memory, recall, recall_max_interval, alpha, dt):
+def _fit_rls(reg, q, qd, qdd, tau, ds, forgetting, memory, recall, recall_max_interval, alpha, dt, floor_every):
     _, step = _dt(ds, dt)
     if memory is not None and step is None:
         raise DatasetError("--memory needs the sample time: the dataset has no t; give --dt")
     if forgetting is not None and memory is not None:
         raise MfidError("give either --forgetting or --memory, not both")
-    rls = RecursiveLeastSquares(forgetting if memory is None else None, memory=memory, dt=step, alpha=alpha,
-                                recall_threshold=recall, recall_max_interval=recall_max_interval)
+    periodic = {} if floor_every is None else {"floor_every": floor_every}
+    rls = (ForgettingRLS if periodic else RecursiveLeastSquares)(
+        forgetting if memory is None else None, memory=memory, dt=step, alpha=alpha, recall_threshold=recall,
+        recall_max_interval=recall_max_interval, **periodic)
     N = q.shape[0]
     chunk = max(1, min(N, reg.default_chunk_size()))
     errs = []
@@ -293,4 +298,5 @@ def _fit_rls(reg, q, qd, qdd, tau, ds, forgetting, memory, recall, recall_max_in
         "apriori_rmse": np.sqrt(np.mean(err**2, axis=0)).tolist(),
         "apriori_rmse_after_warmup": np.sqrt(np.mean(err[N // 10:] ** 2, axis=0)).tolist(),
         "covariance_bounded_steps": rls.n_bounded_,
+        "floor_every": floor_every,
     }
