@@ -29,6 +29,7 @@ from mfid.control.jacobian import ControlError
 from mfid.control.scenarios import CONTROLLER_KINDS, Scenario, get_scenario, make_controller
 from mfid.errors import MfidError
 from mfid.io import Dataset
+from mfid.io.dataset import TAU_HOLD_META
 from mfid.plant import Noise, Plant
 from mfid.robots import Robot, load_robot
 from mfid.signals import accelerations
@@ -471,6 +472,7 @@ def collect(
         "noise": {"q": noise_q, "qd": noise_qd, "tau": noise_tau, "x": noise_x},
         "seed": seed,
         "qdd": qdd_method,
+        TAU_HOLD_META: "zoh",
         "trajectory": run["trajectory"].to_dict(),
         "gains": {k: v.tolist() for k, v in run["gains"].items()},
         "mfid_version": __version__,
@@ -540,7 +542,7 @@ def _collect_closed_loop(robot, controller, scenario, duration, dt, noise_q, noi
         extra["tau_model"] = log["tau_model"]
     targets = {"x_des": log["target"]} if sc.space == "task" else {"q_des": log["target"]}
     meta = {
-        "robot": rob.name,
+        "robot": rob.reload_name,
         "n": rob.n,
         "joint_names": rob.joint_names,
         "dt": sc.dt,
@@ -551,6 +553,7 @@ def _collect_closed_loop(robot, controller, scenario, duration, dt, noise_q, noi
         "noise": {"q": noise_q, "qd": noise_qd, "tau": noise_tau, "x": noise_x},
         "seed": seed,
         "qdd": qdd_method,
+        TAU_HOLD_META: "zoh",
         "diverged": run.summary["diverged"],
         "mfid_version": __version__,
     }

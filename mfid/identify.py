@@ -22,6 +22,7 @@ from mfid.errors import DatasetError, ExcitationError, MfidError
 from mfid.estimators import ForgettingRLS, RecursiveLeastSquares
 from mfid.estimators.batch import LMI, ConstrainedLeastSquares, compress
 from mfid.io import Dataset
+from mfid.io.dataset import TAU_HOLD_META
 from mfid.models import DynamicsInformedModel, ValidityRegion
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
@@ -62,20 +63,31 @@ def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float
     both ends, run by run when a ``trajectory`` column labels several runs (no filter or difference
     crosses a label change; runs too short to filter are dropped and counted in the notes).  Needs
     time stamps `t`, or dt (argument or metadata) for logs without them.
+
+    Zero-order-hold torques (metadata ``tau_hold = "zoh"``, written by ``mfid collect``: tau_k acts
+    over [t_k, t_k + dt)) are aligned with the central-difference qdd, the mean acceleration over
+    [t_(k-1), t_(k+1)]: tau is replaced by (tau_(k-1) + tau_k) / 2 and each run's first row dropped.
+    Without it the timing offset biases the fit (planar2, noise-free: base-parameter error 1e-3,
+    aligned 5e-6).
     """
+    zoh = ds.meta.get(TAU_HOLD_META) == "zoh"
+    q, qd, tau = ds.q, ds.qd, ds.tau
+    runs = ds.segments()
+    if zoh:
+        for a, b in runs:
+            tau[a + 1:b] = 0.5 * (tau[a:b - 1] + tau[a + 1:b])
     if ds.qdd is not None:
-        return ds.q, ds.qd, ds.qdd, ds.tau, {"qdd": ds.meta.get("qdd", "from the dataset's qdd columns"),
-                                             "trimmed_samples": 0}, np.arange(ds.N)
+        rows = np.concatenate([np.arange(a + 1 if zoh else a, b) for a, b in runs])
+        notes = {"qdd": ds.meta.get("qdd", "from the dataset's qdd columns"), "trimmed_samples": ds.N - rows.size}
+        return (*(x[rows] for x in (q, qd, ds.qdd, tau)), _tau_note(notes, zoh), rows)
     t, step = _dt(ds, dt)
     if step is None:
         raise DatasetError(
             f"{ds.path or 'dataset'}: no qdd columns and no time stamps: give the sample time (--dt SECONDS) "
             "so that qdd can be differentiated from qd"
         )
-    trim = int(np.ceil(TRIM_TIME_CONSTANTS / qdd_cutoff_hz / step))
-    q, qd, tau = ds.q, ds.qd, ds.tau
+    trim = int(np.ceil(TRIM_TIME_CONSTANTS / qdd_cutoff_hz / step))  # >= 1: row a (no tau_(a-1)) is dropped
     parts, rows, dropped, how = [], [], 0, None
-    runs = ds.segments()
     for a, b in runs:
         if b - a <= 2 * trim + 10:
             dropped += 1
@@ -93,7 +105,13 @@ def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float
     if len(runs) > 1:
         notes["trajectories"] = len(runs)
         notes["trajectories_dropped_too_short"] = dropped
-    return q, qd, qdd, tau, notes, np.concatenate(rows)
+    return q, qd, qdd, tau, _tau_note(notes, zoh), np.concatenate(rows)
+
+
+def _tau_note(notes: dict, zoh: bool) -> dict:
+    if zoh:
+        notes["tau"] = ("zero-order-hold torque aligned with the central-difference qdd: (tau_(k-1) + tau_k) / 2")
+    return notes
 
 
 def torque_rmse(model, q, qd, qdd, tau) -> np.ndarray:

@@ -19,6 +19,7 @@ from mfid.robots import load_robot
 
 RECOVERY_TOL = 1e-6  # relative: M, C, G of trig:2 fitted to noise-free planar2 data vs Pinocchio
 RLS_VS_BATCH_TOL = 1e-3  # relative parameter difference: RLS (lam = 1, P0 = 1e4 I) vs least squares
+ZOH_ALIGNED_TOL = 5e-5  # base-parameter error, noise-free planar2 log with zero-order-hold torques, aligned
 
 
 def _rel(a, b):
@@ -222,3 +223,28 @@ def test_prepare_differentiates_each_trajectory_on_its_own():
     # exact qdd of each sinusoid: a difference across the jump from run 1 to run 2 would be ~1e3 rad/s^2
     qdd_true = np.where(rows < 2000, -0.3 * w**2 * np.sin(w * t[rows]), -0.2 * w**2 * np.cos(w * t[rows]))
     assert np.max(np.abs(qdd_[:, 0] - qdd_true)) < 1e-2 * 0.3 * w**2
+
+
+def test_zero_order_hold_torque_aligned_with_central_difference_qdd():
+    """A simulated log (tau held over [t_k, t_k + dt), metadata tau_hold = zoh): the physical fit on the
+    differentiated qd recovers the base parameters to 1e-4 once tau is averaged over consecutive samples;
+    the same data without the metadata key keep the half-step timing bias (~1e-3)."""
+    from mfid.collect import collect
+    from mfid.identify import prepare
+    from mfid.io import Dataset
+    from mfid.robots import load_robot
+    from mfid.validation import validate
+
+    robot = load_robot("planar2")
+    ds, _ = collect("planar2", duration=8.0, seed=21)
+    assert ds.meta["tau_hold"] == "zoh"
+    notes = prepare(ds)[4]
+    assert "aligned" in notes["tau"] and notes["trimmed_samples"] == 1
+    plain = Dataset.from_arrays(t=ds.t, q=ds.q, qd=ds.qd, qdd=ds.qdd, tau=ds.tau,
+                                meta={k: v for k, v in ds.meta.items() if k != "tau_hold"})
+    errors = []
+    for data in (ds, plain):
+        train, test = data.split(0.7)
+        model = identify(train, "wls", robot=robot)
+        errors.append(validate(model, test, robot)["physical"]["base_parameter_error"])
+    assert errors[0] < ZOH_ALIGNED_TOL < 1e-4 < errors[1]

@@ -55,6 +55,7 @@ __all__ = [
     "BLOCKS",
     "REQUIRED_BLOCKS",
     "SEGMENT_COLUMN",
+    "TAU_HOLD_META",
     "SUFFIXES",
     "Dataset",
     "read_dataset",
@@ -68,6 +69,9 @@ REQUIRED_BLOCKS = ("q", "qd", "tau")
 JOINT_BLOCKS = ("q", "qd", "qdd", "tau", "q_des")  # n columns each
 TASK_BLOCKS = ("x", "x_des")  # m columns each
 SEGMENT_COLUMN = "trajectory"
+#: metadata key saying how the logged torque relates to time: "zoh" means tau_k was held constant
+#: over [t_k, t_k + dt) (a simulated digital controller); absent for measured torques
+TAU_HOLD_META = "tau_hold"
 """Optional run label: ``t`` may restart only where this column changes value."""
 SUFFIXES = (".csv", ".csv.gz", ".parquet")
 META_KEY = b"mfid"
