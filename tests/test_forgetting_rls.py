@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mfid.collect import run_scenario
 from mfid.errors import DatasetError, ModelError
-from mfid.estimators import ForgettingRLS, exponentially_weighted_lstsq
+from mfid.estimators import ForgettingRLS, RecursiveLeastSquares, exponentially_weighted_lstsq
 from mfid.estimators.forgetting_rls import BLAS_MIN_P, floor_period
 from mfid.identify import identify
 from mfid.io import read_dataset
@@ -241,3 +242,15 @@ def test_first_sample_and_unfitted_state():
     warm = ForgettingRLS(0.98, theta0=np.arange(3.0), alpha=2.0)
     assert np.array_equal(warm.theta, np.arange(3.0)) and np.array_equal(warm.P, 2.0 * np.eye(3))
     json.dumps(ForgettingRLS(0.98).fit(*_problem(20, 2, 3, seed=7)).summary())  # JSON-serialisable
+
+
+@pytest.mark.parametrize("cls", [ForgettingRLS, RecursiveLeastSquares])
+def test_library_estimators_plug_into_the_controller(cls):
+    """ModelFreeCTC(estimator=...) takes either library RLS before its first sample (whose theta
+    raises then); an explicit ForgettingRLS(0.98) is the default controller's estimator, bitwise."""
+    default = run_scenario("paper-b", "mfctc", duration=0.2, jacobian_error=False).log["tau"]
+    run = run_scenario("paper-b", "mfctc", duration=0.2, jacobian_error=False,
+                       controller_options={"estimator": cls(0.98)})
+    assert np.isfinite(run.log["tau"]).all()
+    if cls is ForgettingRLS:
+        assert np.array_equal(run.log["tau"], default)

@@ -266,7 +266,8 @@ class ModelFreeCTC(TaskSpacePID):
                 )
             else:
                 raise ControlError(f"unknown rls {rls!r}: expected one of {RLS_KINDS} or an estimator object")
-        elif not (hasattr(estimator, "update") and hasattr(estimator, "theta")):
+        # "theta" in dir(): a library estimator's theta property raises until its first sample
+        elif not (hasattr(estimator, "update") and "theta" in dir(estimator)):
             raise ControlError("estimator must have update(Y, tau) -> bool and a theta attribute")
         self.rls = estimator
         super().__init__(reference, kp, kd, ki, dt=dt, n=n, saturation=saturation, **pid_options)
