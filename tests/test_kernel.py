@@ -143,3 +143,25 @@ def test_closed_loop_logs_equal_for_both_engines_and_benchmark_reports_engine():
     rows = benchmark_closed_loop((("paper-c", "pid", "pinocchio"), ("paper-c", "pid")), duration=0.1, repeats=1)
     assert [r["engine"] for r in rows] == ["pinocchio", "compiled"]
     assert all(r["total_ms_per_step"] > 0 and r["real_time_factor"] > 0 for r in rows)
+
+
+def test_every_numba_module_uses_the_source_keyed_cache():
+    """A module that compiles kernels must take njit from mfid._jit (cache keyed by all kernel sources)
+    and be listed in KERNEL_MODULES, or an edit to it would leave its callers' caches stale."""
+    from pathlib import Path
+
+    import mfid
+    from mfid import _jit
+
+    root = Path(mfid.__file__).parent
+    users = set()
+    for path in root.rglob("*.py"):
+        text = path.read_text()
+        rel = path.relative_to(root).as_posix()
+        if rel == "_jit.py":
+            continue
+        assert "from numba import" not in text and "import numba" not in text, f"{rel}: use mfid._jit.njit"
+        if "from mfid._jit import njit" in text:
+            users.add(rel)
+    assert users == set(_jit.KERNEL_MODULES)
+    assert Path(_jit.numba.config.CACHE_DIR) == _jit.cache_dir()

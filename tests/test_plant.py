@@ -147,3 +147,20 @@ def test_stiffness_is_a_spring(planar2):
         plant.step(hold)
         qs.append(plant.ground_truth.q[0])
     assert min(qs) < 0  # oscillates through the rest position
+
+
+def test_implicit_friction_step_converges_near_stiction():
+    """A z1 state from an excitation log where the damped Newton solve of the backward-Euler friction
+    step needed 31-40 iterations (wrist joints near zero velocity, width 0.02 rad/s): it converges and
+    the result is stationary for Phi (the step's optimality condition)."""
+    z1 = load_robot("z1")
+    plant = Plant(z1)
+    q = np.array([0.5773639318435234, 0.7324513563143271, -0.3035264159736521, -0.629507136165526,
+                  -0.4685990930470078, -0.31465704089632346])
+    qd = np.array([0.383917742075845, 0.3717205024912089, -0.5732278023744567, -0.000783241303609477,
+                   -0.07239367101378434, -0.00988532798634917])
+    h = 5e-4
+    v = plant._friction_flow(q, qd, h)
+    M = z1.mass_matrix(q)
+    grad = M @ (v - qd) + h * (z1.damping * v + z1.coulomb * np.tanh(v / z1.coulomb_width))
+    assert np.max(np.abs(grad)) < ID_TOL * (1 + np.max(np.abs(M @ qd)))

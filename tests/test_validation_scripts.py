@@ -90,6 +90,10 @@ def test_exact_recovery(tmp_path):
             assert _float(r[col["exported URDF vs model"]]) < 1e-9
             assert _float(r[col["min pseudo-inertia eigenvalue"]]) >= 0
     assert _pngs(tmp_path) == ["exact_recovery_quick.png"]
+    header, rows = _table_with(text, "torque paired with qdd_k")
+    err = {(r[0], r[1].startswith("(tau_(k-1)")): _float(r[2]) for r in rows}
+    for robot in ("planar2", "ur5"):  # the ZOH alignment removes the half-step timing bias
+        assert err[robot, True] < 0.1 * err[robot, False]
 
 
 def test_computed_torque_exported(tmp_path):

@@ -42,6 +42,7 @@ from _common import (Progress, add_output_arguments, bar_chart, blas_threads, ex
 
 ROBOTS = ("ur5", "panda", "kinova", "z1")
 METHODS = ("ols", "wls", "physical")
+ZOH_ROBOTS = ("planar2", "ur5")  # the logged-columns comparison
 TARGET = 1e-8
 URDF_TARGET = 1e-9
 FRICTION = "viscous,coulomb,offset"
@@ -130,6 +131,25 @@ def _tight_physical(robot, name, friction, train, test):
             min_eig, "-", fit_s, "yes" if ok else "NO"]
 
 
+def zoh_rows(duration: float, f_base: float, seed: int, progress: Progress) -> list[list]:
+    """Noise-free logs identified from their *logged* columns (qd differentiated by central differences,
+    tau held over [t_k, t_k + dt)): WLS base-parameter error with and without the zero-order-hold
+    alignment of `prepare` ((tau_(k-1) + tau_k) / 2, selected by the metadata key tau_hold = zoh)."""
+    rows = []
+    for name in ZOH_ROBOTS:
+        robot = load_robot(name)
+        log, _ = collect(name, duration=duration, seed=seed, f_base=f_base, bandwidth_hz=EXCITATION_BANDWIDTH_HZ)
+        plain = Dataset.from_arrays(t=log.t, q=log.q, qd=log.qd, qdd=log.qdd, tau=log.tau,
+                                    meta={k: v for k, v in log.meta.items() if k != "tau_hold"})
+        for label, ds in (("(tau_(k-1) + tau_k) / 2 (tau_hold = zoh)", log), ("tau_k (no tau_hold key)", plain)):
+            train, test = ds.split(0.7)
+            model = identify(train, "wls", robot=robot, friction=FRICTION)
+            v = validate(model, test, robot)
+            rows.append([name, label, v["physical"]["base_parameter_error"], float(np.mean(v["torque_nrmse"]))])
+            progress.step(f"{name} logged columns, torque {label}: base-parameter error {rows[-1][2]:.2e}")
+    return rows
+
+
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="seconds per simulated log (default 10)")
@@ -141,11 +161,12 @@ def main(argv=None) -> str:
     durations = ({"ur5": 2.0, "panda": 2.0, "kinova": 2.0, "z1": 1.0} if args.quick
                  else {r: args.duration for r in ROBOTS})
     f_base = 0.5 if args.quick else 0.1
-    progress = Progress(len(ROBOTS) * (len(METHODS) + 1))
+    progress = Progress(len(ROBOTS) * (len(METHODS) + 1) + 2 * len(ZOH_ROBOTS))
     rows = []
     with blas_threads(1), tempfile.TemporaryDirectory() as tmp:
         for r in ROBOTS:
             rows += run([r], durations[r], f_base, args.seed, progress, Path(tmp))
+        zrows = zoh_rows(durations["ur5"], f_base, args.seed, progress)
     header = ["robot", "URDF friction", "train/test samples", "method", "rank/p", "cond (normalized)", "solver",
               "base-parameter error", "held-out torque error", "min pseudo-inertia eigenvalue",
               "exported URDF vs model", "fit [s]", f"all <= {TARGET:g}"]
@@ -174,10 +195,20 @@ def main(argv=None) -> str:
         "",
         "The physically consistent fit is an interior-point (Clarabel) solution: `identify(..., 'physical')` "
         "uses Clarabel's default tolerances (about 1e-8), which cap its accuracy at about 1e-9 to 1e-8 relative "
-        "and more on ill-conditioned logs; identify() has no argument to tighten them. The row 'physical, "
+        "and more on ill-conditioned logs (`identify(..., solver_options=...)` tightens them). The row 'physical, "
         "Clarabel tol 1e-11' is the same estimator called through `PhysicallyConsistentLeastSquares` with "
         f"solver_options {TIGHT_CLARABEL}: the remaining error is then the round-off of the normal equations "
         "(about machine epsilon times the squared condition number).",
+        "",
+        "## From the logged columns: zero-order-hold timing",
+        "",
+        "The same kind of noise-free logs, identified (WLS) from what a robot logs instead of the ground truth: "
+        "qdd by central differences of the sampled qd, and the torque that the digital controller held over "
+        "[t_k, t_k + dt). The central difference is the mean acceleration over [t_(k-1), t_(k+1)], under "
+        "tau_(k-1) then tau_k: pairing it with tau_k alone is a half-step timing error.",
+        "",
+        markdown_table(["robot", "torque paired with qdd_k", "base-parameter error", "held-out torque NRMSE (mean)"],
+                       zrows),
         "",
         f"Figure: `{name}.png`. Reproduce: `python validation/exact_recovery.py{' --quick' if args.quick else ''}`.",
     ])

@@ -231,7 +231,12 @@ def main(argv=None) -> str:
         + ", ".join(f"{r} {lev} {s:.0f} s, {100 * sat:.1f} %, {trk:.3g} rad" for (r, lev), (s, sat, trk) in sim.items())
         + f". Total {progress.elapsed():.0f} s."
         + (" On z1 the last joint (inertia ~1e-3 kg m^2 against its URDF Coulomb friction) sticks and slips under the "
-           "PID: the worst tracking RMSE is that joint's." if "z1" in robots else ""),
+           "PID: the worst tracking RMSE is that joint's. Its stick-slip within a 1 ms sample is not what the "
+           "sampled regressor (friction at qd_k) describes, so no pairing of the logged columns identifies z1: "
+           "noise-free, WLS reaches base-parameter errors of 0.5 with tau_k and 4.6 with the zero-order-hold "
+           "alignment (tau_(k-1) + tau_k) / 2 that every other arm needs (planar2 8.9e-4 -> 4.9e-6, ur5 9.8e-3 -> "
+           "1.6e-5); the physically consistent fit stays at 0.28 with either; from the ground-truth columns all "
+           "three reach 1e-10 (exact_recovery.md)." if "z1" in robots else ""),
         "",
         "Figures: " + ", ".join(f"`{p.name}`" for p in figs) + ".",
         "",

@@ -1,4 +1,4 @@
-"""Compiled per-step numerics of the model-free controllers (numba, ``@njit(cache=True)``).
+"""Compiled per-step numerics of the model-free controllers (numba, ``mfid._jit.njit``: cached, keyed by all kernel sources).
 
 Each kernel is the one implementation of its equation: the classes of :mod:`mfid.control.jacobian`,
 :mod:`mfid.control.task_pid` and :mod:`mfid.control.mfctc` keep their settings, checks and logged
@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from mfid._jit import njit
 
 from mfid.errors import ControlError
 from mfid.estimators._rls_kernels import matmul_nt as _matmul_nt
@@ -60,7 +60,7 @@ PID_SCALARS = ("dt", "d2", "null_kp", "null_kd", "mode", "scheduled", "clamp", "
 
 # ----------------------------------------------------------------------------- small linear algebra
 # (_matvec, _matmul_nt: from mfid.estimators._rls_kernels)
-@njit(cache=True)
+@njit
 def spd_inverse(A, out):
     """out = A^-1 (k, k) for a symmetric positive definite A (k, k): closed form (from the upper
     triangle) for k <= 3, LAPACK LU inverse above."""
@@ -86,7 +86,7 @@ def spd_inverse(A, out):
         out[:, :] = np.linalg.inv(A)
 
 
-@njit(cache=True)
+@njit
 def spd_solve_right(A, B, out, scratch):
     """out = B A^-1 (r, k) for a symmetric positive definite A (k, k) and B (r, k): through the
     closed-form inverse (:func:`spd_inverse`) for k <= 3, else by Cholesky A = L L^T and two
@@ -125,7 +125,7 @@ def spd_solve_right(A, B, out, scratch):
             y[i] = s / L[i, i]
 
 
-@njit(cache=True)
+@njit
 def damped_gram_inverse(J, d2, out):
     """out = (J J^T + d2 I)^-1 (m, m) for J (m, n); d2 = damping^2 [m^2]."""
     m = J.shape[0]
@@ -137,7 +137,7 @@ def damped_gram_inverse(J, d2, out):
 
 
 # ----------------------------------------------------------------------------- Jacobian estimator
-@njit(cache=True)
+@njit
 def windowed_jacobian_step(D, w, Qh, Xh, slot, q, x, diag, mu, J, work):
     """One step of the windowed weighted Tikhonov least squares (eqs. 3-4)::
 
@@ -178,7 +178,7 @@ def windowed_jacobian_step(D, w, Qh, Xh, slot, q, x, diag, mu, J, work):
 
 
 # ----------------------------------------------------------------------------- torque finishing
-@njit(cache=True)
+@njit
 def add_sinusoids(tau, omega, phase, amplitude, t):
     """tau_j += a_j sin(omega_j t + phi_j) [N m] in place; tau, omega [rad/s], phase [rad],
     amplitude [N m] all (n,)."""
@@ -186,7 +186,7 @@ def add_sinusoids(tau, omega, phase, amplitude, t):
         tau[j] += amplitude[j] * math.sin(omega[j] * t + phase[j])
 
 
-@njit(cache=True)
+@njit
 def saturate_inplace(tau, limit, kind):
     """tau (k,) <- sat(tau) within +-limit (k,) [N m]: kind 0 none, 1 L tanh(tau / L), 2 clip,
     3 soft (identity up to SOFT_KNEE L, then knee + span tanh((|tau| - knee) / span), C1)."""
@@ -207,7 +207,7 @@ def saturate_inplace(tau, limit, kind):
                 tau[j] = np.sign(v) * (knee + span * math.tanh(over / span))
 
 
-@njit(cache=True)
+@njit
 def finish_torque(tau, omega, phase, amplitude, t, noise, limit, inv_limit, kind):
     """Last stage of the PID command, in place on tau (n,) [N m]::
 
@@ -234,7 +234,7 @@ def finish_torque(tau, omega, phase, amplitude, t, noise, limit, inv_limit, kind
 
 
 # ----------------------------------------------------------------------------- task-space PID
-@njit(cache=True)
+@njit
 def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
     """PID force and joint torque of eqs. 5-7, written to tau (n,) [N m]::
 
@@ -311,7 +311,7 @@ def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
 
 
 # ----------------------------------------------------------------------------- model-free CTC
-@njit(cache=True)
+@njit
 def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, out):
     """Desired joint acceleration through the estimated Jacobian, written to out (n,) [rad/s^2]::
 
@@ -343,7 +343,7 @@ def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, 
     _matvec(J, y, out, True)
 
 
-@njit(cache=True)
+@njit
 def midpoint_sample(prev, q, qd, mid, inv_dt):
     """Regression sample of the interval just ended::
 
@@ -365,7 +365,7 @@ def midpoint_sample(prev, q, qd, mid, inv_dt):
 REG_N, REG_PB, REG_NU, REG_N1, REG_N2, REG_M0, REG_M1, REG_LINEAR, REG_COULOMB, REG_HEADER = range(10)
 
 
-@njit(cache=True)
+@njit
 def dynamics_regressor(q, qd, qdd, phi, dphi, idx, src, Y, width, theta, out):
     """Dynamics-informed regressor Y(q, qd, qdd) (n, p) for one state, written to Y; and
     out = Y theta (n,) if theta has p entries.
@@ -436,7 +436,7 @@ def dynamics_regressor(q, qd, qdd, phi, dphi, idx, src, Y, width, theta, out):
         _matvec(Y, theta, out, False)
 
 
-@njit(cache=True)
+@njit
 def regression_step(prev, q, qd, tau, inv_dt, mid, phi, dphi, idx, src, Y, width, Ps, theta, settings, sig, since):
     """The model-free CTC's learning step in one call: :func:`midpoint_sample` (mid-interval
     state and mean acceleration of the interval just ended, prev <- [q, qd]), the regressor
@@ -447,7 +447,7 @@ def regression_step(prev, q, qd, tau, inv_dt, mid, phi, dphi, idx, src, Y, width
     return rls_update_small(Ps, theta, Y, tau, settings, sig, since)
 
 
-@njit(cache=True)
+@njit
 def model_feedforward(J, J_prev, Jdot, q, qd, a, jdot_mode, c_new, c_old, d2, phi, dphi, idx, src, Y, width, theta,
                       qdd_ref, tau_model, tau):
     """The model-free CTC's model term in one call::

@@ -1,4 +1,4 @@
-"""Compiled numerics of :class:`~mfid.estimators.forgetting_rls.ForgettingRLS` (numba, ``@njit(cache=True)``).
+"""Compiled numerics of :class:`~mfid.estimators.forgetting_rls.ForgettingRLS` (numba, ``mfid._jit.njit``: cached, keyed by all kernel sources).
 
 One exponentially weighted RLS sample in Kalman form on the full (p, p) matrix (:func:`rls_update_small`),
 its Cholesky innovation step (:func:`rls_innovation`, also used by the BLAS path for large p) and the
@@ -8,9 +8,8 @@ adaptive-recall test (:func:`recall_gate`), plus the two small products they are
 these (control may import estimators, never the reverse).  Arrays are float64; outputs are passed in.
 A size that does not match the state raises :class:`~mfid.errors.ModelError`.
 
-numba's on-disk cache (``cache=True``) is keyed by the source file of each kernel; a kernel of another
-file that calls these does not see their changes until its own cache is invalidated (numba tracks no
-cross-file dependencies): after editing this file, clear ``mfid/control/__pycache__/*.nbi|nbc`` too.
+Compiled with :data:`mfid._jit.njit`, whose cache is keyed by the sources of all kernel modules (numba
+itself tracks no cross-file dependencies), so editing this file recompiles its callers too.
 """
 
 from __future__ import annotations
@@ -18,7 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from mfid._jit import njit
 
 from mfid.errors import ModelError
 
@@ -29,7 +28,7 @@ RLS_SETTINGS = ("lam", "recall", "threshold", "max_interval", "uncertainty")
 
 
 # ----------------------------------------------------------------------------- small products
-@njit(cache=True)
+@njit
 def matvec(A, x, out, trans):
     """out = A x (trans False: A (r, c), x (c,), out (r,)) or A^T x (trans True: x (r,), out (c,))."""
     r, c = A.shape
@@ -40,7 +39,7 @@ def matvec(A, x, out, trans):
         out[i] = s
 
 
-@njit(cache=True)
+@njit
 def matmul_nt(A, B, out):
     """out = A B^T (r, c): out[i, j] = sum_k A[i, k] B[j, k] (rows against rows, contiguous)."""
     for i in range(out.shape[0]):
@@ -52,7 +51,7 @@ def matmul_nt(A, B, out):
 
 
 # ----------------------------------------------------------------------------- RLS
-@njit(cache=True)
+@njit
 def recall_gate(stat, trace_s, n, lam, threshold, max_interval, uncertainty, since):
     """Adaptive recall: returns (skip, since).  since += 1; the sample is skipped if
     ``stat <= threshold``, ``since < max_interval`` (inf: no limit) and ``trace_s <= uncertainty n lam``
@@ -64,7 +63,7 @@ def recall_gate(stat, trace_s, n, lam, threshold, max_interval, uncertainty, sin
     return False, 0
 
 
-@njit(cache=True)
+@njit
 def rls_innovation(S_s, e, lam, sig, Linv, z):
     """With S = lam I + sig S_s = L L^T (Cholesky; S_s (n, n) read from its lower triangle):
     Linv = L^-1 (n, n), z = L^-1 e (n,); returns the statistic z^T z = e^T S^-1 e."""
@@ -95,7 +94,7 @@ def rls_innovation(S_s, e, lam, sig, Linv, z):
     return stat
 
 
-@njit(cache=True)
+@njit
 def rls_update_small(Ps, theta, Y, tau, settings, sig, since):
     """One exponentially weighted RLS sample (Kalman form, P = sig P_s) on the full P_s (p, p)::
 

@@ -11,14 +11,14 @@ Pinocchio path (:meth:`mfid.plant.Plant._rk4`), so the two agree to rounding.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from mfid._jit import njit
 
 from mfid.robots.kernel import aba, frame_position
 
 __all__ = ["rk4_steps"]
 
 
-@njit(cache=True)
+@njit
 def _accel(q, qd, u, friction, width, has_coulomb, K, q_rest, has_K, model, net, out):
     """out = ABA(q, qd, u - friction(qd) - K (q - q_rest)); net (n,) scratch."""
     n = q.shape[0]
@@ -34,7 +34,7 @@ def _accel(q, qd, u, friction, width, has_coulomb, K, q_rest, has_K, model, net,
     aba(q, qd, net, body_f, body_i, gravity, ws, out)
 
 
-@njit(cache=True)
+@njit
 def rk4_steps(q0, qd0, tau, limit, dist, h, substeps, friction, width, has_coulomb, K, q_rest, has_K, model, ee,
               out, x):
     """``substeps`` RK4 steps of h [s] from (q0, qd0) (n,) under the held torque

@@ -39,7 +39,7 @@ __all__ = ["Plant", "Measurement", "Noise", "GroundTruth", "ENGINES"]
 ENGINES = ("auto", "compiled", "pinocchio")
 
 _NEWTON_TOL = 1e-13  # relative, on the velocity of the implicit friction step
-_NEWTON_ITER = 30
+_NEWTON_ITER = 200  # damped Newton on the log-cosh friction potential: usually < 10, seen 31-40 (z1 wrist near stiction)
 
 
 @dataclass(frozen=True)

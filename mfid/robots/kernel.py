@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
+from mfid._jit import njit
 
 from mfid.errors import MfidError
 
@@ -50,7 +50,7 @@ _R, _P, _X, _S, _V, _C, _IA, _PA, _U, _A, _D, _UU = 0, 9, 12, 48, 54, 60, 66, 10
 WS = 128
 
 
-@njit(cache=True)
+@njit
 def _placement(q, body_f, body_i, k, R, p):
     """Parent-from-child placement of body k at q[k]: R (9,) row-major, p (3,)."""
     b = body_f[k]
@@ -74,7 +74,7 @@ def _placement(q, body_f, body_i, k, R, p):
         p[i] = b[F_POS + i]
 
 
-@njit(cache=True)
+@njit
 def _motion_transform(R, p, X):
     """X (36,) row-major mapping parent motion to child coordinates: [[R^T, -R^T [p]x], [0, R^T]]."""
     for i in range(36):
@@ -93,7 +93,7 @@ def _motion_transform(R, p, X):
         X[6 * i + 5] = -(r0 * p[1] - r1 * p[0])
 
 
-@njit(cache=True)
+@njit
 def _cross_motion(v, u, out):
     """out = v x u for motions v, u (6,) (lin, ang)."""
     out[0] = v[4] * u[2] - v[5] * u[1] + v[1] * u[5] - v[2] * u[4]
@@ -104,7 +104,7 @@ def _cross_motion(v, u, out):
     out[5] = v[3] * u[4] - v[4] * u[3]
 
 
-@njit(cache=True)
+@njit
 def _cross_force(v, f, out):
     """out = v x* f for a motion v and a force f (6,) (lin, ang)."""
     out[0] = v[4] * f[2] - v[5] * f[1]
@@ -115,7 +115,7 @@ def _cross_force(v, f, out):
     out[5] = v[3] * f[4] - v[4] * f[3] + v[0] * f[1] - v[1] * f[0]
 
 
-@njit(cache=True)
+@njit
 def _matvec6(A, x, out):
     """out = A x, A (36,) row-major."""
     for i in range(6):
@@ -125,7 +125,7 @@ def _matvec6(A, x, out):
         out[i] = acc
 
 
-@njit(cache=True)
+@njit
 def aba(q, qd, tau, body_f, body_i, gravity, ws, out):
     """Articulated-body forward dynamics: out (n,) = M^-1 (tau - C qd - G) (module docstring).
 
@@ -218,7 +218,7 @@ def aba(q, qd, tau, body_f, body_i, gravity, ws, out):
     return out
 
 
-@njit(cache=True)
+@njit
 def frame_position(q, body_f, body_i, ee_f, ee_i, ws, out):
     """Task-space position of the end effector: out (m,) = (oM_body(q) * offset)[axes], with
     ee_f = offset (3,) in the joint frame of body ee_i[0], ee_i[1:] = axes."""
