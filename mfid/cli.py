@@ -87,6 +87,18 @@ def _cmd_collect(args) -> int:
     return 0
 
 
+def _decimate_arg(text: str):
+    if text == "auto":
+        return text
+    try:
+        r = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or an integer >= 1, got {text!r}") from None
+    if r < 1:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or an integer >= 1, got {text!r}")
+    return r
+
+
 def _cmd_identify(args) -> int:
     from mfid.identify import identify
     from mfid.io import read_dataset
@@ -95,10 +107,11 @@ def _cmd_identify(args) -> int:
     ds = read_dataset(args.dataset)
     kwargs = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
                   coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
-                  floor_every=args.floor_every, eps=args.eps, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
+                  floor_every=args.floor_every, eps=args.eps, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt,
+                  decimate=args.decimate)
     if args.method not in ("rls", "batch", "batch-free-c"):
         kwargs = dict(robot=args.robot, friction=args.friction, prior_weight=args.prior_weight,
-                      qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
+                      qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
     model = identify(ds, args.method, **kwargs)
     path = model.save(args.out)
     summary = dict(model.info, out=str(path), kind=model.kind)
@@ -118,7 +131,7 @@ def _cmd_validate(args) -> int:
     model = load_model(args.model)
     ds = read_dataset(args.dataset)
     robot = load_robot(args.robot) if args.robot else None
-    result = validate(model, ds, robot, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt)
+    result = validate(model, ds, robot, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
     if args.json:
         _print_json(result)
     else:
@@ -217,6 +230,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--qdd-cutoff", type=float, default=10.0, metavar="HZ",
                    help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz]")
     p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
+    p.add_argument("--decimate", type=_decimate_arg, default=None, metavar="auto|R",
+                   help="parallel filtering: q, qd, tau through the --qdd-cutoff filter, qdd from the filtered qd, "
+                        "every R-th sample kept ('auto': 2.5x the cutoff); makes the covariance honest")
     p.add_argument("--out", required=True, help="model file to write (.json)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_identify)
@@ -228,6 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--qdd-cutoff", type=float, default=10.0, metavar="HZ",
                    help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz]")
     p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
+    p.add_argument("--decimate", type=_decimate_arg, default=None, metavar="auto|R",
+                   help="parallel filtering: q, qd, tau through the --qdd-cutoff filter, qdd from the filtered qd, "
+                        "every R-th sample kept ('auto': 2.5x the cutoff); makes the covariance honest")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_validate)
 

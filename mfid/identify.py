@@ -26,7 +26,7 @@ from mfid.io.dataset import TAU_HOLD_META
 from mfid.models import DynamicsInformedModel, ValidityRegion
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
-from mfid.signals import accelerations
+from mfid.signals import accelerations, lowpass
 
 __all__ = ["identify", "prepare", "KINEMATICS_FREE_METHODS", "linear_map", "constraint_states",
            "torque_rmse"]
@@ -36,6 +36,8 @@ KINEMATICS_FREE_METHODS = ("rls", "batch", "batch-free-c")
 QDD_CUTOFF_HZ = 10.0
 #: trim this many filter time constants (1 / cutoff) at each end after filtering
 TRIM_TIME_CONSTANTS = 4.0
+#: decimate="auto" keeps a sample rate of this many times the filter cutoff
+DECIMATION_BANDWIDTHS = 2.5
 
 
 def _dt(ds: Dataset, dt: float | None) -> tuple[np.ndarray | None, float | None]:
@@ -48,13 +50,23 @@ def _dt(ds: Dataset, dt: float | None) -> tuple[np.ndarray | None, float | None]
     return None, None if dt is None else float(dt)
 
 
-def prepare(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None):
+def prepare(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None, decimate=None):
     """Arrays (q, qd, qdd, tau) (N, n) for identification, and notes (dict) saying how qdd was got.
     See :func:`prepare_rows`, which also returns the dataset rows kept."""
-    return prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)[:5]
+    return prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)[:5]
 
 
-def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None):
+def decimation_factor(decimate, step: float, cutoff_hz: float) -> int:
+    """Samples per kept sample: ``"auto"`` = floor(f_s / (DECIMATION_BANDWIDTHS cutoff)), at least 1 (the
+    kept rate stays above 2.5x the cutoff, so the filtered signals are not aliased); or the integer given."""
+    if isinstance(decimate, str) and decimate == "auto":
+        return max(1, int(1.0 / (step * DECIMATION_BANDWIDTHS * cutoff_hz) + 1e-9))  # 1e-9: t's rounding
+    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
+        raise MfidError(f"decimate must be None, 'auto' or an integer >= 1, got {decimate!r}")
+    return int(decimate)
+
+
+def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None, decimate=None):
     """(q, qd, qdd, tau, notes, rows): :func:`prepare`'s arrays and the indices (N,) of the dataset
     rows they come from.
 
@@ -69,6 +81,13 @@ def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float
     [t_(k-1), t_(k+1)]: tau is replaced by (tau_(k-1) + tau_k) / 2 and each run's first row dropped.
     Without it the timing offset biases the fit (planar2, noise-free: base-parameter error 1e-3,
     aligned 5e-6).
+
+    decimate : None (default: as above), ``"auto"`` or an integer r: parallel filtering and
+    decimation (Gautier): q, qd and tau all pass the same zero-phase Butterworth, qdd is
+    differentiated from the filtered qd (the dataset's qdd columns are not used), and every r-th
+    sample is kept ("auto": the kept rate is 2.5x the cutoff).  The filtered residuals of
+    neighbouring samples are correlated, so without decimation the covariance of the fit is too
+    optimistic (NEES 18-31 on simulated UR5/Panda/planar2 logs; decimated 0.9-1.4).
     """
     zoh = ds.meta.get(TAU_HOLD_META) == "zoh"
     q, qd, tau = ds.q, ds.qd, ds.tau
@@ -76,36 +95,47 @@ def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float
     if zoh:
         for a, b in runs:
             tau[a + 1:b] = 0.5 * (tau[a:b - 1] + tau[a + 1:b])
-    if ds.qdd is not None:
+    if ds.qdd is not None and decimate is None:
         rows = np.concatenate([np.arange(a + 1 if zoh else a, b) for a, b in runs])
         notes = {"qdd": ds.meta.get("qdd", "from the dataset's qdd columns"), "trimmed_samples": ds.N - rows.size}
         return (*(x[rows] for x in (q, qd, ds.qdd, tau)), _tau_note(notes, zoh), rows)
     t, step = _dt(ds, dt)
     if step is None:
         raise DatasetError(
-            f"{ds.path or 'dataset'}: no qdd columns and no time stamps: give the sample time (--dt SECONDS) "
-            "so that qdd can be differentiated from qd"
+            f"{ds.path or 'dataset'}: no {'qdd columns and no ' if ds.qdd is None else ''}time stamps: give the "
+            "sample time (--dt SECONDS) so that qdd can be differentiated from qd"
         )
+    r = 1 if decimate is None else decimation_factor(decimate, step, qdd_cutoff_hz)
     trim = int(np.ceil(TRIM_TIME_CONSTANTS / qdd_cutoff_hz / step))  # >= 1: row a (no tau_(a-1)) is dropped
     parts, rows, dropped, how = [], [], 0, None
     for a, b in runs:
         if b - a <= 2 * trim + 10:
             dropped += 1
             continue
-        acc, how = accelerations(qd[a:b], t[a:b] if t is not None else step, cutoff_hz=qdd_cutoff_hz)
-        sl = slice(a + trim, b - trim)
-        parts.append((q[sl], qd[sl], acc[trim:b - a - trim], tau[sl]))
-        rows.append(np.arange(a + trim, b - trim))
+        spacing = t[a:b] if t is not None else step
+        acc, how = accelerations(qd[a:b], spacing, cutoff_hz=qdd_cutoff_hz)
+        seg = np.arange(trim, b - a - trim, r)
+        if decimate is None:
+            parts.append((q[a:b][seg], qd[a:b][seg], acc[seg], tau[a:b][seg]))
+        else:
+            filt = [lowpass(x[a:b], step, qdd_cutoff_hz)[seg] for x in (q, qd, tau)]
+            parts.append((filt[0], filt[1], acc[seg], filt[2]))
+        rows.append(a + seg)
     if not parts:
         what = f"{ds.N} samples are" if len(runs) == 1 else f"all {len(runs)} trajectories are"
         raise DatasetError(f"{ds.path or 'dataset'}: {what} too few to filter and trim {trim} samples at each "
                            "end: record a longer log or raise the cutoff")
     q, qd, qdd, tau = (np.concatenate(x) for x in zip(*parts))
-    notes = {"qdd": how, "trimmed_samples": ds.N - q.shape[0]}
+    rows = np.concatenate(rows)
+    notes = {"qdd": how, "trimmed_samples": int(sum(b - a for a, b in runs) - sum(
+        b - a - 2 * trim for a, b in runs if b - a > 2 * trim + 10))}
+    if decimate is not None:
+        notes["decimation"] = (f"parallel filtering: q, qd and tau through the same zero-phase Butterworth at "
+                               f"{qdd_cutoff_hz:g} Hz, every {r}-th sample kept")
     if len(runs) > 1:
         notes["trajectories"] = len(runs)
         notes["trajectories_dropped_too_short"] = dropped
-    return q, qd, qdd, tau, _tau_note(notes, zoh), np.concatenate(rows)
+    return q, qd, qdd, tau, _tau_note(notes, zoh), rows
 
 
 def _tau_note(notes: dict, zoh: bool) -> dict:
@@ -195,6 +225,7 @@ def identify(
     weights=None,
     qdd_cutoff_hz: float = QDD_CUTOFF_HZ,
     dt: float | None = None,
+    decimate=None,
     **physical_kwargs,
 ):
     """Identify a model of the arm that produced `ds`; returns a model whose `info` holds diagnostics.
@@ -204,19 +235,21 @@ def identify(
     forgetting (lam) or memory [s] for RLS (default lam = 1: no forgetting); recall: adaptive-recall
     threshold on e^T S^-1 e [N^2 m^2]; floor_every: None (RecursiveLeastSquares: the covariance floor on
     every step once reached) or K (ForgettingRLS: the floor every K updates, O(p^3) / K per step);
-    eps: M(q_s) >= eps I [kg m^2] for the batch fits.
+    eps: M(q_s) >= eps I [kg m^2] for the batch fits.  decimate: None, "auto" or r: parallel filtering and
+    decimation of the log (:func:`prepare_rows`).
     Raises DatasetError for unusable data, ExcitationError for unexcited data, SolverError.
     """
     if method not in KINEMATICS_FREE_METHODS:
         from mfid.physical import PHYSICAL_METHODS, identify_physical
 
         if method in PHYSICAL_METHODS:
-            return identify_physical(ds, method, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, **physical_kwargs)
+            return identify_physical(ds, method, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate,
+                                     **physical_kwargs)
         raise MfidError(f"unknown method {method!r}: expected one of "
                         f"{', '.join(KINEMATICS_FREE_METHODS + tuple(PHYSICAL_METHODS))}")
     if physical_kwargs:
         raise TypeError(f"identify() got unexpected keyword arguments {sorted(physical_kwargs)}")
-    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)
+    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     n = q.shape[1]
     reg = _regressor_for(method, n, basis, damping, stiffness, coulomb, offset)
     t0 = time.perf_counter()

@@ -71,6 +71,7 @@ def identify_physical(
     prior_weight: float | None = None,
     qdd_cutoff_hz: float = 10.0,
     dt: float | None = None,
+    decimate=None,
     base_states: int = 500,
     seed: int = 0,
     eps: float = 1e-8,
@@ -81,6 +82,8 @@ def identify_physical(
 
     solver_options: per-solver cvxpy options of the "physical" fit, e.g. {"CLARABEL": {"tol_gap_abs": 1e-11,
     "tol_gap_rel": 1e-11, "tol_feas": 1e-11}} (Clarabel's defaults cap the accuracy near 1e-9 relative).
+    decimate: None, "auto" or r: parallel filtering and decimation (:func:`mfid.identify.prepare_rows`);
+    "auto" makes the covariance (and %sigma, NEES) honest on filtered logs.
 
     Raises DatasetError (bad data, implausible units), ExcitationError (unexcited base parameters,
     naming them), SolverError (the LMI fit failed).
@@ -94,7 +97,7 @@ def identify_physical(
     rob = robot if isinstance(robot, Robot) else load_robot(robot)
     if rob.n != ds.n:
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
-    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)
+    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
         raise_on_unit_issues(check_units(q, qd, tau, None, rob.effort_limit), str(ds.path or "dataset"))
     t0 = time.perf_counter()

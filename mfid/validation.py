@@ -91,11 +91,12 @@ def physical_checks(model, robot=None) -> dict:
     return out
 
 
-def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt: float | None = None) -> dict:
+def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt: float | None = None,
+             decimate=None) -> dict:
     """Score `model` on `ds` (module docstring).  Raises ModelError if the joint counts differ."""
     if model.n != ds.n:
         raise ModelError(f"the model has {model.n} joints but the dataset has {ds.n}")
-    q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt)
+    q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ExtrapolationWarning)
         pred = model.inverse_dynamics(q, qd, qdd)

@@ -8,6 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
+from mfid.errors import MfidError
+
 import mfid
 from mfid.estimators.batch import ConstrainedLeastSquares, least_squares
 from mfid.identify import _lmis, constraint_states, identify
@@ -20,6 +22,7 @@ from mfid.robots import load_robot
 RECOVERY_TOL = 1e-6  # relative: M, C, G of trig:2 fitted to noise-free planar2 data vs Pinocchio
 RLS_VS_BATCH_TOL = 1e-3  # relative parameter difference: RLS (lam = 1, P0 = 1e4 I) vs least squares
 ZOH_ALIGNED_TOL = 5e-5  # base-parameter error, noise-free planar2 log with zero-order-hold torques, aligned
+NEES_HONEST_MAX = 3.0  # decimated WLS: NEES about 1 (0.9-1.4 seen on 15 s logs), slack for a short log
 
 
 def _rel(a, b):
@@ -248,3 +251,28 @@ def test_zero_order_hold_torque_aligned_with_central_difference_qdd():
         model = identify(train, "wls", robot=robot)
         errors.append(validate(model, test, robot)["physical"]["base_parameter_error"])
     assert errors[0] < ZOH_ALIGNED_TOL < 1e-4 < errors[1]
+
+
+def test_parallel_filtering_and_decimation_make_the_covariance_honest():
+    """Noisy UR5 log: with the default preprocessing the filtered residuals are correlated and the WLS
+    covariance is too optimistic (NEES >> 1); parallel filtering + decimation ("auto") brings NEES to
+    about 1 without a larger base-parameter error."""
+    from mfid.collect import collect
+    from mfid.identify import decimation_factor, prepare_rows
+    from mfid.robots import load_robot
+    from mfid.validation import validate
+
+    robot = load_robot("ur5")
+    ds, _ = collect("ur5", duration=8.0, seed=21, noise_q=1e-5, noise_qd=1e-4, noise_tau=0.05)
+    q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=20.0, decimate="auto")
+    assert decimation_factor("auto", 1e-3, 20.0) == 20 and np.all(np.diff(rows) == 20)
+    assert "every 20-th sample" in notes["decimation"] and q.shape[0] == rows.size
+    train, test = ds.split(0.7)
+    out = {}
+    for decimate in (None, "auto"):
+        model = identify(train, "wls", robot=robot, qdd_cutoff_hz=20.0, decimate=decimate)
+        out[decimate] = validate(model, test, robot, qdd_cutoff_hz=20.0, decimate=decimate)["physical"]
+    assert out[None]["nees"] > 5 and 0.3 < out["auto"]["nees"] < NEES_HONEST_MAX
+    assert out["auto"]["base_parameter_error"] < 1.5 * out[None]["base_parameter_error"]
+    with pytest.raises(MfidError, match="decimate must be"):
+        prepare_rows(ds, decimate=0)

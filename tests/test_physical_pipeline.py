@@ -2,6 +2,7 @@
 
 import json
 import subprocess
+from pathlib import Path
 import sys
 
 import numpy as np
@@ -111,6 +112,19 @@ def test_cli_identify_validate_export(tmp_path):
     assert _cli("identify", str(train), "--method", "rls", "--out", str(kf)).returncode == 0
     r = _cli("export", str(kf), "--format", "urdf", "--out", str(tmp_path / "kf.urdf"))
     assert r.returncode == 2 and "only physical models" in r.stderr
+
+
+def test_cli_decimate_option(tmp_path):
+    ref = Path(__file__).resolve().parents[1] / "datasets" / "ur5_excite_noisy.parquet"
+    out = tmp_path / "d.json"
+    r = _cli("identify", str(ref), "--method", "wls", "--robot", "ur5", "--friction", "viscous", "--decimate", "auto",
+             "--out", str(out), "--json")  # a 2 s log: Coulomb and offset are not separable on it
+    assert r.returncode == 0, r.stderr
+    assert "every 40-th sample" in json.loads(r.stdout)["decimation"]  # 10 Hz default cutoff at 1 kHz
+    r = _cli("validate", str(out), str(ref), "--robot", "ur5", "--decimate", "40", "--json")
+    assert r.returncode == 0, r.stderr
+    r = _cli("identify", str(ref), "--method", "wls", "--decimate", "0", "--out", str(out))
+    assert r.returncode == 2 and "--decimate" in r.stderr
 
 
 def test_solver_options_tighten_the_physical_fit():

@@ -180,3 +180,12 @@ def test_jacobian_noise(tmp_path):
     paper = {r[0]: float(r[2]) for r in rows if r[1].startswith("windowed W = 8, lag 1")}
     assert paper["0"] < 0.05 < paper["1e-05"]  # exact on clean signals, lost in 1e-5 noise
     assert all(r[-1] == "no" for r in rows)
+
+
+def test_covariance_honesty(tmp_path):
+    text = _run("covariance_honesty", tmp_path)
+    header, rows = _table_with(text, "NEES")
+    assert len(rows) == 4 and {r[0] for r in rows} == {"ur5"}
+    nees = {(r[2], r[3] == "every sample"): _float(r[6]) for r in rows}
+    for method in ("wls", "physical"):
+        assert nees[method, False] < 3.0 < nees[method, True]  # decimated: honest; every sample: optimistic

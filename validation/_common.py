@@ -154,3 +154,9 @@ def exported_inverse_dynamics(robot, side, q, qd, qdd):
     tau = robot.inverse_dynamics(q, qd, qdd) + np.asarray(side.get("offset", 0.0))
     arm = np.asarray(side.get("armature", np.zeros(robot.n)), dtype=float)
     return tau + arm * np.asarray(qdd)
+
+
+def footer(script: str, quick: bool, t0: float) -> str:
+    """The closing line of a result file: run time since t0 (perf_counter) and the command to reproduce it."""
+    return (f"Run time {time.perf_counter() - t0:.0f} s. Reproduce: `python validation/{script}.py"
+            f"{' --quick' if quick else ''}`.")

@@ -19,7 +19,7 @@ import time
 from mfid.collect import run_scenario
 from mfid.plant import Noise
 
-from _common import add_output_arguments, markdown_table, output_name, write_result
+from _common import add_output_arguments, footer, markdown_table, output_name, write_result
 
 NOISE_LEVELS = (0.0, 1e-6, 1e-5, 1e-4)  # std of q [rad] and of x [m]; qd gets 100x, tau 0.01 N m if > 0
 SETTINGS = (
@@ -75,8 +75,7 @@ def main(argv=None) -> str:
         "(the paper reports the opposite; see paper_reproduction.md). Set `jacobian_options={'window': 64, "
         "'lag': 10}` (or lag 10) when q and x are noisy; keep the default on clean signals.",
         "",
-        f"Run time {time.perf_counter() - t0:.0f} s. Reproduce: `python validation/jacobian_noise.py"
-        f"{' --quick' if args.quick else ''}`.",
+        footer("jacobian_noise", args.quick, t0),
     ])
     write_result(output_name("jacobian_noise", args.quick), text, args.out)
     return text
