@@ -316,11 +316,12 @@ class ModelFreeCTC(TaskSpacePID):
             self.rls_updated = False
             return
         rls, fast = self.rls, self.fast
-        if fast.linear and type(rls) is ForgettingRLS and rls._Ps is not None and not rls._blas:
+        state = rls.kernel_state() if fast.linear and type(rls) is ForgettingRLS else None
+        if state is not None:
             # the same three steps as below, in one compiled call
-            self.rls_updated = rls._record(*_kernels.regression_step(
+            self.rls_updated = rls.record_kernel_step(*_kernels.regression_step(
                 self._prev, q, qd, tau, self._inv_dt, self._mid, _EMPTY, _EMPTY2, fast._idx, fast._src, fast._Y,
-                fast._width, rls._Ps, rls._theta, rls._settings, rls._sigma, rls._since))
+                fast._width, *state))
         else:
             _kernels.midpoint_sample(self._prev, q, qd, self._mid, self._inv_dt)
             Y = fast(self._mq, self._mqd, self._mqdd)  # mid-interval state, mean acceleration

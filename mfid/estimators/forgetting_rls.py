@@ -300,9 +300,24 @@ class ForgettingRLS(_ReplayedRLS):
             self._floor()
         return True
 
+    def kernel_state(self):
+        """The live arrays and scalars of the compiled small-p update, for a fused kernel that runs it
+        inside a larger step (:func:`mfid.control._kernels.regression_step`, used by the model-free CTC):
+        ``(P_s (p, p), theta (p,), settings, sigma, since)``, written in place by the kernel; the caller
+        must then pass the kernel's ``(updated, sigma, since)`` to :meth:`record_kernel_step`.  None
+        before the first sample or on the BLAS path (p >= BLAS_MIN_P): use :meth:`update` then."""
+        if self._Ps is None or self._blas:
+            return None
+        return self._Ps, self._theta, self._settings, self._sigma, self._since
+
+    def record_kernel_step(self, updated: bool, sigma: float, since: int) -> bool:
+        """Book-keeping after a fused kernel ran the update on :meth:`kernel_state`; returns ``updated``
+        (after the periodic floor, when due)."""
+        return self._record(updated, sigma, since)
+
     def _record(self, updated: bool, sigma: float, since: int) -> bool:
         """Book-keeping after a compiled sample (:func:`mfid.estimators._rls_kernels.rls_update_small`,
-        or the fused step of the model-free CTC, :func:`mfid.control._kernels.regression_step`)."""
+        or a fused kernel through :meth:`record_kernel_step`)."""
         self._n_seen += 1
         self._sigma, self._since = sigma, since
         return self._updated() if updated else False
