@@ -10,6 +10,8 @@ from mfid.robots.kernel import CompiledDynamics, KernelUnsupported
 
 KERNEL_TOL = 1e-10  # relative to 1 + max |reference|: forward dynamics and end-effector position
 ENGINE_TOL = 1e-11  # relative: 500 plant steps, compiled engine vs Pinocchio engine
+SPLIT_ENGINE_TOL = 1e-5  # relative, 300 steps of the split friction step (Newton stops at stationarity 1e-12)
+STATIONARY_TOL = 1e-10  # |grad Phi| / (1 + |M qd|) at the compiled implicit friction step's solution
 CLOSED_LOOP_TOL = 1e-6  # relative: 300 MF-CTC steps amplify the engines' 1e-16 differences (RLS, high gains)
 
 PRISMATIC_URDF = """<?xml version="1.0"?>
@@ -108,13 +110,49 @@ def test_compiled_engine_equals_pinocchio_engine(name, options):
 
 
 def test_engine_selection_and_errors():
-    z1 = load_robot("z1")  # stiff wrist friction: split step, Pinocchio only
-    assert Plant(z1).engine == "pinocchio"
-    with pytest.raises(MfidError, match="stiff friction"):
-        Plant(z1, engine="compiled")
+    z1 = load_robot("z1")  # stiff wrist friction: the split step runs compiled too
+    assert Plant(z1).engine == "compiled" and Plant(z1).split_friction
     with pytest.raises(MfidError, match="unknown plant engine"):
         Plant(load_robot("planar2"), engine="fast")
     assert Plant(load_robot("planar2")).engine == "compiled"
+
+
+@pytest.mark.parametrize("name", ["z1", "xarm7"])
+def test_compiled_split_friction_step_equals_pinocchio_engine(name):
+    """Stiff URDF friction (Strang splitting with the implicit friction step): both engines' Newton solves
+    stop at stationarity to ~1e-12, which on the light wrists (small Hessian eigenvalues) leaves ~1e-8
+    differences in velocity per step; over 300 steps they stay within SPLIT_ENGINE_TOL."""
+    robot = load_robot(name)
+    a, _ = _run(robot, "pinocchio", steps=300)
+    b, _ = _run(robot, "compiled", steps=300)
+    assert np.max(np.abs(a - b)) / np.max(np.abs(a)) < SPLIT_ENGINE_TOL
+
+
+def test_compiled_friction_flow_is_stationary():
+    from mfid.plant.compiled import friction_flow
+
+    z1 = load_robot("z1")
+    plant = Plant(z1)
+    rng = np.random.default_rng(1)
+    h = 5e-4
+    for _ in range(50):
+        q, qd = rng.uniform(-1, 1, z1.n), rng.uniform(-0.05, 0.05, z1.n)
+        v = np.empty(z1.n)
+        assert friction_flow(q, qd, h, plant._friction2, plant._width, plant._kernel.args, v)
+        M = z1.mass_matrix(q)
+        grad = M @ (v - qd) + h * (z1.damping * v + z1.coulomb * np.tanh(v / z1.coulomb_width))
+        assert np.max(np.abs(grad)) < STATIONARY_TOL * (1 + np.max(np.abs(M @ qd)))
+
+
+def test_kernel_mass_matrix_matches_pinocchio():
+    rng = np.random.default_rng(2)
+    for name in ("ur5", "kinova", "finger_edu"):
+        robot = load_robot(name)
+        k = CompiledDynamics(robot)
+        for _ in range(3):
+            q = rng.uniform(-np.pi, np.pi, robot.n)
+            M = robot.mass_matrix(q)
+            assert np.max(np.abs(k.mass_matrix(q) - M)) < KERNEL_TOL * np.max(np.abs(M))
 
 
 def test_compiled_engine_rejects_bad_torque_and_disturbance_without_stepping():

@@ -4,8 +4,11 @@
     qdd = ABA(q, qd, u - D qd - F_c tanh(qd / w) - K (q - q_rest))        u = sat(tau) + tau_dist
 
 Classical RK4 over ``substeps`` steps of h; the disturbance is sampled at t + j h / 2,
-j = 0 .. 2 substeps (rows of ``dist``).  Same arithmetic, in the same order, as the plant's
-Pinocchio path (:meth:`mfid.plant.Plant._rk4`), so the two agree to rounding.
+j = 0 .. 2 substeps (rows of ``dist``).  With ``split`` (stiff friction), Strang splitting as in
+:class:`mfid.plant.Plant`: a backward-Euler half step of the friction flow M qdd = -f(qd), solved by
+damped Newton on its convex potential (:func:`friction_flow`), RK4 of the rest, another half step.
+Same arithmetic, in the same order, as the plant's Pinocchio path (:meth:`mfid.plant.Plant._rk4`,
+:meth:`~mfid.plant.Plant._friction_flow`), so the two agree to rounding.
 """
 
 from __future__ import annotations
@@ -13,9 +16,91 @@ from __future__ import annotations
 import numpy as np
 from mfid._jit import njit
 
-from mfid.robots.kernel import aba, frame_position
+from mfid.robots.kernel import aba, crba, frame_position
 
-__all__ = ["rk4_steps"]
+__all__ = ["rk4_steps", "friction_flow", "NEWTON_TOL", "NEWTON_ITER"]
+
+NEWTON_TOL = 1e-13  # relative, on the velocity of the implicit friction step
+NEWTON_ITER = 200  # damped Newton on the log-cosh friction potential: usually < 10, seen 31-40 (z1 near stiction)
+_LOG2 = 0.6931471805599453
+
+
+@njit
+def _phi(v, qd, M, h, D, F, w):
+    """Phi(v) = 1/2 (v - qd)^T M (v - qd) + h sum_j [D_j v_j^2 / 2 + F_j w log cosh(v_j / w)]."""
+    n = v.shape[0]
+    quad, fric = 0.0, 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += M[i, j] * (v[j] - qd[j])
+        quad += (v[i] - qd[i]) * row
+        a = abs(v[i] / w)
+        fric += 0.5 * D[i] * v[i] * v[i] + F[i] * w * (a + np.log1p(np.exp(-2.0 * a)) - _LOG2)
+    return 0.5 * quad + h * fric
+
+
+@njit
+def friction_flow(q, qd, h, friction, width, model, out):
+    """Backward Euler on M(q) qdd = -D qd - F tanh(qd / w) over h: out (n,) = the v minimizing the strictly
+    convex Phi (:func:`_phi`), by Newton's method with backtracking on Phi.  Returns False if it did not
+    converge in NEWTON_ITER iterations."""
+    n = q.shape[0]
+    body_f, body_i, gravity, ws = model
+    M = np.zeros((n, n))
+    crba(q, body_f, body_i, ws, M)
+    D, F, w = friction[0], friction[1], width
+    v = qd.copy()
+    value = _phi(v, qd, M, h, D, F, w)
+    mq, dmax = 0.0, 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += M[i, j] * qd[j]
+        mq = max(mq, abs(row))
+        dmax = max(dmax, D[i] + F[i])
+    scale = 1.0 + mq + h * dmax
+    grad, hess, trial = np.empty(n), np.empty((n, n)), np.empty(n)
+    for _ in range(NEWTON_ITER):
+        gmax, vmax = 0.0, 0.0
+        for i in range(n):
+            row = 0.0
+            for j in range(n):
+                row += M[i, j] * (v[j] - qd[j])
+                hess[i, j] = M[i, j]
+            th = np.tanh(v[i] / w)
+            grad[i] = row + h * (D[i] * v[i] + F[i] * th)
+            hess[i, i] += h * (D[i] + F[i] / w * (1.0 - th * th))
+            gmax = max(gmax, abs(grad[i]))
+            vmax = max(vmax, abs(v[i]))
+        if gmax <= 1e-14 * scale:  # stationary to round-off
+            out[:] = v
+            return True
+        step = np.linalg.solve(hess, grad)
+        slope = 0.0
+        for i in range(n):
+            slope += grad[i] * step[i]
+        alpha = 1.0
+        while True:
+            for i in range(n):
+                trial[i] = v[i] - alpha * step[i]
+            trial_value = _phi(trial, qd, M, h, D, F, w)
+            if trial_value <= value - 0.25 * alpha * slope or alpha < 1e-8:
+                break
+            alpha *= 0.5
+        smax, tmax = 0.0, 0.0
+        for i in range(n):
+            smax = max(smax, abs(step[i]))
+            tmax = max(tmax, abs(trial[i]))
+        if alpha < 1e-8:  # no decrease representable: Phi is flat to round-off here
+            out[:] = v if smax <= 1e-9 * (1.0 + vmax) else trial
+            return True
+        v[:] = trial
+        value = trial_value
+        if alpha * smax <= NEWTON_TOL * (1.0 + tmax):
+            out[:] = v
+            return True
+    return False
 
 
 @njit
@@ -36,7 +121,7 @@ def _accel(q, qd, u, friction, width, has_coulomb, K, q_rest, has_K, model, net,
 
 @njit
 def rk4_steps(q0, qd0, tau, limit, dist, h, substeps, friction, width, has_coulomb, K, q_rest, has_K, model, ee,
-              out, x):
+              split, out, x):
     """``substeps`` RK4 steps of h [s] from (q0, qd0) (n,) under the held torque
     applied = clip(tau, -limit, limit) (n,) plus ``dist`` (2 substeps + 1, n).  Writes out (8, n)
     = [q, qd, qdd0, applied, q, qd, applied, dist[0]] (the new state, the acceleration at the
@@ -44,7 +129,9 @@ def rk4_steps(q0, qd0, tau, limit, dist, h, substeps, friction, width, has_coulo
     the start) and x (m,), the new
     end-effector position.  model = (body_f, body_i, gravity, ws) and ee = (ee_f, ee_i) as in
     :mod:`mfid.robots.kernel`; friction (2, n): viscous D and Coulomb F_c; K (n, n), q_rest (n,).
-    Returns 0, or 1 (tau not finite), 2 (the state became non-finite) or 3 (dist not finite)."""
+    split: Strang splitting of the friction (module docstring).
+    Returns 0, or 1 (tau not finite), 2 (the state became non-finite), 3 (dist not finite) or 4 (the
+    implicit friction step did not converge)."""
     n = q0.shape[0]
     applied = out[3]
     for i in range(n):
@@ -61,29 +148,44 @@ def rk4_steps(q0, qd0, tau, limit, dist, h, substeps, friction, width, has_coulo
     q, qd = out[0], out[1]
     q[:] = q0
     qd[:] = qd0
+    rk_friction, rk_coulomb = friction, has_coulomb
+    if split:  # the RK4 stages see no friction; qdd0 is the full acceleration at the start
+        for i in range(n):
+            u0[i] = applied[i] + dist[0, i]
+        _accel(q, qd, u0, friction, width, has_coulomb, K, q_rest, has_K, model, net, k1v)
+        out[2] = k1v
+        rk_friction, rk_coulomb = np.zeros_like(friction), False
     for s in range(substeps):
+        if split:
+            if not friction_flow(q, qd, 0.5 * h, friction, width, model, k1v):
+                return 4
+            qd[:] = k1v
         for i in range(n):
             u0[i] = applied[i] + dist[2 * s, i]
             um[i] = applied[i] + dist[2 * s + 1, i]
             u1[i] = applied[i] + dist[2 * s + 2, i]
-        _accel(q, qd, u0, friction, width, has_coulomb, K, q_rest, has_K, model, net, k1v)
-        if s == 0:
+        _accel(q, qd, u0, rk_friction, width, rk_coulomb, K, q_rest, has_K, model, net, k1v)
+        if s == 0 and not split:
             out[2] = k1v
         for i in range(n):
             k2q[i] = qd[i] + (0.5 * h) * k1v[i]
             qs[i] = q[i] + (0.5 * h) * qd[i]
-        _accel(qs, k2q, um, friction, width, has_coulomb, K, q_rest, has_K, model, net, k2v)
+        _accel(qs, k2q, um, rk_friction, width, rk_coulomb, K, q_rest, has_K, model, net, k2v)
         for i in range(n):
             k3q[i] = qd[i] + (0.5 * h) * k2v[i]
             qs[i] = q[i] + (0.5 * h) * k2q[i]
-        _accel(qs, k3q, um, friction, width, has_coulomb, K, q_rest, has_K, model, net, k3v)
+        _accel(qs, k3q, um, rk_friction, width, rk_coulomb, K, q_rest, has_K, model, net, k3v)
         for i in range(n):
             k4q[i] = qd[i] + h * k3v[i]
             qs[i] = q[i] + h * k3q[i]
-        _accel(qs, k4q, u1, friction, width, has_coulomb, K, q_rest, has_K, model, net, k4v)
+        _accel(qs, k4q, u1, rk_friction, width, rk_coulomb, K, q_rest, has_K, model, net, k4v)
         for i in range(n):
             q[i] = q[i] + (h / 6) * (qd[i] + 2 * (k2q[i] + k3q[i]) + k4q[i])
             qd[i] = qd[i] + (h / 6) * (k1v[i] + 2 * (k2v[i] + k3v[i]) + k4v[i])
+        if split:
+            if not friction_flow(q, qd, 0.5 * h, friction, width, model, k1v):
+                return 4
+            qd[:] = k1v
     for i in range(n):
         if not (np.isfinite(q[i]) and np.isfinite(qd[i])):
             return 2

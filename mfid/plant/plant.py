@@ -14,8 +14,8 @@ another friction half step.  Without friction both reduce to RK4.
 Engines: ``"compiled"`` runs the whole RK4 step in one numba call on the articulated-body
 kernel of :mod:`mfid.robots.kernel` (read from the Pinocchio model and checked against it at
 construction; about 10x faster than the Pinocchio path for small arms, equal to rounding);
-``"pinocchio"`` evaluates ``pin.aba`` per RK4 stage (and is the only engine for the split
-friction step); ``"auto"`` (default) takes the compiled one where it applies.  Measurements are q, qd, tau (the applied, saturated torque)
+``"pinocchio"`` evaluates ``pin.aba`` per RK4 stage (and ``pin.crba`` in the split friction
+step); ``"auto"`` (default) takes the compiled one where the model's joints allow it.  Measurements are q, qd, tau (the applied, saturated torque)
 and the end-effector position x, each with seeded Gaussian noise.  The controller sees only
 `Measurement`s; ground truth (true state, true robot, disturbance) lives in `plant.ground_truth`,
 which exists for analysis and logging harnesses, never for controllers.
@@ -30,6 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from mfid.errors import MfidError
+from mfid.plant.compiled import NEWTON_ITER as _NEWTON_ITER
+from mfid.plant.compiled import NEWTON_TOL as _NEWTON_TOL
 from mfid.plant.compiled import rk4_steps
 from mfid.robots import Robot
 from mfid.robots.kernel import CompiledDynamics, KernelUnsupported
@@ -38,8 +40,6 @@ __all__ = ["Plant", "Measurement", "Noise", "GroundTruth", "ENGINES"]
 
 ENGINES = ("auto", "compiled", "pinocchio")
 
-_NEWTON_TOL = 1e-13  # relative, on the velocity of the implicit friction step
-_NEWTON_ITER = 200  # damped Newton on the log-cosh friction potential: usually < 10, seen 31-40 (z1 wrist near stiction)
 
 
 @dataclass(frozen=True)
@@ -168,10 +168,7 @@ class Plant:
                                         tau_dist=np.zeros(n))
         self.substeps = int(substeps)
         self.split_friction = self._friction_is_stiff(q)
-        if engine == "compiled" and self.split_friction:
-            raise MfidError(f"plant engine 'compiled' cannot integrate the stiff friction of {robot.name} "
-                            "(split friction step): use engine='pinocchio' or 'auto'")
-        self._engine_setting = "pinocchio" if self.split_friction else engine
+        self._engine_setting = engine
         self._friction2 = np.vstack([self._damping, self._coulomb])
         self._Kk = np.zeros((n, n)) if self._K is None else self._K
         self._state = np.empty((2, n))
@@ -237,7 +234,7 @@ class Plant:
             grad = M @ (v - qd) + h * (D * v + F * np.tanh(v / w))
             if np.max(np.abs(grad)) <= 1e-14 * scale:  # stationary to round-off
                 return v
-            hess = M + h * np.diag(D + F / w / np.cosh(v / w) ** 2)
+            hess = M + h * np.diag(D + F / w * (1.0 - np.tanh(v / w) ** 2))  # sech^2 without cosh overflow
             step = np.linalg.solve(hess, grad)
             alpha = 1.0
             while True:
@@ -356,10 +353,12 @@ class Plant:
         out, x = np.empty((8, n)), np.empty(self.m)
         status = rk4_steps(gt.q, gt.qd, tau, self.torque_limit, dist, h, self.substeps, self._friction2, self._width,
                            self._has_coulomb, self._Kk, self._q_rest, self._K is not None, self._kernel.args,
-                           self._kernel.ee, out, x)
+                           self._kernel.ee, self.split_friction, out, x)
         if status:
             if status == 2:
                 raise MfidError(f"plant diverged at t = {t:.4f} s (state not finite): reduce gains or dt")
+            if status == 4:
+                raise MfidError(f"plant: implicit friction step did not converge at t = {t:.4f} s: reduce dt")
             self._bad_torque(tau) if status == 1 else self._bad_disturbance(dist)
         self.t = t + self.dt
         gt.q, gt.qd, gt.qdd, gt.tau_applied, gt.tau_dist = out[0], out[1], out[2], out[3], out[7]

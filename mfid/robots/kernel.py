@@ -28,7 +28,7 @@ from mfid._jit import njit
 
 from mfid.errors import MfidError
 
-__all__ = ["CompiledDynamics", "KernelUnsupported", "aba", "frame_position"]
+__all__ = ["CompiledDynamics", "KernelUnsupported", "aba", "crba", "frame_position"]
 
 _CHECK_TOL = 1e-9  # relative agreement with Pinocchio required at construction
 _REVOLUTE = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2,
@@ -126,6 +126,37 @@ def _matvec6(A, x, out):
 
 
 @njit
+def _body_frame(q, body_f, body_i, ws, k):
+    """Row k of the workspace: placement R, p, motion transform X and motion subspace S of body k at q."""
+    w = ws[k]
+    R, p, X, S = w[_R:_P], w[_P:_X], w[_X:_S], w[_S:_V]
+    _placement(q, body_f, body_i, k, R, p)
+    _motion_transform(R, p, X)
+    off = 0 if body_i[k, 1] else 3
+    for i in range(6):
+        S[i] = 0.0
+    for i in range(3):
+        S[off + i] = body_f[k, F_AXIS + i]
+
+
+@njit
+def _add_congruence(X, A, out, XtA):
+    """out += X^T A X for 6x6 row-major X, A (36,); XtA (36,) scratch."""
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for l in range(6):
+                acc += X[6 * l + i] * A[6 * l + j]
+            XtA[6 * i + j] = acc
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for l in range(6):
+                acc += XtA[6 * i + l] * X[6 * l + j]
+            out[6 * i + j] += acc
+
+
+@njit
 def aba(q, qd, tau, body_f, body_i, gravity, ws, out):
     """Articulated-body forward dynamics: out (n,) = M^-1 (tau - C qd - G) (module docstring).
 
@@ -137,15 +168,9 @@ def aba(q, qd, tau, body_f, body_i, gravity, ws, out):
     Sq, tmp, Ia, pa, XtI = scratch[0:6], scratch[6:12], scratch[12:48], scratch[48:54], scratch[54:90]
     for k in range(n):
         w = ws[k]
-        R, p, X, S, v, c = w[_R:_P], w[_P:_X], w[_X:_S], w[_S:_V], w[_V:_C], w[_C:_IA]
+        X, S, v, c = w[_X:_S], w[_S:_V], w[_V:_C], w[_C:_IA]
         IA, pA = w[_IA:_PA], w[_PA:_U]
-        _placement(q, body_f, body_i, k, R, p)
-        _motion_transform(R, p, X)
-        off = 0 if body_i[k, 1] else 3
-        for i in range(6):
-            S[i] = 0.0
-        for i in range(3):
-            S[off + i] = body_f[k, F_AXIS + i]
+        _body_frame(q, body_f, body_i, ws, k)
         for i in range(6):
             Sq[i] = S[i] * qd[k]
         j0 = body_i[k, 0]
@@ -182,19 +207,9 @@ def aba(q, qd, tau, body_f, body_i, gravity, ws, out):
             _matvec6(Ia, c, pa)
             for i in range(6):
                 pa[i] += pA[i] + U[i] * dinv * uk
-            for i in range(6):  # XtI = X^T Ia
-                for j in range(6):
-                    acc = 0.0
-                    for l in range(6):
-                        acc += X[6 * l + i] * Ia[6 * l + j]
-                    XtI[6 * i + j] = acc
             IAp, pAp = ws[j0, _IA:_PA], ws[j0, _PA:_U]
+            _add_congruence(X, Ia, IAp, XtI)
             for i in range(6):
-                for j in range(6):
-                    acc = 0.0
-                    for l in range(6):
-                        acc += XtI[6 * i + l] * X[6 * l + j]
-                    IAp[6 * i + j] += acc
                 acc = 0.0
                 for l in range(6):
                     acc += X[6 * l + i] * pa[l]
@@ -216,6 +231,49 @@ def aba(q, qd, tau, body_f, body_i, gravity, ws, out):
         for i in range(6):
             a[i] += S[i] * out[k]
     return out
+
+
+@njit
+def crba(q, body_f, body_i, ws, M):
+    """Joint-space inertia matrix M(q) (n, n), armature on the diagonal, by the composite-rigid-body
+    algorithm (same model arrays and workspace as :func:`aba`)."""
+    n = q.shape[0]
+    scratch = ws[n]
+    F, tmp, XtI = scratch[0:6], scratch[6:12], scratch[54:90]
+    for k in range(n):
+        _body_frame(q, body_f, body_i, ws, k)
+        Ic = ws[k, _IA:_PA]
+        for i in range(36):
+            Ic[i] = body_f[k, F_INERTIA + i]
+    for k in range(n - 1, -1, -1):  # composite inertias: Ic_parent += X^T Ic X
+        j0 = body_i[k, 0]
+        if j0 >= 0:
+            _add_congruence(ws[k, _X:_S], ws[k, _IA:_PA], ws[j0, _IA:_PA], XtI)
+    for k in range(n):
+        _matvec6(ws[k, _IA:_PA], ws[k, _S:_V], F)  # F = Ic_k S_k, a force in frame k
+        S = ws[k, _S:_V]
+        d = body_f[k, F_ARMATURE]
+        for i in range(6):
+            d += S[i] * F[i]
+        M[k, k] = d
+        j = k
+        while body_i[j, 0] >= 0:
+            X = ws[j, _X:_S]
+            for i in range(6):  # F <- X_j^T F: the force in the parent's frame
+                acc = 0.0
+                for l in range(6):
+                    acc += X[6 * l + i] * F[l]
+                tmp[i] = acc
+            for i in range(6):
+                F[i] = tmp[i]
+            j = body_i[j, 0]
+            Sj = ws[j, _S:_V]
+            acc = 0.0
+            for i in range(6):
+                acc += Sj[i] * F[i]
+            M[j, k] = acc
+            M[k, j] = acc
+    return M
 
 
 @njit
@@ -307,6 +365,10 @@ class CompiledDynamics:
     def aba(self, q, qd, tau) -> np.ndarray:
         """Forward dynamics (n,) [rad/s^2] at q, qd (n,) under joint torques tau (n,) (a new array)."""
         return aba(np.asarray(q, float), np.asarray(qd, float), np.asarray(tau, float), *self.args, np.empty(self.n))
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space inertia M(q) (n, n) [kg m^2] at q (n,), armature included (a new array)."""
+        return crba(np.asarray(q, float), self.args[0], self.args[1], self.args[3], np.zeros((self.n, self.n)))
 
     def end_effector(self, q) -> np.ndarray:
         """End-effector position on the task axes (m,) [m] at q (n,) (a new array)."""
