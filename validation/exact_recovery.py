@@ -42,7 +42,7 @@ from _common import (Progress, add_output_arguments, bar_chart, blas_threads, ex
 
 ROBOTS = ("ur5", "panda", "kinova", "z1")
 METHODS = ("ols", "wls", "physical")
-ZOH_ROBOTS = ("planar2", "ur5")  # the logged-columns comparison
+ZOH_ROBOTS = ("planar2", "ur5", "z1")  # the logged-columns comparison
 TARGET = 1e-8
 URDF_TARGET = 1e-9
 FRICTION = "viscous,coulomb,offset"
@@ -157,8 +157,8 @@ def main(argv=None) -> str:
     add_output_arguments(parser)
     args = parser.parse_args(argv)
     name = output_name("exact_recovery", args.quick)
-    # quick: 2 s logs (z1: 1 s, its stiff-friction plant is ~3 ms per step) with a 5x faster excitation
-    durations = ({"ur5": 2.0, "panda": 2.0, "kinova": 2.0, "z1": 1.0} if args.quick
+    # quick: 2 s logs with a 5x faster excitation
+    durations = ({"ur5": 2.0, "panda": 2.0, "kinova": 2.0, "z1": 2.0} if args.quick
                  else {r: args.duration for r in ROBOTS})
     f_base = 0.5 if args.quick else 0.1
     progress = Progress(len(ROBOTS) * (len(METHODS) + 1) + 2 * len(ZOH_ROBOTS))
@@ -205,7 +205,10 @@ def main(argv=None) -> str:
         "The same kind of noise-free logs, identified (WLS) from what a robot logs instead of the ground truth: "
         "qdd by central differences of the sampled qd, and the torque that the digital controller held over "
         "[t_k, t_k + dt). The central difference is the mean acceleration over [t_(k-1), t_(k+1)], under "
-        "tau_(k-1) then tau_k: pairing it with tau_k alone is a half-step timing error.",
+        "tau_(k-1) then tau_k: pairing it with tau_k alone is a half-step timing error. z1 is the exception: "
+        "its wrist sticks and slips within a sample, which no pairing of sampled columns describes: its "
+        "OLS/WLS fits from the logged columns are unusable either way (the physically consistent fit copes "
+        "better, report.md).",
         "",
         markdown_table(["robot", "torque paired with qdd_k", "base-parameter error", "held-out torque NRMSE (mean)"],
                        zrows),

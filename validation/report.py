@@ -13,8 +13,8 @@ the Pinocchio ground truth:
 - fraction of held-out states with M positive definite; pseudo-inertia consistency (physical methods);
 - fit time (wall clock of `identify`).
 
-One line is printed per finished case with the elapsed time.  The z1 plant is slow (stiff URDF friction:
-implicit friction steps, ~2-4 ms per simulated step here), so its logs are 10 s; the others are 15-20 s.
+One line is printed per finished case with the elapsed time.  Logs are 15 s (planar2 20 s); z1's plant
+integrates its stiff URDF friction with an implicit step (compiled: ~0.07 ms per simulated step).
 
 Run:  python validation/report.py [--quick] [--robots planar2,ur5,...]
       (writes validation/results/report.md and report_*.png; --quick: planar2 only, 3 s logs, *_quick.*)
@@ -38,8 +38,8 @@ from _common import (Progress, add_output_arguments, bar_chart, blas_threads, fi
                      output_name, write_result)
 
 ROBOTS = ("planar2", "ur5", "panda", "z1")
-#: log length per robot [s] (z1: the stiff-friction plant is slow)
-DURATIONS = {"planar2": 20.0, "ur5": 15.0, "panda": 15.0, "z1": 10.0}
+#: log length per robot [s]
+DURATIONS = {"planar2": 20.0, "ur5": 15.0, "panda": 15.0, "z1": 15.0}
 #: noise std: q [rad], qd [rad/s], tau [N m] (the torque noise is scaled per robot by TAU_SCALE)
 LEVELS = {"low": (1e-5, 1e-4, 0.01), "high": (1e-4, 1e-3, 0.1)}
 TAU_SCALE = {"planar2": 1.0, "ur5": 5.0, "panda": 2.0, "z1": 1.0}
@@ -201,7 +201,6 @@ def main(argv=None) -> str:
         "Excitation logs on the black-box plant (Fourier series, 5 harmonics, base frequency "
         f"{f_base:g} Hz, joint PID with a {EXCITATION_BANDWIDTH_HZ:g} Hz closed-loop bandwidth, 1 kHz, seed {args.seed}): "
         + ", ".join(f"{r} {durations[r]:g} s" for r in robots)
-        + (" (z1 is short because its stiff-friction plant costs ~2-4 ms per step)" if "z1" in robots else "")
         + ". Noise std (q [rad], qd [rad/s], tau [N m] x robot scale "
         + ", ".join(f"{r} {TAU_SCALE[r]:g}" for r in robots) + "): "
         + ", ".join(f"{k} = {v}" for k, v in LEVELS.items())
@@ -232,11 +231,11 @@ def main(argv=None) -> str:
         + f". Total {progress.elapsed():.0f} s."
         + (" On z1 the last joint (inertia ~1e-3 kg m^2 against its URDF Coulomb friction) sticks and slips under the "
            "PID: the worst tracking RMSE is that joint's. Its stick-slip within a 1 ms sample is not what the "
-           "sampled regressor (friction at qd_k) describes, so no pairing of the logged columns identifies z1: "
-           "noise-free, WLS reaches base-parameter errors of 0.5 with tau_k and 4.6 with the zero-order-hold "
-           "alignment (tau_(k-1) + tau_k) / 2 that every other arm needs (planar2 8.9e-4 -> 4.9e-6, ur5 9.8e-3 -> "
-           "1.6e-5); the physically consistent fit stays at 0.28 with either; from the ground-truth columns all "
-           "three reach 1e-10 (exact_recovery.md)." if "z1" in robots else ""),
+           "sampled regressor (friction at qd_k) describes, so no pairing of the logged columns identifies z1's "
+           "OLS/WLS base parameters, with or without the zero-order-hold alignment (tau_(k-1) + tau_k) / 2 that the "
+           "other arms need (noise-free table in exact_recovery.md); the physically consistent fit is the usable "
+           "one there, and from the ground-truth columns every method reaches 1e-10." if "z1" in robots
+           else ""),
         "",
         "Figures: " + ", ".join(f"`{p.name}`" for p in figs) + ".",
         "",
