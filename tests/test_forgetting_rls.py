@@ -254,3 +254,17 @@ def test_library_estimators_plug_into_the_controller(cls):
     assert np.isfinite(run.log["tau"]).all()
     if cls is ForgettingRLS:
         assert np.array_equal(run.log["tau"], default)
+
+
+def test_update_rejects_non_finite_sample_without_changing_the_state():
+    rng = np.random.default_rng(5)
+    est = ForgettingRLS(0.98)
+    Y, tau = rng.standard_normal((2, 6)), rng.standard_normal(2)
+    est.update(Y, tau)
+    theta, P = est.theta.copy(), est.P.copy()
+    bad = Y.copy()
+    bad[0, 3] = np.nan
+    for args in ((bad, tau), (Y, np.array([np.inf, 0.0]))):
+        with pytest.raises(ModelError, match="NaN or inf"):
+            est.update(*args)
+    assert np.array_equal(est.theta, theta) and np.array_equal(est.P, P)

@@ -255,6 +255,8 @@ class ForgettingRLS(_ReplayedRLS):
                     f"{tau.shape}; use fit/partial_fit for (N, n, p) arrays"
                 )
             self._init(*Y.shape)
+        if not math.isfinite(float(tau.sum()) + float(Y.sum())):  # nothing is changed by a bad sample
+            raise ModelError("RLS update: Y or tau contains NaN or inf (check the measurements of this sample)")
         if not self._blas:
             return self._update(Y, tau)
         setters = openblas_thread_setters()
