@@ -55,11 +55,7 @@ def _cmd_inspect(args) -> int:
     from mfid.io import format_summary, read_dataset, summarize
 
     summary = summarize(read_dataset(args.dataset))
-    if args.json:
-        _print_json(summary)
-    else:
-        print(format_summary(summary))
-    return 0
+    return _emit(args, summary, format_summary)
 
 
 def _cmd_collect(args) -> int:
@@ -80,11 +76,7 @@ def _cmd_collect(args) -> int:
     )
     path = ds.write(args.out)
     summary["out"] = str(path)
-    if args.json:
-        _print_json(summary)
-    else:
-        print(format_collect_summary(summary))
-    return 0
+    return _emit(args, summary, format_collect_summary)
 
 
 def _decimate_arg(text: str):
@@ -97,6 +89,15 @@ def _decimate_arg(text: str):
     if r < 1:
         raise argparse.ArgumentTypeError(f"expected 'auto' or an integer >= 1, got {text!r}")
     return r
+
+
+def _emit(args, result: dict, formatter) -> int:
+    """Print ``result`` as one JSON object (``--json``) or as ``formatter(result)``; exit status 0."""
+    if args.json:
+        _print_json(result)
+    else:
+        print(formatter(result))
+    return 0
 
 
 def _cmd_identify(args) -> int:
@@ -115,11 +116,7 @@ def _cmd_identify(args) -> int:
     model = identify(ds, args.method, **kwargs)
     path = model.save(args.out)
     summary = dict(model.info, out=str(path), kind=model.kind)
-    if args.json:
-        _print_json(summary)
-    else:
-        print(format_identify_summary(summary))
-    return 0
+    return _emit(args, summary, format_identify_summary)
 
 
 def _cmd_validate(args) -> int:
@@ -132,11 +129,7 @@ def _cmd_validate(args) -> int:
     ds = read_dataset(args.dataset)
     robot = load_robot(args.robot) if args.robot else None
     result = validate(model, ds, robot, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
-    if args.json:
-        _print_json(result)
-    else:
-        print(format_validation(result))
-    return 0
+    return _emit(args, result, format_validation)
 
 
 def _cmd_export(args) -> int:

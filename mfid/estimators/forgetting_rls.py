@@ -107,7 +107,8 @@ class ForgettingRLS(_ReplayedRLS):
     Raises :class:`~mfid.errors.ModelError` for bad settings and shapes and
     :class:`~mfid.errors.DatasetError` for NaN/inf in ``fit`` / ``partial_fit`` (checked).  ``update``
     is the hot path: after the first sample it takes float64 arrays unchecked except for their
-    sizes (a size other than the first sample's raises ModelError); NaN/inf are not checked there.
+    sizes (a size other than the first sample's raises ModelError) and for NaN/inf (ModelError, before
+    any state changes; the fused kernel path of the model-free CTC skips this check).
     """
 
     def __init__(
