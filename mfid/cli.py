@@ -91,6 +91,16 @@ def _decimate_arg(text: str):
     return r
 
 
+def _add_preprocessing_arguments(p) -> None:
+    """--qdd-cutoff, --dt and --decimate: how a log becomes (q, qd, qdd, tau) (identify and validate)."""
+    p.add_argument("--qdd-cutoff", type=float, default=10.0, metavar="HZ",
+                   help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz]")
+    p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
+    p.add_argument("--decimate", type=_decimate_arg, default=None, metavar="auto|R",
+                   help="parallel filtering: q, qd, tau through the --qdd-cutoff filter, qdd from the filtered qd, "
+                        "every R-th sample kept ('auto': 2.5x the cutoff); makes the covariance honest")
+
+
 def _emit(args, result: dict, formatter) -> int:
     """Print ``result`` as one JSON object (``--json``) or as ``formatter(result)``; exit status 0."""
     if args.json:
@@ -220,12 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="physical methods: friction columns (comma list of viscous, coulomb, offset, armature)")
     p.add_argument("--prior-weight", type=float, default=None, help="physical: weight of the log-det prior "
                    "toward the URDF inertials")
-    p.add_argument("--qdd-cutoff", type=float, default=10.0, metavar="HZ",
-                   help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz]")
-    p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
-    p.add_argument("--decimate", type=_decimate_arg, default=None, metavar="auto|R",
-                   help="parallel filtering: q, qd, tau through the --qdd-cutoff filter, qdd from the filtered qd, "
-                        "every R-th sample kept ('auto': 2.5x the cutoff); makes the covariance honest")
+    _add_preprocessing_arguments(p)
     p.add_argument("--out", required=True, help="model file to write (.json)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_identify)
@@ -234,12 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
     p.add_argument("dataset", metavar="DATASET", help="held-out dataset (.csv, .csv.gz, .parquet)")
     p.add_argument("--robot", default=None, help="robot name or URDF path: compare M, C, G with Pinocchio")
-    p.add_argument("--qdd-cutoff", type=float, default=10.0, metavar="HZ",
-                   help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz]")
-    p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
-    p.add_argument("--decimate", type=_decimate_arg, default=None, metavar="auto|R",
-                   help="parallel filtering: q, qd, tau through the --qdd-cutoff filter, qdd from the filtered qd, "
-                        "every R-th sample kept ('auto': 2.5x the cutoff); makes the covariance honest")
+    _add_preprocessing_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_validate)
 

@@ -127,8 +127,8 @@ def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float
                            "end: record a longer log or raise the cutoff")
     q, qd, qdd, tau = (np.concatenate(x) for x in zip(*parts))
     rows = np.concatenate(rows)
-    notes = {"qdd": how, "trimmed_samples": int(sum(b - a for a, b in runs) - sum(
-        b - a - 2 * trim for a, b in runs if b - a > 2 * trim + 10))}
+    spanned = sum(b - a - 2 * trim for a, b in runs if b - a > 2 * trim + 10)  # kept runs, before decimation
+    notes = {"qdd": how, "trimmed_samples": ds.N - spanned}
     if decimate is not None:
         notes["decimation"] = (f"parallel filtering: q, qd and tau through the same zero-phase Butterworth at "
                                f"{qdd_cutoff_hz:g} Hz, every {r}-th sample kept")
