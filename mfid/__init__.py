@@ -22,9 +22,9 @@ _LAZY = {
     "robot_names": "mfid.robots",
     "Dataset": "mfid.io",
     "read_dataset": "mfid.io",
-    "identify": "mfid.identify",
+    "identify": "mfid.identification",
     "load_model": "mfid.models",
-    "validate": "mfid.validation",
+    "validate": "mfid.evaluation",
 }
 
 __all__ = [

@@ -17,12 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mfid.collect import collect, format_collect_summary, run_scenario
+from mfid.simulation import collect, run_scenario
 from mfid.export import export_urdf
-from mfid.identify import identify, prepare
+from mfid.identification import identify
+from mfid.signals import prepare
 from mfid.models import ExtrapolationWarning
+from mfid.text import format_collect_summary
 from mfid.robots import load_robot
-from mfid.validation import validate
+from mfid.evaluation import validate
 
 __all__ = ["run_demo", "DEMO_FITS"]
 
@@ -90,7 +92,7 @@ def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict
     _path_figure(path_fig, runs)
     ds, summary = collect(robot, "excite", duration=duration, seed=seed, noise_q=1e-5, noise_qd=1e-4,
                           noise_tau=0.01)
-    summary["out"] = str(ds.write(out / "planar2_excite.parquet"))
+    summary.out = str(ds.write(out / "planar2_excite.parquet"))
     train, test = ds.split(0.7)
     rows, preds, fits = [], {}, {}
     q, qd, qdd, tau = prepare(test)[:4]
@@ -133,5 +135,5 @@ def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict
               "", f"4. wrote the models (JSON; URDF of the physical one), the dataset and the figures {path_fig.name}, "
               f"{fig.name} to {out}/",
               f"done in {time.perf_counter() - t_start:.1f} s"]
-    return {"control": {label: run.summary for label, run in runs.items()}, "collect": summary, "fits": fits,
+    return {"control": {label: run.summary for label, run in runs.items()}, "collect": summary.to_dict(), "fits": fits,
             "figures": [str(path_fig), str(fig)], "text": "\n".join(lines)}

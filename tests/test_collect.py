@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import mfid
-from mfid.collect import collect
+from mfid.simulation import collect
 from mfid.io import read_dataset
 from mfid.robots import load_robot
 
@@ -28,7 +28,7 @@ def test_true_columns_satisfy_inverse_dynamics(name):
     tau = robot.inverse_dynamics(ds.true("q"), ds.true("qd"), ds.true("qdd"))
     assert np.linalg.norm(tau - ds.true("tau")) < ID_TOL * np.linalg.norm(tau)
     assert ds.meta["robot"] == name and ds.meta["source"] == "simulated"
-    assert summary["samples"] == ds.N == 1000
+    assert summary.samples == ds.N == 1000
     # noise-free: the logged channels equal the truth, and qdd is a good derivative
     assert np.array_equal(ds.q, ds.true("q")) and np.array_equal(ds.tau, ds.true("tau"))
     if name == "z1":
@@ -54,7 +54,7 @@ def test_cli_collect_then_inspect(tmp_path):
              "--json")
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
-    assert summary["samples"] == 500 and len(summary["tracking_rmse"]) == 2
+    assert summary.samples == 500 and len(summary.tracking_rmse) == 2
     ds = read_dataset(out)
     assert ds.meta["seed"] == 3 and ds.meta["noise"]["q"] == 1e-4
     r = _cli("inspect", str(out), "--json")

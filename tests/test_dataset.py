@@ -13,7 +13,8 @@ import pytest
 
 from mfid._version import __version__
 from mfid.errors import DatasetError, MfidError
-from mfid.io import Dataset, format_summary, read_dataset, sidecar_path, summarize, validate_frame
+from mfid.io import Dataset, read_dataset, sidecar_path, summarize, validate_frame
+from mfid.text import format_summary
 
 SHARED_DATA = (Path(__file__).parents[1] / ".." / "shared" / "data").resolve()
 DT = 1e-3  # s, sample period of the synthetic logs

@@ -29,9 +29,9 @@ def test_criteria():
 
 
 def test_collect_with_optimised_excitation():
-    from mfid.collect import collect
+    from mfid.simulation import collect
 
     ds, summary = collect("planar2", duration=1.0, optimize=True, seed=2)
-    design = summary["excitation_design"]
+    design = summary.excitation_design
     assert design["best"] < min(r["initial"] for r in design["runs"])
     assert ds.meta["excitation_design"]["base_rank"] == design["base_rank"]

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mfid.collect import run_scenario
+from mfid.simulation import run_scenario
 from mfid.errors import DatasetError, ModelError
 from mfid.estimators import ForgettingRLS, RecursiveLeastSquares, exponentially_weighted_lstsq
 from mfid.estimators.forgetting_rls import BLAS_MIN_P, floor_period
-from mfid.identify import identify
+from mfid.identification import identify
 from mfid.io import read_dataset
 
 THETA_RTOL = 1e-8  # relative 2-norm: fit theta vs the exponentially weighted least-squares minimiser

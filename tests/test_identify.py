@@ -12,7 +12,8 @@ from mfid.errors import MfidError
 
 import mfid
 from mfid.estimators.batch import ConstrainedLeastSquares, least_squares
-from mfid.identify import _lmis, constraint_states, identify
+from mfid.identification import identify
+from mfid.identification.kinematics_free import _lmis, constraint_states
 from mfid.io import Dataset
 from mfid.models import ExtrapolationWarning, load_model
 from mfid.regressors import DynamicsInformedRegressor
@@ -208,7 +209,7 @@ def test_cli_identify(tmp_path, planar2):
 def test_prepare_differentiates_each_trajectory_on_its_own():
     """Two runs in one file, t restarting: qdd from qd per run (no difference across the label
     change), each run trimmed at both ends; too-short runs are dropped and counted."""
-    from mfid.identify import prepare_rows
+    from mfid.signals import prepare_rows
     from mfid.io import Dataset
 
     dt, w = 1e-3, 2 * np.pi * 0.5
@@ -232,11 +233,11 @@ def test_zero_order_hold_torque_aligned_with_central_difference_qdd():
     """A simulated log (tau held over [t_k, t_k + dt), metadata tau_hold = zoh): the physical fit on the
     differentiated qd recovers the base parameters to 1e-4 once tau is averaged over consecutive samples;
     the same data without the metadata key keep the half-step timing bias (~1e-3)."""
-    from mfid.collect import collect
-    from mfid.identify import prepare
+    from mfid.simulation import collect
+    from mfid.signals import prepare
     from mfid.io import Dataset
     from mfid.robots import load_robot
-    from mfid.validation import validate
+    from mfid.evaluation import validate
 
     robot = load_robot("planar2")
     ds, _ = collect("planar2", duration=8.0, seed=21)
@@ -257,10 +258,10 @@ def test_parallel_filtering_and_decimation_make_the_covariance_honest():
     """Noisy UR5 log: with the default preprocessing the filtered residuals are correlated and the WLS
     covariance is too optimistic (NEES >> 1); parallel filtering + decimation ("auto") brings NEES to
     about 1 without a larger base-parameter error."""
-    from mfid.collect import collect
-    from mfid.identify import decimation_factor, prepare_rows
+    from mfid.simulation import collect
+    from mfid.signals import decimation_factor, prepare_rows
     from mfid.robots import load_robot
-    from mfid.validation import validate
+    from mfid.evaluation import validate
 
     robot = load_robot("ur5")
     ds, _ = collect("ur5", duration=8.0, seed=21, noise_q=1e-5, noise_qd=1e-4, noise_tau=0.05)

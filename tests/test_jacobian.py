@@ -5,7 +5,7 @@ relative Frobenius error at most 5 %)."""
 import numpy as np
 import pytest
 
-from mfid.collect import run_scenario
+from mfid.simulation import run_scenario
 from mfid.control import (
     BroydenJacobianEstimator,
     ControlError,

@@ -171,7 +171,7 @@ def test_compiled_engine_rejects_bad_torque_and_disturbance_without_stepping():
 
 
 def test_closed_loop_logs_equal_for_both_engines_and_benchmark_reports_engine():
-    from mfid.collect import benchmark_closed_loop, run_scenario
+    from mfid.simulation import benchmark_closed_loop, run_scenario
 
     a = run_scenario("paper-b", "mfctc", duration=0.3, engine="pinocchio")
     b = run_scenario("paper-b", "mfctc", duration=0.3, engine="compiled")

@@ -6,7 +6,7 @@ step, and the must-show comparisons on paper-b (vs PID with the estimated Jacobi
 import numpy as np
 import pytest
 
-from mfid.collect import run_scenario
+from mfid.simulation import run_scenario
 from mfid.control import ControlError, FastRegressor, ForgettingRLS, ModelFreeCTC
 from mfid.control.scenarios import paper_c_reference
 from mfid.errors import ModelError

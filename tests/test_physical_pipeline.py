@@ -10,11 +10,11 @@ import pytest
 
 import mfid
 from mfid.export import export_urdf, load_friction_sidecar
-from mfid.identify import identify
+from mfid.identification import identify
 from mfid.io import Dataset
 from mfid.models import PhysicalModel, load_model
 from mfid.robots import load_robot
-from mfid.validation import validate
+from mfid.evaluation import validate
 
 RECOVERY_TOL = 1e-8  # relative: base parameters and held-out torques from noise-free data
 EXPORT_TOL = 1e-9  # relative: exported URDF (+ sidecar offsets) vs the model's torques

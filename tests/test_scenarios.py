@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import mfid
-from mfid.collect import NOISY, collect, inverse_kinematics, run_scenario, seed_sweep
+from mfid.simulation import NOISY, collect, inverse_kinematics, run_scenario, seed_sweep
 from mfid.control import ControlError, SlotineLiAdaptive, get_scenario, make_controller, scenario_names
 from mfid.control.scenarios import circle_reference, paper_b_disturbance, paper_b_reference, paper_c_reference
 from mfid.robots import load_robot
@@ -101,7 +101,7 @@ def test_redundant_arms_with_payload_change(name):
 
 def test_collect_closed_loop_dataset(tmp_path):
     ds, s = collect("planar2", "mfctc", scenario="paper-b", duration=1.0, noise_q=1e-5, noise_qd=1e-3, seed=3)
-    assert ds.N == 1000 and s["samples"] == 1000 and s["scenario"] == "paper-b"
+    assert ds.N == 1000 and s.samples == 1000 and s.scenario["scenario"] == "paper-b"
     assert ds.x_des is not None and ds.x_des.shape == (1000, 2)
     for col in ("true_J_err", "rls_updated", "true_qdd_1", "true_x_1", "tau_model_2"):
         assert col in ds.columns
@@ -109,11 +109,11 @@ def test_collect_closed_loop_dataset(tmp_path):
     assert "Butterworth" in ds.meta["qdd"] and ds.meta["controller"] == "mfctc"
     for key in ("tracking_rmse", "tracking_rmse_after_warmup", "tracking_max_error", "tau_rms",
                 "controller_seconds_per_step", "seconds_per_step", "rls_update_fraction"):
-        assert key in s
+        assert key in s.to_dict()
     path = ds.write(tmp_path / "b.parquet")
     assert mfid.io.read_dataset(path).meta["scenario"] == "paper-b"
     ds, s = collect("planar2", "ctc", scenario="paper-c", duration=0.5)
-    assert ds.q_des is not None and s["units"] == "rad"
+    assert ds.q_des is not None and s.units == "rad"
 
 
 def test_collect_closed_loop_bad_input():

@@ -4,7 +4,7 @@ saturations, torque noise, the null-space term, bad settings, and short closed l
 import numpy as np
 import pytest
 
-from mfid.collect import run_scenario
+from mfid.simulation import run_scenario
 from mfid.control import ControlError, TaskSpacePID, saturate
 from mfid.control.scenarios import paper_b_reference
 from mfid.plant import Measurement

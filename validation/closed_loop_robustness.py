@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from mfid.collect import benchmark_closed_loop, seed_sweep
+from mfid.simulation import benchmark_closed_loop, seed_sweep
 
 from _common import markdown_table, write_result
 

@@ -29,13 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mfid.collect import collect
+from mfid.simulation import collect
 from mfid.control import random_fourier_trajectory
 from mfid.export import export_urdf
-from mfid.identify import identify, prepare
+from mfid.identification import identify
+from mfid.signals import prepare
 from mfid.plant import Noise, Plant
 from mfid.robots import load_robot
-from mfid.validation import validate
+from mfid.evaluation import validate
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name, vec, write_result)
@@ -87,7 +88,7 @@ def main(argv=None) -> str:
         log, summary = collect(true_robot, duration=excite_s, dt=dt, noise_q=NOISE.q, noise_qd=NOISE.qd,
                                noise_tau=NOISE.tau, seed=args.seed, f_base=f_base)
         progress.step(f"excitation log: {log.N} samples on the UR5 + {PAYLOAD_KG:g} kg plant "
-                      f"(tracking RMSE of the PID {vec(summary['tracking_rmse'])} rad)")
+                      f"(tracking RMSE of the PID {vec(summary.tracking_rmse)} rad)")
         train, test = log.split(0.8)
         t0 = time.perf_counter()
         model = identify(train, "physical", robot=cad, friction=FRICTION)
@@ -141,7 +142,7 @@ def main(argv=None) -> str:
         f"RMSE against the measured torques [N m]: identified {vec(v['torque_rmse'])}, CAD URDF {vec(cad_rmse)}, true "
         f"model {vec(v['urdf_torque_rmse'])} (the floor set by the torque noise and by qdd differentiated from the "
         f"noisy qd); {v['physical']['links_physically_consistent']}/{v['physical']['links']} links physically "
-        f"consistent; PID saturated {100 * summary['saturated_fraction']:.1f} % of the excitation steps.",
+        f"consistent; PID saturated {100 * summary.saturated_fraction:.1f} % of the excitation steps.",
         "",
         f"Exported URDF loaded back with `load_robot(path, end_effector=..., gravity=sidecar['gravity'])`: relative "
         f"torque difference to the identified model {urdf_err:.2e} (target {URDF_TARGET:g}: "

@@ -19,10 +19,10 @@ import time
 
 import numpy as np
 
-from mfid.collect import collect
-from mfid.identify import identify
+from mfid.simulation import collect
+from mfid.identification import identify
 from mfid.robots import load_robot
-from mfid.validation import validate
+from mfid.evaluation import validate
 
 from _common import add_output_arguments, footer, blas_threads, markdown_table, output_name, write_result
 

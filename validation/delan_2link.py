@@ -16,7 +16,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from mfid.identify import identify
+from mfid.identification import identify
 from mfid.io import read_dataset
 from mfid.models import ExtrapolationWarning
 

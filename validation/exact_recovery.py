@@ -27,14 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mfid.collect import collect
+from mfid.simulation import collect
 from mfid.estimators.physical import PhysicallyConsistentLeastSquares
 from mfid.export import export_urdf
-from mfid.identify import identify
+from mfid.identification import identify
 from mfid.io import Dataset
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.robots import load_robot
-from mfid.validation import validate
+from mfid.evaluation import validate
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name,

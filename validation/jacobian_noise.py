@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from mfid.collect import run_scenario
+from mfid.simulation import run_scenario
 from mfid.plant import Noise
 
 from _common import add_output_arguments, footer, markdown_table, output_name, write_result

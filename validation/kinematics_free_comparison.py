@@ -18,9 +18,10 @@ import warnings
 
 import numpy as np
 
-from mfid.collect import collect
+from mfid.simulation import collect
 from mfid.estimators.batch import least_squares
-from mfid.identify import identify, prepare
+from mfid.identification import identify
+from mfid.signals import prepare
 from mfid.models import ExtrapolationWarning
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.robots import load_robot

@@ -1,6 +1,6 @@
 """The seed paper reproduced: Figs. 2-6 (joint angles, tracking errors, torques, XY paths) and its claims.
 
-Closed loops on the black-box plant (:func:`mfid.collect.run_scenario`, the same plant, gains and seed
+Closed loops on the black-box plant (:func:`mfid.simulation.run_scenario`, the same plant, gains and seed
 for every controller): ``paper-a`` (Table I gain sets, PID with the identity Jacobian = the paper's
 "basic adaptive PID" against PID with the estimated Jacobian), ``paper-b`` (eq. 22 path with the
 disturbance from t = 5 s: PID identity J, PID estimated J, MF-CTC, analytic CTC), ``paper-c``
@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from mfid.collect import inverse_kinematics, run_scenario
+from mfid.simulation import inverse_kinematics, run_scenario
 from mfid.control.mfctc import ForgettingRLS
 from mfid.control.scenarios import get_scenario, make_controller
 from mfid.errors import MfidError

@@ -37,14 +37,15 @@ from pathlib import Path
 import numpy as np
 
 from mfid.export import export_urdf
-from mfid.identify import identify, prepare
+from mfid.identification import identify
+from mfid.signals import prepare
 from mfid.io import read_dataset
 from mfid.models import ExtrapolationWarning
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.estimators.batch import least_squares
 from mfid.robots import load_robot
 from mfid.signals import accelerations
-from mfid.validation import validate
+from mfid.evaluation import validate
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name, shared, vec, write_result)

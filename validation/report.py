@@ -4,7 +4,7 @@
 kinematics-free batch (linear basis; trig:2 for planar2)} x {low, high} noise.  For each robot and noise
 level one excitation log is simulated on the black-box plant (Fourier excitation under joint PID, 1 kHz,
 noisy q, qd and torque; qdd differentiated from the noisy qd after a 20 Hz zero-phase filter), every
-method is fitted on the first 70 % and scored on the last 30 % with `mfid.validation.validate` against
+method is fitted on the first 70 % and scored on the last 30 % with `mfid.evaluation.validate` against
 the Pinocchio ground truth:
 
 - torque NRMSE (RMSE / RMS of the measured torque, mean over joints) on the held-out part;
@@ -28,11 +28,11 @@ import traceback
 
 import numpy as np
 
-from mfid.collect import collect
+from mfid.simulation import collect
 from mfid.errors import MfidError
-from mfid.identify import identify
+from mfid.identification import identify
 from mfid.robots import load_robot
-from mfid.validation import validate
+from mfid.evaluation import validate
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, figure_path, markdown_table,
                      output_name, write_result)
@@ -69,15 +69,15 @@ def run_case(robot_name: str, level: str, duration: float, f_base: float, seed: 
     sim_s = time.perf_counter() - t0
     train, test = log.split(0.7)
     progress.note(f"{robot_name} {level}: simulated {duration:g} s log in {sim_s:.1f} s "
-                  f"({1e3 * summary['seconds_per_step']:.2f} ms per step, torque saturated at "
-                  f"{100 * summary['saturated_fraction']:.1f} % of the steps)")
+                  f"({1e3 * summary.seconds_per_step:.2f} ms per step, torque saturated at "
+                  f"{100 * summary.saturated_fraction:.1f} % of the steps)")
     results = []
     for label in METHODS:
         method, kw = _method_kwargs(label, robot_name, robot)
         res = {"robot": robot_name, "noise": level, "method": label,
                "detail": kw.get("basis", FRICTION if label in PHYSICAL else ""), "sim_s": sim_s,
-               "duration": duration, "saturated": summary["saturated_fraction"],
-               "tracking": float(np.max(summary["tracking_rmse"]))}
+               "duration": duration, "saturated": summary.saturated_fraction,
+               "tracking": float(np.max(summary.tracking_rmse))}
         t0 = time.perf_counter()
         try:
             model = identify(train, method, **kw)

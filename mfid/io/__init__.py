@@ -14,7 +14,7 @@ from mfid.io.dataset import (
     validate_frame,
 )
 from mfid.io.external import import_table
-from mfid.io.summary import format_summary, summarize
+from mfid.io.summary import summarize
 
 __all__ = [
     "BLOCKS",
@@ -26,6 +26,5 @@ __all__ = [
     "sidecar_path",
     "validate_frame",
     "summarize",
-    "format_summary",
     "import_table",
 ]

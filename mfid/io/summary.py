@@ -1,22 +1,19 @@
 """Summary of a dataset, as used by ``mfid inspect``.
 
 :func:`summarize` returns a JSON-serialisable dict (what ``mfid inspect --json`` prints);
-:func:`format_summary` renders the same dict as text for people.
+:func:`mfid.text.format_summary` renders the same dict as text for people.
 """
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
 
 from mfid.io.dataset import BLOCKS, REQUIRED_BLOCKS, Dataset
 
-__all__ = ["summarize", "format_summary", "UNITS"]
+__all__ = ["summarize"]
 
-UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N m",
-         "x": "m", "x_des": "m", "q_des": "rad"}
 OPTIONAL_BLOCKS = ("t",) + tuple(b for b in BLOCKS if b not in REQUIRED_BLOCKS)
 
 
@@ -67,56 +64,3 @@ def summarize(ds: Dataset) -> dict[str, Any]:
         "extra_columns": [c for c in ds.columns if c not in standard and c not in truth],
         "meta": ds.meta,
     }
-
-
-def _names(names: list[str], limit: int = 8) -> str:
-    more = f", ... ({len(names)} in all)" if len(names) > limit else ""
-    return ", ".join(names[:limit]) + more if names else "none"
-
-
-def format_summary(summary: dict[str, Any]) -> str:
-    """Human-readable text of a :func:`summarize` dict (no trailing newline)."""
-    s = summary
-    lines = [f"dataset     {s['path'] or '(in memory)'}",
-             f"size        {s['joints']} joints, {s['samples']} samples"
-             + (f", task dimension {s['task_dim']}" if s["task_dim"] else "")
-             + (f", {s['segments']} trajectories" if s["segments"] > 1 else "")]
-    sp = s["sampling"]
-    if s["duration"] is None:
-        lines.append("time        no t column")
-    elif s["segments"] > 1 or sp is None:
-        lines.append(f"time        duration {s['duration']:.6g} s"
-                     + (" in total; t restarts in each trajectory" if s["segments"] > 1 else ""))
-    else:
-        lines.append(f"time        t = {sp['t_start']:.6g} .. {sp['t_end']:.6g} s, "
-                     f"duration {s['duration']:.6g} s")
-    if sp is not None:
-        lines.append(f"sampling    dt mean {sp['dt_mean'] * 1e3:.4g} ms, std {sp['dt_std'] * 1e3:.3g} ms, "
-                     f"min {sp['dt_min'] * 1e3:.4g} ms, max {sp['dt_max'] * 1e3:.4g} ms "
-                     f"({sp['rate_hz']:.5g} Hz)")
-    present = [b for b, p in s["present"].items() if p]
-    absent = [b for b, p in s["present"].items() if not p]
-    lines.append(f"optional    present: {' '.join(present) or 'none'}; absent: {' '.join(absent) or 'none'}")
-    lines.append(f"truth       {_names(s['ground_truth'])}")
-    lines.append(f"extra       {_names(s['extra_columns'])} (kept, ignored)")
-    if s["meta"]:
-        lines.append("meta")
-        for key, value in s["meta"].items():
-            text = json.dumps(value)
-            lines.append(f"  {key:<10} {text if len(text) <= 70 else text[:67] + '...'}")
-    else:
-        lines.append("meta        none")
-    for kind, width, label in (("joint", s["joints"], "joint"), ("task", s["task_dim"], "axis")):
-        blocks = [b for b in s["ranges"] if len(s["ranges"][b]["min"]) == width
-                  and (b in ("x", "x_des")) == (kind == "task")]
-        if not blocks or not width:
-            continue
-        cells = [[f"{s['ranges'][b]['min'][j]:.4g} .. {s['ranges'][b]['max'][j]:.4g}"
-                  for b in blocks] for j in range(width)]
-        heads = [f"{b} [{UNITS[b]}]" for b in blocks]
-        widths = [max(len(h), *(len(row[i]) for row in cells)) for i, h in enumerate(heads)]
-        lines.append(f"ranges ({kind} space, min .. max)")
-        lines.append(f"  {label:<5}  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths)))
-        for j, row in enumerate(cells):
-            lines.append(f"  {j + 1:<5}  " + "  ".join(c.rjust(w) for c, w in zip(row, widths)))
-    return "\n".join(lines)

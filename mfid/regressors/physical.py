@@ -35,6 +35,7 @@ import scipy.linalg
 from mfid.regressors._states import check_states, check_weights
 from mfid.errors import DatasetError, ModelError
 from mfid.regressors.dynamics_informed import NormalEquations
+from mfid.regressors.friction import DEFAULT_FRICTION, parse_friction
 from mfid._blas import single_threaded_blas
 
 __all__ = [
@@ -42,12 +43,9 @@ __all__ = [
     "BaseProjection",
     "base_parameters",
     "sum_normal_equations",
-    "FRICTION_KINDS",
     "INERTIAL_NAMES",
 ]
 
-#: Friction/actuator column blocks, in their order in the parameter vector.
-FRICTION_KINDS = ("viscous", "coulomb", "offset", "armature")
 #: Names of the 10 inertial parameters of a link, in Pinocchio order.
 INERTIAL_NAMES = ("m", "mc_x", "mc_y", "mc_z", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
@@ -68,7 +66,9 @@ class PhysicalRegressor:
     ----------
     robot : :class:`mfid.robots.Robot` (its Pinocchio model gives the kinematics).
     friction : iterable of friction blocks among ``"viscous"``, ``"coulomb"``, ``"offset"``
-        (default all three), a comma-separated string, or ``None``/``()``/``"none"`` for none.
+        (default ``DEFAULT_FRICTION``: all three), a comma-separated string, or ``None``/``()``/``"none"``
+        for none (parsed by :func:`mfid.regressors.friction.parse_friction`; ``"armature"`` in the list
+        is the same as ``armature=True``).
     armature : add one rotor-inertia column ``qdd_j`` per joint.
 
     Attributes: ``robot``, ``n`` (joints), ``n_links`` (= n: one body per 1-DoF joint), ``p``,
@@ -81,7 +81,7 @@ class PhysicalRegressor:
 
     kind = "physical"
 
-    def __init__(self, robot, friction=("viscous", "coulomb", "offset"), armature: bool = False):
+    def __init__(self, robot, friction=DEFAULT_FRICTION, armature: bool = False):
         self.robot = robot
         self.n = int(robot.n)
         model = robot.model
@@ -91,8 +91,8 @@ class PhysicalRegressor:
                 "the physical regressor needs one 1-DoF joint per link"
             )
         self.n_links = self.n
-        self.friction = _parse_friction(friction)
-        self.armature = bool(armature)
+        self.friction, listed_armature = parse_friction(friction)
+        self.armature = bool(armature) or listed_armature
         self.coulomb_width = float(robot.coulomb_width)
         n = self.n
         self.blocks = {"inertial": slice(0, 10 * n)}
@@ -403,25 +403,6 @@ def _combination_name(pnames, i, dep, coeffs) -> str:
 # ---------------------------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------------------------
-
-
-def _parse_friction(friction) -> tuple:
-    if friction is None:
-        return ()
-    if isinstance(friction, str):
-        items = [s.strip() for s in friction.split(",") if s.strip()]
-        if items in (["none"], []):
-            return ()
-    else:
-        items = list(friction)
-    allowed = FRICTION_KINDS[:3]
-    bad = [s for s in items if s not in allowed]
-    if bad:
-        raise ModelError(
-            f"unknown friction block(s) {bad}: expected any of {', '.join(allowed)} "
-            "(armature is the separate armature=True switch)"
-        )
-    return tuple(k for k in allowed if k in items)
 
 
 def _check_chunk(chunk_size) -> int:

@@ -17,15 +17,26 @@ import warnings
 import numpy as np
 
 from mfid.errors import ModelError
-from mfid.identify import prepare_rows
 from mfid.io import Dataset
-from mfid.models import ExtrapolationWarning
+from mfid.models import ExtrapolationWarning, PhysicalModel
+from mfid.regressors import PhysicalRegressor
+from mfid.regressors.friction import DEFAULT_FRICTION
+from mfid.signals import QDD_CUTOFF_HZ, prepare_rows
 
-__all__ = ["validate", "consistency", "ground_truth_errors", "MAX_STATES", "format_validation"]
+__all__ = ["validate", "consistency", "ground_truth_errors", "physical_checks", "torque_rmse", "MAX_STATES"]
 
 #: states used for matrix-valued checks (evenly spaced over the log)
 MAX_STATES = 2000
 FD_STEP = 1e-6  # rad, for dM/dt
+
+
+def torque_rmse(model, q, qd, qdd, tau) -> np.ndarray:
+    """Per-joint RMS of tau - model.inverse_dynamics(q, qd, qdd) (n,) [N m] at states (N, n)
+    (extrapolation warnings silenced)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        err = tau - model.inverse_dynamics(q, qd, qdd)
+    return np.sqrt(np.mean(err**2, axis=0))
 
 
 def _rel(a, b) -> float:
@@ -67,9 +78,7 @@ def physical_checks(model, robot=None) -> dict:
     out = {"pseudo_inertia_min_eigenvalue": float(eig.min()),
            "links_physically_consistent": int(np.sum(eig.min(axis=1) >= -1e-9)), "links": int(eig.shape[0])}
     if robot is not None and model.base is not None:
-        from mfid.physical import physical_regressor_for
-
-        reg = physical_regressor_for(robot, model.info.get("friction", ("viscous", "coulomb", "offset")))
+        reg = PhysicalRegressor(robot, friction=model.info.get("friction", DEFAULT_FRICTION))
         if reg.parameter_names != model.parameter_names:
             raise ModelError("the model's parameters do not match the robot's regressor: different robot or friction")
         K = np.asarray(model.base["K"], dtype=float)
@@ -91,7 +100,7 @@ def physical_checks(model, robot=None) -> dict:
     return out
 
 
-def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt: float | None = None,
+def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None,
              decimate=None) -> dict:
     """Score `model` on `ds` (module docstring).  Raises ModelError if the joint counts differ."""
     if model.n != ds.n:
@@ -120,8 +129,6 @@ def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt:
     else:
         qs, qds = q[idx], qd[idx]
         out["states"] = "measured"
-    from mfid.models import PhysicalModel
-
     if isinstance(model, PhysicalModel):
         out["physical"] = physical_checks(model, robot)
     with warnings.catch_warnings():
@@ -132,33 +139,3 @@ def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = 10.0, dt:
             ref = robot.inverse_dynamics(q, qd, qdd)
             out["urdf_torque_rmse"] = np.sqrt(np.mean((tau - ref) ** 2, axis=0)).tolist()
     return out
-
-
-def format_validation(v: dict) -> str:
-    """Lines for `mfid validate`."""
-    from mfid.report import fmt_vector
-
-    lines = [f"validated on {v['samples']} samples ({v['states']} states for the matrix checks)",
-             f"  torque RMSE per joint [N m]:  {fmt_vector(v['torque_rmse'])}",
-             f"  torque NRMSE per joint:       {fmt_vector(v['torque_nrmse'])}"]
-    if "urdf_torque_rmse" in v:
-        lines.append(f"  URDF model's torque RMSE:     {fmt_vector(v['urdf_torque_rmse'])}")
-    if v.get("extrapolating"):
-        lines.append("  warning: some states lie outside the model's training region (extrapolation)")
-    c = v["consistency"]
-    lines.append(f"  M: max asymmetry {c['M_max_asymmetry']:.3g}, positive definite at "
-                 f"{100 * c['M_positive_definite_fraction']:.1f} % of states (min eigenvalue {c['M_min_eigenvalue']:.3g}); "
-                 f"skew residual of dM/dt - 2C {c['skew_residual']:.3g}")
-    if "ground_truth" in v:
-        g = v["ground_truth"]
-        lines.append(f"  vs Pinocchio: M error {g['M_error']:.3g}, C qd error {g['Cqd_error']:.3g}, "
-                     f"G error {g['G_error']:.3g} (relative)")
-    if "physical" in v:
-        p = v["physical"]
-        line = (f"  physical: {p['links_physically_consistent']}/{p['links']} links with a positive semidefinite "
-                f"pseudo-inertia (min eigenvalue {p['pseudo_inertia_min_eigenvalue']:.3g})")
-        if "base_parameter_error" in p:
-            line += (f"; base-parameter error vs URDF {p['base_parameter_error']:.3g}, NEES {p['nees']:.3g} "
-                     "(about 1 when the Cramer-Rao bound holds)")
-        lines.append(line)
-    return "\n".join(lines)

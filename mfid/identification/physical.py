@@ -20,32 +20,18 @@ from mfid.estimators.physical import (
     PhysicallyConsistentLeastSquares,
     WeightedLeastSquares,
 )
-from mfid.identify import prepare, torque_rmse
+from mfid.evaluation import torque_rmse
 from mfid.io import Dataset
 from mfid.models.physical import PhysicalModel
 from mfid.regressors import PhysicalRegressor, base_parameters
+from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.robots import Robot, load_robot
-from mfid.signals import check_units, raise_on_unit_issues
+from mfid.signals import QDD_CUTOFF_HZ, check_units, prepare, raise_on_unit_issues
 
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
            "anchored_standard_parameters"]
 
 PHYSICAL_METHODS = ("ols", "wls", "physical")
-FRICTION_TERMS = ("viscous", "coulomb", "offset", "armature")
-
-
-def parse_friction(friction) -> tuple[tuple[str, ...], bool]:
-    """("viscous", "coulomb", "offset") and armature flag from a comma string or a sequence."""
-    if friction is None:
-        terms = ()
-    elif isinstance(friction, str):
-        terms = tuple(t.strip() for t in friction.split(",") if t.strip() and t.strip() != "none")
-    else:
-        terms = tuple(friction)
-    unknown = [t for t in terms if t not in FRICTION_TERMS]
-    if unknown:
-        raise MfidError(f"unknown friction term(s) {unknown}: expected a comma list of {', '.join(FRICTION_TERMS)}")
-    return tuple(t for t in terms if t != "armature"), "armature" in terms
 
 
 def physical_regressor_for(robot: Robot, friction) -> PhysicalRegressor:
@@ -67,9 +53,9 @@ def identify_physical(
     method: str = "physical",
     *,
     robot=None,
-    friction="viscous,coulomb,offset",
+    friction=DEFAULT_FRICTION_SPEC,
     prior_weight: float | None = None,
-    qdd_cutoff_hz: float = 10.0,
+    qdd_cutoff_hz: float = QDD_CUTOFF_HZ,
     dt: float | None = None,
     decimate=None,
     base_states: int = 500,
@@ -82,7 +68,7 @@ def identify_physical(
 
     solver_options: per-solver cvxpy options of the "physical" fit, e.g. {"CLARABEL": {"tol_gap_abs": 1e-11,
     "tol_gap_rel": 1e-11, "tol_feas": 1e-11}} (Clarabel's defaults cap the accuracy near 1e-9 relative).
-    decimate: None, "auto" or r: parallel filtering and decimation (:func:`mfid.identify.prepare_rows`);
+    decimate: None, "auto" or r: parallel filtering and decimation (:func:`mfid.signals.prepare_rows`);
     "auto" makes the covariance (and %sigma, NEES) honest on filtered logs.
 
     Raises DatasetError (bad data, implausible units), ExcitationError (unexcited base parameters,

@@ -1,0 +1,90 @@
+"""Identification: a Dataset in, a fitted model with diagnostics out.
+
+``METHODS`` is the one list of identification methods (the CLI reads its choices and help from it):
+name -> :class:`Method` (pipeline function, one-line description, whether it needs the robot's
+kinematics).
+
+- :mod:`mfid.identification.kinematics_free`: ``rls``, ``batch``, ``batch-free-c`` (the paper's
+  dynamics-informed regressor; no robot model);
+- :mod:`mfid.identification.physical`: ``ols``, ``wls``, ``physical`` (Pinocchio's regressor plus
+  friction, with the robot's kinematics);
+- :mod:`mfid.identification.results`: the typed view of a model's ``info``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from mfid.errors import MfidError
+from mfid.identification.kinematics_free import KINEMATICS_FREE_METHODS, identify_kinematics_free
+from mfid.identification.physical import PHYSICAL_METHODS, identify_physical
+from mfid.identification.results import FitInfo
+from mfid.io import Dataset
+
+__all__ = ["identify", "Method", "METHODS", "method_names", "FitInfo", "identify_kinematics_free",
+           "identify_physical"]
+
+
+@dataclass(frozen=True)
+class Method:
+    """One identification method of ``METHODS``.
+
+    Parameters
+    ----------
+    name : the method's name (``mfid identify --method NAME``).
+    pipeline : ``pipeline(ds, name, **options) -> Model``.
+    description : one line for help texts.
+    needs_robot : True when the method needs the robot's kinematics (``robot=``, ``--robot``).
+    """
+
+    name: str
+    pipeline: Callable
+    description: str
+    needs_robot: bool
+
+
+_DESCRIPTIONS = {
+    "rls": "recursive least squares on the dynamics-informed regressor (the paper's method)",
+    "batch": "constrained batch least squares: M(q) >= eps I at covering states, D, K >= 0",
+    "batch-free-c": "batch fit with a free Coriolis matrix (symmetry and skew property imposed at states)",
+    "ols": "base parameters by ordinary least squares on Pinocchio's regressor plus friction",
+    "wls": "base parameters by Gautier's weighted least squares (covariance = Cramer-Rao bound)",
+    "physical": "standard parameters under per-link pseudo-inertia LMIs, optional log-det prior to the URDF",
+}
+
+#: name -> Method, kinematics-free methods first
+METHODS = {
+    **{m: Method(m, identify_kinematics_free, _DESCRIPTIONS[m], False) for m in KINEMATICS_FREE_METHODS},
+    **{m: Method(m, identify_physical, _DESCRIPTIONS[m], True) for m in PHYSICAL_METHODS},
+}
+
+
+def method_names(*, needs_robot: bool | None = None) -> tuple[str, ...]:
+    """Names of ``METHODS`` (all, or only those that do / do not need the robot).
+
+    Parameters
+    ----------
+    needs_robot : None (all), True or False.
+    """
+    return tuple(m.name for m in METHODS.values() if needs_robot is None or m.needs_robot == needs_robot)
+
+
+def identify(ds: Dataset, method: str = "rls", **options):
+    """Identify a model of the arm that produced `ds`; returns a model whose `info` holds diagnostics.
+
+    Parameters
+    ----------
+    ds : the dataset (:func:`mfid.read_dataset`).
+    method : a name of ``METHODS``: ``"rls"``, ``"batch"``, ``"batch-free-c"`` (kinematics-free, see
+        :func:`~mfid.identification.kinematics_free.identify_kinematics_free`) or ``"ols"``, ``"wls"``,
+        ``"physical"`` (with ``robot=``, see :func:`~mfid.identification.physical.identify_physical`).
+    options : keyword arguments of that pipeline; unknown ones raise TypeError.
+
+    Raises MfidError for an unknown method, DatasetError for unusable data, ExcitationError for unexcited
+    data, SolverError when a solver fails.
+    """
+    entry = METHODS.get(method)
+    if entry is None:
+        raise MfidError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
+    return entry.pipeline(ds, method, **options)

@@ -1,0 +1,107 @@
+"""The one logging loop of the simulations: a controller against the black-box plant, sample by sample.
+
+Sample k holds the state measured at t_k and the torque applied over [t_k, t_k + dt) (zero-order hold):
+q, qd, x (measured), tau (measured applied torque), true_q, true_qd, true_qdd, true_tau (ground truth)
+and ``target`` (the controller's reference at t_k: ``q_des`` for joint control, ``x_des`` in task space).
+Controller and plant time are measured apart (logging excluded).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from mfid.errors import MfidError
+from mfid.plant import Plant
+
+__all__ = ["simulate", "LoopRun", "CLOCKS", "BASE_CHANNELS"]
+
+#: clock name -> reading function; "cpu" is this thread's CPU time (other processes do not inflate it)
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
+#: channels every run logs (N, n), besides x (N, m) and target (N, width)
+BASE_CHANNELS = ("q", "qd", "tau", "true_q", "true_qd", "true_qdd", "true_tau")
+
+
+@dataclass
+class LoopRun:
+    """What :func:`simulate` returns.
+
+    Parameters
+    ----------
+    log : channel -> array (steps, ...), time-major, plus ``t`` (steps,) [s].
+    steps : samples logged (fewer than asked when the run stopped early).
+    failure : why the run stopped early, or None.
+    error : the MfidError the plant raised, or None.
+    controller_seconds, plant_seconds : time in ``controller.command`` and ``plant.step`` [s].
+    """
+
+    log: dict
+    steps: int
+    failure: str | None
+    error: MfidError | None
+    controller_seconds: float
+    plant_seconds: float
+
+
+def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], probes: dict | None = None,
+             stop: Callable | None = None, clock: str = "cpu") -> LoopRun:
+    """Run ``steps`` control steps of ``controller`` on ``plant`` and log them (module docstring).
+
+    Parameters
+    ----------
+    plant : the black-box plant, at its start state.
+    controller : has ``command(measurement) -> tau (n,)`` and the attribute named by ``target``.
+    steps : number of control steps N.
+    target : (attribute, width): the controller's attribute logged as ``target`` (steps, width) after each
+        command (``("q_des", n)`` for joint control, ``("x_des", m)`` in task space).
+    probes : name -> (shape of one sample, function controller -> value) logged after each step.
+    stop : called every 100 steps as ``stop(k, controller)``; a string return stops the run (the reason).
+    clock : ``"cpu"`` or ``"wall"`` (``CLOCKS``).
+
+    A plant failure (MfidError from ``plant.step``, e.g. a non-finite state) stops the run; it is
+    returned in ``error`` and ``failure``, and the log is cut there.
+    """
+    n, m = plant.n, plant.m
+    log = {k: np.zeros((steps, n)) for k in BASE_CHANNELS}
+    log["x"] = np.zeros((steps, m))
+    aim, width = target
+    log["target"] = np.zeros((steps, width))
+    probes = probes or {}
+    for name, (shape, _) in probes.items():
+        log[name] = np.zeros((steps, *shape))
+    pc = CLOCKS[clock]
+    gt = plant.ground_truth
+    meas = plant.measure()
+    t_ctrl = t_plant = 0.0
+    done, failure, error = steps, None, None
+    for k in range(steps):
+        log["q"][k], log["qd"][k], log["x"][k] = meas.q, meas.qd, meas.x
+        log["true_q"][k], log["true_qd"][k] = gt.q, gt.qd
+        a = pc()
+        tau = controller.command(meas)
+        b = pc()
+        try:
+            meas = plant.step(tau)
+        except MfidError as exc:
+            done, failure, error = k, str(exc), exc
+            break
+        t_plant += pc() - b
+        t_ctrl += b - a
+        log["target"][k] = getattr(controller, aim)
+        log["tau"][k] = meas.tau
+        log["true_tau"][k] = gt.tau_applied
+        log["true_qdd"][k] = gt.qdd
+        for name, (_, fn) in probes.items():
+            log[name][k] = fn(controller)
+        if stop is not None and k % 100 == 0:
+            reason = stop(k, controller)
+            if reason:
+                done, failure = k + 1, reason
+                break
+    if done < steps:
+        log = {key: v[:done] for key, v in log.items()}
+    log["t"] = np.arange(done) * plant.dt
+    return LoopRun(log, done, failure, error, t_ctrl, t_plant)

@@ -1,0 +1,193 @@
+"""Human-readable text of mfid's results, for the CLI and the demo (printing only: the numbers come from
+the API, as result dataclasses or, for datasets, :func:`mfid.io.summarize`'s dict).
+"""
+
+from __future__ import annotations
+
+from mfid.io.files import json_text
+
+__all__ = ["fmt_vector", "format_identify_summary", "format_validation", "format_collect_summary",
+           "format_summary", "format_robots", "format_export", "DATASET_UNITS"]
+
+#: units of the dataset blocks, as `mfid inspect` prints them
+DATASET_UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N m",
+                 "x": "m", "x_des": "m", "q_des": "rad"}
+
+
+def fmt_vector(v, digits: int = 3) -> str:
+    """[a, b, c] with `digits` significant digits."""
+    return "[" + ", ".join(f"{x:.{digits}g}" for x in v) + "]"
+
+
+def format_identify_summary(info, *, kind: str = "", out=None) -> str:
+    """Lines for `mfid identify`.
+
+    Parameters
+    ----------
+    info : :class:`mfid.identification.FitInfo` of the fit.
+    kind : the model kind (``model.kind``).
+    out : the model file written, or None.
+    """
+    lines = [f"identified a {kind} model by {info.method}" + (f" (basis {info.basis})" if info.basis else "")
+             + f" from {info.samples} samples",
+             f"  parameters {info.parameters}, regressor rank {info.rank}, condition number "
+             f"{info.condition_number:.3g}"]
+    for d in info.dropped_blocks or []:
+        lines.append(f"  dropped block {d['block']}: {d['reason']}")
+    lines.append(f"  training torque RMSE per joint [N m]: {fmt_vector(info.training_rmse)}")
+    if info.rls is not None:
+        r = info.rls
+        lines.append(f"  RLS a-priori RMSE per joint [N m]:     {fmt_vector(r.apriori_rmse)}  "
+                     f"(lam {r.lam:.6g}, updated on {100 * r.update_fraction:.1f} % of samples)")
+    if info.batch is not None:
+        b = info.batch
+        margins = ", ".join(f"{k}: {v:.3g}" for k, v in b.constraint_margins.items())
+        lines.append(f"  constraint margins (min eigenvalue - eps): {margins}; solver {b.solver} ({b.status})")
+        lines.append(f"  min eigenvalue of M over training states: {b.min_eig_M_training:.3g}")
+    if info.physical is not None and info.physical.solver is not None:
+        p = info.physical
+        lines.append(f"  solver {p.solver} ({p.status}); min pseudo-inertia eigenvalue "
+                     f"{p.min_pseudo_inertia_eigenvalue:.3g}")
+    lines.append(f"  qdd: {info.preprocessing.qdd}")
+    if out is not None:
+        lines.append(f"  wrote {out}")
+    return "\n".join(lines)
+
+
+def format_validation(v: dict) -> str:
+    """Lines for `mfid validate`."""
+    lines = [f"validated on {v['samples']} samples ({v['states']} states for the matrix checks)",
+             f"  torque RMSE per joint [N m]:  {fmt_vector(v['torque_rmse'])}",
+             f"  torque NRMSE per joint:       {fmt_vector(v['torque_nrmse'])}"]
+    if "urdf_torque_rmse" in v:
+        lines.append(f"  URDF model's torque RMSE:     {fmt_vector(v['urdf_torque_rmse'])}")
+    if v.get("extrapolating"):
+        lines.append("  warning: some states lie outside the model's training region (extrapolation)")
+    c = v["consistency"]
+    lines.append(f"  M: max asymmetry {c['M_max_asymmetry']:.3g}, positive definite at "
+                 f"{100 * c['M_positive_definite_fraction']:.1f} % of states (min eigenvalue {c['M_min_eigenvalue']:.3g}); "
+                 f"skew residual of dM/dt - 2C {c['skew_residual']:.3g}")
+    if "ground_truth" in v:
+        g = v["ground_truth"]
+        lines.append(f"  vs Pinocchio: M error {g['M_error']:.3g}, C qd error {g['Cqd_error']:.3g}, "
+                     f"G error {g['G_error']:.3g} (relative)")
+    if "physical" in v:
+        p = v["physical"]
+        line = (f"  physical: {p['links_physically_consistent']}/{p['links']} links with a positive semidefinite "
+                f"pseudo-inertia (min eigenvalue {p['pseudo_inertia_min_eigenvalue']:.3g})")
+        if "base_parameter_error" in p:
+            line += (f"; base-parameter error vs URDF {p['base_parameter_error']:.3g}, NEES {p['nees']:.3g} "
+                     "(about 1 when the Cramer-Rao bound holds)")
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def format_collect_summary(c) -> str:
+    """Lines for `mfid collect`.
+
+    Parameters
+    ----------
+    c : :class:`mfid.simulation.Collection` of the run.
+    """
+    unit = c.units
+    what = "task axis" if unit == "m" else "joint"
+    sc = c.scenario or {}
+    where = f" on scenario '{sc['scenario']}'" if sc else ""
+    lines = [
+        f"collected {c.samples} samples ({c.duration:.3g} s) of {c.robot} (n = {c.n}) under '{c.controller}'{where}",
+        f"  tracking RMSE per {what} [{unit}]: {fmt_vector(c.tracking_rmse)}  max |e| {c.tracking_max_error:.3g} {unit}",
+    ]
+    if sc.get("tracking_rmse_total_after_warmup") is not None:
+        lines.append(f"  tracking RMSE |e| [{unit}]: {sc['tracking_rmse_total']:.3g} whole run, "
+                     f"{sc['tracking_rmse_total_after_warmup']:.3g} after {sc['warmup']:g} s"
+                     + ("  DIVERGED" if c.status == "diverged" else ""))
+    lines.append(f"  torque RMS per joint [N m]:    {fmt_vector(c.tau_rms)}  saturated "
+                 f"{100 * c.saturated_fraction:.1f} % of steps")
+    if c.excitation_design:
+        d = c.excitation_design
+        starts = ", ".join(f"{r['initial']:.3g} -> {r['optimised']:.3g}" for r in d["runs"])
+        lines.append(f"  optimised excitation: cond(W_b) {starts} (base rank {d['base_rank']}, {d['seconds']:.0f} s)")
+    if sc.get("jacobian_error_median") is not None:
+        lines.append(f"  Jacobian estimate error: median {100 * sc['jacobian_error_median']:.2g} %, "
+                     f"90th percentile {100 * sc['jacobian_error_p90']:.2g} %")
+    if sc.get("rls_update_fraction") is not None:
+        lines.append(f"  RLS: {sc['rls_parameters']} parameters, updated on {100 * sc['rls_update_fraction']:.1f} % "
+                     "of steps")
+    if sc:
+        lines.append(f"  compute: controller {1e6 * sc['controller_seconds_per_step']:.0f} us + plant "
+                     f"{1e6 * sc['plant_seconds_per_step']:.0f} us per step ({c.real_time_factor:.1f}x real time)")
+    else:
+        lines.append(f"  compute: {1e6 * c.seconds_per_step:.0f} us per step ({c.real_time_factor:.1f}x real time)")
+    lines.append(f"  qdd: {c.qdd}")
+    if c.out is not None:
+        lines.append(f"  wrote {c.out}")
+    return "\n".join(lines)
+
+
+def _names(names: list[str], limit: int = 8) -> str:
+    more = f", ... ({len(names)} in all)" if len(names) > limit else ""
+    return ", ".join(names[:limit]) + more if names else "none"
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """Human-readable text of a :func:`summarize` dict (no trailing newline)."""
+    s = summary
+    lines = [f"dataset     {s['path'] or '(in memory)'}",
+             f"size        {s['joints']} joints, {s['samples']} samples"
+             + (f", task dimension {s['task_dim']}" if s["task_dim"] else "")
+             + (f", {s['segments']} trajectories" if s["segments"] > 1 else "")]
+    sp = s["sampling"]
+    if s["duration"] is None:
+        lines.append("time        no t column")
+    elif s["segments"] > 1 or sp is None:
+        lines.append(f"time        duration {s['duration']:.6g} s"
+                     + (" in total; t restarts in each trajectory" if s["segments"] > 1 else ""))
+    else:
+        lines.append(f"time        t = {sp['t_start']:.6g} .. {sp['t_end']:.6g} s, "
+                     f"duration {s['duration']:.6g} s")
+    if sp is not None:
+        lines.append(f"sampling    dt mean {sp['dt_mean'] * 1e3:.4g} ms, std {sp['dt_std'] * 1e3:.3g} ms, "
+                     f"min {sp['dt_min'] * 1e3:.4g} ms, max {sp['dt_max'] * 1e3:.4g} ms "
+                     f"({sp['rate_hz']:.5g} Hz)")
+    present = [b for b, p in s["present"].items() if p]
+    absent = [b for b, p in s["present"].items() if not p]
+    lines.append(f"optional    present: {' '.join(present) or 'none'}; absent: {' '.join(absent) or 'none'}")
+    lines.append(f"truth       {_names(s['ground_truth'])}")
+    lines.append(f"extra       {_names(s['extra_columns'])} (kept, ignored)")
+    if s["meta"]:
+        lines.append("meta")
+        for key, value in s["meta"].items():
+            text = json_text(value)
+            lines.append(f"  {key:<10} {text if len(text) <= 70 else text[:67] + '...'}")
+    else:
+        lines.append("meta        none")
+    for kind, width, label in (("joint", s["joints"], "joint"), ("task", s["task_dim"], "axis")):
+        blocks = [b for b in s["ranges"] if len(s["ranges"][b]["min"]) == width
+                  and (b in ("x", "x_des")) == (kind == "task")]
+        if not blocks or not width:
+            continue
+        cells = [[f"{s['ranges'][b]['min'][j]:.4g} .. {s['ranges'][b]['max'][j]:.4g}"
+                  for b in blocks] for j in range(width)]
+        heads = [f"{b} [{DATASET_UNITS[b]}]" for b in blocks]
+        widths = [max(len(h), *(len(row[i]) for row in cells)) for i, h in enumerate(heads)]
+        lines.append(f"ranges ({kind} space, min .. max)")
+        lines.append(f"  {label:<5}  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths)))
+        for j, row in enumerate(cells):
+            lines.append(f"  {j + 1:<5}  " + "  ".join(c.rjust(w) for c, w in zip(row, widths)))
+    return "\n".join(lines)
+
+
+def format_robots(rows: list[dict]) -> str:
+    """Table of `mfid robots`: rows of {"name", "dof", "description"}."""
+    width = max(len(r["name"]) for r in rows)
+    lines = [f"{'name':<{width}}  dof  description"]
+    lines += [f"{r['name']:<{width}}  {r['dof']:>3}  {r['description']}" for r in rows]
+    return "\n".join(lines)
+
+
+def format_export(result: dict) -> str:
+    """Lines of `mfid export`: {"out": path, "format": name, "sidecar": path or None}."""
+    lines = [f"wrote {result['out']}"]
+    if result.get("sidecar"):
+        lines.append(f"wrote {result['sidecar']} (offsets, armature, Coulomb width, gravity: URDF has no place for them)")
+    return "\n".join(lines)
