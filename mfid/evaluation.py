@@ -31,8 +31,14 @@ FD_STEP = 1e-6  # rad, for dM/dt
 
 
 def torque_rmse(model, q, qd, qdd, tau) -> np.ndarray:
-    """Per-joint RMS of tau - model.inverse_dynamics(q, qd, qdd) (n,) [N m] at states (N, n)
-    (extrapolation warnings silenced)."""
+    """Per-joint RMS of tau - model.inverse_dynamics(q, qd, qdd) (n,) [N m] (extrapolation warnings silenced).
+
+    Parameters
+    ----------
+    model : an identified model.
+    q, qd, qdd : states (N, n) [rad, rad/s, rad/s^2].
+    tau : measured torques (N, n) [N m].
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         err = tau - model.inverse_dynamics(q, qd, qdd)
@@ -45,7 +51,13 @@ def _rel(a, b) -> float:
 
 
 def consistency(model, q, qd) -> dict:
-    """Symmetry, positive definiteness and the skew property of the model at states (N, n)."""
+    """Symmetry, positive definiteness and the skew property of the model at states.
+
+    Parameters
+    ----------
+    model : an identified model.
+    q, qd : states (N, n) [rad, rad/s]; dM/dt by central differences along qd.
+    """
     M = model.mass_matrix(q)
     asym = float(np.max(np.abs(M - np.swapaxes(M, 1, 2))))
     eig = np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, 1, 2)))[:, 0]
@@ -60,7 +72,14 @@ def consistency(model, q, qd) -> dict:
 
 
 def ground_truth_errors(model, robot, q, qd) -> dict:
-    """Relative errors of M, C qd and G against the robot's Pinocchio model at states (N, n)."""
+    """Relative errors of M, C qd and G against the robot's Pinocchio model at states.
+
+    Parameters
+    ----------
+    model : an identified model.
+    robot : the true robot (:func:`mfid.load_robot`).
+    q, qd : states (N, n) [rad, rad/s].
+    """
     Cqd = np.einsum("nij,nj->ni", model.coriolis_matrix(q, qd), qd)
     Cqd_true = np.einsum("nij,nj->ni", robot.coriolis_matrix(q, qd), qd)
     return {
@@ -73,7 +92,15 @@ def ground_truth_errors(model, robot, q, qd) -> dict:
 def physical_checks(model, robot=None) -> dict:
     """Pseudo-inertia eigenvalues per link; with the true robot: base-parameter error against the URDF's
     true base parameters and the normalized estimation error squared e^T Sigma^-1 e / r (about 1 when the
-    Cramér-Rao bound describes the error; Sigma is the fit's covariance)."""
+    Cramér-Rao bound describes the error; Sigma is the fit's covariance).
+
+    Parameters
+    ----------
+    model : a :class:`~mfid.models.PhysicalModel`.
+    robot : the true robot, or None (pseudo-inertias only).
+
+    Raises ModelError when the model's parameters do not match the robot's regressor.
+    """
     eig = model.pseudo_inertia_eigenvalues()
     out = {"pseudo_inertia_min_eigenvalue": float(eig.min()),
            "links_physically_consistent": int(np.sum(eig.min(axis=1) >= -1e-9)), "links": int(eig.shape[0])}
@@ -102,7 +129,17 @@ def physical_checks(model, robot=None) -> dict:
 
 def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None,
              decimate=None) -> dict:
-    """Score `model` on `ds` (module docstring).  Raises ModelError if the joint counts differ."""
+    """Score `model` on `ds` (module docstring); returns a dict (JSON-able).
+
+    Parameters
+    ----------
+    model : an identified model (:func:`mfid.identify`, :func:`mfid.load_model`).
+    ds : held-out dataset.
+    robot : the true robot for the ground-truth comparison, or None.
+    qdd_cutoff_hz, dt, decimate : preprocessing (:func:`mfid.signals.prepare_rows`).
+
+    Raises ModelError if the joint counts differ.
+    """
     if model.n != ds.n:
         raise ModelError(f"the model has {model.n} joints but the dataset has {ds.n}")
     q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)

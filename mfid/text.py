@@ -15,7 +15,13 @@ DATASET_UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "
 
 
 def fmt_vector(v, digits: int = 3) -> str:
-    """[a, b, c] with `digits` significant digits."""
+    """[a, b, c] with `digits` significant digits.
+
+    Parameters
+    ----------
+    v : numbers.
+    digits : significant digits.
+    """
     return "[" + ", ".join(f"{x:.{digits}g}" for x in v) + "]"
 
 
@@ -55,7 +61,12 @@ def format_identify_summary(info, *, kind: str = "", out=None) -> str:
 
 
 def format_validation(v: dict) -> str:
-    """Lines for `mfid validate`."""
+    """Lines for `mfid validate`.
+
+    Parameters
+    ----------
+    v : :func:`mfid.validate`'s result.
+    """
     lines = [f"validated on {v['samples']} samples ({v['states']} states for the matrix checks)",
              f"  torque RMSE per joint [N m]:  {fmt_vector(v['torque_rmse'])}",
              f"  torque NRMSE per joint:       {fmt_vector(v['torque_nrmse'])}"]
@@ -130,7 +141,12 @@ def _names(names: list[str], limit: int = 8) -> str:
 
 
 def format_summary(summary: dict[str, Any]) -> str:
-    """Human-readable text of a :func:`summarize` dict (no trailing newline)."""
+    """Human-readable text of a :func:`mfid.io.summarize` dict (no trailing newline).
+
+    Parameters
+    ----------
+    summary : the dict.
+    """
     s = summary
     lines = [f"dataset     {s['path'] or '(in memory)'}",
              f"size        {s['joints']} joints, {s['samples']} samples"
@@ -178,7 +194,12 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 
 def format_robots(rows: list[dict]) -> str:
-    """Table of `mfid robots`: rows of {"name", "dof", "description"}."""
+    """Table of `mfid robots`.
+
+    Parameters
+    ----------
+    rows : dicts {"name", "dof", "description"}.
+    """
     width = max(len(r["name"]) for r in rows)
     lines = [f"{'name':<{width}}  dof  description"]
     lines += [f"{r['name']:<{width}}  {r['dof']:>3}  {r['description']}" for r in rows]
@@ -186,7 +207,12 @@ def format_robots(rows: list[dict]) -> str:
 
 
 def format_export(result: dict) -> str:
-    """Lines of `mfid export`: {"out": path, "format": name, "sidecar": path or None}."""
+    """Lines of `mfid export`.
+
+    Parameters
+    ----------
+    result : {"out": path, "format": name, "sidecar": path or None}.
+    """
     lines = [f"wrote {result['out']}"]
     if result.get("sidecar"):
         lines.append(f"wrote {result['sidecar']} (offsets, armature, Coulomb width, gravity: URDF has no place for them)")

@@ -54,7 +54,7 @@ def test_cli_collect_then_inspect(tmp_path):
              "--json")
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
-    assert summary.samples == 500 and len(summary.tracking_rmse) == 2
+    assert summary["samples"] == 500 and len(summary["tracking_rmse"]) == 2
     ds = read_dataset(out)
     assert ds.meta["seed"] == 3 and ds.meta["noise"]["q"] == 1e-4
     r = _cli("inspect", str(out), "--json")

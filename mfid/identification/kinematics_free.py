@@ -34,8 +34,14 @@ KINEMATICS_FREE_METHODS = ("rls", "batch", "batch-free-c")
 
 
 def linear_map(fn, p: int, indices) -> np.ndarray:
-    """Matrix of the linear function theta -> fn(theta) (shape (...)) as (..., p), probing the
-    unit vectors of `indices` (other columns are zero)."""
+    """Matrix of the linear function theta -> fn(theta) (shape (...)) as (..., p).
+
+    Parameters
+    ----------
+    fn : linear function of theta (p,).
+    p : parameter count.
+    indices : columns probed by unit vectors (other columns are zero).
+    """
     e = np.zeros(p)
     first = None
     for i in indices:
@@ -49,7 +55,13 @@ def linear_map(fn, p: int, indices) -> np.ndarray:
 
 
 def constraint_states(q, S: int) -> np.ndarray:
-    """Indices of S states spread over the log (uniform in time) plus each joint's extremes."""
+    """Indices of S states spread over the log (uniform in time) plus each joint's extremes.
+
+    Parameters
+    ----------
+    q : joint positions (N, n) [rad].
+    S : number of evenly spaced states.
+    """
     N = q.shape[0]
     idx = set(np.linspace(0, N - 1, min(S, N)).round().astype(int).tolist())
     idx.update(np.argmin(q, axis=0).tolist())

@@ -18,7 +18,17 @@ __all__ = ["lowpass", "differentiate", "accelerations", "decimate"]
 
 
 def lowpass(x, dt: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
-    """Zero-phase Butterworth low-pass of x (N,) or (N, k) along time, sample time dt [s], cutoff [Hz]."""
+    """Zero-phase Butterworth low-pass along time (forward-backward, second-order sections).
+
+    Parameters
+    ----------
+    x : signal (N,) or (N, k).
+    dt : sample time [s].
+    cutoff_hz : cutoff in (0, Nyquist) [Hz].
+    order : Butterworth order (the zero-phase result has twice the attenuation).
+
+    Raises DatasetError for a cutoff outside (0, 0.5 / dt).
+    """
     x = np.asarray(x, dtype=float)
     nyquist = 0.5 / dt
     if not 0 < cutoff_hz < nyquist:
@@ -31,7 +41,15 @@ def lowpass(x, dt: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
 
 
 def differentiate(x, t) -> np.ndarray:
-    """Central-difference derivative of x (N,) or (N, k) with respect to t (N,) [s] or a step dt."""
+    """Central-difference derivative dx/dt (second-order one-sided at the ends), same shape as x.
+
+    Parameters
+    ----------
+    x : signal (N,) or (N, k), N >= 3.
+    t : time stamps (N,) [s] or a constant step dt [s].
+
+    Raises DatasetError for fewer than 3 samples.
+    """
     x = np.asarray(x, dtype=float)
     if x.shape[0] < 3:
         raise DatasetError(f"cannot differentiate {x.shape[0]} samples: need at least 3")
@@ -42,7 +60,14 @@ def differentiate(x, t) -> np.ndarray:
 def accelerations(qd, t, cutoff_hz: float | None = None, order: int = 4):
     """qdd from qd: optional zero-phase Butterworth at cutoff_hz, then central differences.
 
-    Returns (qdd (N, n), description of the method as a string for metadata)."""
+    Parameters
+    ----------
+    qd : joint velocities (N, n) [rad/s].
+    t : time stamps (N,) [s] or a constant step [s].
+    cutoff_hz : Butterworth cutoff [Hz], or None for plain central differences.
+    order : Butterworth order.
+
+    Returns (qdd (N, n) [rad/s^2], description of the method as a string for metadata)."""
     qd = np.asarray(qd, dtype=float)
     t_arr = np.asarray(t, dtype=float)
     if cutoff_hz is None:
@@ -56,7 +81,12 @@ def accelerations(qd, t, cutoff_hz: float | None = None, order: int = 4):
 def decimate(x, factor: int) -> np.ndarray:
     """Low-pass (order-8 Chebyshev type I, zero phase) and keep every `factor`-th sample of x (N, ...).
 
-    Apply the same call to tau and to every regressor column (or to q, qd, qdd before building the
+    Parameters
+    ----------
+    x : signal (N, ...).
+    factor : integer >= 1 (1 returns x unchanged).
+
+    Raises DatasetError for a bad factor.  Apply the same call to tau and to every regressor column (or to q, qd, qdd before building the
     regressor) so that both sides of tau = Y theta see the same filter (Gautier's parallel filtering)."""
     x = np.asarray(x, dtype=float)
     if not isinstance(factor, (int, np.integer)) or factor < 1:

@@ -33,9 +33,16 @@ ZOH_NOTE = "zero-order-hold torque aligned with the central-difference qdd: (tau
 
 
 def sample_time(ds: Dataset, dt: float | None = None) -> tuple[np.ndarray | None, float | None]:
-    """(t, step): the dataset's time stamps t (N,) [s] or None, and the sample time [s]: the median
-    positive step of t (a trajectory label change may restart t), else ``dt``, else the metadata's
-    ``dt``, else None."""
+    """(t, step): the dataset's time stamps t (N,) [s] or None, and the sample time [s].
+
+    Parameters
+    ----------
+    ds : the dataset.
+    dt : sample time [s] used when ds has no t (default: the metadata's ``dt``).
+
+    The step is the median positive step of t (a trajectory label change may restart t), else ``dt``,
+    else the metadata's ``dt``, else None.
+    """
     if ds.t is not None:
         steps = np.diff(ds.t)
         steps = steps[steps > 0]
@@ -46,7 +53,12 @@ def sample_time(ds: Dataset, dt: float | None = None) -> tuple[np.ndarray | None
 
 
 def align_zero_order_hold(tau: np.ndarray, runs) -> np.ndarray:
-    """Torques (N, n) [N m] held over each step, aligned with central-difference accelerations.
+    """Torques held over each step, aligned with central-difference accelerations.
+
+    Parameters
+    ----------
+    tau : torques (N, n) [N m], tau_k applied over [t_k, t_k + dt).
+    runs : row ranges (a, b) of the runs (:meth:`mfid.io.Dataset.segments`).
 
     tau_k acts over [t_k, t_k + dt) while the central-difference qdd_k is the mean acceleration over
     [t_(k-1), t_(k+1)]: within each run (a, b) of ``runs``, tau_k is replaced by (tau_(k-1) + tau_k) / 2

@@ -32,7 +32,16 @@ class UnitIssue:
 
 
 def check_units(q, qd, tau, t=None, effort_limit=None) -> list[UnitIssue]:
-    """Heuristic unit checks on arrays (N, n); t (N,) [s]; effort_limit (n,) [N m] if known."""
+    """Heuristic unit checks (degrees for radians, milliseconds for seconds, torques far above the limits).
+
+    Parameters
+    ----------
+    q, qd, tau : arrays (N, n) [rad, rad/s, N m].
+    t : time stamps (N,) [s], if any.
+    effort_limit : joint torque limits (n,) [N m], if known.
+
+    Returns the list of :class:`UnitIssue` found (empty when the units look right).
+    """
     q, qd, tau = (np.asarray(a, dtype=float) for a in (q, qd, tau))
     issues = []
     qmax = np.max(np.abs(q), axis=0)
@@ -69,6 +78,12 @@ def check_units(q, qd, tau, t=None, effort_limit=None) -> list[UnitIssue]:
 
 
 def raise_on_unit_issues(issues, source: str = "dataset") -> None:
-    """Raise one DatasetError listing the issues (no-op if there are none)."""
+    """Raise one DatasetError listing the issues (no-op if there are none).
+
+    Parameters
+    ----------
+    issues : :class:`UnitIssue` list from :func:`check_units`.
+    source : the file or dataset named in the message.
+    """
     if issues:
         raise DatasetError(f"{source}: units look wrong: " + "; ".join(str(i) for i in issues))

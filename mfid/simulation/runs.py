@@ -167,14 +167,16 @@ def run_scenario(
     clock: str = "cpu",
     engine: str = "auto",
 ) -> ScenarioRun:
-    """Run one closed-loop scenario (name or :class:`~mfid.control.scenarios.Scenario`).
+    """Run one closed-loop scenario.
 
+    scenario : name or :class:`~mfid.control.scenarios.Scenario`.
     controller : one of ``CONTROLLER_KINDS`` ("pid", "pid-jac", "mfctc", "ctc", "adaptive").
     seed : seeds the measurement noise and the controller's perturbation phases / torque noise.
     duration [s] : default the scenario's.  noise : :class:`~mfid.plant.Noise` (default none).
     payload : "scenario", None (no change) or (t_change [s], mass [kg]).  disturbance :
     "scenario", None or a callable t -> (n,) [N m].  gains : gain-set name or (kp, ki, kd).
     controller_options : extra keyword arguments of the controller.
+    clock : "cpu" or "wall" (below).
     jacobian_error : compute ``true_J_err`` (relative Frobenius error of the controller's J against
     the true J at the true q) after the run.
     engine : the plant's integration engine (:data:`mfid.plant.ENGINES`; default "auto").

@@ -1,0 +1,134 @@
+"""Layout checks: the public names resolve to functions, every module imports on its own, the top-level
+import graph of mfid/ has no cycle, and public functions document their parameters."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "mfid"
+
+
+def _modules() -> list[str]:
+    names = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    return names
+
+
+def test_identify_is_the_function_after_validate():
+    """`mfid.validate` used to import the submodule mfid.identify, which then shadowed the function."""
+    code = "import mfid; mfid.validate; assert callable(mfid.identify), mfid.identify"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+
+
+def test_every_module_imports_alone():
+    """Each module in a fresh interpreter (an import cycle shows up as an ImportError in one of them)."""
+    code = ("import importlib, sys, subprocess\n"
+            "bad = []\n"
+            "for m in sys.argv[1:]:\n"
+            "    r = subprocess.run([sys.executable, '-c', f'import {m}'], capture_output=True, text=True)\n"
+            "    if r.returncode: bad.append((m, r.stderr.strip().splitlines()[-1]))\n"
+            "print(bad); sys.exit(1 if bad else 0)\n")
+    modules = [m for m in _modules() if m != "mfid.__main__"]  # runs the CLI
+    r = subprocess.run([sys.executable, "-c", code, *modules], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def _top_level_imports(path: Path, module: str) -> set[str]:
+    """mfid modules imported at module level (not inside functions) by the file at ``path``: for
+    ``from pkg import name``, ``pkg.name`` (mapped back to ``pkg`` by the caller when it is no module)."""
+    tree = ast.parse(path.read_text())
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = set()
+    for node in tree.body:
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.startswith("mfid")}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else []))
+            if base.startswith("mfid"):  # `from pkg import sub` needs only pkg.sub; `from pkg import name`, pkg
+                found |= {f"{base}.{a.name}" for a in node.names}
+    return found
+
+
+def test_import_graph_is_acyclic():
+    modules = set(_modules())
+    graph = {}
+    for m in modules:
+        path = PACKAGE.parent / (m.replace(".", "/") + ".py")
+        if not path.exists():
+            path = PACKAGE.parent / m.replace(".", "/") / "__init__.py"
+        edges = set()
+        for target in _top_level_imports(path, m):
+            while target and target not in modules:  # `from pkg import name`: name is not a module
+                target = target.rpartition(".")[0]
+            if target and target != m:
+                edges.add(target)
+        graph[m] = edges
+    state, stack = {}, []
+
+    def visit(m):
+        state[m] = "open"
+        stack.append(m)
+        for t in sorted(graph[m]):
+            if state.get(t) == "open":
+                cycle = stack[stack.index(t):] + [t]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if t not in state:
+                visit(t)
+        stack.pop()
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+
+
+#: modules whose public names are re-exported by the packages below but owned by other helpers this round
+#: (RLS unification, estimators/physical.py split, dataset/robot/model internals, export package): their
+#: docstrings are checked once they settle
+DOCSTRING_EXEMPT = ("mfid.estimators", "mfid.control", "mfid.robots", "mfid.models", "mfid.io.dataset",
+                    "mfid.export", "mfid.plant", "mfid.regressors.physical", "mfid.regressors.bases",
+                    "mfid.regressors.dynamics_informed", "mfid.identification.physical")
+#: modules whose public API this round regrouped: every parameter is named in the docstring
+DOCUMENTED = ["mfid.identification", "mfid.identification.results", "mfid.identification.kinematics_free",
+              "mfid.signals", "mfid.signals.preprocess", "mfid.simulation", "mfid.evaluation", "mfid.text",
+              "mfid.regressors.friction", "mfid.io.summary"]
+
+
+def _public_callables():
+    for name in DOCUMENTED:
+        module = importlib.import_module(name)
+        for attr in getattr(module, "__all__", []):
+            obj = getattr(module, attr)
+            if (inspect.isfunction(obj) or inspect.isclass(obj)) and obj.__module__.startswith("mfid"):
+                yield f"{name}.{attr}", obj
+
+
+@pytest.mark.parametrize("name,obj", list(_public_callables()), ids=lambda x: x if isinstance(x, str) else "")
+def test_public_parameters_are_documented(name, obj):
+    """Every parameter of a public function or class appears by name in its docstring (python-control's
+    docstring test, simplified: the name as a word in the text)."""
+    if obj.__module__.startswith(DOCSTRING_EXEMPT):
+        pytest.skip(f"{obj.__module__} is exempt (owned by another helper this round)")
+    doc = inspect.getdoc(obj) or ""
+    assert doc, f"{name} has no docstring"
+    target = obj.__init__ if inspect.isclass(obj) and "__init__" in vars(obj) else obj
+    try:
+        params = inspect.signature(target).parameters
+    except (TypeError, ValueError):
+        return
+    missing = [p for p in params if p not in ("self", "cls") and p not in doc.replace("*", " ").split()
+               and f"{p} " not in doc and f"{p}:" not in doc and f"``{p}``" not in doc and f"{p}," not in doc]
+    assert not missing, f"{name}: parameters {missing} are not documented"
