@@ -6,16 +6,8 @@ such as `mfid inspect` do not pay for Pinocchio and cvxpy.
 
 from importlib import import_module
 
+from mfid import errors as _errors
 from mfid._version import __version__
-from mfid.errors import (
-    ControlError,
-    DatasetError,
-    ExcitationError,
-    MfidError,
-    ModelError,
-    RobotError,
-    SolverError,
-)
 
 _LAZY = {
     "load_robot": "mfid.robots",
@@ -27,17 +19,10 @@ _LAZY = {
     "validate": "mfid.evaluation",
 }
 
-__all__ = [
-    "__version__",
-    *_LAZY,
-    "MfidError",
-    "DatasetError",
-    "RobotError",
-    "ModelError",
-    "ExcitationError",
-    "SolverError",
-    "ControlError",
-]
+#: the exception family (mfid.errors), importable from mfid
+globals().update({name: getattr(_errors, name) for name in _errors.__all__})
+
+__all__ = ["__version__", *_LAZY, *_errors.__all__]
 
 
 def __getattr__(name):

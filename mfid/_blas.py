@@ -1,12 +1,11 @@
 """BLAS threading for hot loops of small matrix products.
 
 The normal equations (per-chunk p x p Gram updates) and the RLS recursion (p x p updates per sample)
-are sequences of small BLAS calls; threaded OpenBLAS makes them several times slower on a 2-core
-machine (measured: normal equations of 10^5 Panda samples 19.1 s threaded vs 2.1 s single-threaded,
-validation/benchmark_identification.py).  `single_threaded_blas` runs a function with BLAS limited to
-one thread (threadpoolctl) and restores the previous setting afterwards.  A per-sample hot path
-uses `openblas_thread_setters` instead: entering threadpoolctl's context costs about 0.7 ms, a
-set-and-restore through the OpenBLAS per-thread setters 5 us (measured on the 2-core machine).
+are sequences of small BLAS calls, which threaded OpenBLAS slows down on a small machine
+(validation/benchmark_identification.py measures it).  `single_threaded_blas` runs a function with BLAS
+limited to one thread (threadpoolctl) and restores the previous setting afterwards.  A per-sample hot
+path uses `openblas_thread_setters` instead: entering threadpoolctl's context costs far more than a
+set-and-restore through the OpenBLAS per-thread setters.
 """
 
 from __future__ import annotations

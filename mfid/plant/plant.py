@@ -13,7 +13,8 @@ another friction half step.  Without friction both reduce to RK4.
 
 Engines: ``"compiled"`` runs the whole RK4 step in one numba call on the articulated-body
 kernel of :mod:`mfid.robots.kernel` (read from the Pinocchio model and checked against it at
-construction; about 10x faster than the Pinocchio path for small arms, equal to rounding);
+construction; faster than the Pinocchio path for small arms (validation/closed_loop_robustness.py
+compares them), equal to rounding);
 ``"pinocchio"`` evaluates ``pin.aba`` per RK4 stage (and ``pin.crba`` in the split friction
 step); ``"auto"`` (default) takes the compiled one where the model's joints allow it.  Measurements are q, qd, tau (the applied, saturated torque)
 and the end-effector position x, each with seeded Gaussian noise.  The controller sees only
@@ -61,7 +62,7 @@ class Noise:
 @dataclass(slots=True)
 class Measurement:
     """What the controller gets at time t [s]: q (n,), qd (n,), tau (n,) applied at the last step, x (m,).
-    Read-only by convention (not frozen: a frozen dataclass costs 1.2 us more per step)."""
+    Read-only by convention (not frozen: a frozen dataclass adds a cost to every step)."""
 
     t: float
     q: np.ndarray

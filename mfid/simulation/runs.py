@@ -186,7 +186,7 @@ def run_scenario(
     reported with ``summary["diverged"] = True`` (the log is cut where the plant failed).
     Timing: ``controller_seconds_per_step`` (command() alone), ``plant_seconds_per_step``
     (plant.step alone) and their sum ``seconds_per_step``; logging is excluded.  ``clock="cpu"``
-    (default) measures this thread's CPU time (``time.thread_time``, about 1 us per reading, so
+    (default) measures this thread's CPU time (``time.thread_time``, so
     other processes on a shared machine do not inflate the figures); ``"wall"`` uses
     ``time.perf_counter``.
     """
