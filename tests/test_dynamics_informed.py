@@ -326,3 +326,15 @@ def test_bad_shapes_raise():
         DynamicsInformedRegressor(2, "linear", coulomb_width=0.0)
     with pytest.raises(ModelError, match="unknown basis 'foo'"):
         DynamicsInformedRegressor(2, "foo")
+
+
+def test_upper_pairs_follow_the_symmetric_blocks():
+    """The documented index view of the M/D/K blocks: upper triangle in row-major order, off flags."""
+    reg = DynamicsInformedRegressor(3, "linear")
+    a, b, off = reg.upper_pairs
+    ia, ib = np.triu_indices(3)
+    np.testing.assert_array_equal(a, ia)
+    np.testing.assert_array_equal(b, ib)
+    np.testing.assert_array_equal(off, a != b)
+    with pytest.raises(ValueError, match="read-only"):
+        a[0] = 2

@@ -141,29 +141,43 @@ class Basis:
     def phi(self, q) -> np.ndarray:
         """Basis values ``phi(q)``: ``(p,)`` for q ``(n,)``, ``(N, p)`` for q ``(N, n)``."""
         qb, single = self._as_batch(q)
-        out = self._phi_batch(qb)
+        out = self.phi_batch(qb)
         return out[0] if single else out
 
     def dphi(self, q) -> np.ndarray:
         """Analytic gradient ``d phi_m / d q_k``: ``(p, n)`` or ``(N, p, n)`` (1/rad)."""
         qb, single = self._as_batch(q)
-        out = self._phi_dphi_batch(qb)[1]
+        out = self.phi_dphi_batch(qb)[1]
         return out[0] if single else out
 
     def phi_dphi(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Both ``phi(q)`` and ``dphi(q)`` from one evaluation of the factor tables."""
         qb, single = self._as_batch(q)
-        phi, dphi = self._phi_dphi_batch(qb)
+        phi, dphi = self.phi_dphi_batch(qb)
         return (phi[0], dphi[0]) if single else (phi, dphi)
 
-    def _phi_batch(self, q: np.ndarray) -> np.ndarray:
+    def phi_batch(self, q: np.ndarray) -> np.ndarray:
+        """``phi(q)`` (N, p) for a checked float batch q (N, n) [rad], without the shape checks of :meth:`phi`
+        (for regressors that have validated their states already).
+
+        Parameters
+        ----------
+        q : joint positions (N, n) [rad], float64.
+        """
         T, _ = self._tables(q)
         out = np.ones((q.shape[0], self.p))
         for j in range(self.n):
             out *= T[:, j, self.codes[:, j]]
         return out
 
-    def _phi_dphi_batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def phi_dphi_batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(phi (N, p), dphi (N, p, n) [1/rad])`` for a checked float batch q (N, n) [rad], without the
+        shape checks of :meth:`phi_dphi`.
+
+        Parameters
+        ----------
+        q : joint positions (N, n) [rad], float64.
+        """
         F, dF = self._factors(q)
         N, n = q.shape[0], self.n
         # prefix[j] = prod_{i<j} F_i, suffix[j] = prod_{i>j} F_i  ->  d/dq_k = prefix dF_k suffix
@@ -178,6 +192,9 @@ class Basis:
             suffix = suffix * F[k]
         return phi, dphi
 
+
+    #: the former private name, still read by mfid.control.mfctc (its owner switches it to phi_dphi_batch)
+    _phi_dphi_batch = phi_dphi_batch
     def __repr__(self) -> str:
         return f"{type(self).__name__}(spec={self.spec!r}, n={self.n}, p={self.p})"
 

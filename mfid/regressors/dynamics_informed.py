@@ -226,6 +226,16 @@ class DynamicsInformedRegressor:
         self.parameter_names = names
 
     # --- description ---------------------------------------------------------------
+    @property
+    def upper_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(a, b, off): row and column indices (n (n + 1) / 2,) of the upper-triangle entries a <= b of the
+        symmetric matrices M, D, K, in the order of their parameter blocks, and whether each entry is
+        off-diagonal (bool).  Read-only views."""
+        views = (self._ia.view(), self._ib.view(), self._off.view())
+        for v in views:
+            v.flags.writeable = False
+        return views
+
     def __repr__(self) -> str:
         keys = ("damping", "stiffness", "coulomb", "offset")
         flags = ", ".join(f"{k}={getattr(self, k)}" for k in keys)
@@ -315,14 +325,20 @@ class DynamicsInformedRegressor:
         wrong shapes, DatasetError on NaN/inf.
         """
         (q, qd, qdd), single = self._check_states(q=q, qd=qd, qdd=qdd)
-        Y = self._regressor_batch(q, qd, qdd)
+        Y = self.regressor_batch(q, qd, qdd)
         return Y[0] if single else Y
 
-    def _regressor_batch(self, q, qd, qdd) -> np.ndarray:
+    def regressor_batch(self, q, qd, qdd) -> np.ndarray:
+        """:meth:`regressor` (N, n, p) for checked float batches q, qd, qdd (N, n), without the checks.
+
+        Parameters
+        ----------
+        q, qd, qdd : states (N, n) [rad, rad/s, rad/s^2], float64, finite.
+        """
         N, n, pb = q.shape[0], self.n, self.basis.p
         ia, ib, off, nu = self._ia, self._ib, self._off, self._n_up
         Y = np.zeros((N, n, self.p))
-        phi, dphi = self.basis._phi_dphi_batch(q)  # (N, pb), (N, pb, n)
+        phi, dphi = self.basis.phi_dphi_batch(q)  # (N, pb), (N, pb, n)
         for name, sl in self.blocks.items():
             if name == "M":
                 s = np.einsum("nkj,nj->nk", dphi, qd)  # d phi_k / dt
@@ -381,7 +397,7 @@ class DynamicsInformedRegressor:
         b, c = np.zeros(p), 0.0
         for s0 in range(0, N, int(chunk_size)):
             sl = slice(s0, min(N, s0 + int(chunk_size)))
-            Y = self._regressor_batch(q[sl], qd[sl], qdd[sl]).reshape(-1, p)
+            Y = self.regressor_batch(q[sl], qd[sl], qdd[sl]).reshape(-1, p)
             t = tau[sl].reshape(-1)
             if W is not None:  # Y^T W Y = (W^1/2 Y)^T (W^1/2 Y), W >= 0 checked above
                 r = np.sqrt(W[sl].reshape(-1))
@@ -403,7 +419,7 @@ class DynamicsInformedRegressor:
         theta = self._check_theta(theta)
         q, single = self._basis_q(q)
         tM = theta[self.blocks["M"]].reshape(self._n_up, self.basis.p)
-        M = self._sym(self.basis._phi_batch(q) @ tM.T)
+        M = self._sym(self.basis.phi_batch(q) @ tM.T)
         return M[0] if single else M
 
     def dmass_dq(self, theta, q) -> np.ndarray:
@@ -415,7 +431,7 @@ class DynamicsInformedRegressor:
 
     def _dmass_batch(self, theta, q):
         tM = theta[self.blocks["M"]].reshape(self._n_up, self.basis.p)
-        _, dphi = self.basis._phi_dphi_batch(q)
+        _, dphi = self.basis.phi_dphi_batch(q)
         dMu = np.einsum("uk,nkj->nuj", tM, dphi)  # (N, nu, n)
         return np.moveaxis(self._sym(np.moveaxis(dMu, 1, -1)), 1, -1)  # (N, n, n, k)
 
@@ -440,7 +456,7 @@ class DynamicsInformedRegressor:
         theta = self._check_theta(theta)
         q, single = self._basis_q(q)
         tG = theta[self.blocks["G"]].reshape(self.n, self.basis.p)
-        g = self.basis._phi_batch(q) @ tG.T
+        g = self.basis.phi_batch(q) @ tG.T
         return g[0] if single else g
 
     def damping_matrix(self, theta) -> np.ndarray:

@@ -52,10 +52,10 @@ class FreeCoriolisRegressor(DynamicsInformedRegressor):
         self.parameter_names = names
 
     # --- regressor -----------------------------------------------------------------
-    def _regressor_batch(self, q, qd, qdd) -> np.ndarray:
+    def regressor_batch(self, q, qd, qdd) -> np.ndarray:
         N, n, pb = q.shape[0], self.n, self.basis.p
         Y = np.zeros((N, n, self.p))
-        phi = self.basis._phi_batch(q)  # (N, pb)
+        phi = self.basis.phi_batch(q)  # (N, pb)
         eye = np.eye(n)
         # M: tau_i += phi_b qdd_j for parameter (i, j, b)
         Y[:, :, self.blocks["M"]] = np.einsum("ia,nj,nb->niajb", eye, qdd, phi).reshape(N, n, n * n * pb)
@@ -67,7 +67,7 @@ class FreeCoriolisRegressor(DynamicsInformedRegressor):
             parent = DynamicsInformedRegressor(n, self.basis, damping=self.damping, stiffness=self.stiffness,
                                                coulomb=self.coulomb, offset=self.offset,
                                                coulomb_width=self.coulomb_width, drop_collinear=self.drop_collinear)
-            Yp = parent._regressor_batch(q, qd, qdd)
+            Yp = parent.regressor_batch(q, qd, qdd)
             for name, sl in rest.items():
                 Y[:, :, sl] = Yp[:, :, parent.blocks[name]]
         return Y
@@ -83,18 +83,18 @@ class FreeCoriolisRegressor(DynamicsInformedRegressor):
         """M(q) (n, n) or (N, n, n) [kg m^2]; symmetric only if the symmetry constraints hold."""
         theta = self._check_theta(theta)
         q, single = self._basis_q(q)
-        M = np.einsum("ijb,nb->nij", self._tM(theta), self.basis._phi_batch(q))
+        M = np.einsum("ijb,nb->nij", self._tM(theta), self.basis.phi_batch(q))
         return M[0] if single else M
 
     def _dmass_batch(self, theta, q):
-        _, dphi = self.basis._phi_dphi_batch(q)  # (N, pb, n)
+        _, dphi = self.basis.phi_dphi_batch(q)  # (N, pb, n)
         return np.einsum("ijb,nbk->nijk", self._tM(theta), dphi)
 
     def coriolis_matrix(self, theta, q, qd) -> np.ndarray:
         """C(q, qd)_ij = sum_k sum_b theta_C[i,j,k,b] phi_b(q) qd_k: (n, n) or (N, n, n) [N m s]."""
         theta = self._check_theta(theta)
         (q, qd), single = self._check_states(q=q, qd=qd)
-        C = np.einsum("ijkb,nb,nk->nij", self._tC(theta), self.basis._phi_batch(q), qd)
+        C = np.einsum("ijkb,nb,nk->nij", self._tC(theta), self.basis.phi_batch(q), qd)
         return C[0] if single else C
 
     def unpack(self, theta) -> dict[str, np.ndarray]:
@@ -128,7 +128,7 @@ class FreeCoriolisRegressor(DynamicsInformedRegressor):
         S states (q, qd) (S, n): entries (i <= j) of dM/dt + dM/dt^T - 2 (C + C^T)."""
         (q, qd), _ = self._check_states(q=q, qd=qd)
         S, n, pb = q.shape[0], self.n, self.basis.p
-        phi, dphi = self.basis._phi_dphi_batch(q)
+        phi, dphi = self.basis.phi_dphi_batch(q)
         dphi_dt = np.einsum("sbk,sk->sb", dphi, qd)  # (S, pb)
         iu, ju = np.triu_indices(n)
         E = np.zeros((S, iu.size, self.p))
