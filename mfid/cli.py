@@ -97,7 +97,7 @@ def _cmd_identify(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from mfid.evaluation import validate
+    from mfid.evaluation import evaluate
     from mfid.io import read_dataset
     from mfid.models import load_model
     from mfid.robots import load_robot
@@ -106,7 +106,7 @@ def _cmd_validate(args) -> int:
     model = load_model(args.model)
     ds = read_dataset(args.dataset)
     robot = load_robot(args.robot) if args.robot else None
-    result = validate(model, ds, robot, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
+    result = evaluate(model, ds, robot, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
     return _emit(args, result, format_validation)
 
 

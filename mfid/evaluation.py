@@ -1,6 +1,7 @@
 """Validation of identified models on held-out data, and against URDF ground truth where known.
 
-`validate(model, ds, robot=None)` returns a dict:
+`evaluate(model, ds, robot=None)` returns a :class:`Validation` (``validate`` the same as a dict, the
+``--json`` output of ``mfid validate``):
 - torque RMSE and normalized RMSE (RMSE / RMS of the measured torque) per joint on the dataset;
 - consistency of the model at the dataset's states: max asymmetry of M, fraction of states with M
   positive definite, relative skew residual ||N + N^T|| / ||dM/dt|| of N = dM/dt - 2C (dM/dt by
@@ -12,7 +13,9 @@ States are the dataset's true_ columns when present (simulated logs), else the m
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -23,11 +26,117 @@ from mfid.regressors import PhysicalRegressor
 from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.signals import QDD_CUTOFF_HZ, prepare_rows
 
-__all__ = ["validate", "consistency", "ground_truth_errors", "physical_checks", "torque_rmse", "MAX_STATES"]
+__all__ = ["validate", "evaluate", "Validation", "Consistency", "GroundTruthErrors", "PhysicalChecks", "consistency",
+           "ground_truth_errors", "physical_checks", "torque_rmse", "MAX_STATES"]
 
 #: states used for matrix-valued checks (evenly spaced over the log)
 MAX_STATES = 2000
 FD_STEP = 1e-6  # rad, for dM/dt
+
+
+@dataclass
+class Consistency:
+    """Structure of a model at states.
+
+    Parameters
+    ----------
+    M_max_asymmetry : max |M - M^T| [kg m^2].
+    M_positive_definite_fraction : fraction of states with M positive definite.
+    M_min_eigenvalue : smallest eigenvalue of sym(M) [kg m^2].
+    skew_residual : ||N + N^T|| / ||dM/dt|| with N = dM/dt - 2C.
+    """
+
+    M_max_asymmetry: float
+    M_positive_definite_fraction: float
+    M_min_eigenvalue: float
+    skew_residual: float
+
+
+@dataclass
+class GroundTruthErrors:
+    """Relative errors against Pinocchio's model of the true robot.
+
+    Parameters
+    ----------
+    M_error, Cqd_error, G_error : ||model - true|| / ||true|| of M, C qd and G over the states.
+    """
+
+    M_error: float
+    Cqd_error: float
+    G_error: float
+
+
+@dataclass
+class PhysicalChecks:
+    """Physical consistency of a physical model, and its base parameters against the URDF's.
+
+    Parameters
+    ----------
+    pseudo_inertia_min_eigenvalue : smallest pseudo-inertia eigenvalue over the links.
+    links_physically_consistent : links whose pseudo-inertia is positive semidefinite (to -1e-9).
+    links : number of links.
+    base_parameter_error : ||beta - beta_true|| / ||beta_true|| (with the true robot), or None.
+    nees : e^T Sigma^-1 e / r (with the true robot; NaN when Sigma is singular), or None.
+    nees_note : why the NEES is undefined, or None.
+    relative_std_percent_median : median %sigma of the base parameters, or None.
+    """
+
+    pseudo_inertia_min_eigenvalue: float
+    links_physically_consistent: int
+    links: int
+    base_parameter_error: float | None = None
+    nees: float | None = None
+    nees_note: str | None = None
+    relative_std_percent_median: float | None = None
+
+
+def _without_none(obj) -> dict:
+    return {k: v for k, v in dataclasses.asdict(obj).items() if v is not None}
+
+
+@dataclass
+class Validation:
+    """Scores of a model on a dataset (:func:`evaluate`); ``to_dict()`` is :func:`validate`'s dict.
+
+    Parameters
+    ----------
+    samples : samples scored.
+    states : ``"true"`` (the dataset's true_ columns) or ``"measured"``: states of the matrix checks.
+    torque_rmse : per-joint torque RMSE [N m].
+    torque_nrmse : torque RMSE / RMS of the measured torque, per joint.
+    torque_rms : per-joint RMS of the measured torque [N m].
+    extrapolating : some states lie outside the model's training region.
+    qdd : how qdd was obtained.
+    consistency : :class:`Consistency` at the states.
+    ground_truth : :class:`GroundTruthErrors` (with a robot), or None.
+    urdf_torque_rmse : per-joint torque RMSE of the robot's own model (with a robot) [N m], or None.
+    physical : :class:`PhysicalChecks` (physical models), or None.
+    """
+
+    samples: int
+    states: str
+    torque_rmse: list
+    torque_nrmse: list
+    torque_rms: list
+    extrapolating: bool
+    qdd: str
+    consistency: Consistency
+    ground_truth: GroundTruthErrors | None = None
+    urdf_torque_rmse: list | None = None
+    physical: PhysicalChecks | None = None
+
+    @property
+    def status(self) -> str:
+        """``"extrapolating"`` when states leave the training region, else ``"ok"``."""
+        return "extrapolating" if self.extrapolating else "ok"
+
+    def to_dict(self) -> dict:
+        """Plain dict (JSON-able): these fields, nested blocks as dicts, None ones left out."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) is not None}
+        for name in ("consistency", "ground_truth", "physical"):
+            if name in out:
+                out[name] = _without_none(out[name])
+        return out
 
 
 def torque_rmse(model, q, qd, qdd, tau) -> np.ndarray:
@@ -50,7 +159,7 @@ def _rel(a, b) -> float:
     return float(np.linalg.norm(a - b) / nb) if nb > 0 else float(np.linalg.norm(a))
 
 
-def consistency(model, q, qd) -> dict:
+def consistency(model, q, qd) -> Consistency:
     """Symmetry, positive definiteness and the skew property of the model at states.
 
     Parameters
@@ -63,15 +172,15 @@ def consistency(model, q, qd) -> dict:
     eig = np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, 1, 2)))[:, 0]
     Mdot = (model.mass_matrix(q + FD_STEP * qd) - model.mass_matrix(q - FD_STEP * qd)) / (2 * FD_STEP)
     N = Mdot - 2 * model.coriolis_matrix(q, qd)
-    return {
-        "M_max_asymmetry": asym,
-        "M_positive_definite_fraction": float(np.mean(eig > 0)),
-        "M_min_eigenvalue": float(eig.min()),
-        "skew_residual": _rel(N + np.swapaxes(N, 1, 2), np.zeros_like(N)) / max(np.linalg.norm(Mdot), 1e-300),
-    }
+    return Consistency(
+        M_max_asymmetry=asym,
+        M_positive_definite_fraction=float(np.mean(eig > 0)),
+        M_min_eigenvalue=float(eig.min()),
+        skew_residual=_rel(N + np.swapaxes(N, 1, 2), np.zeros_like(N)) / max(np.linalg.norm(Mdot), 1e-300),
+    )
 
 
-def ground_truth_errors(model, robot, q, qd) -> dict:
+def ground_truth_errors(model, robot, q, qd) -> GroundTruthErrors:
     """Relative errors of M, C qd and G against the robot's Pinocchio model at states.
 
     Parameters
@@ -82,14 +191,14 @@ def ground_truth_errors(model, robot, q, qd) -> dict:
     """
     Cqd = np.einsum("nij,nj->ni", model.coriolis_matrix(q, qd), qd)
     Cqd_true = np.einsum("nij,nj->ni", robot.coriolis_matrix(q, qd), qd)
-    return {
-        "M_error": _rel(model.mass_matrix(q), robot.mass_matrix(q)),
-        "Cqd_error": _rel(Cqd, Cqd_true),
-        "G_error": _rel(model.gravity(q), robot.gravity(q)),
-    }
+    return GroundTruthErrors(
+        M_error=_rel(model.mass_matrix(q), robot.mass_matrix(q)),
+        Cqd_error=_rel(Cqd, Cqd_true),
+        G_error=_rel(model.gravity(q), robot.gravity(q)),
+    )
 
 
-def physical_checks(model, robot=None) -> dict:
+def physical_checks(model, robot=None) -> PhysicalChecks:
     """Pseudo-inertia eigenvalues per link; with the true robot: base-parameter error against the URDF's
     true base parameters and the normalized estimation error squared e^T Sigma^-1 e / r (about 1 when the
     Cramér-Rao bound describes the error; Sigma is the fit's covariance).
@@ -102,8 +211,8 @@ def physical_checks(model, robot=None) -> dict:
     Raises ModelError when the model's parameters do not match the robot's regressor.
     """
     eig = model.pseudo_inertia_eigenvalues()
-    out = {"pseudo_inertia_min_eigenvalue": float(eig.min()),
-           "links_physically_consistent": int(np.sum(eig.min(axis=1) >= -1e-9)), "links": int(eig.shape[0])}
+    out = PhysicalChecks(pseudo_inertia_min_eigenvalue=float(eig.min()),
+                         links_physically_consistent=int(np.sum(eig.min(axis=1) >= -1e-9)), links=int(eig.shape[0]))
     if robot is not None and model.base is not None:
         reg = PhysicalRegressor(robot, friction=model.info.get("friction", DEFAULT_FRICTION))
         if reg.parameter_names != model.parameter_names:
@@ -113,23 +222,39 @@ def physical_checks(model, robot=None) -> dict:
         beta = np.asarray(model.base["base_parameters"], dtype=float)
         e = beta - beta_true
         cov = np.asarray(model.base["covariance"], dtype=float)
-        out["base_parameter_error"] = float(np.linalg.norm(e) / np.linalg.norm(beta_true))
+        out.base_parameter_error = float(np.linalg.norm(e) / np.linalg.norm(beta_true))
         try:  # a noise-free OLS fit has RSS = 0 and so a zero covariance: no NEES then
             chol = np.linalg.cholesky(cov)
             z = np.linalg.solve(chol, e)
-            out["nees"] = float(z @ z / e.size)
+            out.nees = float(z @ z / e.size)
         except np.linalg.LinAlgError:
-            out["nees"] = float("nan")
-            out["nees_note"] = "covariance not positive definite (zero residual, e.g. noise-free data): NEES undefined"
+            out.nees = float("nan")
+            out.nees_note = "covariance not positive definite (zero residual, e.g. noise-free data): NEES undefined"
         rel = np.asarray(model.base.get("relative_std_percent", []), dtype=float)
         if rel.size:
-            out["relative_std_percent_median"] = float(np.median(rel[np.isfinite(rel)]))
+            out.relative_std_percent_median = float(np.median(rel[np.isfinite(rel)]))
     return out
 
 
 def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None,
              decimate=None) -> dict:
-    """Score `model` on `ds` (module docstring); returns a dict (JSON-able).
+    """Score `model` on `ds` (module docstring); returns :func:`evaluate`'s result as a plain dict (JSON-able).
+
+    Parameters
+    ----------
+    model : an identified model (:func:`mfid.identify`, :func:`mfid.load_model`).
+    ds : held-out dataset.
+    robot : the true robot for the ground-truth comparison, or None.
+    qdd_cutoff_hz, dt, decimate : preprocessing (:func:`mfid.signals.prepare_rows`).
+
+    Raises ModelError if the joint counts differ.
+    """
+    return evaluate(model, ds, robot, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate).to_dict()
+
+
+def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None,
+             decimate=None) -> Validation:
+    """Score `model` on `ds` (module docstring); returns a :class:`Validation`.
 
     Parameters
     ----------
@@ -148,31 +273,28 @@ def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
         pred = model.inverse_dynamics(q, qd, qdd)
     err = tau - pred
     rms = np.sqrt(np.mean(tau**2, axis=0))
-    out = {
-        "samples": int(q.shape[0]),
-        "torque_rmse": np.sqrt(np.mean(err**2, axis=0)).tolist(),
-        "torque_nrmse": (np.sqrt(np.mean(err**2, axis=0)) / np.where(rms > 0, rms, 1.0)).tolist(),
-        "torque_rms": rms.tolist(),
-        "extrapolating": any(issubclass(w.category, ExtrapolationWarning) for w in caught),
-        "qdd": notes["qdd"],
-    }
     if robot is not None and robot.n != ds.n:
         raise ModelError(f"robot {robot.name} has {robot.n} joints but the dataset has {ds.n}")
     idx = np.linspace(0, q.shape[0] - 1, min(q.shape[0], MAX_STATES)).round().astype(int)
     if ds.has("true_q_1") and ds.has("true_qd_1"):
         qs = ds.true("q")[rows[idx]]
         qds = ds.true("qd")[rows[idx]]
-        out["states"] = "true"
+        states = "true"
     else:
         qs, qds = q[idx], qd[idx]
-        out["states"] = "measured"
-    if isinstance(model, PhysicalModel):
-        out["physical"] = physical_checks(model, robot)
+        states = "measured"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ExtrapolationWarning)
-        out["consistency"] = consistency(model, qs, qds)
+        out = Validation(
+            samples=int(q.shape[0]), states=states,
+            torque_rmse=np.sqrt(np.mean(err**2, axis=0)).tolist(),
+            torque_nrmse=(np.sqrt(np.mean(err**2, axis=0)) / np.where(rms > 0, rms, 1.0)).tolist(),
+            torque_rms=rms.tolist(),
+            extrapolating=any(issubclass(w.category, ExtrapolationWarning) for w in caught),
+            qdd=notes["qdd"], consistency=consistency(model, qs, qds),
+            physical=physical_checks(model, robot) if isinstance(model, PhysicalModel) else None)
         if robot is not None:
-            out["ground_truth"] = ground_truth_errors(model, robot, qs, qds)
+            out.ground_truth = ground_truth_errors(model, robot, qs, qds)
             ref = robot.inverse_dynamics(q, qd, qdd)
-            out["urdf_torque_rmse"] = np.sqrt(np.mean((tau - ref) ** 2, axis=0)).tolist()
+            out.urdf_torque_rmse = np.sqrt(np.mean((tau - ref) ** 2, axis=0)).tolist()
     return out

@@ -60,34 +60,34 @@ def format_identify_summary(info, *, kind: str = "", out=None) -> str:
     return "\n".join(lines)
 
 
-def format_validation(v: dict) -> str:
+def format_validation(v) -> str:
     """Lines for `mfid validate`.
 
     Parameters
     ----------
-    v : :func:`mfid.validate`'s result.
+    v : :class:`mfid.evaluation.Validation` (:func:`mfid.evaluation.evaluate`).
     """
-    lines = [f"validated on {v['samples']} samples ({v['states']} states for the matrix checks)",
-             f"  torque RMSE per joint [N m]:  {fmt_vector(v['torque_rmse'])}",
-             f"  torque NRMSE per joint:       {fmt_vector(v['torque_nrmse'])}"]
-    if "urdf_torque_rmse" in v:
-        lines.append(f"  URDF model's torque RMSE:     {fmt_vector(v['urdf_torque_rmse'])}")
-    if v.get("extrapolating"):
+    lines = [f"validated on {v.samples} samples ({v.states} states for the matrix checks)",
+             f"  torque RMSE per joint [N m]:  {fmt_vector(v.torque_rmse)}",
+             f"  torque NRMSE per joint:       {fmt_vector(v.torque_nrmse)}"]
+    if v.urdf_torque_rmse is not None:
+        lines.append(f"  URDF model's torque RMSE:     {fmt_vector(v.urdf_torque_rmse)}")
+    if v.extrapolating:
         lines.append("  warning: some states lie outside the model's training region (extrapolation)")
-    c = v["consistency"]
-    lines.append(f"  M: max asymmetry {c['M_max_asymmetry']:.3g}, positive definite at "
-                 f"{100 * c['M_positive_definite_fraction']:.1f} % of states (min eigenvalue {c['M_min_eigenvalue']:.3g}); "
-                 f"skew residual of dM/dt - 2C {c['skew_residual']:.3g}")
-    if "ground_truth" in v:
-        g = v["ground_truth"]
-        lines.append(f"  vs Pinocchio: M error {g['M_error']:.3g}, C qd error {g['Cqd_error']:.3g}, "
-                     f"G error {g['G_error']:.3g} (relative)")
-    if "physical" in v:
-        p = v["physical"]
-        line = (f"  physical: {p['links_physically_consistent']}/{p['links']} links with a positive semidefinite "
-                f"pseudo-inertia (min eigenvalue {p['pseudo_inertia_min_eigenvalue']:.3g})")
-        if "base_parameter_error" in p:
-            line += (f"; base-parameter error vs URDF {p['base_parameter_error']:.3g}, NEES {p['nees']:.3g} "
+    c = v.consistency
+    lines.append(f"  M: max asymmetry {c.M_max_asymmetry:.3g}, positive definite at "
+                 f"{100 * c.M_positive_definite_fraction:.1f} % of states (min eigenvalue {c.M_min_eigenvalue:.3g}); "
+                 f"skew residual of dM/dt - 2C {c.skew_residual:.3g}")
+    if v.ground_truth is not None:
+        g = v.ground_truth
+        lines.append(f"  vs Pinocchio: M error {g.M_error:.3g}, C qd error {g.Cqd_error:.3g}, "
+                     f"G error {g.G_error:.3g} (relative)")
+    if v.physical is not None:
+        p = v.physical
+        line = (f"  physical: {p.links_physically_consistent}/{p.links} links with a positive semidefinite "
+                f"pseudo-inertia (min eigenvalue {p.pseudo_inertia_min_eigenvalue:.3g})")
+        if p.base_parameter_error is not None:
+            line += (f"; base-parameter error vs URDF {p.base_parameter_error:.3g}, NEES {p.nees:.3g} "
                      "(about 1 when the Cramer-Rao bound holds)")
         lines.append(line)
     return "\n".join(lines)
