@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -115,14 +115,14 @@ class Validation:
 
     samples: int
     states: str
-    torque_rmse: list
-    torque_nrmse: list
-    torque_rms: list
+    torque_rmse: list = field(metadata={"unit": "N m"})
+    torque_nrmse: list = field(metadata={"unit": "1"})
+    torque_rms: list = field(metadata={"unit": "N m"})
     extrapolating: bool
     qdd: str
     consistency: Consistency
     ground_truth: GroundTruthErrors | None = None
-    urdf_torque_rmse: list | None = None
+    urdf_torque_rmse: list | None = field(default=None, metadata={"unit": "N m"})
     physical: PhysicalChecks | None = None
 
     @property
@@ -240,14 +240,7 @@ def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
              decimate=None) -> dict:
     """Score `model` on `ds` (module docstring); returns :func:`evaluate`'s result as a plain dict (JSON-able).
 
-    Parameters
-    ----------
-    model : an identified model (:func:`mfid.identify`, :func:`mfid.load_model`).
-    ds : held-out dataset.
-    robot : the true robot for the ground-truth comparison, or None.
-    qdd_cutoff_hz, dt, decimate : preprocessing (:func:`mfid.signals.prepare_rows`).
-
-    Raises ModelError if the joint counts differ.
+    Parameters model, ds, robot, qdd_cutoff_hz, dt, decimate and errors as :func:`evaluate`.
     """
     return evaluate(model, ds, robot, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate).to_dict()
 

@@ -42,9 +42,8 @@ def format_identify_summary(info, *, kind: str = "", out=None) -> str:
         lines.append(f"  dropped block {d['block']}: {d['reason']}")
     lines.append(f"  training torque RMSE per joint [N m]: {fmt_vector(info.training_rmse)}")
     if info.rls is not None:
-        r = info.rls
-        lines.append(f"  RLS a-priori RMSE per joint [N m]:     {fmt_vector(r.apriori_rmse)}  "
-                     f"(lam {r.lam:.6g}, updated on {100 * r.update_fraction:.1f} % of samples)")
+        lines.append(f"  RLS a-priori RMSE per joint [N m]:     {fmt_vector(info.rls.apriori_rmse)}  (lam "
+                     f"{info.rls.lam:.6g}, updated on {100 * info.rls.update_fraction:.1f} % of samples)")
     if info.batch is not None:
         b = info.batch
         margins = ", ".join(f"{k}: {v:.3g}" for k, v in b.constraint_margins.items())
