@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mfid.simulation import collect, run_scenario
+from mfid.evaluation import evaluate
 from mfid.export import export_urdf
-from mfid.identification import identify
-from mfid.signals import prepare
+from mfid.identification import FitInfo, identify
 from mfid.models import ExtrapolationWarning
-from mfid.text import format_collect_summary
 from mfid.robots import load_robot
-from mfid.evaluation import validate
+from mfid.signals import prepare
+from mfid.simulation import collect, run_scenario
+from mfid.text import format_demo
 
 __all__ = ["run_demo", "DEMO_FITS"]
 
@@ -94,7 +94,7 @@ def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict
                           noise_tau=0.01)
     summary.out = str(ds.write(out / "planar2_excite.parquet"))
     train, test = ds.split(0.7)
-    rows, preds, fits = [], {}, {}
+    preds, fits, scores = {}, {}, {}
     q, qd, qdd, tau = prepare(test)[:4]
     for label, method, basis in DEMO_FITS:
         kw = {"basis": basis} if basis else {"robot": robot}
@@ -103,37 +103,15 @@ def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict
         path = model.save(out / f"{stem}.json")
         if method == "physical":
             export_urdf(model, out / "planar2_identified.urdf")
-        v = validate(model, test, robot)
+        v = evaluate(model, test, robot)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
             preds[label] = model.inverse_dynamics(q, qd, qdd)
-        fits[label] = {"model": str(path), "validation": v, "info": model.info}
-        rows.append((label, model.info["parameters"], v["torque_nrmse"], v["ground_truth"], v["consistency"],
-                     model.info["fit_time_s"]))
+        fits[label] = {"model": str(path), "validation": v.to_dict(), "info": model.info}
+        scores[label] = (FitInfo.from_dict(model.info), v)
     fig = out / "demo_torques.png"
     _figure(fig, test.t[: q.shape[0]], tau, preds)
-    lines = ["mfid demo: planar2, the paper's 2-link arm (Table I)", "",
-             "1. control, scenario paper-b (task-space line, disturbance from t = 5 s, 10 s)",
-             f"{'controller':<28} {'RMSE after 1 s [mm]':>20} {'max error [mm]':>15} {'Jacobian error':>15}"
-             f" {'us per step':>12}"]
-    for label, run in runs.items():
-        sm = run.summary
-        jerr = sm.get("jacobian_error_median")
-        lines.append(f"{label:<28} {1e3 * sm['tracking_rmse_total_after_warmup']:>20.3f} "
-                     f"{1e3 * sm['tracking_max_error']:>15.3f} "
-                     f"{'-' if jerr is None else f'{100 * jerr:.2f} %':>15} {1e6 * sm['seconds_per_step']:>12.0f}")
-    lines += ["", "2. collect", format_collect_summary(summary), "",
-              f"3. identify on the first 70 % ({train.N} samples), validate on the last 30 % ({test.N} samples)",
-              "", f"{'model':<28} {'p':>3}  {'held-out NRMSE':>16}  {'M err':>7} {'C qd err':>8} {'G err':>7}"
-              f"  {'M > 0':>6}  {'skew':>8}  {'fit [s]':>7}"]
-    for label, p, nrmse, gt, cons, fit_s in rows:
-        lines.append(f"{label:<28} {p:>3}  {'/'.join(f'{x:.3f}' for x in nrmse):>16}  {gt['M_error']:>7.3f} "
-                     f"{gt['Cqd_error']:>8.3f} {gt['G_error']:>7.3f}  {100 * cons['M_positive_definite_fraction']:>5.0f}%"
-                     f"  {cons['skew_residual']:>8.1e}  {fit_s:>7.2f}")
-    lines += ["", "NRMSE: torque RMSE / RMS per joint; errors of M, C qd, G relative to Pinocchio's at the held-out "
-              "states;", "M > 0: held-out states with M positive definite; skew: ||N + N^T|| / ||dM/dt||, N = dM/dt - 2C.",
-              "", f"4. wrote the models (JSON; URDF of the physical one), the dataset and the figures {path_fig.name}, "
-              f"{fig.name} to {out}/",
-              f"done in {time.perf_counter() - t_start:.1f} s"]
+    text = format_demo({label: run.summary for label, run in runs.items()}, summary, scores, train.N, test.N,
+                       [path_fig, fig], out, time.perf_counter() - t_start)
     return {"control": {label: run.summary for label, run in runs.items()}, "collect": summary.to_dict(), "fits": fits,
-            "figures": [str(path_fig), str(fig)], "text": "\n".join(lines)}
+            "figures": [str(path_fig), str(fig)], "text": text}

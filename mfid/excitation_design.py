@@ -19,6 +19,7 @@ from scipy.optimize import minimize
 from mfid.control.excitation import FourierTrajectory, random_fourier_trajectory
 from mfid.errors import MfidError
 from mfid.regressors import PhysicalRegressor, base_parameters
+from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.robots import Robot
 
 __all__ = ["optimize_excitation", "excitation_criterion"]
@@ -109,7 +110,7 @@ def optimize_excitation(
     margin: float = 0.9,
     velocity_limit=None,
     acceleration_limit=None,
-    friction=("viscous", "coulomb", "offset"),
+    friction=DEFAULT_FRICTION,
     criterion: str = "cond",
     seed: int = 0,
 ):

@@ -7,7 +7,7 @@ from __future__ import annotations
 from mfid.io.files import json_text
 
 __all__ = ["fmt_vector", "format_identify_summary", "format_validation", "format_collect_summary",
-           "format_summary", "format_robots", "format_export", "DATASET_UNITS"]
+           "format_summary", "format_robots", "format_export", "format_demo", "DATASET_UNITS"]
 
 #: units of the dataset blocks, as `mfid inspect` prints them
 DATASET_UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N m",
@@ -215,4 +215,46 @@ def format_export(result: dict) -> str:
     lines = [f"wrote {result['out']}"]
     if result.get("sidecar"):
         lines.append(f"wrote {result['sidecar']} (offsets, armature, Coulomb width, gravity: URDF has no place for them)")
+    return "\n".join(lines)
+
+
+def format_demo(control: dict, collection, fits: dict, train_samples: int, test_samples: int, figures, out_dir,
+                seconds: float) -> str:
+    """The report of `mfid demo`.
+
+    Parameters
+    ----------
+    control : controller label -> closed-loop summary (:func:`mfid.simulation.run_scenario`'s ``summary``).
+    collection : :class:`mfid.simulation.Collection` of the excitation log.
+    fits : model label -> (:class:`mfid.identification.FitInfo`, :class:`mfid.evaluation.Validation` on the
+        held-out part).
+    train_samples, test_samples : samples of the two parts of the log.
+    figures : paths of the figures written.
+    out_dir : the output folder.
+    seconds : run time of the demo [s].
+    """
+    lines = ["mfid demo: planar2, the paper's 2-link arm (Table I)", "",
+             "1. control, scenario paper-b (task-space line, disturbance from t = 5 s, 10 s)",
+             f"{'controller':<28} {'RMSE after 1 s [mm]':>20} {'max error [mm]':>15} {'Jacobian error':>15}"
+             f" {'us per step':>12}"]
+    for label, sm in control.items():
+        jerr = sm.get("jacobian_error_median")
+        lines.append(f"{label:<28} {1e3 * sm['tracking_rmse_total_after_warmup']:>20.3f} "
+                     f"{1e3 * sm['tracking_max_error']:>15.3f} "
+                     f"{'-' if jerr is None else f'{100 * jerr:.2f} %':>15} {1e6 * sm['seconds_per_step']:>12.0f}")
+    lines += ["", "2. collect", format_collect_summary(collection), "",
+              f"3. identify on the first 70 % ({train_samples} samples), validate on the last 30 % ({test_samples} "
+              "samples)", "", f"{'model':<28} {'p':>3}  {'held-out NRMSE':>16}  {'M err':>7} {'C qd err':>8} "
+              f"{'G err':>7}  {'M > 0':>6}  {'skew':>8}  {'fit [s]':>7}"]
+    for label, (info, v) in fits.items():
+        gt, cons = v.ground_truth, v.consistency
+        lines.append(f"{label:<28} {info.parameters:>3}  {'/'.join(f'{x:.3f}' for x in v.torque_nrmse):>16}  "
+                     f"{gt.M_error:>7.3f} {gt.Cqd_error:>8.3f} {gt.G_error:>7.3f}  "
+                     f"{100 * cons.M_positive_definite_fraction:>5.0f}%  {cons.skew_residual:>8.1e}  "
+                     f"{info.fit_time_s:>7.2f}")
+    names = ", ".join(getattr(f, "name", str(f)) for f in figures)
+    lines += ["", "NRMSE: torque RMSE / RMS per joint; errors of M, C qd, G relative to Pinocchio's at the held-out "
+              "states;", "M > 0: held-out states with M positive definite; skew: ||N + N^T|| / ||dM/dt||, N = dM/dt - 2C.",
+              "", f"4. wrote the models (JSON; URDF of the physical one), the dataset and the figures {names} "
+              f"to {out_dir}/", f"done in {seconds:.1f} s"]
     return "\n".join(lines)

@@ -30,6 +30,7 @@ import pinocchio as pin
 
 from mfid.estimators.physical import OrdinaryLeastSquares, PhysicallyConsistentLeastSquares, WeightedLeastSquares
 from mfid.regressors import PhysicalRegressor, base_parameters
+from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.robots import load_robot
 
 from _common import add_output_arguments, blas_threads, markdown_table, output_name, write_result
@@ -87,7 +88,7 @@ def main(argv=None) -> str:
     N = 10_000 if args.quick else args.samples
     repeats = 1 if args.quick else max(1, args.repeats)
     robot = load_robot("panda")
-    reg = PhysicalRegressor(robot, friction=("viscous", "coulomb", "offset"))
+    reg = PhysicalRegressor(robot, friction=DEFAULT_FRICTION)
     rng = np.random.default_rng(args.seed)
     q, qd, qdd = robot.random_states(N, rng)
     tau = robot.inverse_dynamics(q, qd, qdd) + NOISE_TAU * rng.standard_normal((N, robot.n))

@@ -29,14 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mfid.simulation import collect
 from mfid.control import random_fourier_trajectory
+from mfid.evaluation import validate
 from mfid.export import export_urdf
 from mfid.identification import identify
-from mfid.signals import prepare
 from mfid.plant import Noise, Plant
 from mfid.robots import load_robot
-from mfid.evaluation import validate
+from mfid.signals import prepare
+from mfid.simulation import collect
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name, vec, write_result)

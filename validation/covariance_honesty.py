@@ -19,10 +19,10 @@ import time
 
 import numpy as np
 
-from mfid.simulation import collect
+from mfid.evaluation import validate
 from mfid.identification import identify
 from mfid.robots import load_robot
-from mfid.evaluation import validate
+from mfid.simulation import collect
 
 from _common import add_output_arguments, footer, blas_threads, markdown_table, output_name, write_result
 

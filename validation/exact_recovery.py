@@ -27,14 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mfid.simulation import collect
 from mfid.estimators.physical import PhysicallyConsistentLeastSquares
+from mfid.evaluation import validate
 from mfid.export import export_urdf
 from mfid.identification import identify
 from mfid.io import Dataset
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.robots import load_robot
-from mfid.evaluation import validate
+from mfid.simulation import collect
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name,

@@ -16,8 +16,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from mfid.simulation import run_scenario
 from mfid.plant import Noise
+from mfid.simulation import run_scenario
 
 from _common import add_output_arguments, footer, markdown_table, output_name, write_result
 

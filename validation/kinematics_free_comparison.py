@@ -18,13 +18,13 @@ import warnings
 
 import numpy as np
 
-from mfid.simulation import collect
 from mfid.estimators.batch import least_squares
 from mfid.identification import identify
-from mfid.signals import prepare
 from mfid.models import ExtrapolationWarning
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.robots import load_robot
+from mfid.signals import prepare
+from mfid.simulation import collect
 
 from _common import markdown_table, write_result
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from mfid.estimators.physical import OrdinaryLeastSquares, WeightedLeastSquares, monte_carlo_efficiency
 from mfid.regressors import PhysicalRegressor, base_parameters
+from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.robots import load_robot
 
 from _common import add_output_arguments, blas_threads, figure_path, markdown_table, output_name, write_result
@@ -41,7 +42,7 @@ TARGET_EFFICIENCY = 0.9
 
 def run(n_states: int, n_trials: int, seed: int = 0) -> dict:
     robot = load_robot("ur5")
-    reg = PhysicalRegressor(robot, friction=("viscous", "coulomb", "offset"))
+    reg = PhysicalRegressor(robot, friction=DEFAULT_FRICTION)
     base = base_parameters(reg, n_states=500, seed=seed)
     q, qd, qdd = robot.random_states(n_states, np.random.default_rng(seed + 1))
     Y = reg.regressor(q, qd, qdd)

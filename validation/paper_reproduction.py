@@ -23,7 +23,6 @@ import time
 
 import numpy as np
 
-from mfid.simulation import inverse_kinematics, run_scenario
 from mfid.control.mfctc import ForgettingRLS
 from mfid.control.scenarios import get_scenario, make_controller
 from mfid.errors import MfidError
@@ -31,6 +30,7 @@ from mfid.estimators.rls import RecursiveLeastSquares
 from mfid.plant import Plant
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 from mfid.robots import load_robot
+from mfid.simulation import inverse_kinematics, run_scenario
 
 from _common import add_output_arguments, blas_threads, figure_path, markdown_table, output_name, write_result
 

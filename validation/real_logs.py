@@ -36,16 +36,16 @@ from pathlib import Path
 
 import numpy as np
 
+from mfid.estimators.batch import least_squares
+from mfid.evaluation import validate
 from mfid.export import export_urdf
 from mfid.identification import identify
-from mfid.signals import prepare
 from mfid.io import read_dataset
 from mfid.models import ExtrapolationWarning
 from mfid.regressors import DynamicsInformedRegressor
-from mfid.estimators.batch import least_squares
 from mfid.robots import load_robot
-from mfid.signals import accelerations
-from mfid.evaluation import validate
+from mfid.signals import QDD_CUTOFF_HZ, accelerations, prepare
+from mfid.signals.preprocess import TRIM_TIME_CONSTANTS
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name, shared, vec, write_result)
@@ -62,7 +62,8 @@ PUBLISHED_SAME_DATA_WHOLE = np.array([0.483, 0.755, 0.468, 0.493, 0.159, 0.143, 
 PUBLISHED_TABLE_IV = np.array([0.638, 1.014, 0.771, 0.650, 0.418, 0.201, 0.163])
 #: GPML Table 2.1, SARCOS joint 1, standardized MSE (training on the 44,484-row file)
 GPML_SMSE = {"linear regression": 0.075, "rigid-body dynamics": 0.104, "LWPR": 0.040, "Gaussian process": 0.011}
-PANDA_CUTOFF_HZ = 10.0
+#: the Panda log's qdd filter: the toolkit's default cutoff
+PANDA_CUTOFF_HZ = QDD_CUTOFF_HZ
 UR10_DT = 0.008
 UR10_CUTOFF_HZ = 5.0
 SPLIT = 0.7
@@ -88,7 +89,7 @@ def panda(quick: bool, progress: Progress) -> dict:
     dt = float(np.median(np.diff(t)))
     qdd, how = accelerations(raw.qd, t, cutoff_hz=PANDA_CUTOFF_HZ)
     full = raw.with_columns(qdd=qdd)
-    trim = int(np.ceil(4.0 / PANDA_CUTOFF_HZ / dt))  # filter edge transient at the start of the log
+    trim = int(np.ceil(TRIM_TIME_CONSTANTS / PANDA_CUTOFF_HZ / dt))  # filter edge transient at the start of the log
     train, test = full.split(SPLIT)
     train = train.slice(trim, None)
     methods = [("OLS", "ols", {}), ("WLS", "wls", {}), ("physically consistent", "physical", {}),

@@ -28,11 +28,11 @@ import traceback
 
 import numpy as np
 
-from mfid.simulation import collect
 from mfid.errors import MfidError
+from mfid.evaluation import validate
 from mfid.identification import identify
 from mfid.robots import load_robot
-from mfid.evaluation import validate
+from mfid.simulation import collect
 
 from _common import (Progress, add_output_arguments, bar_chart, blas_threads, figure_path, markdown_table,
                      output_name, write_result)
