@@ -19,7 +19,7 @@ if str(VALIDATION_DIR) not in sys.path:
 
 
 def _load(name: str):
-    """Import validation/<name>.py under a private module name (no clash with mfid.report etc.)."""
+    """Import validation/<name>.py under a private module name (no clash with mfid modules of the same name)."""
     spec = importlib.util.spec_from_file_location(f"_validation_{name}", VALIDATION_DIR / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
