@@ -1,0 +1,63 @@
+"""One entry point for every export format, and the check that refuses models not worth exporting."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mfid.errors import ModelError
+from mfid.export.c_header import export_c
+from mfid.export.document import export_json
+from mfid.export.mjcf import export_mjcf
+from mfid.export.urdf import export_urdf
+from mfid.models import Model, PhysicalModel
+
+__all__ = ["FORMATS", "export_model"]
+
+#: export format -> one-line description (the CLI's --format choices and help)
+FORMATS = {
+    "json": "consumer document (any model): kinematics, inertials about the CoM, friction, units, provenance",
+    "urdf": "physical, consistent: URDF with the identified inertials and <dynamics>, plus <file>.friction.json",
+    "mjcf": "physical, consistent: MuJoCo MJCF with inertials, armature, damping and frictionloss",
+    "c": "physical or dynamics-informed: dependency-free C99 header (inverse dynamics, M, C qd, G)",
+}
+
+_WRITERS = {"json": export_json, "urdf": export_urdf, "mjcf": export_mjcf, "c": export_c}
+
+
+def _parameters(model: Model) -> tuple[np.ndarray, list[str]]:
+    if isinstance(model, PhysicalModel):
+        return model.parameters, model.parameter_names
+    return np.asarray(model.theta, dtype=float), list(model.regressor.parameter_names)
+
+
+def _check_exportable(model: Model) -> None:
+    """Refuse to export a model a controller should not use (ModelError saying why; force=True skips this).
+
+    Today: NaN or infinite parameters, and a physical model whose links are all massless and inertia-free
+    (every inertial parameter zero).
+    """
+    values, names = _parameters(model)
+    bad = np.flatnonzero(~np.isfinite(values))
+    override = "pass force=True (mfid export --force) to export it anyway"
+    if bad.size:
+        shown = ", ".join(names[i] for i in bad[:5]) + (f" and {bad.size - 5} more" if bad.size > 5 else "")
+        raise ModelError(f"the model has {bad.size} NaN or infinite parameters ({shown}): it would make a "
+                         f"controller output NaN; identify again, or {override}")
+    if isinstance(model, PhysicalModel) and not np.any(model.link_parameters):
+        raise ModelError(f"every link of the physical model is massless (all inertial parameters are zero): it "
+                         f"predicts no inertia and no gravity; identify again, or {override}")
+
+
+def export_model(model: Model, path, fmt: str = "json", *, force: bool = False) -> Path:
+    """Write `model` in format `fmt` (a key of FORMATS) to `path`; returns the path written.
+
+    Unless `force`, refuses models that fail :func:`_check_exportable`.  Raises ModelError for an unknown
+    format, a refused model, a format the model kind does not support, or a bad output path.
+    """
+    if fmt not in FORMATS:
+        raise ModelError(f"unknown export format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    if not force:
+        _check_exportable(model)
+    return _WRITERS[fmt](model, path)

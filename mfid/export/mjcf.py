@@ -1,0 +1,94 @@
+"""MJCF (MuJoCo) export of physical models.
+
+The body tree is the robot's kinematics from Pinocchio (:func:`mfid.export.tree.body_tree`): one MuJoCo
+body per moving joint, placed at the joint's frame (``pos``, ``quat`` = Pinocchio's joint placement), with
+a ``hinge`` or ``slide`` joint at the body origin about the same axis, and the identified inertial as
+``<inertial pos=com mass diaginertia quat>`` (principal moments and axes of the inertia about the centre
+of mass, computed with numpy so MuJoCo does not re-diagonalise).  Fixed links are merged into the body
+that carries them, as in the identified model.  No geoms are written (add meshes for display).
+
+What MuJoCo can represent of ``tau = M qdd + C qd + G + fv qd + fc tanh(qd / w) + offset + armature qdd``:
+
+- M, C qd, G: exactly (``mj_fullM``, ``qfrc_bias = C qd + G``), with the world gravity in ``<option>``.
+- armature -> joint ``armature`` (added to M's diagonal), exactly.
+- viscous fv -> joint ``damping`` (a passive force ``-fv qd``), exactly.
+- Coulomb fc -> joint ``frictionloss``: MuJoCo's dry friction is a soft constraint solved with the other
+  constraints, saturating at fc; it is not the smoothed ``fc tanh(qd / w)`` of the model (both give
+  ``fc sign(qd)`` well above w; near zero velocity MuJoCo's depends on its solver settings).
+- the constant offset: not representable (no constant generalised force in an MJCF model); it is written
+  as ``<custom><numeric name="mfid_offset">`` (with ``mfid_coulomb_width``) for the user to add through
+  ``data.qfrc_applied``.
+
+Joint limits become ``range`` (``limited`` by MuJoCo's autolimits); continuous joints get none.  The
+integrator is ``implicitfast`` (stable with damping); it does not change ``mj_inverse``.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from mfid.export._files import format_float, write_texts
+from mfid.export.tree import Body, body_tree, quaternion_wxyz
+from mfid.export.urdf import require_consistent
+from mfid.models import PhysicalModel
+
+__all__ = ["export_mjcf", "mjcf_text"]
+
+
+def _vec(x) -> str:
+    return " ".join(format_float(v) for v in np.asarray(x, dtype=float).ravel())
+
+
+def _principal(inertia_com: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Principal moments (3,) >= 0 and the rotation (3, 3, det +1) whose columns are the principal axes."""
+    moments, axes = np.linalg.eigh(0.5 * (inertia_com + inertia_com.T))
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] = -axes[:, 2]
+    return np.maximum(moments, 0.0), axes
+
+
+def _body_element(parent: ET.Element, b: Body, friction: dict, k: int) -> ET.Element:
+    el = ET.SubElement(parent, "body", name=b.link, pos=_vec(b.translation), quat=_vec(quaternion_wxyz(b.rotation)))
+    moments, axes = _principal(b.inertia_com)
+    ET.SubElement(el, "inertial", pos=_vec(b.com), mass=format_float(b.mass), diaginertia=_vec(moments),
+                  quat=_vec(quaternion_wxyz(axes)))
+    attrs = {"name": b.joint, "type": "hinge" if b.kind == "revolute" else "slide", "pos": "0 0 0",
+             "axis": _vec(b.axis), "armature": format_float(friction["armature"][k]),
+             "damping": format_float(friction["fv"][k]), "frictionloss": format_float(friction["fc"][k])}
+    if np.isfinite(b.lower) and np.isfinite(b.upper):
+        attrs["range"] = _vec([b.lower, b.upper])
+    ET.SubElement(el, "joint", **attrs)
+    return el
+
+
+def mjcf_text(model: PhysicalModel) -> str:
+    """The MJCF document of a physical model (see the module docstring)."""
+    bodies = body_tree(model)
+    friction = model.friction
+    root = ET.Element("mujoco", model=f"{model.robot.name}_identified")
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="false")
+    ET.SubElement(root, "option", gravity=_vec(model.robot.gravity_vector), integrator="implicitfast")
+    custom = ET.SubElement(root, "custom")
+    ET.SubElement(custom, "numeric", name="mfid_offset", data=_vec(friction["offset"]))
+    ET.SubElement(custom, "numeric", name="mfid_coulomb_width", data=format_float(model.coulomb_width))
+    ET.SubElement(custom, "text", name="mfid_note", data=(
+        "identified by mfid; add mfid_offset [N m] per joint through qfrc_applied; frictionloss is MuJoCo's "
+        "dry friction, the model's Coulomb term is fc tanh(qd / mfid_coulomb_width)"))
+    elements: list[ET.Element] = []
+    world = ET.SubElement(root, "worldbody")
+    for k, b in enumerate(bodies):
+        elements.append(_body_element(world if b.parent < 0 else elements[b.parent], b, friction, k))
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def export_mjcf(model: PhysicalModel, path) -> Path:
+    """Write the physical model as an MJCF file; returns the path.
+
+    Raises ModelError for models that are not physical or not physically consistent (MuJoCo needs positive
+    masses and inertias), for a directory, a missing folder, or the model's own source URDF."""
+    require_consistent(model, "mjcf")
+    return write_texts(model, (path, mjcf_text(model)))[0]
