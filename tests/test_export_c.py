@@ -8,39 +8,14 @@ import numpy as np
 import pytest
 
 import mfid
+from _export_models import dynamics_informed_model, physical_model, rel
 from mfid.export import export_model
-from mfid.models import DynamicsInformedModel, PhysicalModel
-from mfid.models.physical import FRICTION_BLOCKS
-from mfid.regressors import DynamicsInformedRegressor
-from mfid.regressors.free_coriolis import FreeCoriolisRegressor
-from mfid.regressors.physical import INERTIAL_NAMES
 
 C_TOL = 1e-12  # relative (2-norm over the batch): compiled header vs the Python model, rounding only
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Werror", "-pedantic"]
 N_STATES = 25
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler (cc)")
-
-
-def physical_model(name, seed=0):
-    """A physical model of `name`: URDF inertials scaled by 1 +- 20 % (so the header must use the model's
-    parameters, not the URDF's) and random friction and armature."""
-    robot = mfid.load_robot(name)
-    rng = np.random.default_rng(seed)
-    n = robot.n
-    names = [f"link{i + 1}.{k}" for i in range(n) for k in INERTIAL_NAMES]
-    names += [f"{b}[{j + 1}]" for b in FRICTION_BLOCKS for j in range(n)]
-    inertial = robot.inertial_parameters() * rng.uniform(0.8, 1.2, 10 * n)
-    friction = np.concatenate([rng.uniform(0.1, 1, n), rng.uniform(0.1, 1, n), rng.uniform(-1, 1, n),
-                               rng.uniform(0.01, 0.1, n)])
-    return PhysicalModel(robot, np.concatenate([inertial, friction]), names)
-
-
-def dynamics_informed_model(basis, n=3, seed=0, free_c=False):
-    cls = FreeCoriolisRegressor if free_c else DynamicsInformedRegressor
-    reg = cls(n, basis, coulomb=True, offset=True)
-    theta = np.random.default_rng(seed).standard_normal(reg.p)
-    return DynamicsInformedModel(reg, theta)
 
 
 class Compiled:
@@ -76,23 +51,19 @@ class Compiled:
                          for row in zip(*arrays)])
 
 
-def _rel(a, b):
-    return np.linalg.norm(a - b) / np.linalg.norm(b)
-
-
 def _compare(model, lib, q, qd, qdd):
     n = model.n
     errs = {
-        "tau": _rel(lib.batch("mfid_inverse_dynamics", q, qd, qdd, shape=(n,)), model.inverse_dynamics(q, qd, qdd)),
-        "M": _rel(lib.batch("mfid_mass_matrix", q, shape=(n, n)), model.mass_matrix(q)),
-        "c": _rel(lib.batch("mfid_coriolis", q, qd, shape=(n,)),
+        "tau": rel(lib.batch("mfid_inverse_dynamics", q, qd, qdd, shape=(n,)), model.inverse_dynamics(q, qd, qdd)),
+        "M": rel(lib.batch("mfid_mass_matrix", q, shape=(n, n)), model.mass_matrix(q)),
+        "c": rel(lib.batch("mfid_coriolis", q, qd, shape=(n,)),
                   np.einsum("nij,nj->ni", model.coriolis_matrix(q, qd), qd)),
-        "g": _rel(lib.batch("mfid_gravity", q, shape=(n,)), model.gravity(q)),
+        "g": rel(lib.batch("mfid_gravity", q, shape=(n,)), model.gravity(q)),
     }
     assert max(errs.values()) < C_TOL, errs
 
 
-@pytest.mark.parametrize("name", ["planar2", "ur5"])
+@pytest.mark.parametrize("name", ["planar2", "ur5", "kinova", "panda"])  # kinova: continuous joints
 def test_physical_header_matches_the_model(name, tmp_path):
     model = physical_model(name)
     lib = Compiled(model, tmp_path)

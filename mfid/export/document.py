@@ -43,7 +43,10 @@ def _physical(model: PhysicalModel) -> dict:
     bodies = body_tree(model)
     f = model.friction
     robot = model.robot
-    eig = model.pseudo_inertia_eigenvalues().min(axis=1)
+    try:
+        eig = model.pseudo_inertia_eigenvalues().min(axis=1)
+    except np.linalg.LinAlgError:  # non-finite parameters, exported with force=True
+        eig = np.full(len(bodies), np.nan)
     joints = []
     for k, b in enumerate(bodies):
         joints.append({
@@ -65,8 +68,9 @@ def _physical(model: PhysicalModel) -> dict:
            "joints": joints}
     base = model.base or {}
     if base.get("names") is not None and base.get("base_parameters") is not None:
-        cov = base.get("covariance")
-        std = np.sqrt(np.clip(np.diag(np.asarray(cov, float)), 0, None)) if cov is not None else None
+        std = base.get("std")
+        if std is None and base.get("covariance") is not None:
+            std = np.sqrt(np.clip(np.diag(np.asarray(base["covariance"], dtype=float)), 0.0, None))
         out["base_parameters"] = [{"name": nm, "value": v, "std": None if std is None else std[i]}
                                   for i, (nm, v) in enumerate(zip(base["names"], base["base_parameters"]))]
     return out

@@ -12,9 +12,10 @@ What MuJoCo can represent of ``tau = M qdd + C qd + G + fv qd + fc tanh(qd / w) 
 - M, C qd, G: exactly (``mj_fullM``, ``qfrc_bias = C qd + G``), with the world gravity in ``<option>``.
 - armature -> joint ``armature`` (added to M's diagonal), exactly.
 - viscous fv -> joint ``damping`` (a passive force ``-fv qd``), exactly.
-- Coulomb fc -> joint ``frictionloss``: MuJoCo's dry friction is a soft constraint solved with the other
-  constraints, saturating at fc; it is not the smoothed ``fc tanh(qd / w)`` of the model (both give
-  ``fc sign(qd)`` well above w; near zero velocity MuJoCo's depends on its solver settings).
+- Coulomb fc -> joint ``frictionloss``: MuJoCo's dry friction is a constraint solved with the other
+  constraints, not the smoothed ``fc tanh(qd / w)`` of the model.  In ``mj_inverse`` it is ``fc sign(qd)``
+  except very near qd = 0 (there it depends on qacc and the solver settings), so the two agree for
+  ``|qd| >> w`` and differ by up to fc for ``|qd| < w`` (tanh(0.5) = 0.46 at qd = w / 2).
 - the constant offset: not representable (no constant generalised force in an MJCF model); it is written
   as ``<custom><numeric name="mfid_offset">`` (with ``mfid_coulomb_width``) for the user to add through
   ``data.qfrc_applied``.
