@@ -5,7 +5,8 @@ import pytest
 
 import mfid
 from _export_models import dynamics_informed_model, physical_model, rel
-from mfid.export import export_model
+from mfid.export import export_model, load_urdf
+from mfid.models import PhysicalModel
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -70,3 +71,18 @@ def test_only_consistent_physical_models_export_to_mjcf(tmp_path):
     with pytest.raises(mfid.ModelError, match="only physical models export to MJCF"):
         export_model(dynamics_informed_model("linear"), tmp_path / "x.xml", "mjcf")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_nearly_massless_link_is_refused_for_mujoco_but_exports_elsewhere(tmp_path):
+    """A consistent model may have a (nearly) massless link (the LMI fit without prior gives 0 kg on real
+    data); MuJoCo rejects it, so the MJCF export says so; URDF keeps it exactly."""
+    model = physical_model("ur5")
+    p = model.parameters.copy()
+    p[20:30] *= 1e-17  # link 3: about 4e-17 kg, still a consistent body
+    light = PhysicalModel(model.robot, p, model.parameter_names)
+    with pytest.raises(mfid.ModelError, match="links forearm_link have a mass or principal inertia.*MuJoCo"):
+        export_model(light, tmp_path / "x.xml", "mjcf")
+    q, qd, qdd = model.robot.random_states(10, np.random.default_rng(3))
+    loaded = load_urdf(export_model(light, tmp_path / "x.urdf", "urdf"))
+    assert rel(loaded.inverse_dynamics(q, qd, qdd), light.inverse_dynamics(q, qd, qdd)) < 1e-10
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["x.urdf", "x.urdf.friction.json"]

@@ -31,12 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
+from mfid.errors import ModelError
 from mfid.export._files import format_float, write_texts
 from mfid.export.tree import Body, body_tree, quaternion_wxyz
 from mfid.export.urdf import require_consistent
 from mfid.models import PhysicalModel
 
-__all__ = ["export_mjcf", "mjcf_text"]
+__all__ = ["export_mjcf", "mjcf_text", "MUJOCO_MINVAL"]
+
+#: MuJoCo's mjMINVAL: it rejects moving bodies whose mass or principal inertia is not above it
+MUJOCO_MINVAL = 1e-15
 
 
 def _vec(x) -> str:
@@ -65,9 +69,20 @@ def _body_element(parent: ET.Element, b: Body, friction: dict, k: int) -> ET.Ele
     return el
 
 
+def _check_masses(bodies: list[Body]) -> None:
+    small = [b.link for b in bodies if b.mass <= MUJOCO_MINVAL or _principal(b.inertia_com)[0].min() <= MUJOCO_MINVAL]
+    if small:
+        raise ModelError(f"links {', '.join(small)} have a mass or principal inertia of at most {MUJOCO_MINVAL:g}, "
+                         "which MuJoCo rejects for moving bodies: such a link is not plausible; identify with a "
+                         "prior toward the URDF (prior_weight / --prior-weight), or export to urdf, c or json")
+
+
 def mjcf_text(model: PhysicalModel) -> str:
-    """The MJCF document of a physical model (see the module docstring)."""
+    """The MJCF document of a physical model (see the module docstring).
+
+    Raises ModelError when a link's mass or principal inertia is too small for MuJoCo."""
     bodies = body_tree(model)
+    _check_masses(bodies)
     friction = model.friction
     root = ET.Element("mujoco", model=f"{model.robot.name}_identified")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="false")
@@ -90,6 +105,7 @@ def export_mjcf(model: PhysicalModel, path) -> Path:
     """Write the physical model as an MJCF file; returns the path.
 
     Raises ModelError for models that are not physical or not physically consistent (MuJoCo needs positive
-    masses and inertias), for a directory, a missing folder, or the model's own source URDF."""
+    masses and inertias) or with a link too light for MuJoCo, for a directory, a missing folder, or the
+    model's own source URDF."""
     require_consistent(model, "mjcf")
     return write_texts(model, (path, mjcf_text(model)))[0]

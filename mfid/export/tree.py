@@ -55,6 +55,17 @@ def quaternion_wxyz(R) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
+def _inertial(params: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass, centre of mass and inertia about it from standard parameters; a massless body has its
+    centre of mass at the origin (its first moment must then be zero too for a consistent body)."""
+    mass = float(params[0])
+    if mass == 0.0:
+        p = params
+        return 0.0, np.zeros(3), np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
+    inertia = pin.Inertia.FromDynamicParameters(params)
+    return mass, np.array(inertia.lever), np.array(inertia.inertia)
+
+
 def _link_name(model: pin.Model, j: int) -> str:
     for f in model.frames:
         if f.parentJoint == j and f.type == pin.FrameType.BODY:
@@ -84,7 +95,7 @@ def body_tree(model: PhysicalModel) -> list[Body]:
                              "prismatic joint about one axis: it cannot be exported")
         placement = pm.jointPlacements[j]
         params = np.asarray(model.link_parameters[j - 1], dtype=float)
-        inertia = pin.Inertia.FromDynamicParameters(params)
+        mass, com, inertia_com = _inertial(params)
         v = j - 1
         bodies.append(Body(
             joint=pm.names[j], link=_link_name(pm, j), parent=int(pm.parents[j]) - 1,
@@ -92,5 +103,5 @@ def body_tree(model: PhysicalModel) -> list[Body]:
             kind=kind, axis=axis / np.linalg.norm(axis),
             continuous=kind == "revolute" and not (np.isfinite(robot.lower[v]) and np.isfinite(robot.upper[v])),
             lower=float(robot.lower[v]), upper=float(robot.upper[v]), parameters=params,
-            mass=float(inertia.mass), com=np.array(inertia.lever), inertia_com=np.array(inertia.inertia)))
+            mass=mass, com=com, inertia_com=inertia_com))
     return bodies

@@ -17,11 +17,11 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from mfid.errors import ModelError, RobotError
 from mfid.export._files import format_float as _fmt
 from mfid.export._files import write_texts
+from mfid.export.tree import body_tree
 from mfid.io.files import json_text
 from mfid.models import PhysicalModel, ValidityRegion
 from mfid.models.physical import FRICTION_BLOCKS
@@ -88,18 +88,17 @@ def export_urdf(model: PhysicalModel, path) -> Path:
                 for e in j.findall(tag):
                     j.remove(e)
     fv, fc = model.friction["fv"], model.friction["fc"]
-    for k, jname in enumerate(moving):
+    for k, (jname, body) in enumerate(zip(moving, body_tree(model))):
         j = joints[jname]
         child = links[j.find("child").get("link")]
         for lname, own in owner.items():
             if own == jname:
                 for e in links[lname].findall("inertial"):
                     links[lname].remove(e)
-        inertia = pin.Inertia.FromDynamicParameters(model.link_parameters[k])
-        I = np.asarray(inertia.inertia)
+        I = body.inertia_com
         el = ET.SubElement(child, "inertial")
-        ET.SubElement(el, "origin", xyz=" ".join(_fmt(c) for c in inertia.lever), rpy="0 0 0")
-        ET.SubElement(el, "mass", value=_fmt(inertia.mass))
+        ET.SubElement(el, "origin", xyz=" ".join(_fmt(c) for c in body.com), rpy="0 0 0")
+        ET.SubElement(el, "mass", value=_fmt(body.mass))
         ET.SubElement(el, "inertia", ixx=_fmt(I[0, 0]), ixy=_fmt(I[0, 1]), ixz=_fmt(I[0, 2]), iyy=_fmt(I[1, 1]),
                       iyz=_fmt(I[1, 2]), izz=_fmt(I[2, 2]))
         for e in j.findall("dynamics"):
