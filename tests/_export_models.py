@@ -26,10 +26,11 @@ def physical_model(name, seed=0, robot=None):
     return PhysicalModel(robot, np.concatenate([inertial, friction]), names, consistent=True)
 
 
-def dynamics_informed_model(basis, n=3, seed=0, free_c=False):
-    """A kinematics-free model with random parameters in every block (Coulomb and offset included)."""
+def dynamics_informed_model(basis, n=3, seed=0, free_c=False, drop_collinear=True):
+    """A kinematics-free model with random parameters in every block (Coulomb and offset requested; the
+    offset, and K for bases holding every q_j, are dropped unless drop_collinear=False)."""
     cls = FreeCoriolisRegressor if free_c else DynamicsInformedRegressor
-    reg = cls(n, basis, coulomb=True, offset=True)
+    reg = cls(n, basis, coulomb=True, offset=True, drop_collinear=drop_collinear)
     return DynamicsInformedModel(reg, np.random.default_rng(seed).standard_normal(reg.p))
 
 

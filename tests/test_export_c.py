@@ -71,11 +71,34 @@ def test_physical_header_matches_the_model(name, tmp_path):
     _compare(model, lib, q, qd, qdd)
 
 
+def test_inconsistent_physical_model_header(tmp_path):
+    """The header reproduces whatever parameters the model holds: an OLS-like fit with a negative mass
+    (no URDF or MJCF for it) still gets an exact C header."""
+    model = physical_model("ur5")
+    p = model.parameters.copy()
+    p[10:20] *= -0.5  # link 2: negative mass
+    bad = mfid.models.PhysicalModel(model.robot, p, model.parameter_names)
+    assert bad.pseudo_inertia_eigenvalues().min() < 0
+    lib = Compiled(bad, tmp_path)
+    q, qd, qdd = model.robot.random_states(N_STATES, np.random.default_rng(6))
+    _compare(bad, lib, q, qd, qdd)
+
+
 @pytest.mark.parametrize("basis", ["linear", "poly:2", "poly:3", "trig:2"])
 def test_dynamics_informed_header_matches_the_model(basis, tmp_path):
     model = dynamics_informed_model(basis)
     lib = Compiled(model, tmp_path)
     rng = np.random.default_rng(2)
+    q, qd, qdd = (rng.uniform(-2, 2, (N_STATES, model.n)) for _ in range(3))
+    _compare(model, lib, q, qd, qdd)
+
+
+def test_header_with_every_block(tmp_path):
+    """drop_collinear=False keeps K and the offset beside a basis holding q_j and 1: every block is written."""
+    model = dynamics_informed_model("poly:2", drop_collinear=False)
+    assert set(model.parameters) == {"M", "D", "K", "G", "coulomb", "offset"}
+    lib = Compiled(model, tmp_path)
+    rng = np.random.default_rng(5)
     q, qd, qdd = (rng.uniform(-2, 2, (N_STATES, model.n)) for _ in range(3))
     _compare(model, lib, q, qd, qdd)
 
@@ -97,5 +120,6 @@ def test_identified_rls_model_header(tmp_path):
                                   t=np.arange(300) * 1e-3)
     model = mfid.load_model(mfid.identify(ds, "batch").save(tmp_path / "m.json"))
     assert "K" not in model.parameters  # dropped: in the span of G for the linear basis
+    model.info["dataset"] = "/logs/*/run.csv"  # a comment end in the provenance must not break the header
     lib = Compiled(model, tmp_path)
     _compare(model, lib, q[:N_STATES], qd[:N_STATES], qdd[:N_STATES])

@@ -61,14 +61,19 @@ def _array(ctype: str, name: str, values, dims: str) -> str:
     return f"static const {ctype} {name}{dims} = {_initializer(values)};\n"
 
 
+def _comment(text: str) -> str:
+    """Text safe inside a C block comment (no comment start or end, one line)."""
+    return " ".join(str(text).replace("/*", "/ *").replace("*/", "* /").split())
+
+
 def _preamble(model: Model, guard: str, description: str) -> str:
     names = ", ".join(f"{k}: {nm}" for k, nm in enumerate(model.joint_names))
     training = {k: model.info[k] for k in ("method", "samples", "dataset") if k in model.info}
     return (
-        f"/* Identified {model.kind} model of {description}, written by mfid.\n"
-        f" * Joints (index: name): {names}.\n"
+        f"/* Identified {model.kind} model of {_comment(description)}, written by mfid.\n"
+        f" * Joints (index: name): {_comment(names)}.\n"
         " * SI units: q [rad or m], qd [rad/s], qdd [rad/s^2], tau, c, g [N m], M [kg m^2], row-major.\n"
-        f" * Training: {training}.\n"
+        f" * Training: {_comment(training)}.\n"
         " * Dependency-free C99: only <math.h> (link with -lm).  MFID_API defaults to static inline;\n"
         " * #define MFID_API (empty) before including this header for external functions. */\n"
         f"#ifndef {guard}\n#define {guard}\n\n#include <math.h>\n\n"
