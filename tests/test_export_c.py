@@ -123,3 +123,21 @@ def test_identified_rls_model_header(tmp_path):
     model.info["dataset"] = "/logs/*/run.csv"  # a comment end in the provenance must not break the header
     lib = Compiled(model, tmp_path)
     _compare(model, lib, q[:N_STATES], qd[:N_STATES], qdd[:N_STATES])
+
+
+@pytest.mark.parametrize("with_validity", [True, False])
+def test_extrapolating_is_the_validity_region_test(with_validity, tmp_path):
+    model = dynamics_informed_model("linear", n=3)
+    rng = np.random.default_rng(7)
+    if with_validity:
+        train = rng.multivariate_normal([0.2, -0.1, 0.5], [[0.1, 0.05, 0], [0.05, 0.1, 0], [0, 0, 0.02]], 500)
+        model.validity = mfid.models.ValidityRegion.from_states(train)
+    lib = Compiled(model, tmp_path)
+    lib.lib.mfid_extrapolating.restype = ctypes.c_int
+    q = rng.uniform(-1.5, 1.5, (400, 3))
+    got = np.array([lib.lib.mfid_extrapolating(np.ascontiguousarray(x).ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+                    for x in q])
+    expected = model.validity.outside(q).astype(int) if with_validity else np.zeros(len(q), int)
+    assert np.array_equal(got, expected)
+    if with_validity:
+        assert 0 < expected.sum() < len(q)  # both kinds of states were tried

@@ -26,7 +26,8 @@ def _rebuild(doc):
     ids = {}
     for j in doc["joints"]:
         axis = np.array(j["axis"])
-        jm = pin.JointModelRevoluteUnaligned(axis) if j["type"] == "revolute" else pin.JointModelPrismaticUnaligned(axis)
+        revolute = j["type"] == "revolute"
+        jm = pin.JointModelRevoluteUnaligned(axis) if revolute else pin.JointModelPrismaticUnaligned(axis)
         o = j["origin"]
         placement = pin.SE3(np.array(o["rotation"]), np.array(o["translation"]))
         assert np.allclose(pin.Quaternion(*o["quaternion_wxyz"]).toRotationMatrix(), placement.rotation, atol=1e-15)

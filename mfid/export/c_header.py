@@ -9,6 +9,10 @@ in SI units (rad, rad/s, rad/s^2, N m, kg m^2), joints numbered from 0::
     void mfid_coriolis(const double *q, const double *qd, double *c);   /* c = C(q, qd) qd */
     void mfid_gravity(const double *q, double *g);         /* G(q) */
 
+and ``int mfid_extrapolating(const double *q)``: 1 when q lies outside the model's training region (the
+padded box of training ranges or beyond the Mahalanobis bound, as ``ValidityRegion.outside``), else 0
+(always 0 for a model without a validity region).
+
 Every function is ``MFID_API``, by default ``static inline`` (include the header in as many translation
 units as needed); ``#define MFID_API`` (empty) before including it gives external functions, e.g. to
 build a shared library.  Internal names start with ``mfid_k_``.
@@ -31,11 +35,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import chi2
 
 from mfid.errors import ModelError
 from mfid.export._files import write_texts
 from mfid.export.tree import body_tree
 from mfid.models import DynamicsInformedModel, Model, PhysicalModel
+from mfid.models.base import MAHALANOBIS_TAIL, RANGE_PADDING
 
 __all__ = ["export_c", "c_header_text"]
 
@@ -244,7 +250,7 @@ def _physical_text(model: PhysicalModel) -> str:
     for k in ("fv", "fc", "offset", "armature"):
         out += _array("double", f"mfid_k_{k}", f[k], "[MFID_N]")
     out += f"static const double mfid_k_coulomb_width = {_c_float(model.coulomb_width)};\n\n"
-    return out + _CROSS + _RNEA + "\n#endif\n"
+    return out + _CROSS + _RNEA
 
 
 _BASIS = """static inline void mfid_k_basis(const double *q, double *phi, double dphi[MFID_P][MFID_N])
@@ -417,7 +423,43 @@ def _dynamics_informed_text(model: DynamicsInformedModel) -> str:
         out += _array("double", "mfid_k_offset", blocks["offset"], "[MFID_N]")
         rest.append("        s += mfid_k_offset[i];")
     out += "\n" + _BASIS.replace("{tables}", _TABLES[family]) + _DI_MASS + _DI_CORIOLIS[model.variant]
-    return out + _DI_REST.replace("{rest}", "\n".join(rest)) + "\n#endif\n"
+    return out + _DI_REST.replace("{rest}", "\n".join(rest))
+
+
+_EXTRAPOLATING = """
+/* 1 if q is outside the training region: outside [lower, upper] or (q - mean)^T P (q - mean) > limit */
+MFID_API int mfid_extrapolating(const double *q)
+{
+    double d[MFID_N], d2 = 0.0;
+    int i, j;
+    if (!mfid_k_has_validity) return 0;
+    for (i = 0; i < MFID_N; ++i) {
+        if (q[i] < mfid_k_lower[i] || q[i] > mfid_k_upper_q[i]) return 1;
+        d[i] = q[i] - mfid_k_mean[i];
+    }
+    for (i = 0; i < MFID_N; ++i)
+        for (j = 0; j < MFID_N; ++j) d2 += d[i] * mfid_k_precision[i][j] * d[j];
+    return d2 > mfid_k_d2_limit;
+}
+"""
+
+
+def _validity_text(model: Model) -> str:
+    """Tables and function of `mfid_extrapolating`, the same test as ValidityRegion.outside."""
+    v, n = model.validity, model.n
+    if v is None:
+        lower, upper, mean, precision, limit = np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n), np.eye(n), 0.0
+    else:
+        pad = RANGE_PADDING * np.maximum(v.q_max - v.q_min, 1e-3)
+        lower, upper, mean = v.q_min - pad, v.q_max + pad, v.mean
+        precision = np.linalg.inv(v.cov + np.eye(n) * (1e-6 + 1e-3 * np.trace(v.cov) / n))
+        limit = chi2.isf(MAHALANOBIS_TAIL, n)
+    out = f"\n/* training region ({'none' if v is None else f'{v.samples} training states'}) */\n"
+    out += f"static const int mfid_k_has_validity = {int(v is not None)};\n"
+    out += _array("double", "mfid_k_lower", lower, "[MFID_N]") + _array("double", "mfid_k_upper_q", upper, "[MFID_N]")
+    out += _array("double", "mfid_k_mean", mean, "[MFID_N]")
+    out += _array("double", "mfid_k_precision", precision, "[MFID_N][MFID_N]")
+    return out + f"static const double mfid_k_d2_limit = {_c_float(limit)};\n" + _EXTRAPOLATING
 
 
 def c_header_text(model: Model) -> str:
@@ -425,10 +467,12 @@ def c_header_text(model: Model) -> str:
 
     Raises ModelError for other model kinds."""
     if isinstance(model, PhysicalModel):
-        return _physical_text(model)
-    if isinstance(model, DynamicsInformedModel):
-        return _dynamics_informed_text(model)
-    raise ModelError(f"a {model.kind} model has no C export: expected a physical or dynamics-informed model")
+        body = _physical_text(model)
+    elif isinstance(model, DynamicsInformedModel):
+        body = _dynamics_informed_text(model)
+    else:
+        raise ModelError(f"a {model.kind} model has no C export: expected a physical or dynamics-informed model")
+    return body + _validity_text(model) + "\n#endif\n"
 
 
 def export_c(model: Model, path) -> Path:
