@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import mfid
-from _export_models import dynamics_informed_model, physical_model, rel
+from _export_models import dynamics_informed_model, physical_model, prismatic_urdf, rel
 from mfid.export import export_model
 
 C_TOL = 1e-12  # relative (2-norm over the batch): compiled header vs the Python model, rounding only
@@ -68,6 +68,13 @@ def test_physical_header_matches_the_model(name, tmp_path):
     model = physical_model(name)
     lib = Compiled(model, tmp_path)
     q, qd, qdd = model.robot.random_states(N_STATES, np.random.default_rng(1))
+    _compare(model, lib, q, qd, qdd)
+
+
+def test_prismatic_joint_header(tmp_path):
+    model = physical_model("slider", robot=prismatic_urdf(tmp_path))
+    lib = Compiled(model, tmp_path)
+    q, qd, qdd = model.robot.random_states(N_STATES, np.random.default_rng(8))
     _compare(model, lib, q, qd, qdd)
 
 

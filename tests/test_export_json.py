@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import mfid
-from _export_models import dynamics_informed_model, physical_model, rel
+from _export_models import dynamics_informed_model, physical_model, prismatic_urdf, rel
 from mfid.export import export_model
 
 REBUILD_TOL = 1e-12  # relative: Pinocchio model rebuilt from the document alone vs the identified model
@@ -49,9 +49,9 @@ def _rebuild(doc):
     return tau
 
 
-@pytest.mark.parametrize("name", ["planar2", "ur5", "kinova"])
+@pytest.mark.parametrize("name", ["planar2", "ur5", "kinova", "slider"])
 def test_physical_document_rebuilds_the_model(name, tmp_path):
-    model = physical_model(name)
+    model = physical_model(name, robot=prismatic_urdf(tmp_path) if name == "slider" else None)
     doc = _read(export_model(model, tmp_path / "m.json", "json"))
     assert doc["format"] == "mfid-model-export" and doc["kind"] == "physical"
     assert [j["name"] for j in doc["joints"]] == model.joint_names

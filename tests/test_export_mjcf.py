@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import mfid
-from _export_models import dynamics_informed_model, physical_model, rel
+from _export_models import dynamics_informed_model, physical_model, prismatic_urdf, rel
 from mfid.export import export_model, load_urdf
 from mfid.models import PhysicalModel
 
@@ -23,9 +23,9 @@ def _load(model, path):
     return m, mujoco.MjData(m)
 
 
-@pytest.mark.parametrize("name", ["planar2", "ur5", "panda"])
+@pytest.mark.parametrize("name", ["planar2", "ur5", "panda", "kinova", "slider"])  # continuous; prismatic
 def test_mujoco_matches_the_identified_model(name, tmp_path):
-    model = physical_model(name)
+    model = physical_model(name, robot=prismatic_urdf(tmp_path) if name == "slider" else None)
     m, d = _load(model, tmp_path / f"{name}.xml")
     n = model.n
     assert m.nv == n and [m.joint(j).name for j in range(n)] == model.joint_names

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 import mfid
-from _export_models import dynamics_informed_model, physical_model, rel
+from _export_models import dynamics_informed_model, physical_model, prismatic_urdf, rel
 from mfid.export import export_model, export_urdf, friction_sidecar_path, load_friction_sidecar, load_urdf
 from mfid.models import PhysicalModel
 
 LOAD_TOL = 1e-10  # relative: the loaded URDF + sidecar vs the identified model (repr-exact numbers, rounding)
 
 
-@pytest.mark.parametrize("name", ["planar2", "ur5", "panda"])
+@pytest.mark.parametrize("name", ["planar2", "ur5", "panda", "slider"])
 def test_load_urdf_reproduces_the_model(name, tmp_path):
-    model = physical_model(name)
+    model = physical_model(name, robot=prismatic_urdf(tmp_path) if name == "slider" else None)
     path = export_urdf(model, tmp_path / f"{name}_identified.urdf")
     loaded = load_urdf(path)
     assert isinstance(loaded, PhysicalModel) and loaded.joint_names == model.joint_names
@@ -51,6 +51,15 @@ def test_files_are_staged_with_the_umask_and_nothing_else_is_left(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ur5.urdf", "ur5.urdf.friction.json"]
     for p in (path, friction_sidecar_path(path)):
         assert p.stat().st_mode & 0o777 == 0o644
+
+
+def test_sidecar_is_renamed_into_place_before_the_urdf(tmp_path, monkeypatch):
+    import mfid.io.files as files
+
+    renamed, real = [], files.os.replace
+    monkeypatch.setattr(files.os, "replace", lambda src, dst: (renamed.append(Path(dst).name), real(src, dst)))
+    export_urdf(physical_model("planar2"), tmp_path / "p.urdf")
+    assert renamed == ["p.urdf.friction.json", "p.urdf"]
 
 
 def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
