@@ -148,3 +148,22 @@ def test_extrapolating_is_the_validity_region_test(with_validity, tmp_path):
     assert np.array_equal(got, expected)
     if with_validity:
         assert 0 < expected.sum() < len(q)  # both kinds of states were tried
+
+
+@pytest.mark.skipif(shutil.which("c++") is None, reason="needs a C++ compiler (c++)")
+@pytest.mark.parametrize("kind", ["physical", "dynamics-informed"])
+def test_header_compiles_as_cpp(kind, tmp_path):
+    """Controllers are often C++ (ROS): the header compiles warning-free as C++11 too, -Wextra included."""
+    model = physical_model("ur5") if kind == "physical" else dynamics_informed_model("trig:2")
+    export_model(model, tmp_path / "model.h", "c")
+    src = tmp_path / "main.cpp"
+    src.write_text('#include "model.h"\n#include <cstdio>\n'
+                   "int main() { double q[MFID_N] = {0}, M[MFID_N * MFID_N];\n"
+                   '  mfid_mass_matrix(q, M); std::printf("%.17g\\n", M[0]); return mfid_extrapolating(q); }\n')
+    r = subprocess.run(["c++", "-std=c++11", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-o", "main",
+                        str(src)], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    run = subprocess.run([str(tmp_path / "main")], capture_output=True, text=True)
+    assert run.returncode == 0  # no validity region: never extrapolating
+    expected = model.mass_matrix(np.zeros(model.n))[0, 0]
+    assert abs(float(run.stdout) - expected) <= C_TOL * abs(expected)
