@@ -56,11 +56,14 @@ def _c_float(x: float) -> str:
     return text if any(ch in text for ch in ".en") else text + ".0"
 
 
-def _initializer(values) -> str:
+def _initializer(values, depth: int = 0) -> str:
+    """Brace initializer of an array; rows of a 2-D or deeper array on their own lines."""
     a = np.asarray(values)
     if a.ndim == 0:
         return str(int(a)) if np.issubdtype(a.dtype, np.integer) else _c_float(a)
-    return "{" + ", ".join(_initializer(v) for v in a) + "}"
+    sep = ",\n" + "    " * (depth + 1) if a.ndim >= 2 else ", "
+    inner = sep.join(_initializer(v, depth + 1) for v in a)
+    return "{" + ("\n" + "    " * (depth + 1) + inner + "\n" + "    " * depth if a.ndim >= 2 else inner) + "}"
 
 
 def _array(ctype: str, name: str, values, dims: str) -> str:
