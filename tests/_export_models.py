@@ -65,3 +65,10 @@ def prismatic_urdf(folder):
     path = folder / "slider.urdf"
     path.write_text(text)
     return mfid.load_robot(str(path), end_effector="l3")
+
+
+def identify(*args, **kwargs):
+    """``mfid.identify``.  While a submodule ``mfid.identify`` exists, importing it anywhere first replaces
+    the package's lazy attribute by the module (seen in the full suite); take the function either way."""
+    fn = mfid.identify
+    return (fn if callable(fn) else fn.identify)(*args, **kwargs)

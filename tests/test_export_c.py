@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import mfid
-from _export_models import dynamics_informed_model, physical_model, prismatic_urdf, rel
+from _export_models import dynamics_informed_model, identify, physical_model, prismatic_urdf, rel
 from mfid.export import export_model
 
 C_TOL = 1e-12  # relative (2-norm over the batch): compiled header vs the Python model, rounding only
@@ -125,7 +125,7 @@ def test_identified_rls_model_header(tmp_path):
     q, qd, qdd = robot.random_states(300, rng, qd_scale=1.0, qdd_scale=1.0)
     ds = mfid.Dataset.from_arrays(q=q, qd=qd, qdd=qdd, tau=robot.inverse_dynamics(q, qd, qdd),
                                   t=np.arange(300) * 1e-3)
-    model = mfid.load_model(mfid.identify(ds, "batch").save(tmp_path / "m.json"))
+    model = mfid.load_model(identify(ds, "batch").save(tmp_path / "m.json"))
     assert "K" not in model.parameters  # dropped: in the span of G for the linear basis
     model.info["dataset"] = "/logs/*/run.csv"  # a comment end in the provenance must not break the header
     lib = Compiled(model, tmp_path)

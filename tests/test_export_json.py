@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import mfid
-from _export_models import dynamics_informed_model, physical_model, prismatic_urdf, rel
+from _export_models import dynamics_informed_model, identify, physical_model, prismatic_urdf, rel
 from mfid.export import export_model
 
 REBUILD_TOL = 1e-12  # relative: Pinocchio model rebuilt from the document alone vs the identified model
@@ -70,7 +70,7 @@ def test_identified_model_document_has_base_parameters_with_std(tmp_path):
     rng = np.random.default_rng(2)
     q, qd, qdd = robot.random_states(300, rng)
     tau = robot.inverse_dynamics(q, qd, qdd) + 0.01 * rng.standard_normal(q.shape)
-    model = mfid.identify(mfid.Dataset.from_arrays(q=q, qd=qd, qdd=qdd, tau=tau, t=np.arange(300) * 1e-3), "ols",
+    model = identify(mfid.Dataset.from_arrays(q=q, qd=qd, qdd=qdd, tau=tau, t=np.arange(300) * 1e-3), "ols",
                           robot="planar2")
     doc = _read(export_model(model, tmp_path / "m.json", "json"))
     base = doc["base_parameters"]
