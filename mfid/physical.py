@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from mfid.errors import MfidError
-from mfid.estimators.physical import (
+from mfid.estimators import (
     OrdinaryLeastSquares,
     PhysicallyConsistentLeastSquares,
     WeightedLeastSquares,

@@ -14,7 +14,7 @@ import pinocchio as pin
 import pytest
 
 from mfid.errors import DatasetError, ExcitationError, ModelError, SolverError
-from mfid.estimators.physical import (
+from mfid.estimators import (
     OrdinaryLeastSquares,
     PhysicallyConsistentLeastSquares,
     WeightedLeastSquares,
@@ -337,7 +337,10 @@ def test_solver_failures_raise_solver_error(noisy_ur5, monkeypatch):
     starved = PhysicallyConsistentLeastSquares(
         robot.n, solver="SCS", fallback=None, solver_options={"SCS": {"max_iters": 5}}
     )
-    with pytest.raises(SolverError, match="no solver returned an optimal solution.*SCS"):
+    # mfid.estimators.conic's rule: an inaccurate solution is accepted (with a warning) only when no
+    # solver is optimal, and the LMI check then refuses a point beyond solver tolerance
+    with pytest.warns(RuntimeWarning, match="inaccurate"), \
+            pytest.raises(SolverError, match=r"SCS solution \(status optimal_inaccurate\) violates"):
         starved.fit(eqs, bp)
 
     import cvxpy as cp
@@ -440,6 +443,6 @@ def test_too_few_samples():
 
 
 def test_estimator_module_does_not_import_pinocchio():
-    code = "import sys, mfid.estimators.physical, mfid.regressors; print('pinocchio' in sys.modules)"
+    code = "import sys, mfid.estimators.lmi, mfid.regressors; print('pinocchio' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

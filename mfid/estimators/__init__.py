@@ -8,7 +8,17 @@ from .rls import (
     lam_to_memory,
     memory_to_lam,
 )
-from .physical import OrdinaryLeastSquares, PhysicallyConsistentLeastSquares, WeightedLeastSquares, monte_carlo_efficiency, pseudo_inertia_eigenvalues
+from .least_squares import OrdinaryLeastSquares, WeightedLeastSquares
+from .lmi import PhysicallyConsistentLeastSquares
+from .monte_carlo import MonteCarloResult, monte_carlo_efficiency
+from .prior_weight import PriorWeightSelection, select_prior_weight
+from .pseudo_inertia import (
+    ellipsoid_matrix,
+    logdet_divergence,
+    parameters_from_pseudo_inertia,
+    pseudo_inertia,
+    pseudo_inertia_eigenvalues,
+)
 
 __all__ = [
     "LMI",
@@ -23,5 +33,12 @@ __all__ = [
     "WeightedLeastSquares",
     "PhysicallyConsistentLeastSquares",
     "monte_carlo_efficiency",
+    "MonteCarloResult",
+    "PriorWeightSelection",
+    "select_prior_weight",
+    "pseudo_inertia",
     "pseudo_inertia_eigenvalues",
+    "parameters_from_pseudo_inertia",
+    "logdet_divergence",
+    "ellipsoid_matrix",
 ]

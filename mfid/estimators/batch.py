@@ -14,21 +14,21 @@ eigen-decomposition of A), so the log is never visited again.  Constraints:
   eliminated before solving: theta = Z z with Z an orthonormal basis of the null space of E (redundant
   equality rows make interior-point KKT systems singular).
 
-Solved with cvxpy: Clarabel by default, SCS as fallback; the status is checked and failures
-raise SolverError.  Without constraints the minimum-norm least-squares solution is returned
-directly (no solver).
+Solved with cvxpy: Clarabel by default, SCS as fallback, by the acceptance rule of
+:mod:`mfid.estimators.conic` (failures raise SolverError).  Without constraints the
+minimum-norm least-squares solution is returned directly (no solver).
 """
 
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import null_space
 
 from mfid.errors import ModelError, SolverError
+from mfid.estimators.conic import solve_conic
 
 __all__ = ["LMI", "ConstrainedLeastSquares", "least_squares", "compress", "spectrum"]
 
@@ -164,28 +164,13 @@ class ConstrainedLeastSquares:
                         X = X + lmi.c[s]
                     cons.append(0.5 * (X + X.T) >> lmi.eps * np.eye(m))
             problem = cp.Problem(cp.Minimize(objective), cons)
-            theta, tried = None, []
-            for solver in [self.solver] + ([self.fallback] if self.fallback else []):
-                kwargs = ({"eps": self.scs_eps, "max_iters": 200_000} if solver == "SCS" else
-                          {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10} if solver == "CLARABEL"
-                          else {})
-                try:
-                    problem.solve(solver=solver, verbose=self.verbose, **kwargs)
-                except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
-                    tried.append(f"{solver}: {' '.join(str(exc).split())[:160]}")
-                    continue
-                if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and z.value is not None:
-                    if problem.status == cp.OPTIMAL_INACCURATE:
-                        warnings.warn(f"{solver} solved the constrained fit only inaccurately", stacklevel=2)
-                    theta = np.array(z.value) if Z is None else Z @ np.array(z.value)
-                    self.status_, self.solver_ = problem.status, solver
-                    break
-                tried.append(f"{solver}: status {problem.status}")
-            if theta is None:
-                raise SolverError(
-                    "constrained least squares failed (" + "; ".join(tried) + "): the constraints may be "
-                    "infeasible (lower eps, or check that the data excite the model)"
-                )
+            options = {"SCS": {"eps": self.scs_eps, "max_iters": 200_000},
+                       "CLARABEL": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}}
+            sol = solve_conic(problem, [z], [self.solver, self.fallback], options, verbose=self.verbose,
+                              what="constrained least squares",
+                              hint="The constraints may be infeasible (lower eps, or check that the data excite the model)")
+            theta = np.array(z.value) if Z is None else Z @ np.array(z.value)
+            self.status_, self.solver_ = sol.status, sol.solver
         self.solve_time_ = time.perf_counter() - t0
         self.theta_ = theta
         self.margins_ = {lmi.name: lmi.margin(theta) for lmi in lmis}
