@@ -4,8 +4,12 @@
 
 Methods: "ols" (base parameters, ordinary least squares), "wls" (Gautier's per-joint weighting; its
 covariance is the Cramér-Rao bound), "physical" (standard parameters under per-link pseudo-inertia
-LMIs and non-negative friction, optional log-det prior toward the URDF's inertials).  Base parameters
+LMIs and non-negative friction, with a log-det prior toward the URDF's inertials whose weight is
+chosen from held-out data by default, and optional mass and centre-of-mass bounds).  Base parameters
 come from a pivoted QR of the regressor at random states (`base_parameters`).
+
+The URDF is a *reference* (CAD values), not ground truth: for a log whose metadata says
+``source = real`` the model info says so; only simulated logs have a truth to compare against.
 """
 
 from __future__ import annotations
@@ -14,21 +18,33 @@ import time
 
 import numpy as np
 
-from mfid.errors import MfidError
+from mfid.errors import MfidError, ModelError
 from mfid.estimators import (
     OrdinaryLeastSquares,
     PhysicallyConsistentLeastSquares,
     WeightedLeastSquares,
+    ellipsoid_matrix,
+    pseudo_inertia,
+    select_prior_weight,
 )
+from mfid.estimators.lmi import check_prior_weight
+from mfid.estimators.prior_weight import DEFAULT_PRIOR_GRID, DEFAULT_PRIOR_TOLERANCE
 from mfid.identify import prepare, torque_rmse
 from mfid.io import Dataset
 from mfid.models.physical import PhysicalModel
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.robots import Robot, load_robot
+from mfid.robots.geometry import link_regions
 from mfid.signals import check_units, raise_on_unit_issues
 
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
-           "anchored_standard_parameters"]
+           "anchored_standard_parameters", "mass_bounds_for", "com_regions_for", "reference_role",
+           "COM_BOUND_KINDS", "PRIOR_VALIDATION_FRACTION"]
+
+#: centre-of-mass bounds: the link's bounding box (h between m lower and m upper) or its ellipsoid (tr(Q J) >= 0)
+COM_BOUND_KINDS = ("box", "ellipsoid")
+#: prior_weight="auto": the last fraction of the (prepared) training samples is held out to choose the weight
+PRIOR_VALIDATION_FRACTION = 0.25
 
 PHYSICAL_METHODS = ("ols", "wls", "physical")
 FRICTION_TERMS = ("viscous", "coulomb", "offset", "armature")
@@ -62,13 +78,92 @@ def anchored_standard_parameters(K, beta, reference) -> np.ndarray:
     return reference + np.linalg.pinv(K) @ (np.asarray(beta, float) - K @ reference)
 
 
+def mass_bounds_for(reference_masses, mass_bounds=None, mass_ratio=None) -> np.ndarray | None:
+    """Per-link mass bounds (n_links, 2) [kg] from absolute bounds and/or ratios to the URDF masses.
+
+    reference_masses : (n_links,) URDF masses [kg].  mass_bounds : None, one (lo, hi) pair for every
+    link, or n_links pairs [kg] (None / nan on one side: no bound there).  mass_ratio : None or
+    (lo, hi) fractions of each link's URDF mass (e.g. (1/3, 3)).  Given both, the tighter of each is
+    used.  Returns None when neither is given.  Raises MfidError (ValueError) for malformed bounds
+    and for bounds that exclude a URDF mass (the reference must be feasible).
+    """
+    m0 = np.asarray(reference_masses, dtype=float).ravel()
+    L = m0.size
+    if mass_bounds is None and mass_ratio is None:
+        return None
+    out = np.tile([-np.inf, np.inf], (L, 1))
+    if mass_bounds is not None:
+        b = _pairs(mass_bounds, L, "mass_bounds", "kg")
+        out[:, 0], out[:, 1] = np.fmax(out[:, 0], b[:, 0]), np.fmin(out[:, 1], b[:, 1])
+    if mass_ratio is not None:
+        r = _pairs(mass_ratio, 1, "mass_ratio", "fractions of the URDF mass")[0]
+        if not (r[0] <= 1.0 <= r[1]) or (r < 0).any():
+            raise ModelError(f"mass_ratio {tuple(r)} must be (lo, hi) with 0 <= lo <= 1 <= hi, so that the URDF "
+                             "masses stay feasible (e.g. 0.33,3)")
+        out[:, 0], out[:, 1] = np.fmax(out[:, 0], r[0] * m0), np.fmin(out[:, 1], r[1] * m0)
+    tol = 1e-9 * np.maximum(np.abs(m0), 1.0)
+    bad = np.flatnonzero(~((out[:, 0] - tol <= m0) & (m0 <= out[:, 1] + tol)))
+    if bad.size:
+        i = int(bad[0])
+        raise ModelError(f"mass bounds of link {i + 1} [{out[i, 0]:g}, {out[i, 1]:g}] kg exclude its URDF mass "
+                         f"{m0[i]:.4g} kg: widen them (the reference must be feasible)")
+    return out
+
+
+def _pairs(value, L: int, name: str, unit: str) -> np.ndarray:
+    """(L, 2) floats from one (lo, hi) pair or L pairs; None entries become nan.  Raises ModelError."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} must be a (lo, hi) pair or one pair per link [{unit}], got {value!r}") from None
+    if a.shape == (2,):
+        a = np.tile(a, (L, 1))
+    if a.shape != (L, 2):
+        raise ModelError(f"{name} must be a (lo, hi) pair or {L} pairs [{unit}], got shape {a.shape}")
+    lo = np.where(np.isnan(a[:, 0]), -np.inf, a[:, 0])
+    hi = np.where(np.isnan(a[:, 1]), np.inf, a[:, 1])
+    if not np.all(lo <= hi):
+        i = int(np.flatnonzero(~(lo <= hi))[0])
+        raise ModelError(f"{name} of link {i + 1}: lower {lo[i]:g} > upper {hi[i]:g} [{unit}]")
+    return np.column_stack([lo, hi])
+
+
+def com_regions_for(robot: Robot, kind: str | None, regions=None) -> list | None:
+    """Centre-of-mass constraints for the LMI fit: None, or per link a box (lower, upper) [m] or an
+    ellipsoid matrix Q (4, 4), from :func:`mfid.robots.geometry.link_regions` (or the ``regions``
+    given).  kind : None / "none", "box" or "ellipsoid".  Raises MfidError for another kind."""
+    if kind is None or kind == "none":
+        return None
+    if kind not in COM_BOUND_KINDS:
+        raise ModelError(f"unknown centre-of-mass bound {kind!r}: expected one of {', '.join(COM_BOUND_KINDS)}")
+    regions = link_regions(robot) if regions is None else regions
+    if kind == "box":
+        return [None if g is None else g.box() for g in regions]
+    return [None if g is None else ellipsoid_matrix(*g.ellipsoid()) for g in regions]
+
+
+def reference_role(ds: Dataset) -> str:
+    """How the URDF relates to the log: only a simulated log can have it as ground truth."""
+    source = ds.meta.get("source")
+    if source == "real":
+        return "reference (CAD values; not ground truth for a real robot)"
+    if source == "simulated":
+        return "reference (ground truth only if the log was simulated from this URDF)"
+    return "reference (source of the log not stated)"
+
+
 def identify_physical(
     ds: Dataset,
     method: str = "physical",
     *,
     robot=None,
     friction="viscous,coulomb,offset",
-    prior_weight: float | None = None,
+    prior_weight="auto",
+    prior_grid=DEFAULT_PRIOR_GRID,
+    prior_tolerance: float = DEFAULT_PRIOR_TOLERANCE,
+    mass_bounds=None,
+    mass_ratio=None,
+    com_bounds: str | None = "box",
     qdd_cutoff_hz: float = 10.0,
     dt: float | None = None,
     decimate=None,
@@ -80,13 +175,26 @@ def identify_physical(
 ) -> PhysicalModel:
     """Identify inertial and friction parameters of `robot` (name, URDF path or Robot) from `ds`.
 
+    prior_weight ("physical" only): "auto" (default): the weight gamma of the log-det prior toward
+    the URDF's inertials is chosen from held-out data (:func:`mfid.estimators.select_prior_weight`:
+    the last PRIOR_VALIDATION_FRACTION of the samples held out, the largest weight of ``prior_grid``
+    whose held-out error is within ``prior_tolerance`` of the best), then the fit is redone on all
+    samples with it; or a number >= 0 (0 or None: no prior).  "auto" falls back to no prior (and says
+    so in the info) when a URDF link is not a physical body (pseudo-inertia not positive definite).
+    com_bounds ("physical" only): "box" (default: each link's centre of mass inside the box around its
+    URDF collision/visual geometry, else around its CAD-inertia ellipsoid; the box always contains the
+    URDF's own centre of mass), "ellipsoid" (the whole mass inside the circumscribed ellipsoid, the LMI
+    tr(Q J) >= 0) or None / "none"; see :func:`com_regions_for`.
+    mass_bounds / mass_ratio ("physical" only): optional, see :func:`mass_bounds_for` (absolute kg,
+    or fractions of the URDF mass).
     solver_options: per-solver cvxpy options of the "physical" fit, e.g. {"CLARABEL": {"tol_gap_abs": 1e-11,
     "tol_gap_rel": 1e-11, "tol_feas": 1e-11}} (Clarabel's defaults cap the accuracy near 1e-9 relative).
     decimate: None, "auto" or r: parallel filtering and decimation (:func:`mfid.identify.prepare_rows`);
     "auto" makes the covariance (and %sigma, NEES) honest on filtered logs.
 
     Raises DatasetError (bad data, implausible units), ExcitationError (unexcited base parameters,
-    naming them), SolverError (the LMI fit failed).
+    naming them), SolverError (the LMI fit failed), ModelError (malformed bounds, bounds that exclude
+    the URDF, a bad prior weight).
     """
     if method not in PHYSICAL_METHODS:
         raise MfidError(f"unknown physical method {method!r}: expected one of {', '.join(PHYSICAL_METHODS)}")
@@ -97,22 +205,42 @@ def identify_physical(
     rob = robot if isinstance(robot, Robot) else load_robot(robot)
     if rob.n != ds.n:
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
+    if not (isinstance(prior_weight, str) and prior_weight == "auto"):
+        prior_weight = check_prior_weight(prior_weight)
     q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
         raise_on_unit_issues(check_units(q, qd, tau, None, rob.effort_limit), str(ds.path or "dataset"))
     t0 = time.perf_counter()
     reg = physical_regressor_for(rob, friction)
-    eqs = reg.joint_normal_equations(q, qd, qdd, tau)
+    reference = reg.true_parameters()
     base = base_parameters(reg, n_states=base_states, seed=seed)
-    if method in ("ols", "wls"):
-        est = (OrdinaryLeastSquares() if method == "ols" else WeightedLeastSquares()).fit(eqs, base)
-        pi = anchored_standard_parameters(base.K, est.base_parameters_, reg.true_parameters())
+    physical = method == "physical"
+    auto = physical and isinstance(prior_weight, str)
+    selection, prior_note = None, None
+    if auto and np.min(np.linalg.eigvalsh(pseudo_inertia(reference[: 10 * reg.n_links]))) <= 0:
+        auto, prior_weight = False, None
+        prior_note = "no prior: a URDF link has no physical inertia (pseudo-inertia not positive definite)"
+    if auto:
+        k = int(round(q.shape[0] * (1.0 - PRIOR_VALIDATION_FRACTION)))
+        train = reg.joint_normal_equations(q[:k], qd[:k], qdd[:k], tau[:k])
+        held = reg.joint_normal_equations(q[k:], qd[k:], qdd[k:], tau[k:])
+        eqs = [a + b for a, b in zip(train, held)]
     else:
-        est = PhysicallyConsistentLeastSquares(
-            reg.n_links, nonnegative=reg.nonnegative_indices, eps=eps,
-            prior=None if prior_weight is None else reg.true_parameters(), prior_weight=prior_weight,
-            solver_options=solver_options,
-        ).fit(eqs, base)
+        eqs = reg.joint_normal_equations(q, qd, qdd, tau)
+    if not physical:
+        est = (OrdinaryLeastSquares() if method == "ols" else WeightedLeastSquares()).fit(eqs, base)
+        pi = anchored_standard_parameters(base.K, est.base_parameters_, reference)
+    else:
+        options = dict(
+            nonnegative=reg.nonnegative_indices, eps=eps, prior=reference, solver_options=solver_options,
+            mass_bounds=mass_bounds_for(reference[0: 10 * reg.n_links: 10], mass_bounds, mass_ratio),
+            com_regions=com_regions_for(rob, com_bounds),
+        )
+        if auto:
+            selection = select_prior_weight(PhysicallyConsistentLeastSquares(reg.n_links, **options), train, held,
+                                            base, grid=prior_grid, tolerance=prior_tolerance)
+            prior_weight = selection.weight
+        est = PhysicallyConsistentLeastSquares(reg.n_links, prior_weight=prior_weight, **options).fit(eqs, base)
         pi = est.parameters_
     fit_s = time.perf_counter() - t0
     info = {
@@ -129,12 +257,20 @@ def identify_physical(
         "unmodelled_terms": reg.unmodelled_terms(),
         "fit_time_s": fit_s,
         "dataset": None if ds.path is None else str(ds.path),
+        "source": ds.meta.get("source"),
+        "urdf_role": reference_role(ds),
         **notes,
     }
-    if method == "physical":
+    if physical:
         info.update({"solver": est.solver_, "status": est.status_, "solve_time_s": est.solve_time_,
                      "prior_weight": prior_weight,
-                     "min_pseudo_inertia_eigenvalue": float(np.min(est.pseudo_inertia_eigenvalues_))})
+                     "prior": ("log-det divergence toward the URDF inertials (a reference)" if prior_weight
+                               else prior_note or "none"),
+                     "min_pseudo_inertia_eigenvalue": float(np.min(est.pseudo_inertia_eigenvalues_)),
+                     "bounds": {"mass": None if options["mass_bounds"] is None else options["mass_bounds"].tolist(),
+                                "com": None if options["com_regions"] is None else com_bounds}})
+        if selection is not None:
+            info["prior_selection"] = selection.to_dict()
     base_info = {
         "rank": base.rank,
         "names": list(base.names),
@@ -146,6 +282,6 @@ def identify_physical(
         "relative_std_percent": np.asarray(est.relative_std_).tolist(),
     }
     model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame}, base=base_info,
-                          consistent=method == "physical", info=info)
+                          consistent=physical, info=info)
     model.info["training_rmse"] = torque_rmse(model, q, qd, qdd, tau).tolist()
     return model

@@ -21,6 +21,7 @@ automatic weight selection of :mod:`mfid.estimators.prior_weight` uses.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 
 import numpy as np
@@ -47,7 +48,7 @@ from mfid.estimators.pseudo_inertia import (
     pseudo_inertia_map,
 )
 
-__all__ = ["PhysicallyConsistentLeastSquares"]
+__all__ = ["PhysicallyConsistentLeastSquares", "check_prior_weight"]
 
 _T16 = pseudo_inertia_map().reshape(16, 10)
 #: relative slack when checking that the reference satisfies the user's bounds (round-off of inputs)
@@ -112,7 +113,7 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         self.n_links = int(n_links)
         self.nonnegative = np.asarray(nonnegative, dtype=int).ravel()
         self.prior = None if prior is None else np.asarray(prior, dtype=float).ravel()
-        self.prior_weight = _check_weight(prior_weight)
+        self.prior_weight = check_prior_weight(prior_weight)
         if self.prior_weight is not None and self.prior is None:
             raise ModelError("prior_weight needs prior: the reference standard parameters (e.g. the URDF's)")
         self.mass_bounds = _check_mass_bounds(mass_bounds, self.n_links)
@@ -139,15 +140,23 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
 
     def fit_path(self, equations, base, weights) -> list[np.ndarray]:
         """Standard parameters (p,) for each prior weight in ``weights`` (> 0), from one compiled
-        problem (the data, bounds and prior fixed; only gamma changes).  The fitted attributes are
-        those of the last weight.  Needs ``prior``; raises as :meth:`fit`."""
+        problem (the data, bounds and prior fixed; only gamma changes).  Only the primary ``solver``
+        is used (no fallback: a path is a search, the chosen weight is refitted by :meth:`fit`); the
+        status of each point is in ``path_status_`` (an inaccurate point is accepted by the rule of
+        :mod:`mfid.estimators.conic`, without a warning per point).  The fitted attributes are those
+        of the last weight.  Needs ``prior``; raises as :meth:`fit`."""
         if self.prior is None:
             raise ModelError("fit_path needs prior: the reference standard parameters (e.g. the URDF's)")
-        weights = [_check_weight(w) for w in np.atleast_1d(np.asarray(weights, dtype=float))]
+        weights = [check_prior_weight(w) for w in np.atleast_1d(np.asarray(weights, dtype=float))]
         if not weights or any(w is None or w <= 0 for w in weights):
             raise ModelError(f"fit_path needs prior weights > 0, got {weights}")
         setup = self._setup(equations, base, with_prior=True)
-        out = [self._solve_at(setup, w) for w in weights]
+        out, self.path_status_ = [], []
+        for w in weights:
+            with warnings.catch_warnings():  # an inaccurate point is recorded in path_status_
+                warnings.simplefilter("ignore", RuntimeWarning)
+                out.append(self._solve_at(setup, w, solvers=[self.solver]))
+            self.path_status_.append(setup["status"])
         self._record(setup, out[-1], base, weight=weights[-1])
         return out
 
@@ -212,9 +221,16 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         gamma = None
         obj = t
         if with_prior:
-            J0inv = [np.linalg.inv(J0[i]) for i in range(L_)]
+            # divergence in the whitened body Q_i = L0_i^-1 J_i L0_i^-T (identity at the reference): the
+            # same objective up to a constant, and well scaled for the exponential cones (Lee et al.)
             gamma = cp.Parameter(nonneg=True)
-            obj = t + gamma * sum(cp.sum(cp.multiply(J0inv[i], Js[i])) - cp.log_det(Js[i]) for i in range(L_))
+            div = []
+            for i in range(L_):
+                L0inv = np.linalg.inv(np.linalg.cholesky(J0[i]))
+                Q = L0inv @ Js[i] @ L0inv.T
+                Q = 0.5 * (Q + Q.T)
+                div.append(cp.trace(Q) - cp.log_det(Q))
+            obj = t + gamma * sum(div)
         problem = cp.Problem(cp.Minimize(obj), cons)
         return {"prob": prob, "problem": problem, "x": x, "gamma": gamma, "w": w, "Aw": Aw, "bw": bw,
                 "Dw": Dw, "Lw": Lw, "s": s, "x_ols": x_ols, "cond": (cond_raw, cond_n), "N": N, "J0": J0,
@@ -280,11 +296,12 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
                     cons.append(cp.sum(cp.multiply(region, Js[i])) >= 0)
         return cons
 
-    def _solve_at(self, setup: dict, weight: float) -> np.ndarray:
+    def _solve_at(self, setup: dict, weight: float, solvers=None) -> np.ndarray:
         if setup["gamma"] is not None:
             setup["gamma"].value = float(weight)
         sol = solve_conic(
-            setup["problem"], [setup["x"]], [self.solver, self.fallback], self.solver_options, verbose=self.verbose,
+            setup["problem"], [setup["x"]], solvers or [self.solver, self.fallback], self.solver_options,
+            verbose=self.verbose,
             what="physically consistent fit",
             hint="Check that the data excite the parameters, that the bounds leave room, try a prior weight "
                  "(e.g. 1e-3), a smaller eps, or other solver_options",
@@ -346,8 +363,8 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         return pi, polished
 
 
-def _check_weight(weight):
-    """None, or a finite float >= 0 (0 means no prior and is returned as None)."""
+def check_prior_weight(weight):
+    """None, or a finite float > 0: 0 and None mean no prior (None).  Raises ModelError otherwise."""
     if weight is None:
         return None
     try:

@@ -8,7 +8,8 @@ statistics (a later, contiguous part of the log)::
 
 The chosen weight is the LARGEST gamma_k with ``e_k <= (1 + tolerance) min_k e_k``: as much of
 the reference as the data allow, so that directions the data cannot see stay at the URDF while the
-held-out accuracy is kept (within ``tolerance``, default 2 %).
+held-out accuracy is kept (within ``tolerance``, default 1 % of the mean squared error, 0.5 % of
+its root).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ __all__ = ["PriorWeightSelection", "select_prior_weight", "DEFAULT_PRIOR_GRID", 
 #: Default grid of prior weights (the data term is the whitened RSS / N, about n per sample).
 DEFAULT_PRIOR_GRID = tuple(float(g) for g in np.logspace(-7, 1, 17))
 #: Default relative tolerance on the held-out error.
-DEFAULT_PRIOR_TOLERANCE = 0.02
+DEFAULT_PRIOR_TOLERANCE = 0.01
 
 
 @dataclasses.dataclass
@@ -35,7 +36,7 @@ class PriorWeightSelection:
     weight : chosen gamma.  grid : (G,) weights tried.  validation_error : (G,) whitened held-out
     mean squared residual e_k (about n for a fit at the noise level).  validation_rmse : (G, n)
     held-out per-joint torque RMSE [N m].  best_weight : the grid weight of min e_k.  tolerance :
-    relative tolerance used.  n_train, n_validation : samples.
+    relative tolerance used.  n_train, n_validation : samples.  status : solver status per grid point.
     """
 
     weight: float
@@ -46,6 +47,7 @@ class PriorWeightSelection:
     tolerance: float
     n_train: int
     n_validation: int
+    status: list = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict:
         """Plain-Python dict (JSON-able)."""
@@ -58,6 +60,7 @@ class PriorWeightSelection:
             "validation_rmse": np.asarray(self.validation_rmse).tolist(),
             "n_train": int(self.n_train),
             "n_validation": int(self.n_validation),
+            "status": list(self.status),
             "rule": "largest weight whose held-out whitened error is within tolerance of the best",
         }
 
@@ -91,5 +94,5 @@ def select_prior_weight(estimator, train_equations, validation_equations, base, 
     return PriorWeightSelection(
         weight=float(g[k]), grid=g, validation_error=err, validation_rmse=np.sqrt(rss / val.rows[None, :]),
         best_weight=float(g[int(np.argmin(err))]), tolerance=tol, n_train=int(estimator.n_samples_),
-        n_validation=int(val.N),
+        n_validation=int(val.N), status=list(estimator.path_status_),
     )
