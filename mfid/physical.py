@@ -43,6 +43,8 @@ __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_
 
 #: centre-of-mass bounds: the link's bounding box (h between m lower and m upper) or its ellipsoid (tr(Q J) >= 0)
 COM_BOUND_KINDS = ("box", "ellipsoid")
+#: an ellipsoid region enlarged to hold the URDF body gets this much more (relative)
+ELLIPSOID_MARGIN = 1.01
 #: prior_weight="auto": the last fraction of the (prepared) training samples is held out to choose the weight
 PRIOR_VALIDATION_FRACTION = 0.25
 
@@ -131,7 +133,9 @@ def _pairs(value, L: int, name: str, unit: str) -> np.ndarray:
 def com_regions_for(robot: Robot, kind: str | None, regions=None) -> list | None:
     """Centre-of-mass constraints for the LMI fit: None, or per link a box (lower, upper) [m] or an
     ellipsoid matrix Q (4, 4), from :func:`mfid.robots.geometry.link_regions` (or the ``regions``
-    given).  kind : None / "none", "box" or "ellipsoid".  Raises MfidError for another kind."""
+    given).  kind : None / "none", "box" or "ellipsoid".  An ellipsoid is enlarged (axes scaled by the
+    smallest factor >= 1, times ELLIPSOID_MARGIN) until it holds the URDF body itself (tr(Q J0) >= 0):
+    some URDF inertias (the UR5's wrists) spread beyond their meshes.  Raises MfidError for another kind."""
     if kind is None or kind == "none":
         return None
     if kind not in COM_BOUND_KINDS:
@@ -139,7 +143,18 @@ def com_regions_for(robot: Robot, kind: str | None, regions=None) -> list | None
     regions = link_regions(robot) if regions is None else regions
     if kind == "box":
         return [None if g is None else g.box() for g in regions]
-    return [None if g is None else ellipsoid_matrix(*g.ellipsoid()) for g in regions]
+    J0 = pseudo_inertia(robot.inertial_parameters())
+    out = []
+    for g, J in zip(regions, J0):
+        if g is None:
+            out.append(None)
+            continue
+        center, axes, R = g.ellipsoid()
+        # tr(Q J0) = m0 - T / s^2 for axes scaled by s: the smallest s >= 1 that keeps the URDF body inside
+        T = J[3, 3] - float(np.sum(ellipsoid_matrix(center, axes, R) * J))
+        s = max(1.0, ELLIPSOID_MARGIN * np.sqrt(T / J[3, 3])) if J[3, 3] > 0 else 1.0
+        out.append(ellipsoid_matrix(center, s * axes, R))
+    return out
 
 
 def reference_role(ds: Dataset) -> str:
