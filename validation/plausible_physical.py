@@ -200,16 +200,20 @@ def ur5_log(truth, amplitude, duration, dt, seed) -> Dataset:
     return Dataset.from_arrays(q=q, qd=qd, qdd=qdd, tau=tau, t=t, meta={"source": "simulated", "robot": "ur5"})
 
 
-def identifiable_masses(model) -> np.ndarray:
-    """Whether each link mass is a function of the base parameters (its unit vector in the row space of K)."""
+def mass_identifiability(model) -> list[str]:
+    """Per link: "alone" (the mass is a combination of the base parameters), "in combinations" (it enters
+    base parameters only together with other parameters) or "absent" (no torque depends on it)."""
     K = np.asarray(model.base["K"], dtype=float)
     out = []
     for i in range(model.n_links):
         e = np.zeros(K.shape[1])
         e[10 * i] = 1.0
         coef, *_ = np.linalg.lstsq(K.T, e, rcond=None)
-        out.append(bool(np.linalg.norm(K.T @ coef - e) < 1e-8))
-    return np.array(out)
+        if np.linalg.norm(K.T @ coef - e) < 1e-8:
+            out.append("alone")
+        else:
+            out.append("in combinations" if np.abs(K[:, 10 * i]).max() > 0 else "absent")
+    return out
 
 
 def ur5_part(quick: bool) -> list[str]:
@@ -232,7 +236,7 @@ def ur5_part(quick: bool) -> list[str]:
         m_true = truth.inertial_parameters()[0::10]
         m_urdf = urdf_robot.inertial_parameters()[0::10]
     m_def, m_old = default.link_parameters[:, 0], old.link_parameters[:, 0]
-    ident = identifiable_masses(default)
+    ident = mass_identifiability(default)
     sel = default.info["prior_selection"]
     err = {r[0]: np.array(r[1:]) for r in rows}
     lines = ["## b. Simulated UR5: true inertials off the URDF, narrow training, wide test", "",
@@ -244,11 +248,20 @@ def ur5_part(quick: bool) -> list[str]:
              "Held-out (wide-range) torque RMSE per joint [N m]:", ""]
     lines += table(["model"] + [f"joint {j + 1}" for j in range(urdf_robot.n)], rows)
     ratio = err["mfid default"] / err["URDF (the prior)"]
-    lines += ["", f"Default fit / URDF error per joint: {fmt(ratio)} (mean {ratio.mean():.3g}).", "",
-              "Masses [kg] (identifiable: the link mass is a combination of the base parameters):", ""]
-    mrows = [[i + 1, "yes" if ident[i] else "no", float(m_true[i]), float(m_urdf[i]), float(m_def[i]),
+    vs_free = err["mfid default"] / err["old default (no prior)"]
+    lines += ["", f"Default fit / URDF error per joint: {fmt(ratio)} (mean {ratio.mean():.3g}); default / no-prior "
+              f"fit: {fmt(vs_free)}.", "",
+              f"Chosen prior weight {sel['weight']:.3g} (best held-out error at {sel['best_weight']:.3g}).  The "
+              "held-out tail of the narrow training motion cannot see the wide test range: the curve is flat "
+              "to 1 % up to large weights, which cost accuracy outside the training range (compare the no-prior "
+              "row).  Curve:", ""]
+    lines += table(["weight"] + [f"{g:.0e}" for g in sel["grid"]],
+                   [["held-out error"] + [float(e) for e in sel["validation_error"]]])
+    lines += ["", "Masses [kg] (how the mass enters the base parameters: alone, only in combinations with other "
+              "parameters, or absent: no torque depends on it):", ""]
+    mrows = [[i + 1, ident[i], float(m_true[i]), float(m_urdf[i]), float(m_def[i]),
               float(m_old[i])] for i in range(urdf_robot.n)]
-    lines += table(["link", "identifiable", "truth", "URDF", "mfid default", "no prior"], mrows)
+    lines += table(["link", "mass in the base parameters", "truth", "URDF", "mfid default", "no prior"], mrows)
     near_truth = np.abs(m_def - m_true) < np.abs(m_def - m_urdf)
     lines += ["", "Default fit nearer the truth than the URDF for links "
               + (", ".join(str(i + 1) for i in np.flatnonzero(near_truth)) or "none")
