@@ -10,6 +10,8 @@ come from a pivoted QR of the regressor at random states (`base_parameters`).
 
 The URDF is a *reference* (CAD values), not ground truth: for a log whose metadata says
 ``source = real`` the model info says so; only simulated logs have a truth to compare against.
+Every model's info carries its plausibility report against the URDF (:mod:`mfid.plausibility`):
+``info["plausible"]`` and ``info["plausibility"]``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import time
 
 import numpy as np
 
-from mfid.errors import MfidError, ModelError
+from mfid.errors import ExcitationError, MfidError, ModelError
 from mfid.estimators import (
     OrdinaryLeastSquares,
     PhysicallyConsistentLeastSquares,
@@ -32,6 +34,7 @@ from mfid.estimators.prior_weight import DEFAULT_PRIOR_GRID, DEFAULT_PRIOR_TOLER
 from mfid.identify import prepare, torque_rmse
 from mfid.io import Dataset
 from mfid.models.physical import PhysicalModel
+from mfid.plausibility import plausibility_report
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.robots import Robot, load_robot
 from mfid.robots.geometry import link_regions
@@ -39,7 +42,7 @@ from mfid.signals import check_units, raise_on_unit_issues
 
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
            "anchored_standard_parameters", "mass_bounds_for", "com_regions_for", "reference_role",
-           "COM_BOUND_KINDS", "PRIOR_VALIDATION_FRACTION"]
+           "COM_BOUND_KINDS", "PRIOR_VALIDATION_FRACTION", "FALLBACK_PRIOR_WEIGHT"]
 
 #: centre-of-mass bounds: the link's bounding box (h between m lower and m upper) or its ellipsoid (tr(Q J) >= 0)
 COM_BOUND_KINDS = ("box", "ellipsoid")
@@ -47,6 +50,8 @@ COM_BOUND_KINDS = ("box", "ellipsoid")
 ELLIPSOID_MARGIN = 1.01
 #: prior_weight="auto": the last fraction of the (prepared) training samples is held out to choose the weight
 PRIOR_VALIDATION_FRACTION = 0.25
+#: prior_weight="auto" on a log whose first part alone does not excite the parameters (no held-out choice)
+FALLBACK_PRIOR_WEIGHT = 1e-3
 
 PHYSICAL_METHODS = ("ols", "wls", "physical")
 FRICTION_TERMS = ("viscous", "coulomb", "offset", "armature")
@@ -194,7 +199,8 @@ def identify_physical(
     the URDF's inertials is chosen from held-out data (:func:`mfid.estimators.select_prior_weight`:
     the last PRIOR_VALIDATION_FRACTION of the samples held out, the largest weight of ``prior_grid``
     whose held-out error is within ``prior_tolerance`` of the best), then the fit is redone on all
-    samples with it; or a number >= 0 (0 or None: no prior).  "auto" falls back to no prior (and says
+    samples with it (FALLBACK_PRIOR_WEIGHT, said in the info, when the first part alone does not excite
+    the parameters); or a number >= 0 (0 or None: no prior).  "auto" falls back to no prior (and says
     so in the info) when a URDF link is not a physical body (pseudo-inertia not positive definite).
     com_bounds ("physical" only): "box" (default: each link's centre of mass inside the box around its
     URDF collision/visual geometry, else around its CAD-inertia ellipsoid; the box always contains the
@@ -230,6 +236,7 @@ def identify_physical(
     reference = reg.true_parameters()
     base = base_parameters(reg, n_states=base_states, seed=seed)
     physical = method == "physical"
+    regions = link_regions(rob)
     auto = physical and isinstance(prior_weight, str)
     selection, prior_note = None, None
     if auto and np.min(np.linalg.eigvalsh(pseudo_inertia(reference[: 10 * reg.n_links]))) <= 0:
@@ -249,12 +256,17 @@ def identify_physical(
         options = dict(
             nonnegative=reg.nonnegative_indices, eps=eps, prior=reference, solver_options=solver_options,
             mass_bounds=mass_bounds_for(reference[0: 10 * reg.n_links: 10], mass_bounds, mass_ratio),
-            com_regions=com_regions_for(rob, com_bounds),
+            com_regions=com_regions_for(rob, com_bounds, regions),
         )
         if auto:
-            selection = select_prior_weight(PhysicallyConsistentLeastSquares(reg.n_links, **options), train, held,
-                                            base, grid=prior_grid, tolerance=prior_tolerance)
-            prior_weight = selection.weight
+            try:
+                selection = select_prior_weight(PhysicallyConsistentLeastSquares(reg.n_links, **options), train,
+                                                held, base, grid=prior_grid, tolerance=prior_tolerance)
+                prior_weight = selection.weight
+            except ExcitationError as exc:  # the training part alone is too short: no held-out choice
+                prior_weight = FALLBACK_PRIOR_WEIGHT
+                prior_note = (f"fixed weight {FALLBACK_PRIOR_WEIGHT:g}: the first {100 - 100 * PRIOR_VALIDATION_FRACTION:.0f} % "
+                              f"of the samples alone cannot choose it ({str(exc)[:160]}...)")
         est = PhysicallyConsistentLeastSquares(reg.n_links, prior_weight=prior_weight, **options).fit(eqs, base)
         pi = est.parameters_
     fit_s = time.perf_counter() - t0
@@ -279,8 +291,8 @@ def identify_physical(
     if physical:
         info.update({"solver": est.solver_, "status": est.status_, "solve_time_s": est.solve_time_,
                      "prior_weight": prior_weight,
-                     "prior": ("log-det divergence toward the URDF inertials (a reference)" if prior_weight
-                               else prior_note or "none"),
+                     "prior": ("log-det divergence toward the URDF inertials (a reference)"
+                               + (f"; {prior_note}" if prior_note else "") if prior_weight else prior_note or "none"),
                      "min_pseudo_inertia_eigenvalue": float(np.min(est.pseudo_inertia_eigenvalues_)),
                      "bounds": {"mass": None if options["mass_bounds"] is None else options["mass_bounds"].tolist(),
                                 "com": None if options["com_regions"] is None else com_bounds}})
@@ -299,4 +311,7 @@ def identify_physical(
     model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame}, base=base_info,
                           consistent=physical, info=info)
     model.info["training_rmse"] = torque_rmse(model, q, qd, qdd, tau).tolist()
+    report = plausibility_report(model, regions=regions, reference=f"URDF {info['urdf_role']}")
+    model.info["plausible"] = report.plausible
+    model.info["plausibility"] = report.to_dict()
     return model

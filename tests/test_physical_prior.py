@@ -154,6 +154,12 @@ def test_pipeline_default_reports_the_chosen_weight_and_calls_the_urdf_a_referen
     assert len(sel["validation_error"]) == len(sel["grid"]) and sel["n_validation"] == 125
     assert "not ground truth" in info["urdf_role"] and "reference" in info["prior"]
     assert info["bounds"]["com"] == "box"
+    assert info["plausible"] is True and info["plausibility"]["plausible"] is True
+    assert "not ground truth" in info["plausibility"]["reference"] and len(info["plausibility"]["links"]) == 6
+    free = identify_physical(_log(robot, 500, 1, 0.05, "simulated"), robot=robot, friction="viscous,coulomb",
+                             prior_weight=None, com_bounds=None)
+    assert "prior_selection" not in free.info and free.info["prior"] == "none"
+    assert "ground truth only if" in free.info["urdf_role"]
     with pytest.raises(ModelError, match="prior_weight must be"):
         identify_physical(_log(robot, 100, 1, 0.05, "real"), robot=robot, prior_weight="often")
     with pytest.raises(ModelError, match="exclude its URDF mass"):
@@ -183,3 +189,18 @@ def test_conic_acceptance_rule():
     infeasible = cp.Problem(cp.Minimize(cp.sum(x)), [x >= 1, x <= 0])
     with pytest.raises(SolverError, match="toy fit failed.*CLARABEL: infeasible.*Relax it"):
         solve_conic(infeasible, [x], ["CLARABEL", None, "clarabel"], what="toy fit", hint="Relax it")
+
+
+def test_auto_falls_back_to_a_fixed_weight_when_the_first_part_alone_is_unexcited():
+    robot = load_robot("ur5")
+    rng = np.random.default_rng(3)
+    q, qd, qdd = robot.random_states(400, rng)
+    qd[:300, 0] = np.abs(qd[:300, 0]) + 0.5  # joint 1 turns one way only in the first 75 %: Coulomb = offset there
+    qd[300:, 0] = -np.abs(qd[300:, 0]) - 0.5
+    tau = robot.inverse_dynamics(q, qd, qdd) + 0.05 * rng.standard_normal((400, robot.n))
+    ds = Dataset.from_arrays(q=q, qd=qd, qdd=qdd, tau=tau, t=np.arange(400) * 1e-3)
+    from mfid.physical import FALLBACK_PRIOR_WEIGHT
+
+    model = identify_physical(ds, robot=robot)
+    assert model.info["prior_weight"] == FALLBACK_PRIOR_WEIGHT and "prior_selection" not in model.info
+    assert "cannot choose it" in model.info["prior"] and "fc[1]" in model.info["prior"]
