@@ -1,36 +1,21 @@
-"""Import of external logs with a column mapping: someone else's CSV/Parquet into a Dataset.
+"""The first table importer, :func:`import_table`, kept for its callers.
 
-    ds = import_table("robot_log.csv", columns={"t": "time_ms", "q_1": "pos0", "qd_1": "vel0", "tau_1": "eff0"},
-                      scale={"t": 1e-3}, meta={"robot": "ur5", "source": "real"})
-
-`columns` maps mfid column names (design.md, section 4) to the file's column names; a block may also be
-given as a prefix pattern, e.g. {"q": "pos{j}"} with j = 0, 1, ... (or "pos{j1}" for 1, 2, ...).
-`scale` multiplies a column or a whole block (degrees -> radians: {"q": pi/180}).  The result goes
-through the same schema checks as `read_dataset`.
+New code should use :func:`mfid.io.importers.import_log` (``mfid import`` on the command line): its
+column map runs source -> mfid like ``pandas.rename``, and it also reads headerless files,
+list-valued columns, joint names, ROS bags and MCAP files, and declared units.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from mfid.errors import DatasetError
-from mfid.io.dataset import BLOCKS, Dataset
+from mfid.io.dataset import BLOCKS, SEGMENT_COLUMN, Dataset, validate_frame
+from mfid.io.importers import read_table
 
 __all__ = ["import_table"]
-
-
-def _read_any(path: Path) -> pd.DataFrame:
-    if not path.is_file():
-        raise DatasetError(f"{path}: file not found; check the path")
-    try:
-        if path.suffix == ".parquet":
-            return pd.read_parquet(path)
-        return pd.read_csv(path, sep=None, engine="python") if path.suffix in (".txt", ".tsv") else pd.read_csv(path)
-    except (ValueError, UnicodeDecodeError, pd.errors.ParserError, OSError) as exc:
-        raise DatasetError(f"{path}: cannot read this file as a table ({' '.join(str(exc).split())[:160]})") from exc
 
 
 def _expand(columns: dict, frame: pd.DataFrame, path: Path) -> dict[str, str]:
@@ -56,17 +41,42 @@ def _expand(columns: dict, frame: pd.DataFrame, path: Path) -> dict[str, str]:
 
 
 def import_table(path, columns: dict, *, scale: dict | None = None, meta: dict | None = None) -> Dataset:
-    """Read an external table, rename and scale its columns, and return a checked Dataset."""
+    """Read an external table, rename and scale its columns, and return a checked Dataset.
+
+    ``ds = import_table("log.csv", {"t": "time_ms", "q": "pos{j}", "qd": "vel{j}", "tau": "eff{j}"},
+    scale={"t": 1e-3, "q": math.pi / 180}, meta={"robot": "ur5"})``
+
+    Parameters
+    ----------
+    path : a CSV (``.csv``, ``.csv.gz``), TSV/text (``.tsv``, ``.txt``, separator sniffed) or
+        Parquet file with a header row.
+    columns : **mfid name -> source name** (the opposite direction of ``pandas.rename`` and of
+        :func:`mfid.io.importers.import_log`).  A key is a column (``"t"``, ``"q_1"``,
+        ``"trajectory"``) or a block (``"q"``, ``"qd"``, ``"qdd"``, ``"tau"``, ``"x"``, ``"x_des"``,
+        ``"q_des"``) whose value is a pattern: ``"pos{j}"`` takes ``pos0, pos1, ...`` as joints
+        1, 2, ... and ``"pos{j1}"`` takes ``pos1, pos2, ...``; a pattern stops at the first missing number.
+        Only mapped columns are kept.
+    scale : factor per mfid column or block, applied after reading: ``{"t": 1e-3}`` for ms,
+        ``{"q": math.pi / 180}`` for degrees.  Unscaled columns are taken as SI.
+    meta : metadata for the dataset; ``imported_from`` and ``column_mapping`` are added.
+
+    Returns
+    -------
+    A Dataset, checked like :func:`mfid.io.dataset.read_dataset`; a ``trajectory`` column keeps its
+    labels (strings stay strings).
+
+    Raises
+    ------
+    DatasetError : missing or unreadable file, a pattern matching no column, absent source columns
+        (listing the file's), or any schema violation (non-numeric, NaN, non-increasing ``t``, ...).
+    """
     path = Path(path)
-    frame = _read_any(path)
+    frame = read_table(path)
     mapping = _expand(columns, frame, path)
-    data = {}
-    for ours, theirs in mapping.items():
-        values = pd.to_numeric(frame[theirs], errors="coerce").to_numpy(dtype=float)
-        factor = 1.0
-        if scale:
+    out = validate_frame(pd.DataFrame({ours: frame[theirs].to_numpy() for ours, theirs in mapping.items()}),
+                         str(path))  # numbers checked (naming the row) before scaling; labels untouched
+    for ours in mapping:
+        if scale and ours != SEGMENT_COLUMN:
             block = ours.rsplit("_", 1)[0] if ours[-1].isdigit() else ours
-            factor = scale.get(ours, scale.get(block, 1.0))
-        data[ours] = values * factor
-    out = pd.DataFrame(data)
+            out[ours] = out[ours] * scale.get(ours, scale.get(block, 1.0))
     return Dataset(out, dict(meta or {}, imported_from=str(path), column_mapping=mapping), source=str(path))
