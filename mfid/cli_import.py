@@ -27,8 +27,8 @@ column map (tables; --map SRC=OURS[,SRC=OURS...], repeatable; source -> mfid, li
   position_{i}=q_{i}         integer pattern; pos{i}=q_{i+1} for sources numbered from 0
   {name}/position=q_{name}   joint-name pattern: joint number = place of the name in --joints/--robot
   position=q,name=name       list-valued columns ("[0.1, 0.2]" or lists) expanded per joint, ordered
-                             by the name column; without --map, ROS 2 style position, velocity,
-                             effort and name columns are used this way
+                             by the name column; ROS 2 style position, velocity, effort and name
+                             columns are used this way unless the map sends others to q, qd, tau
   Columns not named are kept as they are (files already in mfid names need no map).
   Headerless files (--no-header): --map by 0-based column index (0=t,1=q_1,...) or
   --layout t,q:7,qd:7,tau:7 (one entry per column: NAME, BLOCK:K for BLOCK_1..BLOCK_K, _ to skip).

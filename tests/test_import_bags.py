@@ -41,13 +41,14 @@ def messages(ds: Dataset, seed: int = 0):
     per message; three gripper-only messages in between (skipped on import)."""
     rng = np.random.default_rng(seed)
     arm = list(mfid.load_robot("panda").joint_names)
+    q, qd, tau = ds.q, ds.qd, ds.tau
     out = []
-    for k in range(ds.N):
-        stamp = T0_NS + k * 1_000_000
+    for k, stamp in enumerate(T0_NS + np.round(ds.t * 1e9).astype(np.int64)):
+        stamp = int(stamp)
         names = arm + FINGERS
-        pos = np.append(ds.q[k], [0.04, 0.039])
-        vel = np.append(ds.qd[k], [0.0, 0.001])
-        eff = np.append(ds.tau[k], [1.5, -1.5])
+        pos = np.append(q[k], [0.04, 0.039])
+        vel = np.append(qd[k], [0.0, 0.001])
+        eff = np.append(tau[k], [1.5, -1.5])
         order = rng.permutation(len(names))
         out.append((stamp, stamp + 50_000, [names[i] for i in order], pos[order], vel[order], eff[order]))
         if k in (3, 50, 51):
@@ -218,3 +219,17 @@ def test_messages_missing_some_joints_or_empty_effort(source, tmp_path):
         import_log(path, robot="panda")
     with pytest.raises(mfid.DatasetError, match=r"ragged lists: effort has 0 value\(s\) at message 1"):
         import_log(path, joints=arm[:6])
+
+
+def test_repeated_header_stamps_point_to_log_stamps(tmp_path):
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    path = tmp_path / "repeat"
+    with Writer2(path, version=9) as w:
+        conn = w.add_connection("/joint_states", MSGTYPE, typestore=ts)
+        for k, stamp in enumerate([T0_NS, T0_NS + 1000, T0_NS + 1000]):
+            msg = _joint_state(ts, stamp, ["a"], np.zeros(1), np.zeros(1), np.zeros(1), ros1=False)
+            w.write(conn, T0_NS + 10 * k, ts.serialize_cdr(msg, MSGTYPE))
+    with pytest.raises(mfid.DatasetError, match=r"header stamps on /joint_states are not strictly increasing "
+                                                r"at message 2 .* try --stamp log"):
+        import_log(path)
+    np.testing.assert_array_equal(import_log(path, stamp="log").t, [0.0, 1e-8, 2e-8])

@@ -157,6 +157,9 @@ def test_bad_maps_and_options(tmp_path):
         import_log(tmp_path / "nosuch.csv")
     ds = import_log(path, columns={**base, "a": "q_1"}, meta={"controller": "teleop"})
     assert ds.meta["controller"] == "teleop" and ds.meta["source"] == "real" and "d" in ds.columns
+    wide = pd.read_csv(path).assign(name="arm 1")  # a scalar name column beside numbered columns is kept
+    wide.to_csv(path, index=False)
+    assert import_log(path, columns={**base, "a": "q_1"}).frame["name"].eq("arm 1").all()
 
 
 def test_import_table_keeps_string_labels_and_names_bad_rows(tmp_path):

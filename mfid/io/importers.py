@@ -6,9 +6,9 @@
     ds = import_log("log.csv", header=False, layout="t,q:7,qd:7,tau:7")
 
 Tables go through a column map (source -> mfid name, the direction of ``pandas.rename``; entries and
-patterns in :mod:`mfid.io.column_map`).  Without a map, columns already named as in the dataset
-contract are used as they are, and ROS 2 style list-valued ``position``/``velocity``/``effort``
-columns (with a ``name`` column of joint names) are expanded per joint.  Bags and MCAP files give one
+patterns in :mod:`mfid.io.column_map`).  Columns already named as in the dataset contract need no
+map, and ROS 2 style list-valued ``position``/``velocity``/``effort`` columns (with a ``name`` column
+of joint names) are expanded per joint unless the map sends them, or another column, to those blocks.  Bags and MCAP files give one
 sample per ``sensor_msgs/JointState`` message (:mod:`mfid.io.rosbag`), ``t`` from the header stamps.
 
 Joints are selected and ordered by name (``joints=`` or the robot's ``joint_names``) wherever the log
@@ -107,6 +107,8 @@ def _table_map(frame: pd.DataFrame, columns: Mapping[str, str] | None, header: b
         targets = set(mapping.values())
         for col, ours in DEFAULT_LIST_COLUMNS.items():  # ROS 2 JointState field names, unless mapped
             taken = ours in targets or any(t.startswith(f"{ours}_") for t in targets)
+            if col == "name" and not set(mapping.values()) & set(LIST_BLOCKS):
+                continue  # a name column only matters next to list-valued columns
             if col in frame.columns and col not in mapping and not taken and f"{ours}_1" not in frame.columns:
                 mapping[col] = ours
     if run_column is not None:
@@ -185,6 +187,12 @@ def _bag_part(path: Path, *, topic, stamp, joints, source) -> tuple[pd.DataFrame
     msgs = read_joint_states(path, topic, stamp=stamp)
     stacked = stack_by_name(msgs.names, msgs.fields, source, joints=joints, what="message")
     ns = msgs.stamps_ns[stacked.keep]
+    bad = np.flatnonzero(np.diff(ns) <= 0)
+    if bad.size:
+        at = int(np.flatnonzero(stacked.keep)[bad[0] + 1])
+        raise DatasetError(f"{source}: {stamp} stamps on {topic} are not strictly increasing at message {at} "
+                           f"(0-based): {int(ns[bad[0] + 1])} ns after {int(ns[bad[0]])} ns; "
+                           f"{'try --stamp log, or ' if stamp == 'header' else ''}drop the repeated messages")
     columns = {"t": (ns - ns[0]) / 1e9}
     for field, block in FIELDS.items():
         values = stacked.blocks[field]
