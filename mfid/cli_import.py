@@ -55,11 +55,12 @@ def add_import_parser(subparsers) -> argparse.ArgumentParser:
                    help="bags: sensor_msgs/JointState topic (default: /joint_states)")
     p.add_argument("--stamp", default=None, metavar="header|log",
                    help="bags: time from the message header stamps or the recording times (default: header)")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--joints", default=None, metavar="NAME,NAME,...",
+    # --joints and --robot exclude each other; import_log says so in one line (argparse would print usage too)
+    p.add_argument("--joints", default=None, metavar="NAME,NAME,...",
                    help="joints to keep, in this order (default: all joints of the first message/row with the most)")
-    g.add_argument("--robot", default=None,
-                   help="robot name or URDF path: its joint names select the joints; recorded in the metadata")
+    p.add_argument("--robot", default=None,
+                   help="robot name or URDF path: its joint names select the joints (not with --joints); "
+                        "recorded in the metadata")
     p.add_argument("--map", action="append", default=None, metavar="SRC=OURS,...",
                    help="tables: column map, source -> mfid (see above; default: none)")
     p.add_argument("--layout", default=None, metavar="SPEC",
@@ -90,10 +91,14 @@ def format_import_summary(summary: dict) -> str:
 
 def cmd_import(args) -> int:
     """Run ``mfid import`` on parsed arguments; prints a summary (``--json``: one JSON object)."""
+    from mfid.errors import DatasetError
     from mfid.io.column_map import parse_map
+    from mfid.io.dataset import SUFFIXES
     from mfid.io.files import json_text
     from mfid.io.importers import import_log
 
+    if not args.out.lower().endswith(SUFFIXES):  # say so before reading a large log
+        raise DatasetError(f"--out {args.out}: unsupported file suffix; expected one of {', '.join(SUFFIXES)}")
     ds = import_log(args.sources, topic=args.topic, joints=args.joints, robot=args.robot,
                     columns=parse_map(args.map) if args.map else None, header=not args.no_header,
                     layout=args.layout, time_unit=args.time_unit, angle_unit=args.angle_unit,

@@ -186,6 +186,7 @@ BAD = [  # (argv after the bag, regex of the one-line message)
     (["--angle-unit", "grad"], r"unknown angle unit 'grad'; expected one of rad, deg"),
     (["--stamp", "arrival"], r"unknown stamp 'arrival'"),
     (["--robot", "nosuch"], r"nosuch"),
+    (["--robot", "panda", "--joints", "panda_joint1"], r"give joints or robot, not both"),
 ]
 
 

@@ -114,6 +114,7 @@ BAD_TABLES = [
     ("0,1,2,3\n", ["--no-header", "--layout", "t,q:2"], r"layout 't,q:2' describes 3 column\(s\) but the file has 4"),
     ("0,1,2,3\n", ["--no-header", "--layout", "t,q:x,qd,tau"], r"entry 'q:x' needs a positive column count"),
     ("t,q_1,qd_1,tau_1\n0,1,2,3\n", ["--topic", "/joint_states"], r"topic or stamp applies to ROS bags"),
+    ("t,q_1,qd_1,tau_1\n0,1,2,3\n", ["--out", "x.xlsx"], r"--out x.xlsx: unsupported file suffix"),
 ]
 
 
@@ -138,7 +139,7 @@ def test_bad_table_input_exits_2_with_one_line(case, tmp_path, capsys):
     content, argv, pattern = BAD_TABLES[case]
     path = tmp_path / "log.csv"
     path.write_text(content)
-    assert run_main([str(path), *argv, "--out", str(tmp_path / "x.csv")]) == 2
+    assert run_main([str(path), "--out", str(tmp_path / "x.csv"), *argv]) == 2  # a case may set --out
     one_line_error(capsys.readouterr().err, pattern)
     assert not (tmp_path / "x.csv").exists()
 

@@ -34,14 +34,15 @@ def ros2_frame(ds: Dataset, seed: int = 0, text: bool = True) -> pd.DataFrame:
     """One row per sample: name, position, velocity, effort lists (fingers added, order shuffled per row)."""
     rng = np.random.default_rng(seed)
     rows = []
+    names = np.array(ARM + FINGERS)
+    q, qd, tau, t = ds.q, ds.qd, ds.tau, ds.t
     for k in range(ds.N):
-        names = np.array(ARM + FINGERS)
-        values = [np.append(ds.q[k], [0.04, 0.04]), np.append(ds.qd[k], [0, 0]), np.append(ds.tau[k], [1, 1])]
+        values = [np.append(q[k], [0.04, 0.04]), np.append(qd[k], [0, 0]), np.append(tau[k], [1, 1])]
         order = rng.permutation(9)
         cells = [names[order].tolist()] + [v[order].tolist() for v in values]
         if text:  # as a CSV export writes them: "[a, b]" and "['j1', 'j2']"
             cells = [str(c) for c in cells]
-        rows.append(dict(zip(["name", "position", "velocity", "effort"], cells), stamp=ds.t[k]))
+        rows.append(dict(zip(["name", "position", "velocity", "effort"], cells), stamp=t[k]))
     return pd.DataFrame(rows)
 
 
