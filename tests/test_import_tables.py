@@ -121,7 +121,7 @@ def test_patterns_units_and_kept_columns(source, tmp_path):
 
 
 def test_string_run_labels_kept_and_combined_with_files(source, tmp_path):
-    labels = np.where(np.arange(N) < 20, "warm-up", "fast move")
+    labels = np.where(np.arange(N) < 20, "warm-up", "007")  # "007" stays a string, not the number 7
     frame = source.frame.assign(run=labels, t=np.r_[source.t[:20], source.t[20:] - source.t[20]])
     a, b = tmp_path / "day1.csv", tmp_path / "day2.csv"
     frame.to_csv(a, index=False)
@@ -131,10 +131,12 @@ def test_string_run_labels_kept_and_combined_with_files(source, tmp_path):
     ds = read_dataset(out)
     assert ds.frame["trajectory"].tolist() == labels.tolist() and ds.segments() == [(0, 20), (20, N)]
     both = import_log([a, b], run_column="run")
-    assert list(both.frame["trajectory"].unique()) == ["day1/warm-up", "day1/fast move", "day2/warm-up",
-                                                      "day2/fast move"]
+    assert list(both.frame["trajectory"].unique()) == ["day1/warm-up", "day1/007", "day2/warm-up", "day2/007"]
     frame.rename(columns={"run": "trajectory"}).to_csv(a, index=False)  # a trajectory column is kept as is
     assert import_log(a).frame["trajectory"].tolist() == labels.tolist()
+    numeric = np.where(np.arange(N) < 20, "001", "002")  # labels that look like numbers stay strings
+    frame.assign(run=numeric).to_csv(a, index=False)
+    assert import_log(a, run_column="run").frame["trajectory"].tolist() == numeric.tolist()
 
 
 def test_bad_maps_and_options(tmp_path):

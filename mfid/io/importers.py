@@ -57,9 +57,10 @@ def _is_table(path: Path) -> bool:
     return path.name.lower().endswith(TABLE_SUFFIXES)
 
 
-def read_table(path: str | os.PathLike, *, header: bool = True) -> pd.DataFrame:
+def read_table(path: str | os.PathLike, *, header: bool = True, text: Sequence[str] = ()) -> pd.DataFrame:
     """A CSV (``.csv``, ``.csv.gz``), TSV/whitespace text (``.tsv``, ``.txt``; separator sniffed) or
     Parquet file as a DataFrame; with ``header=False`` the columns are named ``"0", "1", ...``.
+    Text columns named in ``text`` are read as strings (run labels such as ``001`` stay ``"001"``).
 
     Raises DatasetError when the file is missing or cannot be read as a table.
     """
@@ -73,10 +74,10 @@ def read_table(path: str | os.PathLike, *, header: bool = True) -> pd.DataFrame:
             if not header:
                 raise DatasetError(f"{path}: --no-header applies to text tables; Parquet files always "
                                    f"name their columns")
-        elif name.endswith((".tsv", ".txt")):
-            frame = pd.read_csv(path, sep=None, engine="python", header=0 if header else None)
         else:
-            frame = pd.read_csv(path, header=0 if header else None)
+            dtype = {c: str for c in text} if header else None  # pandas ignores absent names
+            sniff = {"sep": None, "engine": "python"} if name.endswith((".tsv", ".txt")) else {}
+            frame = pd.read_csv(path, header=0 if header else None, dtype=dtype, **sniff)
     except DatasetError:
         raise
     except (ValueError, UnicodeDecodeError, pd.errors.ParserError, OSError, EOFError) as exc:
@@ -147,7 +148,7 @@ def _lists(resolved: ResolvedMap, frame: pd.DataFrame, joints: Sequence[str] | N
 
 
 def _table_part(path: Path, *, columns, header, layout, run_column, joints, source) -> tuple[pd.DataFrame, dict]:
-    frame = read_table(path, header=header)
+    frame = read_table(path, header=header, text=[SEGMENT_COLUMN, *([run_column] if run_column else [])])
     mapping = _table_map(frame, columns, header, layout, run_column, source)
     resolved = resolve_map(list(frame.columns), mapping, source)
     if resolved.names_column is not None and not resolved.lists:
