@@ -11,6 +11,8 @@ the command when ``mfid.cli`` does not yet).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -234,3 +236,23 @@ def test_repeated_header_stamps_point_to_log_stamps(tmp_path):
                                                 r"at message 2 .* try --stamp log"):
         import_log(path)
     np.testing.assert_array_equal(import_log(path, stamp="log").t, [0.0, 1e-8, 2e-8])
+
+
+@pytest.mark.parametrize("name, content", [("junk.bag", b"#ROSBAG V2.0\nnot a bag"), ("junk.mcap", b"\x89MCAP0\r\n"),
+                                           ("empty.bag", b"")])
+def test_unreadable_bags_are_one_line_errors(name, content, tmp_path):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(mfid.DatasetError, match=rf"{name}: cannot read this (rosbag1|MCAP) file \(.+\)"):
+        import_log(path)
+
+
+def test_missing_optional_packages_say_how_to_install(source, tmp_path, monkeypatch):
+    bag = write_bag(tmp_path / "log.bag", source, ros1=True)
+    mcap_file = write_mcap_ros2(tmp_path / "log.mcap", source)
+    monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)  # import fails as if not installed
+    monkeypatch.setitem(sys.modules, "mcap_ros1.decoder", None)
+    with pytest.raises(mfid.DatasetError, match=r"needs the package rosbags; .*pip install 'mfid\[ros\]'"):
+        import_log(bag)
+    with pytest.raises(mfid.DatasetError, match=r"needs the packages mcap, .*pip install 'mfid\[ros\]'"):
+        import_log(mcap_file)
