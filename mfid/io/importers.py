@@ -171,7 +171,8 @@ def _table_part(path: Path, *, columns, header, layout, run_column, joints, sour
     renamed = kept[list(resolved.rename)].rename(columns=resolved.rename)
     untouched = [] if not header else [c for c in kept.columns if c not in resolved.consumed()]
     out = pd.concat([out, renamed, kept[untouched]], axis=1)
-    info = {"column_map": {**resolved.rename, **resolved.lists,
+    kind = "parquet" if path.name.lower().endswith(".parquet") else "csv" if ".csv" in path.name.lower() else "text"
+    info = {"format": kind, "column_map": {**resolved.rename, **resolved.lists,
                            **({resolved.names_column: "name"} if resolved.names_column else {}),
                            **{c: f"{b}_{stacked.joint_names.index(j) + 1}" for b, cols in resolved.by_name.items()
                               for j, c in cols.items() if j in stacked.joint_names}}}
@@ -376,7 +377,7 @@ def import_log(
     frame = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
     converted = _convert_units(frame, time_unit or "s", angle_unit)
     record: dict[str, Any] = {"files": [i["file"] for i in infos],
-                              "format": infos[0].get("format", "table"),
+                              "format": ", ".join(dict.fromkeys(i["format"] for i in infos)),
                               "units": {"time": "ns" if kind == "bag" else (time_unit or "s"), "angle": angle_unit},
                               "converted": converted}
     per_file = [{k: v for k, v in i.items() if k not in ("file", "n", "format")} for i in infos]
