@@ -256,3 +256,26 @@ def test_missing_optional_packages_say_how_to_install(source, tmp_path, monkeypa
         import_log(bag)
     with pytest.raises(mfid.DatasetError, match=r"needs the packages mcap, .*pip install 'mfid\[ros\]'"):
         import_log(mcap_file)
+
+
+def test_mcap_without_summary_channels_is_scanned(tmp_path):
+    """A streamed MCAP file whose summary repeats no channels: the topics come from the records."""
+    from mcap.writer import IndexType, Writer
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    path = tmp_path / "streamed.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, repeat_channels=False, repeat_schemas=False, use_statistics=False,
+                   index_types=IndexType.NONE, use_summary_offsets=False)
+        w.start(profile="ros2")
+        sid = w.register_schema(MSGTYPE, "ros2msg", ts.generate_msgdef(MSGTYPE, ros_version=2)[0].encode())
+        cid = w.register_channel("/joint_states", "cdr", sid)
+        for k in range(5):
+            msg = _joint_state(ts, T0_NS + 1000 * k, ["a"], np.full(1, 0.1 * k), np.zeros(1), np.ones(1), ros1=False)
+            w.add_message(cid, log_time=T0_NS + k, data=bytes(ts.serialize_cdr(msg, MSGTYPE)), publish_time=0)
+        w.finish()
+    ds = import_log(path)
+    np.testing.assert_array_equal(ds.q[:, 0], 0.1 * np.arange(5))
+    np.testing.assert_array_equal(ds.t, 1e-6 * np.arange(5))
+    with pytest.raises(mfid.DatasetError, match=r"no topic /tf; the file has /joint_states"):
+        import_log(path, topic="/tf")

@@ -149,7 +149,7 @@ def _read_mcap(path: Path, topic: str, stamp: str) -> JointStateMessages:
         with open(path, "rb") as f:
             reader = make_reader(f, decoder_factories=[Ros1Decoder(), Ros2Decoder()])
             summary = reader.get_summary()
-            if summary is not None:
+            if summary is not None and summary.channels:
                 channels = summary.channels.values()
                 schemas = summary.schemas
             else:  # no summary section: scan the records once
