@@ -14,6 +14,7 @@ _LAZY = {
     "robot_names": "mfid.robots",
     "Dataset": "mfid.io",
     "read_dataset": "mfid.io",
+    "import_log": "mfid.io",
     "identify": "mfid.identification",
     "load_model": "mfid.models",
     "validate": "mfid.evaluation",

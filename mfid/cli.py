@@ -11,6 +11,7 @@ import os
 import sys
 import traceback
 
+from mfid import cli_import
 from mfid._version import __version__
 from mfid.errors import MfidError
 
@@ -84,6 +85,8 @@ def _cmd_identify(args) -> int:
     preprocessing = dict(qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
     if METHODS[args.method].needs_robot:
         kwargs = dict(robot=args.robot, friction=args.friction, prior_weight=args.prior_weight)
+        if args.method == "physical":
+            kwargs.update(mass_ratio=args.mass_ratio, com_bounds=None if args.com_bounds == "none" else args.com_bounds)
     else:
         kwargs = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
                       coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
@@ -115,13 +118,11 @@ def _cmd_export(args) -> int:
     from mfid.models import load_model
     from mfid.text import format_export
 
-    path = export_model(load_model(args.model), args.out, args.format)
-    result = {"out": str(path), "format": args.format}
-    if args.json:
-        _print_json(result)
-        return 0
+    path = export_model(load_model(args.model), args.out, args.format, force=args.force)
     sidecar = friction_sidecar_path(path) if args.format == "urdf" else None
-    return _emit(args, dict(result, sidecar=sidecar), format_export)
+    files = [str(path)] + ([str(sidecar)] if sidecar else [])
+    result = {"out": str(path), "format": args.format, "files": files, "sidecar": sidecar and str(sidecar)}
+    return _emit(args, result, format_export)
 
 
 def _cmd_demo(args) -> int:
@@ -146,6 +147,26 @@ def _decimate_arg(text: str):
     if r < 1:
         raise argparse.ArgumentTypeError(f"expected 'auto' or an integer >= 1, got {text!r}")
     return r
+
+
+def _prior_weight_arg(text: str):
+    if text == "auto":
+        return text
+    try:
+        w = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a number >= 0, got {text!r}") from None
+    if not w >= 0 or w == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a finite number >= 0, got {text!r}")
+    return w
+
+
+def _range_arg(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO:HI (two numbers), got {text!r}") from None
+    return lo, hi
 
 
 def _add_preprocessing_arguments(p) -> None:
@@ -220,8 +241,14 @@ def _args_identify(p) -> None:
     p.add_argument("--robot", default=None, help="physical methods: robot name or URDF path")
     p.add_argument("--friction", default=DEFAULT_FRICTION_SPEC,
                    help=f"physical methods: friction columns (comma list of {', '.join(FRICTION_TERMS)}, or none)")
-    p.add_argument("--prior-weight", type=float, default=None, help="physical: weight of the log-det prior "
-                   "toward the URDF inertials")
+    p.add_argument("--prior-weight", type=_prior_weight_arg, default="auto", metavar="auto|W",
+                   help="physical: weight of the log-det prior toward the URDF inertials; 'auto' chooses it from "
+                        "held-out data (the largest weight whose held-out error is within the tolerance of the "
+                        "best); 0: no prior (default: auto)")
+    p.add_argument("--mass-ratio", type=_range_arg, default=None, metavar="LO:HI",
+                   help="physical: each link's mass within LO..HI times its URDF mass, e.g. 0.33:3 (default: none)")
+    p.add_argument("--com-bounds", default="box", choices=["box", "ellipsoid", "none"],
+                   help="physical: each centre of mass inside its link's URDF-geometry box or ellipsoid (default: box)")
     _add_preprocessing_arguments(p)
     p.add_argument("--out", required=True, help="model file to write (.json)")
     _json_flag(p)
@@ -239,8 +266,11 @@ def _args_export(p) -> None:
     from mfid.export import FORMATS
 
     p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
-    p.add_argument("--format", default=FORMATS[0], choices=FORMATS, help="json (any model) or urdf (physical)")
+    p.add_argument("--format", default="json", choices=list(FORMATS),
+                   help="; ".join(f"{name}: {text}" for name, text in FORMATS.items()) + " (default: json)")
     p.add_argument("--out", required=True, help="file to write")
+    p.add_argument("--force", action="store_true",
+                   help="export even a model that fails the export checks (non-finite or implausible parameters)")
     _json_flag(p)
 
 
@@ -251,11 +281,12 @@ def _args_demo(p) -> None:
     _json_flag(p)
 
 
-#: subcommand -> (help, arguments, handler); each subcommand's arguments (and the registries they read)
+#: subcommand -> (help, arguments, handler[, long description shown verbatim]); each subcommand's arguments (and the registries they read)
 #: are built only when that subcommand runs, so that `mfid inspect` does not import the solvers
 COMMANDS = {
     "robots": ("list the built-in robots with their DoF", _args_robots, _cmd_robots),
     "inspect": ("summarize a dataset (joints, samples, rate, ranges)", _args_inspect, _cmd_inspect),
+    "import": (cli_import.HELP, cli_import.add_import_arguments, cli_import.cmd_import, cli_import.DESCRIPTION),
     "collect": ("simulate a robot under a controller and log a dataset", _args_collect, _cmd_collect),
     "identify": ("identify a model from a dataset and write it as JSON", _args_identify, _cmd_identify),
     "validate": ("score a model on a dataset (and against a URDF's ground truth)", _args_validate, _cmd_validate),
@@ -272,8 +303,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"mfid {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name, (text, arguments, handler) in COMMANDS.items():
-        p = sub.add_parser(name, help=text, description=text)
+    for name, (text, arguments, handler, *long) in COMMANDS.items():
+        if long:
+            p = sub.add_parser(name, help=text, description=long[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+        else:
+            p = sub.add_parser(name, help=text, description=text)
         if command is None or command == name:
             arguments(p)
         p.set_defaults(func=handler)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_import_parser", "cmd_import", "format_import_summary"]
+__all__ = ["add_import_parser", "add_import_arguments", "cmd_import", "format_import_summary", "HELP", "DESCRIPTION"]
 
 _DESCRIPTION = """\
 Import real logs into one dataset file (source "real"), with t [s], q [rad], qd [rad/s], tau [N m].
@@ -45,10 +45,20 @@ example
 """
 
 
+HELP = "import real logs (CSV/Parquet tables, ROS 1/2 bags, MCAP) as a dataset"
+DESCRIPTION = _DESCRIPTION
+
+
 def add_import_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``import`` subcommand to an ``argparse`` subparsers object; returns its parser."""
-    p = subparsers.add_parser("import", help="import real logs (CSV/Parquet tables, ROS 1/2 bags, MCAP) as a dataset",
-                              description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser("import", help=HELP, description=_DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_import_arguments(p)
+    return p
+
+
+def add_import_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``mfid import`` on parser ``p`` (its handler: :func:`cmd_import`)."""
     p.add_argument("sources", nargs="+", metavar="SRC", help="log files (several become runs)")
     p.add_argument("--out", required=True, metavar="DST", help="dataset file to write (.csv, .csv.gz, .parquet)")
     p.add_argument("--topic", default=None,
@@ -73,7 +83,6 @@ def add_import_parser(subparsers) -> argparse.ArgumentParser:
                    help="tables: column of run labels, kept as the trajectory column (default: none)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_import)
-    return p
 
 
 def format_import_summary(summary: dict) -> str:

@@ -214,7 +214,13 @@ def format_export(result: dict) -> str:
     """
     lines = [f"wrote {result['out']}"]
     if result.get("sidecar"):
-        lines.append(f"wrote {result['sidecar']} (offsets, armature, Coulomb width, gravity: URDF has no place for them)")
+        lines.append(f"wrote {result['sidecar']} (offsets, armature, Coulomb width, gravity: URDF has no place for them; "
+                     "mfid.export.load_urdf applies it)")
+    if result.get("format") == "mjcf":
+        lines.append("MuJoCo has no joint torque offset: it is in <custom><numeric name=\"mfid_offset\">; "
+                     "add it through qfrc_applied")
+    if result.get("format") == "c":
+        lines.append("include it in C99 or C++ code (no library but libm): cc -std=c99 -O2 app.c -lm")
     return "\n".join(lines)
 
 

@@ -14,6 +14,7 @@ from mfid.io.dataset import (
     validate_frame,
 )
 from mfid.io.external import import_table
+from mfid.io.importers import import_log
 from mfid.io.summary import summarize
 
 __all__ = [
@@ -27,4 +28,5 @@ __all__ = [
     "validate_frame",
     "summarize",
     "import_table",
+    "import_log",
 ]
