@@ -14,8 +14,6 @@ import json
 import re
 import subprocess
 import sys
-from pathlib import Path
-from unittest import mock
 
 import numpy as np
 import pandas as pd
@@ -29,9 +27,6 @@ from mfid.io import Dataset, read_dataset
 TIMEOUT = 120  # s per subprocess (Python start-up and imports on a shared machine)
 TOL = 1e-12  # imported vs source: float64 round trips, or one multiplication by pi/180 or 1/1000
 
-#: ``python3 -c SHIM ARGV``: ``mfid import ARGV`` through ``mfid.cli.main`` in a fresh process
-SHIM = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
-        f"from test_import_cli import run_main; sys.exit(run_main(sys.argv[1:]))")
 
 
 def run_import(argv: list[str]) -> int:
@@ -43,25 +38,14 @@ def run_import(argv: list[str]) -> int:
 
 
 def run_cli(argv: list[str]) -> subprocess.CompletedProcess:
-    """``mfid import ARGV`` through ``mfid.cli.main`` in a fresh Python process."""
-    return subprocess.run([sys.executable, "-c", SHIM, *argv], capture_output=True, text=True,
+    """``mfid import ARGV`` through the ``mfid`` entry point in a fresh Python process."""
+    return subprocess.run([sys.executable, "-m", "mfid", "import", *argv], capture_output=True, text=True,
                           timeout=TIMEOUT)
 
 
 def run_main(argv: list[str]) -> int:
-    """``mfid import ARGV`` through ``mfid.cli.main`` in this process (read stderr with capsys); the
-    real ``build_parser`` with the command added when it does not register it yet."""
-    build = cli.build_parser
-
-    def build_parser():
-        parser = build()
-        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        if "import" not in sub.choices:
-            add_import_parser(sub)
-        return parser
-
-    with mock.patch.object(cli, "build_parser", build_parser):
-        return cli.main(["import", *argv])
+    """``mfid import ARGV`` through ``mfid.cli.main`` in this process (read stderr with capsys)."""
+    return cli.main(["import", *argv])
 
 
 def one_line_error(stderr: str, pattern: str) -> str:

@@ -26,7 +26,7 @@ def test_cli_choices_are_the_registries():
     parser = build_parser()
     assert _option(parser, "identify", "method").choices == list(METHODS)
     assert _option(parser, "collect", "controller").choices == CONTROLLERS
-    assert _option(parser, "export", "format").choices == FORMATS
+    assert _option(parser, "export", "format").choices == list(FORMATS)
     assert _option(parser, "identify", "friction").default == DEFAULT_FRICTION_SPEC
     assert _option(parser, "validate", "qdd_cutoff").default == QDD_CUTOFF_HZ
     assert set(method_names(needs_robot=True)) == {"ols", "wls", "physical"}
