@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import mfid
+from mfid.export import export_urdf, load_friction_sidecar
 from mfid.io import Dataset
 from mfid.io.files import staged_write
 from mfid.plausibility import plausibility_report
@@ -139,6 +140,13 @@ def panda_part(folder: Path, quick: bool) -> list[str]:
               f"in its box: {'yes' if ok_com else 'NO'}; plausibility report: "
               f"{'plausible' if rep_def.plausible else '; '.join(rep_def.flags)}.  Old default: "
               f"{len(rep_old.flags)} flag(s).", ""]
+    with tempfile.TemporaryDirectory() as tmp:  # the exported URDF carries the identified inertials
+        path = export_urdf(default, Path(tmp) / "panda_identified.urdf")
+        again = load_robot(str(path), end_effector=robot.end_effector_frame,
+                           gravity=load_friction_sidecar(path)["gravity"])
+        gap = np.abs(again.inertial_parameters() - default.link_parameters.ravel()).max()
+    lines += [f"Exported URDF (`mfid.export.export_urdf`) read back: its inertial parameters differ from the model's "
+              f"by at most {gap:.2g} (kg, kg m, kg m^2); masses {fmt(again.inertial_parameters()[0::10])} kg.", ""]
     return lines
 
 
