@@ -114,9 +114,9 @@ def panda_part(folder: Path, quick: bool) -> list[str]:
     lines += table(["model"] + [f"joint {j + 1}" for j in range(n)], rows)
     ratio = rmse["mfid default (auto prior, CoM boxes)"] / PUBLISHED_LAST30
     worst = int(np.argmax(ratio))
-    lines += ["", f"Target <= {RMSE_TARGET} x published on every joint: "
-              + ("met" if ratio.max() <= RMSE_TARGET else "NOT met")
-              + f" (worst joint {worst + 1}: {ratio[worst]:.3f}).", ""]
+    verdict = ("not assessed (quick slice)" if quick else "met" if ratio.max() <= RMSE_TARGET else "NOT met")
+    lines += ["", f"Target <= {RMSE_TARGET} x published on every joint: {verdict} (worst joint {worst + 1}: "
+              f"{ratio[worst]:.3f}).", ""]
     lines += [f"Chosen prior weight {sel['weight']:.3g} (best held-out error at {sel['best_weight']:.3g}; "
               f"rule: largest weight within {100 * sel['tolerance']:.0f} % of the best whitened held-out error, "
               f"the last {sel['n_validation']} of {sel['n_train'] + sel['n_validation']} training samples held "
