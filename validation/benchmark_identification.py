@@ -28,7 +28,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from mfid.estimators.physical import OrdinaryLeastSquares, PhysicallyConsistentLeastSquares, WeightedLeastSquares
+from mfid.estimators import OrdinaryLeastSquares, PhysicallyConsistentLeastSquares, WeightedLeastSquares
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.robots import load_robot

@@ -50,7 +50,10 @@ def main(argv=None) -> str:
                 train, test = log.split(0.7)
                 for method in METHODS:
                     for decimate in (None, "auto"):
-                        model = identify(train, method, robot=robot, qdd_cutoff_hz=CUTOFF_HZ, decimate=decimate)
+                        # the reported covariance is the unconstrained Cramer-Rao bound: no prior, no bounds
+                        extra = dict(prior_weight=None, com_bounds=None) if method == "physical" else {}
+                        model = identify(train, method, robot=robot, qdd_cutoff_hz=CUTOFF_HZ, decimate=decimate,
+                                         **extra)
                         v = validate(model, test, robot, qdd_cutoff_hz=CUTOFF_HZ, decimate=decimate)["physical"]
                         rows.append([name, level, method, "every sample" if decimate is None else
                                      model.info["decimation"].split(", ")[-1].replace(" kept", ""),

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mfid.estimators.physical import PhysicallyConsistentLeastSquares
+from mfid.estimators import PhysicallyConsistentLeastSquares
 from mfid.evaluation import validate
 from mfid.export import export_urdf
 from mfid.identification import identify

@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from mfid.estimators.physical import OrdinaryLeastSquares, WeightedLeastSquares, monte_carlo_efficiency
+from mfid.estimators import OrdinaryLeastSquares, WeightedLeastSquares, monte_carlo_efficiency
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.robots import load_robot
