@@ -14,7 +14,8 @@ from mfid.control.jacobian import (
     jacobian_relative_error,
 )
 from mfid.control.joint_pid import JointPID, gains_from_inertia
-from mfid.control.mfctc import FastRegressor, ForgettingRLS, ModelFreeCTC
+from mfid.control.mfctc import FastRegressor, ModelFreeCTC
+from mfid.estimators.forgetting_rls import ForgettingRLS  # deprecated re-export for old callers
 from mfid.control.scenarios import (
     CONTROLLER_KINDS,
     SCENARIOS,

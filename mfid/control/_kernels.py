@@ -10,8 +10,8 @@ Sizes are checked against the buffers (``ControlError``): a wrong-sized input ra
 writing out of bounds.
 
 The RLS sample and the two small products (A x, A B^T) come from
-:mod:`mfid.estimators._rls_kernels` (the estimator :class:`~mfid.estimators.ForgettingRLS` owns
-them; :func:`regression_step` fuses that sample with the regressor); a sample whose size does not
+:mod:`mfid.estimators._rls_kernels` (the engine of :class:`~mfid.estimators.RecursiveLeastSquares`;
+:func:`regression_step` fuses that sample with the regressor); a sample whose size does not
 match the RLS state raises ``ModelError`` there.
 
 Saturation codes (``SATURATION_CODES``): 0 none, 1 "tanh", 2 "clip", 3 "soft".
@@ -25,9 +25,9 @@ import numpy as np
 from mfid._jit import njit
 
 from mfid.errors import ControlError
+from mfid.estimators._rls_kernels import STEP_NON_FINITE, STEP_NOT_PD, STEP_UPDATED, rls_step
 from mfid.estimators._rls_kernels import matmul_nt as _matmul_nt
 from mfid.estimators._rls_kernels import matvec as _matvec
-from mfid.estimators._rls_kernels import rls_update_small
 
 __all__ = [
     "SATURATION_CODES",
@@ -437,14 +437,20 @@ def dynamics_regressor(q, qd, qdd, phi, dphi, idx, src, Y, width, theta, out):
 
 
 @njit
-def regression_step(prev, q, qd, tau, inv_dt, mid, phi, dphi, idx, src, Y, width, Ps, theta, settings, sig, since):
-    """The model-free CTC's learning step in one call: :func:`midpoint_sample` (mid-interval
-    state and mean acceleration of the interval just ended, prev <- [q, qd]), the regressor
-    Y(mid) (:func:`dynamics_regressor`, written to Y) and the RLS sample (Y, tau)
-    (:func:`rls_update_small`).  Returns (updated, sig, since) of the RLS."""
-    midpoint_sample(prev, q, qd, mid, inv_dt)
+def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Ps, theta, settings, counters, err):
+    """The model-free CTC's learning step in one call: the regressor Y(mid) (:func:`dynamics_regressor`,
+    written to Y; mid (3, n) = [q, qd, qdd] of :func:`midpoint_sample`) and the RLS sample (Y, tau) on the
+    estimator's state ``Ps, theta, settings, counters, err``
+    (:meth:`mfid.estimators.rls.RecursiveLeastSquares.kernel_state`, :func:`rls_step`).  Returns whether
+    the RLS updated.  Raises ControlError for a non-finite sample (the RLS state is left unchanged) or an
+    innovation covariance that is not positive definite."""
     dynamics_regressor(mid[0], mid[1], mid[2], phi, dphi, idx, src, Y, width, theta[:0], theta[:0])
-    return rls_update_small(Ps, theta, Y, tau, settings, sig, since)
+    code = rls_step(Ps, theta, Y, tau, settings, counters, err)
+    if code == STEP_NON_FINITE:
+        raise ControlError("model-free CTC: the regression sample (q, qd or the applied torque) contains NaN or inf")
+    if code == STEP_NOT_PD:
+        raise ControlError("model-free CTC: the RLS innovation covariance is not positive definite (corrupted state)")
+    return code == STEP_UPDATED
 
 
 @njit

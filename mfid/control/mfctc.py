@@ -9,11 +9,10 @@ learned online by recursive least squares (forgetting factor lam, default 0.98 a
 optional adaptive recall), and J^T F the task-space PID of :mod:`mfid.control.task_pid` with the
 same gains as the PID baselines.
 
-The RLS is exponential forgetting with the information floor of Salgado, Goodwin and Middleton:
-the default :class:`~mfid.estimators.forgetting_rls.ForgettingRLS` (re-exported here) applies it
-every K updates, ``rls="floor"`` uses :class:`~mfid.estimators.rls.RecursiveLeastSquares`, which
-applies it on every step once reached (an O(p^3) solve per step at lam = 0.98; why the periodic
-floor is the default: :mod:`mfid.estimators.forgetting_rls`).
+The RLS is :class:`~mfid.estimators.rls.RecursiveLeastSquares` (exponential forgetting with the
+information floor of Salgado, Goodwin and Middleton); the controller's default ``floor_every="auto"``
+applies the floor every K updates, ``floor_every=None`` on every step once reached (an O(p^3) solve
+per step at lam = 0.98; why the periodic floor is the default: :mod:`mfid.estimators.rls`).
 
 Regression data (what a real robot has): at step k the plant reports q_k, qd_k and the torque
 tau_(k-1) applied (zero-order hold) over [t_(k-1), t_k).  The RLS gets
@@ -36,10 +35,11 @@ give the classical CTC outer loop on top.
 
 :class:`FastRegressor` reproduces ``DynamicsInformedRegressor.regressor(q, qd, qdd)`` for one
 state by one compiled gather/scatter from precomputed index arrays; no per-call allocation of Y.
-The per-step numerics (Jacobian window, PID law, regressor, qdd_ref) are compiled kernels of
-:mod:`mfid.control._kernels`; with the linear basis and p < 64 the learning step is one call of
-:func:`mfid.control._kernels.regression_step` on the ForgettingRLS state (its small-p RLS sample
-is :func:`mfid.estimators._rls_kernels.rls_update_small`).
+Every per-step numeric is compiled (:mod:`mfid.control._kernels`): the Jacobian window, the PID law,
+the midpoint sample, the regressor with the RLS sample in one call
+(:func:`mfid.control._kernels.regression_step` on the estimator's
+:meth:`~mfid.estimators.rls.RecursiveLeastSquares.kernel_state` and the regressor's
+:attr:`FastRegressor.kernel_args`), and the feed-forward; Python only passes arrays between them.
 """
 
 from __future__ import annotations
@@ -51,14 +51,12 @@ import numpy as np
 from mfid.control import _kernels
 from mfid.control.jacobian import ControlError
 from mfid.control.task_pid import TaskSpacePID
-from mfid.estimators.forgetting_rls import ForgettingRLS
+from mfid.estimators.forgetting_rls import ForgettingRLS  # noqa: F401  (deprecated re-export for old callers)
 from mfid.estimators.rls import RecursiveLeastSquares
 from mfid.plant import Measurement
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 
-__all__ = ["FastRegressor", "ModelFreeCTC", "ForgettingRLS", "RLS_KINDS"]
-
-RLS_KINDS = ("periodic-floor", "floor")
+__all__ = ["FastRegressor", "ModelFreeCTC"]
 
 _EMPTY, _EMPTY2 = np.zeros(0), np.zeros((0, 0))  # "absent" array arguments of the kernels
 
@@ -70,8 +68,14 @@ class FastRegressor:
     ``__call__(q, qd, qdd)`` returns the live (n, p) buffer (overwritten by the next call: copy
     it to keep it).  One compiled gather/scatter (:func:`mfid.control._kernels.dynamics_regressor`)
     from precomputed index arrays; the linear basis ``[1, q]`` has constant dphi, other bases
-    evaluate phi and dphi through the basis (one batched numpy call) first.  Inputs: float64
+    evaluate phi and dphi through the basis (one numpy call) first.  Inputs: float64
     arrays of shape (n,) (a wrong size raises ControlError; no other checks, hot path).
+
+    Built from the regressor's documented layout only (:mod:`mfid.regressors.dynamics_informed`:
+    blocks M, D, K with one parameter row per upper-triangle pair (a <= b, row-major), G joint-major,
+    coulomb, offset), checked against its ``regressor`` in the tests.  For a fused compiled caller:
+    :attr:`kernel_args` and :meth:`basis_at` are the arguments of
+    :func:`mfid.control._kernels.dynamics_regressor` after the state.
     """
 
     def __init__(self, regressor: DynamicsInformedRegressor):
@@ -80,7 +84,8 @@ class FastRegressor:
         self.reg = regressor
         n, pb, p = regressor.n, regressor.basis.p, regressor.p
         self.n, self.p, self.pb = n, p, pb
-        ia, ib, off = regressor._ia, regressor._ib, regressor._off
+        ia, ib = np.triu_indices(n)  # the regressor's pair order (a <= b, row-major)
+        off = ia != ib
         nu = ia.size
         self.linear = regressor.basis.spec == "linear"
         blocks = regressor.blocks
@@ -152,21 +157,25 @@ class FastRegressor:
         self._idx = np.concatenate([header, np.asarray(ia, dtype=np.int64), np.asarray(ib, dtype=np.int64),
                                     self._t1, self._s1, self._t2, self._s2])
         self._width = float(regressor.coulomb_width)
-        self._q2 = np.empty((1, n))
 
     def __call__(self, q, qd, qdd) -> np.ndarray:
         """Y(q, qd, qdd) (n, p) for one state (rad, rad/s, rad/s^2): the live buffer."""
-        phi, dphi = self._basis(q)
-        _kernels.dynamics_regressor(q, qd, qdd, phi, dphi, self._idx, self._src, self._Y, self._width, _EMPTY, _EMPTY)
+        phi, dphi = self.basis_at(q)
+        _kernels.dynamics_regressor(q, qd, qdd, phi, dphi, *self.kernel_args, _EMPTY, _EMPTY)
         return self._Y
 
-    def _basis(self, q):
-        """(phi (pb,), dphi (pb, n)) at q for the kernel; empty for the linear basis (built there)."""
+    @property
+    def kernel_args(self) -> tuple:
+        """``(idx, src, Y, width)`` of :func:`mfid.control._kernels.dynamics_regressor`: the int64 index
+        array, the float64 source buffer, the live (n, p) output Y and the Coulomb width [rad/s]."""
+        return self._idx, self._src, self._Y, self._width
+
+    def basis_at(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(phi (pb,), dphi (pb, n)) at q (n,) [rad] for the kernel; empty arrays for the linear basis
+        (built inside the kernel)."""
         if self.linear:
             return _EMPTY, _EMPTY2
-        self._q2[0] = q
-        phi_b, dphi_b = self.reg.basis._phi_dphi_batch(self._q2)
-        return phi_b[0], dphi_b[0]
+        return self.reg.basis.phi_dphi(q)
 
 
 class _LowPass:
@@ -194,19 +203,18 @@ class ModelFreeCTC(TaskSpacePID):
 
     lam : RLS forgetting factor in (0, 1] (default 0.98: memory dt / (1 - lam) = 50 ms at 1 kHz).
     basis, damping, stiffness, coulomb : the dynamics-informed regressor (default "linear" with D).
-    rls : "periodic-floor" (default: :class:`ForgettingRLS`, the information floor applied every
-        ``floor_every`` updates) or "floor" (:class:`~mfid.estimators.rls.RecursiveLeastSquares`,
-        the floor step on every step: an O(p^3) solve per step once unexcited directions reach
-        p_max, which at lam = 0.98 they do within a few steps; measured single-threaded 13 us vs
-        6 us per update for planar2 (p = 18, the compiled kernel), 6.5 ms vs 0.42 ms for a 7-DoF arm
-        (p = 308)).
+    floor_every : the RLS floor policy (:class:`~mfid.estimators.rls.RecursiveLeastSquares`): "auto"
+        (default: every K updates, K from the size), an integer K, or None (the floor step on every
+        step once unexcited directions reach p_max: an O(p^3) solve per step at lam = 0.98;
+        validation/bench_mfctc.py measures both).
     alpha_rls : initial covariance P0 = alpha_rls I.  p_max : floor level (default trace(P0)).
     recall_threshold, recall_max_interval : adaptive recall (event-triggered updates); None
         updates every step.
     kp_acc, kd_acc : outer-loop gains of qdd_ref [1/s^2], [1/s] (default 0: feedforward only).
     jdot_cutoff_hz : low-pass of the Jdot estimate (None: drop the Jdot qd term).
     regression_cutoff_hz : common low-pass of the regression signals (None: raw).
-    estimator : an object with ``update(Y, tau) -> bool`` and ``theta`` to use instead of the RLS.
+    estimator : instead of the RLS, a :class:`~mfid.estimators.rls.RecursiveLeastSquares` (run fused
+        through its ``kernel_state``) or any object with ``update(Y, tau) -> bool`` and ``theta_``.
     saturation : default "soft" (identity below 80 % of the limit, so the learned torque is applied
         undistorted; "tanh" is available as in the PID).
 
@@ -237,7 +245,6 @@ class ModelFreeCTC(TaskSpacePID):
         kd_acc: float = 0.0,
         jdot_cutoff_hz: float | None = 20.0,
         regression_cutoff_hz: float | None = None,
-        rls: str = "periodic-floor",
         floor_every="auto",
         estimator=None,
         saturation: str | None = "soft",
@@ -254,21 +261,14 @@ class ModelFreeCTC(TaskSpacePID):
                 raise ControlError(f"{name} must be None or in (0, {0.5 / dt:g}) Hz (Nyquist), got {v!r}")
         self.jdot_cutoff_hz = jdot_cutoff_hz
         self.regression_cutoff_hz = regression_cutoff_hz
-        self.rls_kind = rls if estimator is None else type(estimator).__name__
         if estimator is None:
-            if rls == "periodic-floor":
-                estimator = ForgettingRLS(lam, alpha=alpha_rls, p_max=p_max, floor_every=floor_every,
-                                          recall_threshold=recall_threshold, recall_max_interval=recall_max_interval)
-            elif rls == "floor":
-                estimator = RecursiveLeastSquares(
-                    lam, alpha=alpha_rls, p_max=p_max, recall_threshold=recall_threshold,
-                    recall_max_interval=recall_max_interval, dt=dt,
-                )
-            else:
-                raise ControlError(f"unknown rls {rls!r}: expected one of {RLS_KINDS} or an estimator object")
-        # "theta" in dir(): a library estimator's theta property raises until its first sample
-        elif not (hasattr(estimator, "update") and "theta" in dir(estimator)):
-            raise ControlError("estimator must have update(Y, tau) -> bool and a theta attribute")
+            estimator = RecursiveLeastSquares(lam, alpha=alpha_rls, p_max=p_max, floor_every=floor_every,
+                                              recall_threshold=recall_threshold,
+                                              recall_max_interval=recall_max_interval, dt=dt)
+        elif not (hasattr(estimator, "update") and "theta_" in dir(estimator)):
+            raise ControlError("estimator must have update(Y, tau) -> bool and a theta_ attribute")
+        # fused compiled learning step for estimators with the documented kernel_state(n, p)
+        self._fused = callable(getattr(estimator, "kernel_state", None))
         self.rls = estimator
         super().__init__(reference, kp, kd, ki, dt=dt, n=n, saturation=saturation, **pid_options)
 
@@ -277,7 +277,9 @@ class ModelFreeCTC(TaskSpacePID):
         n, p = self.n, self.regressor.p
         if hasattr(self.rls, "reset"):
             self.rls.reset()
-        self._theta = np.zeros(p)
+        self._rls_state = self.rls.kernel_state(n, p) if self._fused else None
+        # the estimate used by the feed-forward: the live state of a fused estimator (changed in place)
+        self._theta = self._rls_state.theta if self._fused else np.zeros(p)
         self._prev = None  # (2, n): [q, qd] (filtered) of the previous step
         self._mid = np.zeros((3, n))  # regression sample: mid-interval q, qd and mean qdd
         self._mq, self._mqd, self._mqdd = self._mid
@@ -315,21 +317,18 @@ class ModelFreeCTC(TaskSpacePID):
             self._prev = np.array([q, qd], dtype=float)
             self.rls_updated = False
             return
-        rls, fast = self.rls, self.fast
-        state = rls.kernel_state() if fast.linear and type(rls) is ForgettingRLS else None
-        if state is not None:
-            # the same three steps as below, in one compiled call
-            self.rls_updated = rls.record_kernel_step(*_kernels.regression_step(
-                self._prev, q, qd, tau, self._inv_dt, self._mid, _EMPTY, _EMPTY2, fast._idx, fast._src, fast._Y,
-                fast._width, *state))
+        fast = self.fast
+        _kernels.midpoint_sample(self._prev, q, qd, self._mid, self._inv_dt)  # mid-interval state, mean qdd
+        if self._fused:
+            phi, dphi = fast.basis_at(self._mq)
+            self.rls_updated = _kernels.regression_step(self._mid, tau, phi, dphi, *fast.kernel_args,
+                                                        *self._rls_state)
         else:
-            _kernels.midpoint_sample(self._prev, q, qd, self._mid, self._inv_dt)
-            Y = fast(self._mq, self._mqd, self._mqdd)  # mid-interval state, mean acceleration
-            self.rls_updated = bool(rls.update(Y, tau))
+            self.rls_updated = bool(self.rls.update(fast(self._mq, self._mqd, self._mqdd), tau))
+            if self.rls_updated:
+                self._theta = np.asarray(self.rls.theta_, dtype=float)
         if self.rls_updated:
             self.n_rls_updates += 1
-            # the live estimate of ForgettingRLS (changed only by its updates) spares a copy per step
-            self._theta = self.rls._theta if type(self.rls) is ForgettingRLS else np.asarray(self.rls.theta, float)
 
     # ---------------------------------------------------------------- control
     def command(self, meas: Measurement) -> np.ndarray:
@@ -348,10 +347,9 @@ class ModelFreeCTC(TaskSpacePID):
         else:
             mode, self._jdot_started = 1, True
         fast = self.fast
-        phi, dphi = fast._basis(meas.q)
+        phi, dphi = fast.basis_at(meas.q)
         qdd_ref, tau_model = np.empty(self.n), np.empty(self.n)
         _kernels.model_feedforward(J, self._J_prev, self._Jdot, meas.q, meas.qd, a, mode, self._c_new, self._c_old,
-                                   self._d2, phi, dphi, fast._idx, fast._src, fast._Y, fast._width, self._theta,
-                                   qdd_ref, tau_model, tau)
+                                   self._d2, phi, dphi, *fast.kernel_args, self._theta, qdd_ref, tau_model, tau)
         self.tau_model, self.qdd_ref = tau_model, qdd_ref
         return self._finish(tau, meas.t)

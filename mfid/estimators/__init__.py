@@ -4,7 +4,9 @@ from .batch import LMI, ConstrainedLeastSquares, least_squares
 from .forgetting_rls import ForgettingRLS
 from .rls import (
     RecursiveLeastSquares,
+    RLSKernelState,
     exponentially_weighted_lstsq,
+    floor_period,
     lam_to_memory,
     memory_to_lam,
 )
@@ -15,8 +17,10 @@ __all__ = [
     "ConstrainedLeastSquares",
     "least_squares",
     "RecursiveLeastSquares",
+    "RLSKernelState",
     "ForgettingRLS",
     "exponentially_weighted_lstsq",
+    "floor_period",
     "lam_to_memory",
     "memory_to_lam",
     "OrdinaryLeastSquares",

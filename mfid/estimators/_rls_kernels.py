@@ -1,15 +1,14 @@
-"""Compiled numerics of :class:`~mfid.estimators.forgetting_rls.ForgettingRLS` (numba, ``mfid._jit.njit``: cached, keyed by all kernel sources).
+"""Compiled engine of :class:`~mfid.estimators.rls.RecursiveLeastSquares` (numba, ``mfid._jit.njit``).
 
-One exponentially weighted RLS sample in Kalman form on the full (p, p) matrix (:func:`rls_update_small`),
-its Cholesky innovation step (:func:`rls_innovation`, also used by the BLAS path for large p) and the
-adaptive-recall test (:func:`recall_gate`), plus the two small products they are built from
-(:func:`matvec`, :func:`matmul_nt`).  Each is the one implementation of its equation:
-:mod:`mfid.control._kernels` builds the model-free CTC's fused learning step and its own kernels on
-these (control may import estimators, never the reverse).  Arrays are float64; outputs are passed in.
-A size that does not match the state raises :class:`~mfid.errors.ModelError`.
+One exponentially weighted RLS sample in Kalman form (:func:`rls_step`), a replay of a whole log
+(:func:`rls_fit`), and the pieces they are built from, each written once: the Cholesky of the
+innovation covariance S (:func:`rls_innovation`), the adaptive-recall test (:func:`recall_gate`), the
+information-floor step (:func:`floor_step`), the symmetric downdate (:func:`sym_downdate`), and two small products (:func:`matvec`,
+:func:`matmul_nt`, also used by :mod:`mfid.control._kernels`).  Arrays are float64, outputs are passed
+in, and the state lives in three arrays owned by the estimator (see :func:`rls_step`), so a fused
+kernel (the model-free CTC's learning step) runs the same sample without Python in between.
 
-Compiled with :data:`mfid._jit.njit`, whose cache is keyed by the sources of all kernel modules (numba
-itself tracks no cross-file dependencies), so editing this file recompiles its callers too.
+Compiled with :data:`mfid._jit.njit`, whose cache is keyed by the sources of all kernel modules.
 """
 
 from __future__ import annotations
@@ -21,10 +20,22 @@ from mfid._jit import njit
 
 from mfid.errors import ModelError
 
-__all__ = ["RLS_SETTINGS", "matvec", "matmul_nt", "recall_gate", "rls_innovation", "rls_update_small"]
+__all__ = [
+    "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC",
+    "STEP_SKIPPED", "STEP_UPDATED", "STEP_NON_FINITE", "STEP_NOT_PD",
+    "matvec", "matmul_nt", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "rls_step", "rls_fit",
+]
 
-#: rls_update_small: the entries of ``settings``
-RLS_SETTINGS = ("lam", "recall", "threshold", "max_interval", "uncertainty")
+#: rls_step: the entries of ``settings`` (max_interval inf: none; uncertainty < 0: none)
+RLS_SETTINGS = ("lam", "recall", "threshold", "max_interval", "uncertainty", "floor", "period", "p_max")
+#: rls_step: the entries of ``counters`` (written in place)
+RLS_COUNTERS = ("sigma", "since", "n_seen", "n_updates", "n_bounded")
+#: floor policies (settings entry "floor"): none, the floor step whenever trace(P / lam) would pass
+#: p_max, the catch-up floor every ``period`` updates
+FLOOR_OFF, FLOOR_WHEN_REACHED, FLOOR_PERIODIC = 0, 1, 2
+#: rls_step return codes
+STEP_SKIPPED, STEP_UPDATED, STEP_NON_FINITE, STEP_NOT_PD = 0, 1, -1, -2
+_FOLD = 1e8  # fold the scalar factor sigma (grows by 1/lam per update) into P_s above this
 
 
 # ----------------------------------------------------------------------------- small products
@@ -50,7 +61,7 @@ def matmul_nt(A, B, out):
             out[i, j] = s
 
 
-# ----------------------------------------------------------------------------- RLS
+# ----------------------------------------------------------------------------- RLS pieces
 @njit
 def recall_gate(stat, trace_s, n, lam, threshold, max_interval, uncertainty, since):
     """Adaptive recall: returns (skip, since).  since += 1; the sample is skipped if
@@ -66,7 +77,8 @@ def recall_gate(stat, trace_s, n, lam, threshold, max_interval, uncertainty, sin
 @njit
 def rls_innovation(S_s, e, lam, sig, Linv, z):
     """With S = lam I + sig S_s = L L^T (Cholesky; S_s (n, n) read from its lower triangle):
-    Linv = L^-1 (n, n), z = L^-1 e (n,); returns the statistic z^T z = e^T S^-1 e."""
+    Linv = L^-1 (n, n), z = L^-1 e (n,); returns the statistic z^T z = e^T S^-1 e (NaN if S is not
+    positive definite)."""
     n = e.shape[0]
     L = np.zeros((n, n))
     for i in range(n):
@@ -75,6 +87,8 @@ def rls_innovation(S_s, e, lam, sig, Linv, z):
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             if i == j:
+                if not s > 0.0:
+                    return math.nan
                 L[i, i] = math.sqrt(s)
             else:
                 L[i, j] = s / L[j, j]
@@ -95,59 +109,168 @@ def rls_innovation(S_s, e, lam, sig, Linv, z):
 
 
 @njit
-def rls_update_small(Ps, theta, Y, tau, settings, sig, since):
-    """One exponentially weighted RLS sample (Kalman form, P = sig P_s) on the full P_s (p, p)::
+def sym_downdate(Ps, B):
+    """P_s (p, p) -= B^T B for B (n, p), rows of B taken four (then two, one) at a time in one pass over
+    each row of P_s.  Entry (i, j) and entry (j, i) sum the same products in the same order, so a
+    symmetric P_s stays exactly symmetric."""
+    n, p = B.shape
+    for i in range(p):
+        row = Ps[i]
+        k = 0
+        while k + 4 <= n:
+            c0, c1, c2, c3 = B[k, i], B[k + 1, i], B[k + 2, i], B[k + 3, i]
+            b0, b1, b2, b3 = B[k], B[k + 1], B[k + 2], B[k + 3]
+            for j in range(p):
+                row[j] -= c0 * b0[j] + c1 * b1[j] + c2 * b2[j] + c3 * b3[j]
+            k += 4
+        if k + 2 <= n:
+            c0, c1 = B[k, i], B[k + 1, i]
+            b0, b1 = B[k], B[k + 1]
+            for j in range(p):
+                row[j] -= c0 * b0[j] + c1 * b1[j]
+            k += 2
+        if k < n:
+            c0 = B[k, i]
+            b0 = B[k]
+            for j in range(p):
+                row[j] -= c0 * b0[j]
 
-        A = P_s Y^T,  S = lam I + sig Y A = L L^T,  e = tau - Y theta,  z = L^-1 e
-        (skip if recall is on and :func:`recall_gate` says so)
-        theta += sig A L^-T z;   P_s -= sig B^T B,  B = L^-1 A^T;   sig /= lam
-        (sig > 1e8: P_s *= sig, sig = 1)
 
-    Y (n, p), tau (n,), theta (p,); settings = RLS_SETTINGS (lam, recall (0/1), threshold,
-    max_interval, uncertainty) as in :func:`recall_gate`.  Returns (updated, sig, since)."""
+@njit
+def floor_step(Ps, sig, a, c):
+    """Information floor on P = sig P_s (p, p), in place (then sig = 1)::
+
+        P_s <- sym( (a I + c P)^-1 P )
+
+    a = lam, c = (1 - lam) / p_max: the floor step of Salgado, Goodwin and Middleton
+    (``H <- lam H + (1 - lam) I / p_max``, replacing the division by lam); a = 1,
+    c = (1 - lam^K) / p_max: the catch-up floor of K updates.  O(p^3) (LAPACK solve)."""
+    p = Ps.shape[0]
+    P = Ps * sig
+    A = P * c
+    for i in range(p):
+        A[i, i] += a
+    Pn = np.linalg.solve(A, P)
+    for i in range(p):
+        for j in range(i, p):
+            v = 0.5 * (Pn[i, j] + Pn[j, i])
+            Ps[i, j] = v
+            Ps[j, i] = v
+
+
+@njit
+def rls_step(Ps, theta, Y, tau, settings, counters, e):
+    """One exponentially weighted RLS sample, Kalman form, on the state P = sigma P_s::
+
+        A^T = Y P_s (n, p; only the non-zero entries of Y are used),  S = lam I + sigma Y A = L L^T
+        e = tau - Y theta   (written to e, (n,): the a-priori error)
+        skip if adaptive recall is on and :func:`recall_gate` says so (nothing else changes)
+        theta += sigma A L^-T L^-1 e
+        P_s -= B^T B,  B = sqrt(sigma) L^-1 A^T   (a symmetric rank-n downdate: P_s stays exactly symmetric)
+        sigma /= lam, or the floor step (:func:`floor_step`) per the floor policy; sigma > 1e8 is folded
+        into P_s
+
+    Ps (p, p) symmetric, theta (p,), Y (n, p), tau (n,), e (n,); settings = RLS_SETTINGS, counters =
+    RLS_COUNTERS (written).  Floor policies: FLOOR_WHEN_REACHED replaces the division by lam with the
+    floor step whenever trace(P / lam) would exceed p_max; FLOOR_PERIODIC applies the catch-up floor
+    every ``period`` updates.  Returns STEP_UPDATED, STEP_SKIPPED, STEP_NON_FINITE (Y or tau holds NaN
+    or inf) or STEP_NOT_PD (S is not positive definite); the last two change nothing.  Sizes that do
+    not match the state raise ModelError."""
     n, p = Y.shape
-    if Ps.shape[0] != p or theta.shape[0] != p or tau.shape[0] != n:
-        raise ModelError("RLS: Y, tau do not match the sizes of the first sample")
-    lam = settings[0]
-    A = np.empty((p, n))
-    matmul_nt(Ps, Y, A)
-    S_s = np.empty((n, n))
-    matmul_nt(Y, np.ascontiguousarray(A.T), S_s)
-    e = np.empty(n)
-    matvec(Y, theta, e, False)
+    if Ps.shape[0] != p or Ps.shape[1] != p or theta.shape[0] != p or tau.shape[0] != n or e.shape[0] != n:
+        raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
     for a in range(n):
-        e[a] = tau[a] - e[a]
+        if not math.isfinite(tau[a]):
+            return STEP_NON_FINITE
+        for j in range(p):
+            if not math.isfinite(Y[a, j]):
+                return STEP_NON_FINITE
+    lam, sig = settings[0], counters[0]
+    At = np.zeros((n, p))
+    for j in range(p):  # A^T[k] = sum_j Y[k, j] P_s[j]   (P_s symmetric: row j = column j)
+        row = Ps[j]
+        for k in range(n):
+            y = Y[k, j]
+            if y != 0.0:
+                Ak = At[k]
+                for i in range(p):
+                    Ak[i] += y * row[i]
+    S_s = np.empty((n, n))
+    for k in range(n):
+        s = 0.0
+        for j in range(p):
+            s += Y[k, j] * theta[j]
+        e[k] = tau[k] - s
+        for m in range(k + 1):
+            s = 0.0
+            for j in range(p):
+                s += Y[k, j] * At[m, j]
+            S_s[k, m] = s
     Linv = np.empty((n, n))
     z = np.empty(n)
     stat = rls_innovation(S_s, e, lam, sig, Linv, z)
+    if not math.isfinite(stat):
+        return STEP_NOT_PD
+    counters[2] += 1
     if settings[1] != 0:
         tr = 0.0
-        for a in range(n):
-            tr += S_s[a, a]
-        skip, since = recall_gate(stat, sig * tr, n, lam, settings[2], settings[3], settings[4], since)
+        for k in range(n):
+            tr += S_s[k, k]
+        skip, since = recall_gate(stat, sig * tr, n, lam, settings[2], settings[3], settings[4], int(counters[1]))
+        counters[1] = since
         if skip:
-            return False, sig, since
+            return STEP_SKIPPED
     v = np.empty(n)  # L^-T z
     matvec(Linv, z, v, True)
-    dtheta = np.empty(p)
-    matvec(A, v, dtheta, False)
-    for i in range(p):
-        theta[i] += dtheta[i] * sig
-    B = np.empty((n, p))
-    matmul_nt(Linv, A, B)
-    for i in range(p):  # P_s - sig B^T B, symmetric: upper triangle mirrored
-        for j in range(i, p):
-            s = 0.0
-            for k in range(n):
-                s += B[k, i] * B[k, j]
-            s *= sig
-            Ps[i, j] -= s
-            if j != i:
-                Ps[j, i] -= s
+    for k in range(n):
+        c = sig * v[k]
+        Ak = At[k]
+        for i in range(p):
+            theta[i] += c * Ak[i]
+    B = np.zeros((n, p))
+    sq = math.sqrt(sig)
+    for k in range(n):
+        Bk = B[k]
+        for m in range(k + 1):
+            c = sq * Linv[k, m]
+            Am = At[m]
+            for i in range(p):
+                Bk[i] += c * Am[i]
+    sym_downdate(Ps, B)
+    counters[3] += 1
+    floor = settings[5]
+    if floor == FLOOR_WHEN_REACHED:
+        tr = 0.0
+        for i in range(p):
+            tr += Ps[i, i]
+        if sig * tr > lam * settings[7]:
+            floor_step(Ps, sig, lam, (1.0 - lam) / settings[7])
+            counters[4] += 1
+            counters[0] = 1.0
+            return STEP_UPDATED
     sig /= lam
-    if sig > 1e8:
+    if sig > _FOLD:
         for i in range(p):
             for j in range(p):
                 Ps[i, j] *= sig
         sig = 1.0
-    return True, sig, since
+    if floor == FLOOR_PERIODIC and counters[3] % settings[6] == 0:
+        floor_step(Ps, sig, 1.0, (1.0 - lam ** settings[6]) / settings[7])
+        counters[4] += 1
+        sig = 1.0
+    counters[0] = sig
+    return STEP_UPDATED
+
+
+@njit
+def rls_fit(Ps, theta, Y, tau, settings, counters, err, flags):
+    """:func:`rls_step` over a log: Y (N, n, p), tau (N, n); writes the a-priori errors err (N, n) and
+    flags (N,) (True where the sample updated).  Returns (code, k): (STEP_UPDATED, N) after the last
+    sample, or the failing code of :func:`rls_step` and the index of the sample that caused it (it and
+    the later samples are not processed)."""
+    for k in range(Y.shape[0]):
+        code = rls_step(Ps, theta, Y[k], tau[k], settings, counters, err[k])
+        if code < 0:
+            return code, k
+        flags[k] = code == STEP_UPDATED
+    return STEP_UPDATED, Y.shape[0]
