@@ -8,7 +8,6 @@ import pytest
 from mfid.control import (
     ControlError,
     FastRegressor,
-    ForgettingRLS,
     ModelFreeCTC,
     PerturbationTorque,
     TaskSpacePID,
@@ -17,14 +16,12 @@ from mfid.control import (
 )
 from mfid.control.jacobian import inv_spd, linear_weights
 from mfid.errors import ModelError
-from mfid.estimators import exponentially_weighted_lstsq
+from mfid.estimators import RecursiveLeastSquares
 from mfid.plant import Measurement
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 
 CLOSED_FORM_TOL = 1e-10  # relative: one window step vs (mu J_prev + DX^T W DQ)(mu I + DQ^T W DQ)^-1
 INVERSE_TOL = 1e-12  # relative: small SPD inverse / right solve vs numpy (well-conditioned matrices)
-EWLS_THETA_TOL = 1e-8  # relative 2-norm: RLS theta vs the exponentially weighted least-squares minimiser
-EWLS_P_TOL = 1e-8  # relative Frobenius: RLS P vs the inverse weighted information matrix
 FORMULA_TOL = 1e-12  # relative: kernels vs the written equations evaluated with numpy
 FUSED_TOL = 1e-13  # relative: one-call learning step vs midpoint + regressor + RLS update
 
@@ -89,63 +86,22 @@ def test_window_update_with_a_wrong_size_raises():
         est.update(np.zeros(4), np.zeros(2))  # after the first call the kernel checks the sizes
 
 
-# ----------------------------------------------------------------------------- RLS
-@pytest.mark.parametrize("n, p, lam", [(2, 18, 0.98), (3, 12, 1.0), (7, 40, 0.99), (2, 70, 0.98)])
-def test_forgetting_rls_equals_exponentially_weighted_least_squares(n, p, lam):
-    """theta_N = argmin sum_k lam^(N-k) |tau_k - Y_k theta|^2 + lam^N |theta|^2 / alpha and
-    P_N = H_N^-1 (no floor); p < 64 runs the compiled kernel, p = 70 the BLAS path."""
-    rng = np.random.default_rng(p)
-    N, alpha = 200, 1e2
-    Y = rng.standard_normal((N, n, p))
-    tau = Y @ rng.standard_normal(p) + 0.01 * rng.standard_normal((N, n))
-    rls = ForgettingRLS(lam, alpha=alpha, floor_every=10**9)
-    for Yk, tk in zip(Y, tau):
-        assert rls.update(Yk, tk)
-    theta_ref, P_ref = exponentially_weighted_lstsq(Y, tau, lam, P0=alpha * np.eye(p))
-    assert np.linalg.norm(rls.theta - theta_ref) <= EWLS_THETA_TOL * np.linalg.norm(theta_ref)
-    assert np.linalg.norm(rls.P - P_ref) <= EWLS_P_TOL * np.linalg.norm(P_ref)
-    assert rls._blas == (p >= 64) and rls.n_samples_ == rls.n_updates_ == N
+# ----------------------------------------------------------------------------- RLS (the estimator's kernel)
+def test_rls_step_checks_sizes_and_refuses_non_finite_samples():
+    """rls_step (mfid.estimators._rls_kernels), as the fused step calls it: a wrong size raises the
+    estimator's ModelError, a NaN/inf sample returns STEP_NON_FINITE with the state untouched.  Its
+    numerics are tested against the textbook update in tests/test_rls.py."""
+    from mfid.estimators import _rls_kernels as rk
 
-
-def _literal_rls(lam, alpha, threshold, max_interval, uncertainty, Y, tau):
-    """The Kalman-form RLS with adaptive recall, written out with numpy: (theta, P, updated flags)."""
-    n, p = Y.shape[1:]
-    theta, P, since, flags = np.zeros(p), alpha * np.eye(p), 0, []
-    for Yk, tk in zip(Y, tau):
-        S = lam * np.eye(n) + Yk @ P @ Yk.T
-        e = tk - Yk @ theta
-        since += 1
-        skip = e @ np.linalg.solve(S, e) <= threshold and since < max_interval and \
-            np.trace(Yk @ P @ Yk.T) <= uncertainty * n * lam
-        if not skip:
-            since = 0
-            K = P @ Yk.T @ np.linalg.inv(S)
-            theta = theta + K @ e
-            P = (P - K @ Yk @ P) / lam
-        flags.append(not skip)
-    return theta, P, flags
-
-
-def test_rls_kernel_recall_equals_the_literal_update():
-    rng = np.random.default_rng(5)
-    N, n, p, lam, alpha = 400, 2, 6, 0.99, 10.0
-    theta_true = rng.standard_normal(p)
-    Y = rng.standard_normal((N, n, p))
-    tau = Y @ theta_true + 1e-3 * rng.standard_normal((N, n))
-    rls = ForgettingRLS(lam, alpha=alpha, floor_every=10**9, recall_threshold=2.0, recall_max_interval=25,
-                        recall_uncertainty=1.0)
-    flags = [rls.update(Yk, tk) for Yk, tk in zip(Y, tau)]
-    theta_ref, P_ref, flags_ref = _literal_rls(lam, alpha, 2.0, 25, 1.0, Y, tau)
-    assert flags == flags_ref and 0 < sum(flags) < N  # the same samples skipped
-    assert np.linalg.norm(rls.theta - theta_ref) <= EWLS_THETA_TOL * np.linalg.norm(theta_ref)
-    assert np.linalg.norm(rls.P - P_ref) <= EWLS_P_TOL * np.linalg.norm(P_ref)
-
-
-def test_rls_sample_with_other_sizes_raises():
-    rls = ForgettingRLS(0.98)
-    rls.update(np.ones((2, 5)), np.ones(2))
-    with pytest.raises(ModelError, match="sizes of the first sample"):  # the estimator's error class
-        rls.update(np.ones((2, 6)), np.ones(2))
+    st = RecursiveLeastSquares(0.98, floor_every="auto").kernel_state(2, 5)
+    assert rk.rls_step(st.P_s, st.theta, np.ones((2, 5)), np.ones(2), st.settings, st.counters, st.error) == 1
+    before = [a.copy() for a in st]
+    with pytest.raises(ModelError, match="do not match the sizes"):
+        rk.rls_step(st.P_s, st.theta, np.ones((2, 6)), np.ones(2), st.settings, st.counters, st.error)
+    Y = np.ones((2, 5))
+    Y[1, 4] = np.nan
+    assert rk.rls_step(st.P_s, st.theta, Y, np.ones(2), st.settings, st.counters, st.error) == rk.STEP_NON_FINITE
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(st[:4], before[:4]))
 
 
 # ----------------------------------------------------------------------------- task-space PID
@@ -237,20 +193,20 @@ def test_model_feedforward_equals_the_written_equations():
     tau_model_ref = reg.regressor(q, qd, qdd_ref) @ theta
     qdd, tau_model, tau = np.empty(n), np.empty(n), tau0.copy()
     _kernels.model_feedforward(J, J_prev, Jdot, q, qd, a, 2, a_f / dt, 1 - a_f, d2, np.zeros(0), np.zeros((0, 0)),
-                               fast._idx, fast._src, fast._Y, fast._width, theta, qdd, tau_model, tau)
+                               *fast.kernel_args, theta, qdd, tau_model, tau)
     assert _rel(Jdot, Jdot_ref) < FORMULA_TOL and np.array_equal(J_prev, J)
     assert _rel(qdd, qdd_ref) < FORMULA_TOL and _rel(tau_model, tau_model_ref) < FORMULA_TOL
     assert _rel(tau, tau0 + tau_model_ref) < FORMULA_TOL
 
 
 def test_fused_learning_step_equals_its_three_parts():
-    """regression_step = midpoint sample + FastRegressor + ForgettingRLS.update, sample by sample."""
+    """regression_step = midpoint sample + FastRegressor + RecursiveLeastSquares.update, sample by sample."""
     rng = np.random.default_rng(9)
     n, dt = 2, 1e-3
     ref = lambda t: (np.sin([t, 2 * t]), np.cos([t, 2 * t]), -np.sin([t, 2 * t]))  # noqa: E731
     ctrl = ModelFreeCTC(ref, 50.0, 10.0, dt=dt, n=n, space="joint")
     reg = ctrl.regressor
-    fast, rls = FastRegressor(reg), ForgettingRLS(0.98)
+    fast, rls = FastRegressor(reg), RecursiveLeastSquares(0.98, floor_every="auto")
     prev = None
     for k in range(300):
         q, qd, tau = rng.standard_normal((3, n))
@@ -258,7 +214,7 @@ def test_fused_learning_step_equals_its_three_parts():
         if prev is not None:
             Y = fast((prev[0] + q) * 0.5, (prev[1] + qd) * 0.5, (qd - prev[1]) * (1.0 / dt))
             assert ctrl.rls_updated == rls.update(Y, tau)
-            assert _rel(ctrl.theta, rls.theta) < FUSED_TOL
+            assert _rel(ctrl.theta, rls.theta_) < FUSED_TOL
         prev = (q, qd)
-    assert rls.n_floor_ == ctrl.rls.n_floor_ > 0 and rls.n_samples_ == ctrl.rls.n_samples_ == 299
-    assert _rel(ctrl.rls.P, rls.P) < FUSED_TOL
+    assert rls.n_bounded_ == ctrl.rls.n_bounded_ > 0 and rls.n_samples_ == ctrl.rls.n_samples_ == 299
+    assert _rel(ctrl.rls.P_, rls.P_) < FUSED_TOL

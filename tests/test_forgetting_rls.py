@@ -1,7 +1,8 @@
-"""ForgettingRLS (the periodic information floor) as a library estimator: the batch minimiser where
-the floor is inactive, bounded covariance without excitation, the identify / CLI option, and
-checked batch input.  Named tolerances; the references are the QR solution of the exponentially
-weighted problem, the floor's fixed point and the library RecursiveLeastSquares."""
+"""RecursiveLeastSquares with the periodic information floor (``floor_every=K`` or ``"auto"``, the
+policy of the deprecated ForgettingRLS): the batch minimiser where the floor is inactive, bounded
+covariance without excitation, the identify / CLI option, and checked batch input.  Named
+tolerances; the references are the QR solution of the exponentially weighted problem, the floor's
+fixed point and the floor-when-reached policy (``floor_every=None``)."""
 
 from __future__ import annotations
 
@@ -17,8 +18,7 @@ import pytest
 
 from mfid.collect import run_scenario
 from mfid.errors import DatasetError, ModelError
-from mfid.estimators import ForgettingRLS, RecursiveLeastSquares, exponentially_weighted_lstsq
-from mfid.estimators.forgetting_rls import BLAS_MIN_P, floor_period
+from mfid.estimators import RecursiveLeastSquares, exponentially_weighted_lstsq, floor_period
 from mfid.identify import identify
 from mfid.io import read_dataset
 
@@ -26,7 +26,7 @@ THETA_RTOL = 1e-8  # relative 2-norm: fit theta vs the exponentially weighted le
 P_RTOL = 1e-8  # relative Frobenius: fit P vs the inverse weighted information matrix
 FLOOR_BOUND = 1 + 1e-9  # eigenvalues of P <= lam^-K p_max times this (growth between floor steps)
 RLS_DEFAULT_TOL = 1e-9  # relative: identify's torque RMSE, floor_every=50 vs the default RLS at lam = 1
-RLS_FORGETTING_TOL = 0.02  # relative: a-priori RMSE, ForgettingRLS vs RecursiveLeastSquares, memory 1 s
+RLS_FORGETTING_TOL = 0.02  # relative: a-priori RMSE, floor_every=50 vs floor_every=None, memory 1 s
 PLANAR2_LOG = Path(__file__).resolve().parents[1] / "datasets" / "planar2_excite_noisy.csv.gz"
 
 
@@ -40,6 +40,12 @@ def _rel(a, b):
     return np.linalg.norm(a - b) / np.linalg.norm(b)
 
 
+def periodic(lam=None, **kwargs):
+    """The periodic-floor estimator (the model-free controller's default policy)."""
+    kwargs.setdefault("floor_every", "auto")
+    return RecursiveLeastSquares(lam, **kwargs)
+
+
 # ------------------------------------------------------------------ exactness where the floor is inactive
 
 
@@ -49,44 +55,44 @@ def _rel(a, b):
      (2, 8, 0.95, 1e12), (3, 12, 0.98, 1e12), (2, 70, 0.98, 1e12)],  # floor ~1e-14 of P: inactive
 )
 def test_fit_equals_exponentially_weighted_lstsq(n, p, lam, p_max):
-    """theta_N = argmin sum_k lam^(N-k) |tau_k - Y_k theta|^2 + lam^N |theta|^2 / alpha, P_N = H_N^-1;
-    p = 70 runs the BLAS path, the others the compiled kernel."""
+    """theta_N = argmin sum_k lam^(N-k) |tau_k - Y_k theta|^2 + lam^N |theta|^2 / alpha, P_N = H_N^-1."""
     Y, tau = _problem(300, n, p, seed=p + n)
     alpha = 1e2
-    est = ForgettingRLS(lam, alpha=alpha, p_max=p_max, floor_every=50).fit(Y, tau)
+    est = periodic(lam, alpha=alpha, p_max=p_max, floor_every=50).fit(Y, tau)
     theta_ref, P_ref = exponentially_weighted_lstsq(Y, tau, lam, P0=alpha * np.eye(p))
     assert _rel(est.theta_, theta_ref) < THETA_RTOL
     assert _rel(est.P_, P_ref) < P_RTOL
     assert est.n_samples_ == est.n_updates_ == 300 and est.updated_.all()
-    assert est.n_floor_ == (0 if lam == 1.0 else 300 // 50) and est.floor_every_ == 50
-    assert est._blas == (p >= BLAS_MIN_P)
+    assert est.n_bounded_ == (0 if lam == 1.0 else 300 // 50) and est.floor_every_ == (None if lam == 1.0 else 50)
 
 
 @pytest.mark.parametrize("p", [12, 70])
 def test_fit_equals_sample_by_sample_update_and_chunks(p):
     """fit, partial_fit in chunks and update per sample are the same recursion (bitwise), with the
-    floor and adaptive recall acting; apriori_error_ is tau_k - Y_k theta_(k-1)."""
+    floor and adaptive recall acting; apriori_error_ is tau_k - Y_k theta_(k-1) (to rounding)."""
     Y, tau = _problem(300, 3, p, seed=3, noise=0.1)
     settings = dict(floor_every=5, recall_threshold=0.05)
-    fit = ForgettingRLS(0.97, **settings).fit(Y, tau)
-    chunks = ForgettingRLS(0.97, **settings).partial_fit(Y[:77], tau[:77]).partial_fit(Y[77:], tau[77:])
-    online = ForgettingRLS(0.97, **settings)
+    fit = periodic(0.97, **settings).fit(Y, tau)
+    chunks = periodic(0.97, **settings).partial_fit(Y[:77], tau[:77]).partial_fit(Y[77:], tau[77:])
+    online = periodic(0.97, **settings)
     errs, flags = [], []
     for Yk, tk in zip(Y, tau):
         errs.append(tk - online.predict(Yk))  # zeros before the first sample (theta0 = 0)
         flags.append(online.update(Yk, tk))
-    assert 0 < fit.n_updates_ < 300 and fit.n_floor_ > 0
+    assert 0 < fit.n_updates_ < 300 and fit.n_bounded_ > 0
     for other in (chunks, online):
         assert np.array_equal(fit.theta_, other.theta_) and np.array_equal(fit.P_, other.P_)
-    assert np.array_equal(fit.updated_, flags) and np.array_equal(fit.apriori_error_, np.array(errs))
+    assert np.array_equal(fit.updated_, flags)
+    # the kernel sums Y theta in its own order: equal to numpy's product to rounding
+    np.testing.assert_allclose(fit.apriori_error_, np.array(errs), rtol=0, atol=1e-12 * np.abs(tau).max())
     assert np.array_equal(chunks.apriori_error_, fit.apriori_error_[77:])
     assert fit.summary()["apriori_rmse"] == pytest.approx(np.sqrt(np.mean(fit.apriori_error_**2, axis=0)))
 
 
 def test_pickle_continues_exactly():
     Y, tau = _problem(200, 2, 12, seed=4)
-    whole = ForgettingRLS(0.98, floor_every=30).fit(Y, tau)
-    half = pickle.loads(pickle.dumps(ForgettingRLS(0.98, floor_every=30).fit(Y[:90], tau[:90])))
+    whole = periodic(0.98, floor_every=30).fit(Y, tau)
+    half = pickle.loads(pickle.dumps(periodic(0.98, floor_every=30).fit(Y[:90], tau[:90])))
     half.partial_fit(Y[90:], tau[90:])
     assert np.array_equal(half.theta_, whole.theta_) and np.array_equal(half.P_, whole.P_)
 
@@ -105,7 +111,7 @@ def test_unexcited_covariance_stays_finite_symmetric_and_bounded(p, N, excited):
     Y = np.zeros((N, 2, p))
     Y[:, :, :excited] = rng.standard_normal((2, excited))  # the same few directions every sample
     tau = np.ones((N, 2))
-    est = ForgettingRLS(lam, alpha=alpha, floor_every=K)
+    est = periodic(lam, alpha=alpha, floor_every=K)
     bound = lam**-K * p * alpha * FLOOR_BOUND
     chunk = 997  # not a multiple of K: the chunk ends see every phase of the floor cycle
     for s in range(0, N, chunk):
@@ -114,7 +120,7 @@ def test_unexcited_covariance_stays_finite_symmetric_and_bounded(p, N, excited):
         assert np.isfinite(P).all() and np.array_equal(P, P.T)
         eig = np.linalg.eigvalsh(P)
         assert 0 < eig.min() and eig.max() <= bound
-    assert est.n_floor_ == N // K
+    assert est.n_bounded_ == N // K
     assert np.isclose(np.linalg.eigvalsh(est.P_)[-1], p * alpha, rtol=1e-9)  # N = 0 mod K: just floored
     if excited:
         assert np.allclose(Y[0] @ est.theta_, 1.0, atol=1e-6)
@@ -122,8 +128,9 @@ def test_unexcited_covariance_stays_finite_symmetric_and_bounded(p, N, excited):
 
 def test_without_the_floor_the_same_run_overflows():
     """The reference for the test above: lam = 0.95 without floor steps, P ~ lam^-k overflows."""
-    est = ForgettingRLS(0.95, alpha=1.0, p_max=np.inf).fit(np.zeros((20_000, 2, 8)), np.ones((20_000, 2)))
-    assert est.n_floor_ == 0 and not np.isfinite(est.P_).all()
+    with np.errstate(over="ignore", invalid="ignore"):
+        est = periodic(0.95, alpha=1.0, p_max=np.inf).fit(np.zeros((20_000, 2, 8)), np.ones((20_000, 2)))
+        assert est.n_bounded_ == 0 and not np.isfinite(est.P_).all()
 
 
 # ------------------------------------------------------------------ identify / CLI
@@ -177,26 +184,27 @@ def test_cli_identify_floor_every(tmp_path):
         (dict(p_max=0.0), "p_max must be > 0"),
         (dict(theta0=[np.nan, 1.0]), "NaN"),
         (dict(recall_max_interval=0), "recall_max_interval must be"),
-        *[(dict(floor_every=k), "floor_every must be 'auto' or an integer") for k in (0, 2.5, True, "often")],
+        *[(dict(floor_every=k), "floor_every must be None, 'auto' or an integer") for k in (0, 2.5, True, "often")],
     ],
 )
 def test_bad_settings_raise(kwargs, match):
     with pytest.raises(ModelError, match=match):
-        ForgettingRLS(**kwargs)
+        periodic(**kwargs)
 
 
 def test_memory_setting_auto_floor_period_and_unknown_keyword():
-    est = ForgettingRLS(memory=0.05, dt=1e-3).fit(*_problem(60, 2, 8, seed=5))
+    est = periodic(memory=0.05, dt=1e-3).fit(*_problem(60, 2, 8, seed=5))
     assert est.lam == pytest.approx(0.98) and est.summary()["memory_seconds"] == pytest.approx(0.05)
     assert est.floor_every == "auto" and est.floor_every_ == floor_period(8) == 50 and floor_period(308) == 100
-    assert ForgettingRLS().lam == 1.0  # as RecursiveLeastSquares: no lam, no memory -> no forgetting
+    assert periodic().lam == 1.0  # no lam, no memory -> no forgetting (and no floor)
+    assert RecursiveLeastSquares().floor_every is None  # the library default: the floor when reached
     with pytest.raises(TypeError, match="forgetting"):  # keywords are explicit
-        ForgettingRLS(forgetting=0.9)
+        periodic(forgetting=0.9)
 
 
 @pytest.mark.parametrize("p", [5, 70])
 def test_bad_batch_input_raises_with_a_message(p):
-    est = ForgettingRLS(0.98)
+    est = periodic(0.98)
     with pytest.raises(ModelError, match=r"Y must have shape \(N, n, p\)"):
         est.fit(np.zeros((10, p)), np.zeros(10))
     with pytest.raises(ModelError, match=r"tau must have shape \(N, n\)"):
@@ -219,52 +227,53 @@ def test_bad_batch_input_raises_with_a_message(p):
         est.partial_fit(np.ones((4, 2, p + 1)), np.ones((4, 2)))
     with pytest.raises(ModelError, match=r"\(n, p\) = \(1, "):
         est.partial_fit(np.ones((4, 1, p)), np.ones((4, 1)))
-    with pytest.raises(ModelError, match="sizes of the first sample"):  # the per-sample hot path
+    with pytest.raises(ModelError, match=rf"\(n, p\) = \(2, {p + 1}\)"):  # the per-sample path
         est.update(np.ones((2, p + 1)), np.ones(2))
     with pytest.raises(ModelError, match=rf"p = {p}"):
         est.predict(np.ones((2, p + 1)))
-    with pytest.raises(ModelError, match="theta0 has 2 entries"):
-        ForgettingRLS(0.98, theta0=np.zeros(2)).fit(np.ones((5, 2, p)), np.ones((5, 2)))
+    with pytest.raises(ModelError, match="the prior .* has 2 parameters"):
+        periodic(0.98, theta0=np.zeros(2)).fit(np.ones((5, 2, p)), np.ones((5, 2)))
 
 
 def test_first_sample_and_unfitted_state():
-    est = ForgettingRLS(0.98)
+    est = periodic(0.98)
     for Y, tau in ((np.zeros(3), np.zeros(1)), (np.zeros((2, 3)), np.zeros(3))):  # the first sample is checked
         with pytest.raises(ModelError, match=r"Y of shape \(n, p\) and tau of shape \(n,\), got"):
             est.update(Y, tau)
-    with pytest.raises(ModelError, match="not known yet"):
-        est.theta
     with pytest.raises(AttributeError, match="before the first sample"):
         est.theta_
-    assert est.predict(np.ones((4, 2, 3))).shape == (4, 2)  # zeros while p is unknown
+    assert np.array_equal(est.predict(np.ones((4, 2, 3))), np.zeros((4, 2)))  # zeros while p is unknown
     s = est.summary()
     assert s["n_samples"] == 0 and s["floor_every"] == "auto" and s["trace_P"] is None
-    warm = ForgettingRLS(0.98, theta0=np.arange(3.0), alpha=2.0)
-    assert np.array_equal(warm.theta, np.arange(3.0)) and np.array_equal(warm.P, 2.0 * np.eye(3))
-    json.dumps(ForgettingRLS(0.98).fit(*_problem(20, 2, 3, seed=7)).summary())  # JSON-serialisable
+    warm = periodic(0.98, theta0=np.arange(3.0), alpha=2.0)
+    assert np.array_equal(warm.predict(np.eye(3)), np.arange(3.0))  # the prior mean before any sample
+    st = warm.kernel_state(2, 3)
+    assert np.array_equal(st.theta, np.arange(3.0)) and np.array_equal(st.P_s, 2.0 * np.eye(3))
+    json.dumps(periodic(0.98).fit(*_problem(20, 2, 3, seed=7)).summary())  # JSON-serialisable
 
 
-@pytest.mark.parametrize("cls", [ForgettingRLS, RecursiveLeastSquares])
+@pytest.mark.parametrize("cls", [periodic, RecursiveLeastSquares])
 def test_library_estimators_plug_into_the_controller(cls):
-    """ModelFreeCTC(estimator=...) takes either library RLS before its first sample (whose theta
-    raises then); an explicit ForgettingRLS(0.98) is the default controller's estimator, bitwise."""
+    """ModelFreeCTC(estimator=...) takes the library RLS with either floor policy before its first
+    sample (whose theta_ raises then); an explicit periodic(0.98) is the default controller's
+    estimator, bitwise."""
     default = run_scenario("paper-b", "mfctc", duration=0.2, jacobian_error=False).log["tau"]
     run = run_scenario("paper-b", "mfctc", duration=0.2, jacobian_error=False,
                        controller_options={"estimator": cls(0.98)})
     assert np.isfinite(run.log["tau"]).all()
-    if cls is ForgettingRLS:
+    if cls is periodic:
         assert np.array_equal(run.log["tau"], default)
 
 
 def test_update_rejects_non_finite_sample_without_changing_the_state():
     rng = np.random.default_rng(5)
-    est = ForgettingRLS(0.98)
+    est = periodic(0.98)
     Y, tau = rng.standard_normal((2, 6)), rng.standard_normal(2)
     est.update(Y, tau)
-    theta, P = est.theta.copy(), est.P.copy()
+    theta, P = est.theta_, est.P_
     bad = Y.copy()
     bad[0, 3] = np.nan
     for args in ((bad, tau), (Y, np.array([np.inf, 0.0]))):
-        with pytest.raises(ModelError, match="NaN or inf"):
+        with pytest.raises(DatasetError, match="NaN or inf"):
             est.update(*args)
-    assert np.array_equal(est.theta, theta) and np.array_equal(est.P, P)
+    assert np.array_equal(est.theta_, theta) and np.array_equal(est.P_, P) and est.n_samples_ == 1

@@ -1,21 +1,20 @@
-"""Model-free CTC: the fast regressor equals the library regressor, the controller's RLS equals
-the library RLS where they must agree and stays bounded where the library would pay an O(p^3)
-step, and the must-show comparisons on paper-b (vs PID with the estimated Jacobian) and paper-c
-(vs analytic CTC)."""
+"""Model-free CTC: the fast regressor equals the library regressor, the fused compiled learning step
+equals the estimator's own update, both floor policies run, and the must-show comparisons on paper-b
+(vs PID with the estimated Jacobian) and paper-c (vs analytic CTC).  The RLS itself is tested in
+tests/test_rls.py and tests/test_forgetting_rls.py."""
 
 import numpy as np
 import pytest
 
 from mfid.collect import run_scenario
-from mfid.control import ControlError, FastRegressor, ForgettingRLS, ModelFreeCTC
+from mfid.control import ControlError, FastRegressor, ModelFreeCTC
 from mfid.control.scenarios import paper_c_reference
 from mfid.errors import ModelError
 from mfid.estimators.rls import RecursiveLeastSquares
+from mfid.plant import Measurement
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 
 REGRESSOR_TOL = 1e-13  # relative (max abs over max abs): fast single-state path vs library
-RLS_TOL = 1e-9  # relative: controller RLS vs library RLS without the floor
-FLOOR_GROWTH = 0.98 ** -50 * (1 + 1e-9)  # P <= lam^-K p_max between floor steps (K = 50)
 PAPER_B_RATIO = 0.5  # must-show: MF-CTC RMSE after 1 s <= 0.5 x PID with the estimated Jacobian
 PAPER_C_RATIO = 2.0  # must-show: MF-CTC RMSE within 2 x analytic CTC
 
@@ -44,57 +43,59 @@ def test_fast_regressor_rejects_other_regressors():
         FastRegressor(object())
 
 
-@pytest.mark.parametrize("n, p, lam", [(2, 12, 1.0), (2, 12, 0.95), (3, 12, 0.98), (7, 12, 0.99), (7, 80, 0.99)])
-def test_forgetting_rls_equals_library_rls_without_floor(n, p, lam):
-    rng = np.random.default_rng(7)
-    N = 300  # p = 80 exercises the BLAS upper-triangle path (p >= 64)
-    Y = rng.standard_normal((N, n, p))
-    tau = Y @ rng.standard_normal(p) + 0.01 * rng.standard_normal((N, n))
-    ours = ForgettingRLS(lam, floor_every=10**9)
-    ref = RecursiveLeastSquares(lam, p_max=np.inf)
-    for Yk, tk in zip(Y, tau):
-        ours.update(Yk, tk)
-        ref.update(Yk, tk)
-    assert np.max(np.abs(ours.theta - ref.theta)) <= RLS_TOL * np.max(np.abs(ref.theta))
-    assert np.max(np.abs(ours.P - ref.P)) <= RLS_TOL * np.max(np.abs(ref.P))
+class _Wrapped:
+    """An estimator without kernel_state: the controller takes its Python path (update, theta_)."""
+
+    def __init__(self, rls):
+        self.rls = rls
+
+    def reset(self):
+        self.rls.reset()
+
+    def update(self, Y, tau):
+        return self.rls.update(Y, tau)
+
+    @property
+    def theta_(self):
+        return self.rls.theta_
 
 
-@pytest.mark.parametrize("p", [18, 70])
-def test_forgetting_rls_stays_bounded_without_excitation(p):
-    rng = np.random.default_rng(8)
-    n = 2
-    Y0 = rng.standard_normal((n, p))  # the same two directions forever: p - 2 are never excited
-    rls = ForgettingRLS(0.98, alpha=1.0)
-    for k in range(3000):
-        rls.update(Y0, np.ones(n))
-    eig = np.linalg.eigvalsh(rls.P)
-    assert eig.max() <= FLOOR_GROWTH * p * 1.0 and eig.min() > 0
-    assert rls.n_floor_ == 3000 // 50
-    assert np.allclose(Y0 @ rls.theta, 1.0, atol=1e-6)
+@pytest.mark.parametrize("floor_every", ["auto", None])
+def test_fused_learning_step_equals_the_estimator_update(floor_every):
+    """The compiled learning step on kernel_state() and the Python path through update() are the same
+    controller, bitwise, under both floor policies."""
+    opts = dict(duration=0.3, jacobian_error=False)
+    fused = run_scenario("paper-b", "mfctc", controller_options={"floor_every": floor_every}, **opts).log
+    python = run_scenario("paper-b", "mfctc", controller_options={
+        "estimator": _Wrapped(RecursiveLeastSquares(0.98, floor_every=floor_every))}, **opts).log
+    assert np.array_equal(fused["tau"], python["tau"]) and np.array_equal(fused["tau_model"], python["tau_model"])
+    assert fused["rls_updated"][1:].all()
 
 
-def test_forgetting_rls_adaptive_recall_skips_consistent_samples():
-    rng = np.random.default_rng(9)
-    p, n = 6, 2
-    theta = rng.standard_normal(p)
-    rls = ForgettingRLS(0.99, recall_threshold=1e-4, recall_max_interval=50)
-    for k in range(2000):
-        Y = rng.standard_normal((n, p))
-        rls.update(Y, Y @ theta)
-    assert rls.update_fraction_ < 0.2
-    assert np.allclose(rls.theta, theta, atol=1e-6)
+def test_non_finite_measurement_is_refused_before_the_rls_changes():
+    ctrl = ModelFreeCTC(paper_c_reference, 50, 10, dt=1e-3, n=2, space="joint")
+    q, qd, tau = np.array([0.1, 0.2]), np.zeros(2), np.ones(2)
+    ctrl.command(Measurement(t=0.0, q=q, qd=qd, tau=tau, x=np.zeros(2)))
+    ctrl.command(Measurement(t=1e-3, q=q + 1e-4, qd=qd + 0.1, tau=tau, x=np.zeros(2)))
+    theta, P = ctrl.rls.theta_, ctrl.rls.P_
+    with pytest.raises(ControlError, match="NaN or inf"):
+        ctrl.command(Measurement(t=2e-3, q=q, qd=np.array([np.nan, 0.0]), tau=tau, x=np.zeros(2)))
+    assert np.array_equal(ctrl.rls.theta_, theta) and np.array_equal(ctrl.rls.P_, P)
+    assert ctrl.rls.n_samples_ == 1
 
 
 def test_bad_settings_raise():
     ref = paper_c_reference
-    with pytest.raises(ControlError, match="unknown rls"):
-        ModelFreeCTC(ref, 50, 10, dt=1e-3, n=2, space="joint", rls="kalman")
+    with pytest.raises(ModelError, match="floor_every must be"):
+        ModelFreeCTC(ref, 50, 10, dt=1e-3, n=2, space="joint", floor_every=0)
+    with pytest.raises(ControlError, match="theta_ attribute"):
+        ModelFreeCTC(ref, 50, 10, dt=1e-3, n=2, space="joint", estimator=object())
     with pytest.raises(ControlError, match="kp_acc"):
         ModelFreeCTC(ref, 50, 10, dt=1e-3, n=2, space="joint", kp_acc=-1.0)
     with pytest.raises(ControlError, match="regression_cutoff_hz"):
         ModelFreeCTC(ref, 50, 10, dt=1e-3, n=2, space="joint", regression_cutoff_hz=900.0)
     with pytest.raises(ModelError, match="lam"):  # the estimator (mfid.estimators) raises ModelError
-        ForgettingRLS(1.5)
+        ModelFreeCTC(ref, 50, 10, dt=1e-3, n=2, space="joint", lam=1.5)
 
 
 def test_paper_b_mfctc_beats_pid_with_estimated_jacobian():
@@ -118,6 +119,6 @@ def test_paper_c_mfctc_within_twice_analytic_ctc():
     assert np.sqrt(np.mean((applied - model) ** 2)) < 0.2 * np.sqrt(np.mean(applied**2))
 
 
-def test_library_rls_option_runs():
-    s = run_scenario("paper-c", "mfctc", duration=0.5, controller_options={"rls": "floor"}).summary
+def test_floor_when_reached_option_runs():
+    s = run_scenario("paper-c", "mfctc", duration=0.5, controller_options={"floor_every": None}).summary
     assert not s["diverged"] and s["tracking_max_error"] < 0.1

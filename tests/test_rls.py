@@ -1,7 +1,8 @@
 """Recursive least squares: exactness against the batch minimiser, robustness, adaptive recall.
 
 Named tolerances; every check compares against an independent reference (the QR solution of the
-exponentially weighted problem, the true parameters of a simulated problem, or a textbook run).
+exponentially weighted problem, the true parameters of a simulated problem, or the textbook
+Kalman-form update written here in plain numpy, :func:`textbook_rls`).
 """
 
 from __future__ import annotations
@@ -37,6 +38,49 @@ def _problem(N, n, p, noise, seed):
 
 def _rel(a, b):
     return np.linalg.norm(a - b) / np.linalg.norm(b)
+
+
+def textbook_step(P, theta, Y, tau, lam):
+    """One literal Kalman-form update (no symmetrization, no floor): (P', theta', S, e).  P' is the
+    downdated covariance before the division by lam."""
+    n = Y.shape[0]
+    S = lam * np.eye(n) + Y @ P @ Y.T
+    e = tau - Y @ theta
+    K = P @ Y.T @ np.linalg.inv(S)
+    return P - K @ Y @ P, theta + K @ e, S, e
+
+
+def textbook_rls(Y, tau, lam, alpha=1e4, p_max=None, floor_every=None, recall_threshold=None,
+                 recall_max_interval=100, recall_uncertainty=1.0):
+    """The independent reference of the compiled engine: the textbook update with the same floor
+    policies and recall gate, in plain numpy.  Returns (theta, P, updated (N,), a-priori errors (N, n),
+    floor steps)."""
+    N, n, p = Y.shape
+    P, theta = alpha * np.eye(p), np.zeros(p)
+    p_max = p * alpha if p_max is None else p_max
+    floor_on = lam < 1.0 and math.isfinite(p_max)
+    since = updates = bounded = 0
+    flags, errs = [], []
+    for Yk, tk in zip(Y, tau):
+        P1, theta1, S, e = textbook_step(P, theta, Yk, tk, lam)
+        errs.append(e)
+        if recall_threshold is not None:
+            since += 1
+            quiet = e @ np.linalg.solve(S, e) <= recall_threshold and (
+                recall_max_interval is None or since < recall_max_interval)
+            if quiet and (recall_uncertainty is None or np.trace(S) - n * lam <= recall_uncertainty * n * lam):
+                flags.append(False)
+                continue
+            since = 0
+        theta, updates = theta1, updates + 1
+        if floor_on and floor_every is None and np.trace(P1) > lam * p_max:
+            P, bounded = np.linalg.solve(lam * np.eye(p) + (1 - lam) / p_max * P1, P1), bounded + 1
+        else:
+            P = P1 / lam
+            if floor_on and floor_every is not None and updates % floor_every == 0:
+                P, bounded = np.linalg.solve(np.eye(p) + (1 - lam**floor_every) / p_max * P, P), bounded + 1
+        flags.append(True)
+    return theta, P, np.array(flags), np.array(errs), bounded
 
 
 # ------------------------------------------------------------------ exactness
@@ -91,8 +135,8 @@ def test_update_predict_and_fit_agree():
         errs.append(tk - online.predict(Yk))
         assert online.update(Yk, tk) is True
     batch = RecursiveLeastSquares(0.97).fit(Y, tau)
-    assert np.array_equal(online.theta, batch.theta_)
-    assert np.array_equal(online.P, batch.P_)
+    assert np.array_equal(online.theta_, batch.theta_)
+    assert np.array_equal(online.P_, batch.P_)
     np.testing.assert_allclose(np.array(errs), batch.apriori_error_, rtol=0, atol=1e-12)
     assert batch.predict(Y).shape == (150, 2)
     np.testing.assert_allclose(batch.predict(Y), Y @ batch.theta_, rtol=0, atol=1e-12)
@@ -119,31 +163,36 @@ def test_partial_fit_chunks_and_pickle_continue_exactly():
     assert s["trace_P"] == pytest.approx(np.trace(whole.P_)) and s["cond_P"] >= 1.0
 
 
-FAST_VS_LITERAL_RTOL = 1e-8  # fast path vs literal Kalman form (measured <= 6e-10 at lam = 1)
+ENGINE_VS_TEXTBOOK_RTOL = 1e-8  # compiled engine vs the numpy textbook update (measured <= 1e-9)
 
 
 @pytest.mark.parametrize("trial", range(8))
-def test_fast_path_equals_literal_update_with_bound_and_gate(trial):
-    """The optimized step (scalar forgetting factor, skipped trace checks, Python Cholesky /
-    LAPACK by n) takes the same decisions and values as the literal update that checks the
-    bound every step, with the bound and the gate both active."""
+@pytest.mark.parametrize("floor_every", [None, 5])
+def test_engine_equals_textbook_update_with_floor_and_gate(trial, floor_every):
+    """The compiled step (scaled state P = sigma P_s, symmetric downdate, sparse Y P) takes the same
+    decisions and values as the textbook update of :func:`textbook_rls`, with the floor (both
+    policies) and the gate active."""
     rng = np.random.default_rng(100 + trial)
     n = 1 + trial % 5
     p = n + 1 + trial
     lam = [1.0, 0.99, 0.9, 0.8][trial % 4]
     Y, tau, _ = _problem(N=600, n=n, p=p, noise=0.1, seed=200 + trial)
-    Y[200:400] = rng.normal(size=(n, p)) * (trial % 2)  # constant or zero: the bound acts
+    Y[200:400] = rng.normal(size=(n, p)) * (trial % 2)  # constant or zero: the floor acts
+    Y[:, :, 0] *= rng.random((600, n)) < 0.5  # zeros in Y, as in the dynamics-informed regressor
     kw = dict(p_max=10.0 if trial % 3 else 1e3)
     if trial % 2:
         kw.update(recall_threshold=0.02 * n, recall_max_interval=7 + trial)
-    fast = RecursiveLeastSquares(lam, **kw).fit(Y, tau)
-    literal = RecursiveLeastSquares(lam, symmetrize=False, **kw).fit(Y, tau)
-    assert fast.n_bounded_ == literal.n_bounded_
-    assert np.array_equal(fast.updated_, literal.updated_)
-    assert _rel(fast.P_, literal.P_) < FAST_VS_LITERAL_RTOL
-    assert _rel(fast.theta_, literal.theta_) < FAST_VS_LITERAL_RTOL
+    engine = RecursiveLeastSquares(lam, floor_every=floor_every, **kw).fit(Y, tau)
+    theta, P, flags, errs, bounded = textbook_rls(Y, tau, lam, floor_every=floor_every, **kw)
+    assert engine.n_bounded_ == bounded
+    assert np.array_equal(engine.updated_, flags)
+    assert _rel(engine.P_, P) < ENGINE_VS_TEXTBOOK_RTOL
+    assert _rel(engine.theta_, theta) < ENGINE_VS_TEXTBOOK_RTOL
+    assert np.max(np.abs(engine.apriori_error_ - errs)) < ENGINE_VS_TEXTBOOK_RTOL * np.max(np.abs(errs))
+    assert np.array_equal(engine.P_, engine.P_.T)  # exactly symmetric
     if lam < 1.0:
-        assert fast.n_bounded_ > 0
+        assert engine.n_bounded_ > 0
+        assert engine.floor_every_ == floor_every
 
 
 # ------------------------------------------------------------------ robustness
@@ -229,15 +278,78 @@ def test_zero_regressor_gap_keeps_theta_and_bounds_each_direction():
     assert np.abs(rls.theta_ - theta).max() < THETA_ATOL
 
 
+UNEXCITED = 100_000
+FLOOR_GROWTH = 0.98 ** -100  # eigenvalues of P stay below this times p_max between periodic floors
+
+
+@pytest.mark.parametrize("floor_every", [None, 10, "auto"])
+@pytest.mark.parametrize("gap_regressor", ["constant", "zero"])
+def test_symmetric_positive_definite_after_1e5_unexcited_samples(floor_every, gap_regressor):
+    """lam = 0.98, p = 18: 1e5 samples that excite 2 of 18 directions (or none) after 200 exciting
+    ones.  P stays exactly symmetric, positive definite and bounded under every floor policy, and
+    theta still explains the constant regressor."""
+    n, p = 2, 18
+    Y, tau, theta = _problem(N=200, n=n, p=p, noise=0.01, seed=31)
+    Y0 = {"constant": np.random.default_rng(32).normal(size=(n, p)), "zero": np.zeros((n, p))}[gap_regressor]
+    rls = RecursiveLeastSquares(0.98, alpha=1.0, floor_every=floor_every).fit(Y, tau)
+    rls.partial_fit(np.broadcast_to(Y0, (UNEXCITED, n, p)), np.broadcast_to(Y0 @ theta, (UNEXCITED, n)))
+    P = rls.P_
+    assert np.array_equal(P, P.T)
+    np.linalg.cholesky(P)  # positive definite (raises otherwise)
+    eig = np.linalg.eigvalsh(P)
+    bound = p * 1.0 * (1.0 if floor_every is None else FLOOR_GROWTH)  # default p_max = p alpha
+    assert eig.min() > 0 and eig.max() <= bound * (1 + 1e-9)
+    assert rls.n_bounded_ > 0 and rls.n_samples_ == 200 + UNEXCITED
+    if floor_every is not None:
+        K = 50 if floor_every == "auto" else floor_every  # floor_period(18) = 50
+        assert rls.floor_every_ == K and rls.n_bounded_ == rls.n_updates_ // K
+    np.testing.assert_allclose(Y0 @ rls.theta_, Y0 @ theta, atol=1e-6)
+
+
+def test_kernel_state_is_the_live_state_of_update():
+    """A compiled caller running rls_step on kernel_state() does exactly what update() does."""
+    from mfid.estimators import _rls_kernels
+
+    Y, tau, _ = _problem(N=300, n=3, p=9, noise=0.1, seed=33)
+    kw = dict(lam=0.97, floor_every=7, recall_threshold=0.05)
+    ref = RecursiveLeastSquares(**kw)
+    fused = RecursiveLeastSquares(**kw)
+    st = fused.kernel_state(3, 9)
+    for Yk, tk in zip(Y, tau):
+        e_ref = tk - ref.predict(Yk)
+        code = _rls_kernels.rls_step(st.P_s, st.theta, Yk, tk, st.settings, st.counters, st.error)
+        assert (code == _rls_kernels.STEP_UPDATED) == ref.update(Yk, tk)
+        np.testing.assert_allclose(st.error, e_ref, rtol=0, atol=1e-12)  # the a-priori error
+    assert np.array_equal(fused.theta_, ref.theta_) and np.array_equal(fused.P_, ref.P_)
+    assert fused.n_updates_ == ref.n_updates_ and fused.n_bounded_ == ref.n_bounded_ > 0
+    with pytest.raises(ModelError, match=r"\(n, p\) = \(2, 9\)"):
+        fused.kernel_state(2, 9)
+
+
+def test_deprecated_spellings_warn_and_keep_their_behaviour():
+    from mfid.estimators import ForgettingRLS
+
+    Y, tau, _ = _problem(N=200, n=2, p=6, noise=0.1, seed=34)
+    with pytest.warns(DeprecationWarning, match="ForgettingRLS is deprecated"):
+        old = ForgettingRLS(0.98).fit(Y, tau)
+    new = RecursiveLeastSquares(0.98, floor_every="auto").fit(Y, tau)
+    assert isinstance(old, RecursiveLeastSquares) and old.floor_every_ == new.floor_every_ == 50
+    assert np.array_equal(old.theta_, new.theta_) and np.array_equal(old.P_, new.P_)
+    with pytest.warns(DeprecationWarning, match="use theta_"):
+        assert np.array_equal(new.theta, new.theta_)
+    with pytest.warns(DeprecationWarning, match="use P_"):
+        assert np.array_equal(new.P, new.P_)
+
+
 @pytest.mark.parametrize(
-    "settings, gap_regressor",
+    "kind, gap_regressor",
     [
-        (dict(p_max=np.inf, symmetrize=False), "constant"),  # the textbook update
-        (dict(p_max=np.inf, symmetrize=False), "zero"),
-        (dict(p_max=np.inf, symmetrize=True), "constant"),  # symmetry alone is not enough
+        ("textbook", "constant"),  # the textbook update (numpy reference, no floor, no symmetry)
+        ("textbook", "zero"),
+        ("engine", "constant"),  # the exactly symmetric engine without floor: symmetry alone is not enough
     ],
 )
-def test_unbounded_update_fails_in_the_same_scenario(settings, gap_regressor):
+def test_unbounded_update_fails_in_the_same_scenario(kind, gap_regressor):
     """Why the bound exists: without it P blows up or loses definiteness within the gap.
 
     Same scenario as the million-step test, but only 5 s of excitation before the gap: with a
@@ -245,16 +357,23 @@ def test_unbounded_update_fails_in_the_same_scenario(settings, gap_regressor):
     """
     gap = (5_000, 65_000)
     theta, chunks = _scenario(70_000, gap, gap_regressor, chunk=1_000)
-    rls = RecursiveLeastSquares(0.95, **settings)
+    rls = RecursiveLeastSquares(0.95, p_max=np.inf)
+    P, th = 1e4 * np.eye(N_P[1]), np.zeros(N_P[1])
     failed_at = None
-    with np.errstate(over="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for start, Y, tau in chunks:
             try:
-                rls.partial_fit(Y, tau)
-            except SolverError:
+                if kind == "engine":
+                    rls.partial_fit(Y, tau)
+                    P, th = rls.P_, rls.theta_
+                else:
+                    for Yk, tk in zip(Y, tau):
+                        P, th = textbook_step(P, th, Yk, tk, 0.95)[:2]
+                        P = P / 0.95
+            except (SolverError, np.linalg.LinAlgError):
                 failed_at = start
                 break
-            if not _healthy(rls.P_) or not np.abs(rls.theta_ - theta).max() < 1.0:
+            if not _healthy(P) or not np.abs(th - theta).max() < 1.0:
                 failed_at = start
                 break
     assert failed_at is not None, "the unbounded update survived 60 s without excitation"
@@ -318,10 +437,10 @@ def test_skipped_samples_change_nothing():
     rls = RecursiveLeastSquares(0.95, recall_threshold=SIGMA**2 * CHI2_90_2DOF)
     flags = [rls.update(Y[0], tau[0])]
     for Yk, tk in zip(Y[1:], tau[1:]):
-        theta_before, P_before = rls.theta, rls.P
+        theta_before, P_before = rls.theta_, rls.P_
         updated = rls.update(Yk, tk)
         flags.append(updated)
-        same = np.array_equal(rls.theta, theta_before) and np.array_equal(rls.P, P_before)
+        same = np.array_equal(rls.theta_, theta_before) and np.array_equal(rls.P_, P_before)
         assert same != updated  # skipped: bit-for-bit unchanged (no forgetting); else changed
     assert 0.05 < np.mean(flags) < 0.3
     assert rls.update_fraction_ == np.mean(flags)
@@ -375,7 +494,10 @@ def test_memory_lam_conversion():
         (dict(recall_max_interval=2.5), "recall_max_interval must be"),
         (dict(recall_max_interval=True), "recall_max_interval must be"),
         (dict(recall_uncertainty=0.0), "recall_uncertainty must be"),
-        (dict(symmetrize="yes"), "symmetrize must be True or False"),
+        (dict(floor_every=0), "floor_every must be None, 'auto' or an integer"),
+        (dict(floor_every=2.5), "floor_every must be None, 'auto' or an integer"),
+        (dict(floor_every=True), "floor_every must be None, 'auto' or an integer"),
+        (dict(floor_every="often"), "floor_every must be None, 'auto' or an integer"),
     ],
 )
 def test_bad_settings_raise(kwargs, match):
@@ -395,15 +517,21 @@ def test_bad_shapes_and_data_raise():
     with pytest.raises(ModelError, match=r"tau of shape \(n,\)"):
         rls.update(np.zeros((2, 3)), np.zeros(3))
     rls.update(np.ones((2, 3)), np.ones(2))
-    with pytest.raises(ModelError, match="p = 4 columns but the estimator has 3"):
+    with pytest.raises(ModelError, match=r"\(n, p\) = \(2, 4\) .* \(2, 3\) from earlier data"):
         rls.update(np.ones((2, 4)), np.ones(2))
-    with pytest.raises(ModelError, match="n = 1 rows"):
+    with pytest.raises(ModelError, match=r"\(n, p\) = \(1, 3\)"):
         rls.update(np.ones((1, 3)), np.ones(1))
     with pytest.raises(ModelError, match=r"p = 3"):
         rls.predict(np.ones((2, 4)))
-    with pytest.raises(DatasetError, match="NaN"):
+    theta, P = rls.theta_, rls.P_
+    with pytest.raises(DatasetError, match="sample 1: Y or tau contains NaN"):
         rls.update(np.ones((2, 3)), np.array([1.0, np.nan]))
-    assert rls.n_samples_ == 1  # the bad samples did not touch the state
+    Y_bad = np.ones((2, 3))
+    Y_bad[1, 2] = -np.inf
+    with pytest.raises(DatasetError, match="NaN or inf"):
+        rls.update(Y_bad, np.ones(2))
+    # the bad samples were refused before any state change
+    assert rls.n_samples_ == 1 and np.array_equal(rls.theta_, theta) and np.array_equal(rls.P_, P)
     with pytest.raises(ModelError, match=r"\(N, n, p\)"):
         RecursiveLeastSquares().fit(np.zeros((10, 3)), np.zeros(10))
     with pytest.raises(ModelError, match=r"tau must have shape \(N, n\)"):
@@ -412,12 +540,11 @@ def test_bad_shapes_and_data_raise():
     Y[3, 1, 2] = np.inf
     with pytest.raises(DatasetError, match="first: 3"):
         RecursiveLeastSquares().fit(Y, np.zeros((5, 2)))
-    with pytest.raises(ModelError, match="p = 3 columns but the estimator has 2"):
+    with pytest.raises(ModelError, match="p = 3 columns but the prior"):
         RecursiveLeastSquares(theta0=np.zeros(2)).fit(np.ones((5, 2, 3)), np.ones((5, 2)))
-    with pytest.raises(ModelError, match="not known yet"):
-        RecursiveLeastSquares().theta
-    with pytest.raises(AttributeError, match="before the first sample"):
-        RecursiveLeastSquares(theta0=np.zeros(2)).theta_
+    for name in ("theta_", "P_", "n_samples_", "n_bounded_", "floor_every_"):
+        with pytest.raises(AttributeError, match="before the first sample"):
+            getattr(RecursiveLeastSquares(theta0=np.zeros(2)), name)
 
 
 def test_exponentially_weighted_lstsq_reference():

@@ -355,7 +355,9 @@ class RecursiveLeastSquares:
                 f"update expects Y of shape (n, p) and tau of shape (n,), got {Y.shape} and "
                 f"{tau.shape}; use fit/partial_fit for (N, n, p) arrays"
             )
-        st = self._state if self._state is not None else self.kernel_state(*Y.shape)
+        st = self._state
+        if st is None or Y.shape != (st.error.shape[0], st.theta.shape[0]):
+            st = self.kernel_state(*Y.shape)  # creates the state, or raises with the sizes
         code = _k.rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error)
         if code < 0:
             self._raise(code, int(st.counters[2]), Y.shape)

@@ -1,0 +1,125 @@
+"""Per-step cost of the Panda model-free CTC beside the PID steps, and the closed loop in real-time factor.
+
+Scenario ``panda-task`` (7 joints, 3-D task space, 1 kHz, the 0.1 m circle; the payload step at 5 s is
+inside the closed-loop run): the controllers are built by :func:`mfid.control.scenarios.make_controller`
+exactly as ``mfid collect`` builds them and close the loop on :class:`mfid.plant.Plant`.  Printed side by
+side in one run, per ``command()`` call, after a 100-step warm-up (compilation and cache loading are
+reported apart, as the first call's time):
+
+* ``mfctc`` -- the model-free CTC (linear basis, p = 308, RLS with lam = 0.98; ``floor_every="auto"``, the
+  default, and ``floor_every=None``),
+* ``pid-jac`` -- the same task-space PID with the estimated Jacobian, without the learned model,
+* ``JointPID`` -- a joint-space PID holding the start posture (the cheapest per-step reference),
+
+as median and 99th percentile of this thread's CPU time per step (robust against other processes on a
+shared machine), and the closed loop (controller + plant) as real-time factor = simulated time / CPU time.
+Targets (issue 15): MF-CTC median and p99 <= 100 us, closed loop >= 5x real time.
+
+Run: ``python3 validation/bench_mfctc.py [--quick] [--write] [--data-dir DIR]``; ``--write`` rewrites
+``validation/results/bench_mfctc.md``.  ``--data-dir`` is accepted for symmetry with bench_rls.py (this
+benchmark reads no data).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from mfid.control import JointPID
+from mfid.control.scenarios import get_scenario, make_controller
+from mfid.plant import Plant
+from mfid.robots import load_robot
+
+from _bench import bench_main  # noqa: E402  (validation/ helper, the script's folder)
+
+SCENARIO = "panda-task"
+WARMUP = 100
+TARGET_US = 100.0
+TARGET_RTF = 5.0
+
+
+def _setup(kind: str, **options):
+    sc = get_scenario(SCENARIO)
+    rob = load_robot(sc.robot)
+    q0 = np.asarray(sc.q0, dtype=float)
+    x0 = rob.end_effector(q0)
+    limit = sc.torque_limit if sc.torque_limit is not None else "urdf"
+    plant = Plant(rob, dt=sc.dt, q0=q0, torque_limit=limit)
+    if kind == "JointPID":
+        hold = (q0.copy(), np.zeros(rob.n), np.zeros(rob.n))
+        ctrl = JointPID(lambda t: hold, 400.0, 40.0, dt=sc.dt, torque_limit=rob.effort_limit)
+    else:
+        ctrl = make_controller(kind, sc, robot=rob, reference=sc.make_reference(x0), x0=x0, truth=rob, **options)
+    return sc, plant, ctrl
+
+
+def time_controller(kind: str, steps: int, **options) -> dict:
+    """Per-step CPU times [s] of command() and of plant.step over `steps` closed-loop steps."""
+    sc, plant, ctrl = _setup(kind, **options)
+    meas = plant.measure()
+    clock = time.thread_time_ns
+    a = clock()
+    tau = ctrl.command(meas)
+    first = (clock() - a) * 1e-9
+    meas = plant.step(tau)
+    ctrl_t = np.empty(WARMUP + steps)
+    plant_t = np.empty(WARMUP + steps)
+    for k in range(WARMUP + steps):
+        a = clock()
+        tau = ctrl.command(meas)
+        b = clock()
+        meas = plant.step(tau)
+        c = clock()
+        ctrl_t[k], plant_t[k] = b - a, c - b
+    ctrl_t, plant_t = ctrl_t[WARMUP:] * 1e-9, plant_t[WARMUP:] * 1e-9
+    return dict(kind=kind, dt=sc.dt, first=first, median=float(np.median(ctrl_t)),
+                p99=float(np.percentile(ctrl_t, 99)), mean=float(ctrl_t.mean()),
+                loop=float((ctrl_t + plant_t).mean()), plant=float(plant_t.mean()),
+                p=getattr(getattr(ctrl, "regressor", None), "p", None))
+
+
+def run(quick: bool, folder=None) -> str:
+    steps = 1000 if quick else 6000
+    cases = [("mfctc", {}, 'MF-CTC, floor_every="auto" (default)'),
+             ("mfctc", {"floor_every": None}, "MF-CTC, floor_every=None"),
+             ("pid-jac", {}, "PID with estimated Jacobian"),
+             ("JointPID", {}, "JointPID (joint space)")]
+    rows, res = [], {}
+    with threadpool_limits(limits=1, user_api="blas"):
+        for kind, opts, label in cases:
+            r = time_controller(kind, steps, **opts)
+            res[label] = r
+            rtf = r["dt"] / r["loop"]
+            rows.append(f"| {label} | {1e6 * r['median']:.1f} | {1e6 * r['p99']:.1f} | {1e6 * r['mean']:.1f} | "
+                        f"{1e6 * r['plant']:.1f} | {rtf:.1f} | {1e3 * r['first']:.0f} |")
+    mf = res['MF-CTC, floor_every="auto" (default)']
+    ok = mf["median"] <= TARGET_US * 1e-6 and mf["p99"] <= TARGET_US * 1e-6 and mf["dt"] / mf["loop"] >= TARGET_RTF
+    lines = [
+        "# Panda MF-CTC step time",
+        "",
+        f"`python3 validation/bench_mfctc.py{' --quick' if quick else ''}`: scenario `{SCENARIO}` (7 joints, m = 3, "
+        f"1 kHz, p = {mf['p']} learned parameters), {steps} closed-loop steps after {WARMUP} warm-up steps, "
+        f"CPU time of this thread per step, one BLAS thread.  {platform.machine()}, {os.cpu_count()} cores.",
+        "",
+        "| controller | median [us] | p99 [us] | mean [us] | plant step [us] | closed loop x real time | "
+        "first call [ms] |",
+        "|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        f"Default MF-CTC: median {1e6 * mf['median']:.1f} us, p99 {1e6 * mf['p99']:.1f} us (target <= "
+        f"{TARGET_US:g} us), closed loop {mf['dt'] / mf['loop']:.1f}x real time (target >= {TARGET_RTF:g}x): "
+        f"{'met' if ok else 'NOT met'}.  'first call' includes loading (or compiling) the cached kernels.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> str:
+    return bench_main(argv, __doc__, "bench_mfctc", run, needs=None)
+
+
+if __name__ == "__main__":
+    main()
