@@ -94,13 +94,13 @@ def test_rls_step_checks_sizes_and_refuses_non_finite_samples():
     from mfid.estimators import _rls_kernels as rk
 
     st = RecursiveLeastSquares(0.98, floor_every="auto").kernel_state(2, 5)
-    assert rk.rls_step(st.P_s, st.theta, np.ones((2, 5)), np.ones(2), st.settings, st.counters, st.error) == 1
+    assert rk.rls_step(st.P_s, st.theta, np.ones((2, 5)), np.ones(2), st.settings, st.counters, st.error, st.pending) == 1
     before = [a.copy() for a in st]
     with pytest.raises(ModelError, match="do not match the sizes"):
-        rk.rls_step(st.P_s, st.theta, np.ones((2, 6)), np.ones(2), st.settings, st.counters, st.error)
+        rk.rls_step(st.P_s, st.theta, np.ones((2, 6)), np.ones(2), st.settings, st.counters, st.error, st.pending)
     Y = np.ones((2, 5))
     Y[1, 4] = np.nan
-    assert rk.rls_step(st.P_s, st.theta, Y, np.ones(2), st.settings, st.counters, st.error) == rk.STEP_NON_FINITE
+    assert rk.rls_step(st.P_s, st.theta, Y, np.ones(2), st.settings, st.counters, st.error, st.pending) == rk.STEP_NON_FINITE
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(st[:4], before[:4]))
 
 

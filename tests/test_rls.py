@@ -317,7 +317,7 @@ def test_kernel_state_is_the_live_state_of_update():
     st = fused.kernel_state(3, 9)
     for Yk, tk in zip(Y, tau):
         e_ref = tk - ref.predict(Yk)
-        code = _rls_kernels.rls_step(st.P_s, st.theta, Yk, tk, st.settings, st.counters, st.error)
+        code = _rls_kernels.rls_step(st.P_s, st.theta, Yk, tk, st.settings, st.counters, st.error, st.pending)
         assert (code == _rls_kernels.STEP_UPDATED) == ref.update(Yk, tk)
         np.testing.assert_allclose(st.error, e_ref, rtol=0, atol=1e-12)  # the a-priori error
     assert np.array_equal(fused.theta_, ref.theta_) and np.array_equal(fused.P_, ref.P_)

@@ -437,15 +437,15 @@ def dynamics_regressor(q, qd, qdd, phi, dphi, idx, src, Y, width, theta, out):
 
 
 @njit
-def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Ps, theta, settings, counters, err):
+def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Ps, theta, settings, counters, err, pending):
     """The model-free CTC's learning step in one call: the regressor Y(mid) (:func:`dynamics_regressor`,
     written to Y; mid (3, n) = [q, qd, qdd] of :func:`midpoint_sample`) and the RLS sample (Y, tau) on the
-    estimator's state ``Ps, theta, settings, counters, err``
+    estimator's state ``Ps, theta, settings, counters, err, pending``
     (:meth:`mfid.estimators.rls.RecursiveLeastSquares.kernel_state`, :func:`rls_step`).  Returns whether
     the RLS updated.  Raises ControlError for a non-finite sample (the RLS state is left unchanged) or an
     innovation covariance that is not positive definite."""
     dynamics_regressor(mid[0], mid[1], mid[2], phi, dphi, idx, src, Y, width, theta[:0], theta[:0])
-    code = rls_step(Ps, theta, Y, tau, settings, counters, err)
+    code = rls_step(Ps, theta, Y, tau, settings, counters, err, pending)
     if code == STEP_NON_FINITE:
         raise ControlError("model-free CTC: the regression sample (q, qd or the applied torque) contains NaN or inf")
     if code == STEP_NOT_PD:

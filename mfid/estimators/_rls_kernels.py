@@ -23,13 +23,14 @@ from mfid.errors import ModelError
 __all__ = [
     "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC",
     "STEP_SKIPPED", "STEP_UPDATED", "STEP_NON_FINITE", "STEP_NOT_PD",
-    "matvec", "matmul_nt", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "rls_step", "rls_fit",
+    "matvec", "matmul_nt", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "rls_step", "rls_flush",
+    "rls_fit",
 ]
 
 #: rls_step: the entries of ``settings`` (max_interval inf: none; uncertainty < 0: none)
 RLS_SETTINGS = ("lam", "recall", "threshold", "max_interval", "uncertainty", "floor", "period", "p_max")
 #: rls_step: the entries of ``counters`` (written in place)
-RLS_COUNTERS = ("sigma", "since", "n_seen", "n_updates", "n_bounded")
+RLS_COUNTERS = ("sigma", "since", "n_seen", "n_updates", "n_bounded", "pending")
 #: floor policies (settings entry "floor"): none, the floor step whenever trace(P / lam) would pass
 #: p_max, the catch-up floor every ``period`` updates
 FLOOR_OFF, FLOOR_WHEN_REACHED, FLOOR_PERIODIC = 0, 1, 2
@@ -109,10 +110,12 @@ def rls_innovation(S_s, e, lam, sig, Linv, z):
 
 
 @njit
-def sym_downdate(Ps, B):
+def sym_downdate(Ps, B, Yn, An):
     """P_s (p, p) -= B^T B for B (n, p), rows of B taken four (then two, one) at a time in one pass over
     each row of P_s.  Entry (i, j) and entry (j, i) sum the same products in the same order, so a
-    symmetric P_s stays exactly symmetric."""
+    symmetric P_s stays exactly symmetric.  With Yn (m, p), m > 0 (the next sample of a replay), the same
+    pass accumulates An (m, p) += Yn[:, i] x (new row i), i.e. An = Yn P_s' as :func:`_y_times_p` sums it
+    (bitwise), while the row is in cache; An must be zero on entry.  B is not changed."""
     n, p = B.shape
     for i in range(p):
         row = Ps[i]
@@ -134,6 +137,28 @@ def sym_downdate(Ps, B):
             b0 = B[k]
             for j in range(p):
                 row[j] -= c0 * b0[j]
+        for m in range(Yn.shape[0]):
+            y = Yn[m, i]
+            if y != 0.0:
+                Am = An[m]
+                for j in range(p):
+                    Am[j] += y * row[j]
+
+
+@njit
+def _y_times_p(Ps, Y, At):
+    """At (n, p) = Y P_s for a symmetric P_s (row j = column j), using only the non-zero entries of Y
+    (rows of P_s in order, as :func:`sym_downdate` accumulates them)."""
+    n, p = Y.shape
+    At[:, :] = 0.0
+    for j in range(p):
+        row = Ps[j]
+        for k in range(n):
+            y = Y[k, j]
+            if y != 0.0:
+                Ak = At[k]
+                for i in range(p):
+                    Ak[i] += y * row[i]
 
 
 @njit
@@ -159,25 +184,30 @@ def floor_step(Ps, sig, a, c):
 
 
 @njit
-def rls_step(Ps, theta, Y, tau, settings, counters, e):
-    """One exponentially weighted RLS sample, Kalman form, on the state P = sigma P_s::
+def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
+    """One exponentially weighted RLS sample, Kalman form, on the state P = sigma (P_s - B_p^T B_p)::
 
-        A^T = Y P_s (n, p; only the non-zero entries of Y are used),  S = lam I + sigma Y A = L L^T
-        e = tau - Y theta   (written to e, (n,): the a-priori error)
+        P_s <- P_s - B_p^T B_p   (the previous update's downdate, if pending), in the same pass as
+        A^T = Y P_s (n, p; only the non-zero entries of Y are used)
+        S = lam I + sigma Y A = L L^T,  e = tau - Y theta   (written to e, (n,): the a-priori error)
         skip if adaptive recall is on and :func:`recall_gate` says so (nothing else changes)
         theta += sigma A L^-T L^-1 e
-        P_s -= B^T B,  B = sqrt(sigma) L^-1 A^T   (a symmetric rank-n downdate: P_s stays exactly symmetric)
+        B_p = sqrt(sigma) L^-1 A^T  (pending: P_s - B_p^T B_p is the downdated P_s, :func:`sym_downdate`,
+        applied at the start of the next sample, or now if a floor step or a fold is due)
         sigma /= lam, or the floor step (:func:`floor_step`) per the floor policy; sigma > 1e8 is folded
         into P_s
 
-    Ps (p, p) symmetric, theta (p,), Y (n, p), tau (n,), e (n,); settings = RLS_SETTINGS, counters =
-    RLS_COUNTERS (written).  Floor policies: FLOOR_WHEN_REACHED replaces the division by lam with the
-    floor step whenever trace(P / lam) would exceed p_max; FLOOR_PERIODIC applies the catch-up floor
-    every ``period`` updates.  Returns STEP_UPDATED, STEP_SKIPPED, STEP_NON_FINITE (Y or tau holds NaN
-    or inf) or STEP_NOT_PD (S is not positive definite); the last two change nothing.  Sizes that do
-    not match the state raise ModelError."""
+    Deferring the downdate lets one pass over P_s both finish the last update and start this one (the
+    cost is bound by reading P_s).  Ps (p, p) symmetric, theta (p,), Y (n, p), tau (n,), e (n,),
+    pending (n, p) = B_p; settings = RLS_SETTINGS, counters = RLS_COUNTERS (written; "pending" is 1 while
+    B_p is pending, see :func:`rls_flush`).  Floor policies: FLOOR_WHEN_REACHED replaces the division
+    by lam with the floor step whenever trace(P / lam) would exceed p_max; FLOOR_PERIODIC applies the
+    catch-up floor every ``period`` updates.  Returns STEP_UPDATED, STEP_SKIPPED, STEP_NON_FINITE (Y or
+    tau holds NaN or inf: nothing changes) or STEP_NOT_PD (S is not positive definite: only the pending
+    downdate is applied).  Sizes that do not match the state raise ModelError."""
     n, p = Y.shape
-    if Ps.shape[0] != p or Ps.shape[1] != p or theta.shape[0] != p or tau.shape[0] != n or e.shape[0] != n:
+    if (Ps.shape[0] != p or Ps.shape[1] != p or theta.shape[0] != p or tau.shape[0] != n or e.shape[0] != n
+            or pending.shape[0] != n or pending.shape[1] != p):
         raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
     for a in range(n):
         if not math.isfinite(tau[a]):
@@ -187,14 +217,11 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e):
                 return STEP_NON_FINITE
     lam, sig = settings[0], counters[0]
     At = np.zeros((n, p))
-    for j in range(p):  # A^T[k] = sum_j Y[k, j] P_s[j]   (P_s symmetric: row j = column j)
-        row = Ps[j]
-        for k in range(n):
-            y = Y[k, j]
-            if y != 0.0:
-                Ak = At[k]
-                for i in range(p):
-                    Ak[i] += y * row[i]
+    if counters[5] != 0:
+        sym_downdate(Ps, pending, Y, At)
+        counters[5] = 0
+    else:
+        _y_times_p(Ps, Y, At)
     S_s = np.empty((n, n))
     for k in range(n):
         s = 0.0
@@ -227,7 +254,8 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e):
         Ak = At[k]
         for i in range(p):
             theta[i] += c * Ak[i]
-    B = np.zeros((n, p))
+    B = pending
+    B[:, :] = 0.0
     sq = math.sqrt(sig)
     for k in range(n):
         Bk = B[k]
@@ -236,40 +264,60 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e):
             Am = At[m]
             for i in range(p):
                 Bk[i] += c * Am[i]
-    sym_downdate(Ps, B)
     counters[3] += 1
     floor = settings[5]
+    none = np.empty((0, p))
     if floor == FLOOR_WHEN_REACHED:
-        tr = 0.0
+        tr = 0.0  # trace(P_s - B^T B)
         for i in range(p):
-            tr += Ps[i, i]
+            d = Ps[i, i]
+            for k in range(n):
+                d -= B[k, i] * B[k, i]
+            tr += d
         if sig * tr > lam * settings[7]:
+            sym_downdate(Ps, B, none, none)
             floor_step(Ps, sig, lam, (1.0 - lam) / settings[7])
             counters[4] += 1
             counters[0] = 1.0
             return STEP_UPDATED
     sig /= lam
-    if sig > _FOLD:
-        for i in range(p):
-            for j in range(p):
-                Ps[i, j] *= sig
-        sig = 1.0
-    if floor == FLOOR_PERIODIC and counters[3] % settings[6] == 0:
-        floor_step(Ps, sig, 1.0, (1.0 - lam ** settings[6]) / settings[7])
-        counters[4] += 1
-        sig = 1.0
+    fold = sig > _FOLD
+    periodic = floor == FLOOR_PERIODIC and counters[3] % settings[6] == 0
+    if fold or periodic:
+        sym_downdate(Ps, B, none, none)
+        if fold:
+            for i in range(p):
+                for j in range(p):
+                    Ps[i, j] *= sig
+            sig = 1.0
+        if periodic:
+            floor_step(Ps, sig, 1.0, (1.0 - lam ** settings[6]) / settings[7])
+            counters[4] += 1
+            sig = 1.0
+    else:
+        counters[5] = 1
     counters[0] = sig
     return STEP_UPDATED
 
 
 @njit
-def rls_fit(Ps, theta, Y, tau, settings, counters, err, flags):
+def rls_flush(Ps, counters, pending):
+    """Apply a pending downdate (:func:`rls_step`): P_s <- P_s - B_p^T B_p, counters "pending" <- 0.  The
+    same sums as applying it in the next sample, so results do not depend on when it is flushed."""
+    if counters[5] != 0:
+        none = np.empty((0, Ps.shape[0]))
+        sym_downdate(Ps, pending, none, none)
+        counters[5] = 0
+
+
+@njit
+def rls_fit(Ps, theta, Y, tau, settings, counters, err, flags, pending):
     """:func:`rls_step` over a log: Y (N, n, p), tau (N, n); writes the a-priori errors err (N, n) and
     flags (N,) (True where the sample updated).  Returns (code, k): (STEP_UPDATED, N) after the last
     sample, or the failing code of :func:`rls_step` and the index of the sample that caused it (it and
     the later samples are not processed)."""
     for k in range(Y.shape[0]):
-        code = rls_step(Ps, theta, Y[k], tau[k], settings, counters, err[k])
+        code = rls_step(Ps, theta, Y[k], tau[k], settings, counters, err[k], pending)
         if code < 0:
             return code, k
         flags[k] = code == STEP_UPDATED

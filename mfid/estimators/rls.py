@@ -17,7 +17,9 @@ Engine.  Every sample is one call of the compiled :func:`mfid.estimators._rls_ke
 downdate is the symmetric rank-n product ``P_s - B^T B`` with ``B = sqrt(sigma) L^-1 Y P_s``,
 ``S = L L^T``: P stays exactly symmetric every step.  ``Y P_s`` uses only the non-zero entries of Y
 (the dynamics-informed regressor is about two-thirds zeros), so a sample costs about
-``2 nnz(Y) p + 2 n p^2`` flops.
+``2 nnz(Y) p + 2 n p^2`` flops, and the downdate of one sample is applied in the same pass over
+``P_s`` as the next sample's ``Y P_s`` (one read of P per sample: the update is bound by memory
+traffic for large p).
 
 Bounded covariance (information floor).  Without excitation ``P`` grows like ``lam^-k`` (at lam = 0.95
 and 1 kHz it overflows in about 14 s).  The floor of Salgado, Goodwin and Middleton (1988) keeps
@@ -197,9 +199,10 @@ class RLSKernelState(NamedTuple):
 
     P_s : (p, p) symmetric, ``P = sigma P_s``.  theta : (p,) the estimate.
     settings : (8,) the entries ``_rls_kernels.RLS_SETTINGS`` (read only).
-    counters : (5,) the entries ``_rls_kernels.RLS_COUNTERS`` (sigma, samples since the last update,
-        samples, updates, floor steps).
+    counters : (6,) the entries ``_rls_kernels.RLS_COUNTERS`` (sigma, samples since the last update,
+        samples, updates, floor steps, whether a downdate is pending).
     error : (n,) buffer for the a-priori error of the sample.
+    pending : (n, p) the pending downdate B_p: while counters[5] = 1, ``P = sigma (P_s - B_p^T B_p)``.
     """
 
     P_s: np.ndarray
@@ -207,6 +210,7 @@ class RLSKernelState(NamedTuple):
     settings: np.ndarray
     counters: np.ndarray
     error: np.ndarray
+    pending: np.ndarray
 
 
 class RecursiveLeastSquares:
@@ -301,9 +305,10 @@ class RecursiveLeastSquares:
     def kernel_state(self, n: int, p: int) -> RLSKernelState:
         """The live state for samples Y (n, p), tau (n,) (created from the prior on the first call).
 
-        A compiled caller runs one sample as ``_rls_kernels.rls_step(*[Y, tau], *state)`` (see
-        :class:`RLSKernelState`), exactly what :meth:`update` does; the returned arrays stay valid until
-        :meth:`reset` or :meth:`fit`.  Raises :class:`ModelError` if (n, p) differ from the prior or
+        A compiled caller runs one sample as ``rls_step(P_s, theta, Y, tau, settings, counters, error,
+        pending)`` (:func:`mfid.estimators._rls_kernels.rls_step`, the fields of :class:`RLSKernelState`
+        in order), exactly what :meth:`update` does; the arrays stay valid until :meth:`reset` or
+        :meth:`fit`.  Raises :class:`ModelError` if (n, p) differ from the prior or
         from earlier samples."""
         st = self._state
         if st is not None:
@@ -337,7 +342,7 @@ class RecursiveLeastSquares:
         ], dtype=float)
         theta = np.zeros(p) if self.theta0 is None else self.theta0.copy()
         self._state = RLSKernelState(np.array(P, dtype=float), theta, settings,
-                                     np.array([1.0, 0.0, 0.0, 0.0, 0.0]), np.empty(n))
+                                     np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]), np.empty(n), np.zeros((n, p)))
         return self._state
 
     # ---------------------------------------------------------------- online API
@@ -358,7 +363,7 @@ class RecursiveLeastSquares:
         st = self._state
         if st is None or Y.shape != (st.error.shape[0], st.theta.shape[0]):
             st = self.kernel_state(*Y.shape)  # creates the state, or raises with the sizes
-        code = _k.rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error)
+        code = _k.rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error, st.pending)
         if code < 0:
             self._raise(code, int(st.counters[2]), Y.shape)
         return code == _k.STEP_UPDATED
@@ -392,7 +397,7 @@ class RecursiveLeastSquares:
         st = self.kernel_state(n, p)
         err = np.empty((N, n))
         flags = np.zeros(N, dtype=np.bool_)
-        code, k = _k.rls_fit(st.P_s, st.theta, Y, tau, st.settings, st.counters, err, flags)
+        code, k = _k.rls_fit(st.P_s, st.theta, Y, tau, st.settings, st.counters, err, flags, st.pending)
         if code < 0:
             self._raise(code, k, Y.shape[1:])
         self.apriori_error_ = err
@@ -436,6 +441,7 @@ class RecursiveLeastSquares:
         """Covariance factor after the last sample, (p, p) (``sigma_v^2 P_`` is the parameter
         covariance for noise std sigma_v when lam = 1)."""
         st = self._fitted("P_")
+        _k.rls_flush(st.P_s, st.counters, st.pending)
         return st.counters[0] * st.P_s
 
     @property
@@ -507,6 +513,7 @@ class RecursiveLeastSquares:
             "apriori_rmse": None,
         }
         if st is not None:
+            _k.rls_flush(st.P_s, st.counters, st.pending)
             P = st.counters[0] * st.P_s
             out["trace_P"] = float(np.trace(P))
             out["cond_P"] = float(np.linalg.cond(P)) if np.isfinite(P).all() else math.inf
