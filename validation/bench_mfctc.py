@@ -10,6 +10,7 @@ reported apart, as the first call's time):
   default, and ``floor_every=None``),
 * ``pid-jac`` -- the same task-space PID with the estimated Jacobian, without the learned model,
 * ``JointPID`` -- a joint-space PID holding the start posture (the cheapest per-step reference),
+* the bare RLS sample of the controller and a dgemm of the same flop count (2 n p^2), for scale,
 
 as median and 99th percentile of this thread's CPU time per step (robust against other processes on a
 shared machine), and the closed loop (controller + plant) as real-time factor = simulated time / CPU time.
@@ -29,7 +30,11 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from scipy.linalg.blas import dgemm
+
 from mfid.control import JointPID
+from mfid.estimators import RecursiveLeastSquares
+from mfid.estimators._rls_kernels import rls_step
 from mfid.control.scenarios import get_scenario, make_controller
 from mfid.plant import Plant
 from mfid.robots import load_robot
@@ -82,6 +87,36 @@ def time_controller(kind: str, steps: int, **options) -> dict:
                 p=getattr(getattr(ctrl, "regressor", None), "p", None))
 
 
+def time_references(steps: int, n: int = 7) -> dict:
+    """Per-call CPU times [s] of the bare RLS sample (rls_step on the controller's settings, Y with the
+    regressor's sparsity from a real MF-CTC regressor) and of a dgemm of 2 n p^2 flops, same run."""
+    sc, plant, ctrl = _setup("mfctc")
+    rng = np.random.default_rng(0)
+    p = ctrl.regressor.p
+    Ys = []
+    for _ in range(64):
+        Ys.append(ctrl.fast(rng.uniform(-1, 1, n), rng.normal(size=n), rng.normal(size=n)).copy())
+    st = RecursiveLeastSquares(0.98, floor_every="auto").kernel_state(n, p)
+    tau = np.zeros(n)
+    clock = time.thread_time_ns
+    rls_t = np.empty(steps)
+    for k in range(steps):
+        Y = Ys[k % 64]
+        a = clock()
+        rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error, st.pending)
+        rls_t[k] = clock() - a
+    A, B = np.asfortranarray(rng.random((p, n))), np.asfortranarray(rng.random((n, p)))
+    C = np.asfortranarray(np.zeros((p, p)))
+    gemm_t = np.empty(steps)
+    for k in range(steps):
+        a = clock()
+        dgemm(1.0, A, B, beta=1.0, c=C, overwrite_c=1)
+        gemm_t[k] = clock() - a
+    rls_t, gemm_t = rls_t * 1e-9, gemm_t * 1e-9
+    return dict(rls_median=float(np.median(rls_t)), rls_p99=float(np.percentile(rls_t, 99)),
+                gemm_median=float(np.median(gemm_t)), gemm_p99=float(np.percentile(gemm_t, 99)), p=p)
+
+
 def run(quick: bool, folder=None) -> str:
     steps = 1000 if quick else 6000
     cases = [("mfctc", {}, 'MF-CTC, floor_every="auto" (default)'),
@@ -96,6 +131,11 @@ def run(quick: bool, folder=None) -> str:
             rtf = r["dt"] / r["loop"]
             rows.append(f"| {label} | {1e6 * r['median']:.1f} | {1e6 * r['p99']:.1f} | {1e6 * r['mean']:.1f} | "
                         f"{1e6 * r['plant']:.1f} | {rtf:.1f} | {1e3 * r['first']:.0f} |")
+        ref = time_references(steps)
+    rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, periodic floor) | "
+                f"{1e6 * ref['rls_median']:.1f} | {1e6 * ref['rls_p99']:.1f} | | | | |")
+    rows.append(f"| dgemm of 2 n p^2 flops (reference) | {1e6 * ref['gemm_median']:.1f} | {1e6 * ref['gemm_p99']:.1f} "
+                "| | | | |")
     mf = res['MF-CTC, floor_every="auto" (default)']
     ok = mf["median"] <= TARGET_US * 1e-6 and mf["p99"] <= TARGET_US * 1e-6 and mf["dt"] / mf["loop"] >= TARGET_RTF
     lines = [
