@@ -8,17 +8,23 @@ information-floor step (:func:`floor_step`), the symmetric downdate (:func:`sym_
 in, and the state lives in three arrays owned by the estimator (see :func:`rls_step`), so a fused
 kernel (the model-free CTC's learning step) runs the same sample without Python in between.
 
-Compiled with :data:`mfid._jit.njit`, whose cache is keyed by the sources of all kernel modules.
+Compiled with :data:`mfid._jit.njit`, whose cache is keyed by the sources of all kernel modules; the two
+loops over P_s (:func:`sym_downdate`, :func:`_y_times_p`) with the same cache and fused multiply-adds.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
-from mfid._jit import njit
+from mfid._jit import njit  # first: sets numba's cache folder, keyed by the sources of all kernel modules
 
 from mfid.errors import ModelError
+
+#: the two hot loops over P_s also fuse multiply-adds (FMA; no reassociation: every sum keeps its order,
+#: so the downdate stays exactly symmetric)
+njit_fma = numba.njit(cache=True, fastmath={"contract"})
 
 __all__ = [
     "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC",
@@ -109,7 +115,7 @@ def rls_innovation(S_s, e, lam, sig, Linv, z):
     return stat
 
 
-@njit
+@njit_fma
 def sym_downdate(Ps, B, Yn, An):
     """P_s (p, p) -= B^T B for B (n, p), rows of B taken four (then two, one) at a time in one pass over
     each row of P_s.  Entry (i, j) and entry (j, i) sum the same products in the same order, so a
@@ -145,7 +151,7 @@ def sym_downdate(Ps, B, Yn, An):
                     Am[j] += y * row[j]
 
 
-@njit
+@njit_fma
 def _y_times_p(Ps, Y, At):
     """At (n, p) = Y P_s for a symmetric P_s (row j = column j), using only the non-zero entries of Y
     (rows of P_s in order, as :func:`sym_downdate` accumulates them)."""
@@ -222,17 +228,18 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
         counters[5] = 0
     else:
         _y_times_p(Ps, Y, At)
-    S_s = np.empty((n, n))
+    S_s = np.zeros((n, n))  # lower triangle of Y P_s Y^T, and e, over the non-zero entries of Y
+    yt = np.zeros(n)
+    for j in range(p):
+        t = theta[j]
+        for k in range(n):
+            y = Y[k, j]
+            if y != 0.0:
+                yt[k] += y * t
+                for m in range(k + 1):
+                    S_s[k, m] += y * At[m, j]
     for k in range(n):
-        s = 0.0
-        for j in range(p):
-            s += Y[k, j] * theta[j]
-        e[k] = tau[k] - s
-        for m in range(k + 1):
-            s = 0.0
-            for j in range(p):
-                s += Y[k, j] * At[m, j]
-            S_s[k, m] = s
+        e[k] = tau[k] - yt[k]
     Linv = np.empty((n, n))
     z = np.empty(n)
     stat = rls_innovation(S_s, e, lam, sig, Linv, z)
