@@ -137,7 +137,7 @@ def _json_flag(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _decimate_arg(text: str):
+def _auto_or_count(text: str):
     if text == "auto":
         return text
     try:
@@ -177,7 +177,7 @@ def _add_preprocessing_arguments(p) -> None:
                    help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz] "
                         f"(default {QDD_CUTOFF_HZ:g})")
     p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
-    p.add_argument("--decimate", type=_decimate_arg, default=None, metavar="auto|R",
+    p.add_argument("--decimate", type=_auto_or_count, default=None, metavar="auto|R",
                    help="parallel filtering: q, qd, tau through the --qdd-cutoff filter, qdd from the filtered qd, "
                         "every R-th sample kept ('auto': 2.5x the cutoff); makes the covariance honest")
 
@@ -231,9 +231,10 @@ def _args_identify(p) -> None:
     g.add_argument("--memory", type=float, default=None, metavar="SECONDS", help="RLS memory dt / (1 - lam) [s]")
     p.add_argument("--recall", type=float, default=None, metavar="THRESHOLD",
                    help="adaptive recall: update only when e^T S^-1 e exceeds THRESHOLD [N^2 m^2]")
-    p.add_argument("--floor-every", type=int, default=None, metavar="K",
-                   help="RLS with forgetting: apply the covariance floor every K updates (ForgettingRLS, an O(p^3) "
-                        "solve per K samples) instead of on every step once reached (default)")
+    p.add_argument("--floor-every", type=_auto_or_count, default=None, metavar="K|auto",
+                   help="RLS with forgetting: apply the information floor every K updates (an O(p^3) solve per K "
+                        "samples; 'auto': K from the parameter count) instead of whenever trace(P) would pass its "
+                        "bound (default)")
     p.add_argument("--coulomb", action="store_true", help="add smoothed Coulomb friction per joint")
     p.add_argument("--no-damping", action="store_true", help="leave out the constant damping matrix D")
     p.add_argument("--no-stiffness", action="store_true", help="leave out the constant stiffness matrix K")

@@ -23,7 +23,6 @@ import time
 
 import numpy as np
 
-from mfid.control.mfctc import ForgettingRLS
 from mfid.control.scenarios import get_scenario, make_controller
 from mfid.errors import MfidError
 from mfid.estimators.rls import RecursiveLeastSquares
@@ -40,7 +39,7 @@ COLORS = {"pid": "tab:orange", "pid-jac": "tab:blue", "mfctc": "tab:green", "ctc
           "pid-fixedJ": "tab:purple"}
 PANDA4_LOCK = ["panda_joint5", "panda_joint6", "panda_joint7", "panda_finger_joint1", "panda_finger_joint2"]
 WINDOW = 8  # WindowedJacobianEstimator default window (flop count)
-FLOOR_K = {True: 50, False: 100}  # ForgettingRLS floor period, p < 150 / p >= 150
+FLOOR_K = {True: 50, False: 100}  # floor_every="auto" period, p < 150 / p >= 150
 
 
 # ----------------------------------------------------------------------------- closed-loop runs
@@ -87,7 +86,7 @@ def flops(kind: str, n: int, m: int, p: int) -> float:
 
 
 def rls_flops(n: int, p: int, skipped: bool = False) -> float:
-    """ForgettingRLS Kalman update: A = P Y^T (2 n p^2), S = Y A (2 n^2 p), Cholesky n^3 / 3, B = L^-1 A^T
+    """RLS Kalman update (floor every K): A = P Y^T (2 n p^2), S = Y A (2 n^2 p), Cholesky n^3 / 3, B = L^-1 A^T
     (n^2 p), theta (2 n p), downdate P - B^T B (n p^2 with the BLAS upper-triangle syrk for p >= 64,
     2 n p^2 otherwise) and the periodic floor (8/3 p^3 / K).  A sample skipped by adaptive recall still
     pays A, S and the Cholesky (the gate needs e^T S^-1 e)."""
@@ -142,7 +141,8 @@ def _time_controller(rob, sc, kind, steps):
 
 def _time_rls(n, p, updates, rng, kind="periodic-floor"):
     """Seconds per RLS update on random regressors Y (n, p) ~ N(0, 1) and torques (no recall)."""
-    est = ForgettingRLS(0.98) if kind == "periodic-floor" else RecursiveLeastSquares(0.98, alpha=1e4)
+    est = (RecursiveLeastSquares(0.98, floor_every="auto") if kind == "periodic-floor"
+           else RecursiveLeastSquares(0.98, alpha=1e4, floor_every=None))
     Ys = rng.standard_normal((updates, n, p))
     taus = rng.standard_normal((updates, n))
     est.update(Ys[0], taus[0])  # allocation / first-sample setup outside the timing
@@ -164,7 +164,7 @@ def cost_table(steps, rls_updates, lib_updates):
             sec, done = _time_controller(rob, sc, kind, steps)
             times[kind] = sec
             print(f"  {label}: {kind} {1e6 * sec:.1f} us/step over {done} steps", flush=True)
-        with blas_threads(1):  # ForgettingRLS does this itself for p >= 64; the library RLS does not
+        with blas_threads(1):
             rls_s = _time_rls(n, p, rls_updates, rng)
             lib_s = _time_rls(n, p, lib_updates, rng, kind="floor")
         times["rls"], times["rls-lib"] = rls_s, lib_s
@@ -191,7 +191,8 @@ def recall_table(duration_b, duration_panda):
         base = None
         for name, opts in variants:
             if opts == "nogate":
-                opts = {"estimator": ForgettingRLS(0.98, recall_threshold=1.0, recall_uncertainty=None)}
+                opts = {"estimator": RecursiveLeastSquares(0.98, floor_every="auto", recall_threshold=1.0,
+                                                   recall_uncertainty=None)}
             s = run_scenario(sc, "mfctc", seed=0, duration=dur, controller_options=opts, jacobian_error=False).summary
             us = 1e6 * s["controller_seconds_per_step"]
             if base is None:
@@ -501,7 +502,7 @@ def main(argv=None) -> str:
         f"{steps} closed-loop steps on the plant, no disturbance, same machine: 2 shared cores). 'PID fixed J' is the "
         "task-space PID with J frozen at the start posture (the basic PID's cost where J = I is impossible, m != n). "
         "The RLS update alone is timed on random regressors of the controller's size p "
-        f"({rls_updates} updates, `ForgettingRLS`, lam = 0.98) and the library's `RecursiveLeastSquares` "
+        f"({rls_updates} updates, `RecursiveLeastSquares(floor_every="auto")`, lam = 0.98) and the library's `RecursiveLeastSquares` "
         f"(information floor solved every step, {lib_updates} updates).",
         "",
         markdown_table(cost_header, cost_rows),
@@ -520,7 +521,7 @@ def main(argv=None) -> str:
         "",
         "## Adaptive recall (MF-CTC `recall_threshold`)",
         "",
-        f"paper-b {dur_b:g} s and panda-task {dur_panda:g} s, seed 0. 'no uncertainty gate': a `ForgettingRLS` with "
+        f"paper-b {dur_b:g} s and panda-task {dur_panda:g} s, seed 0. 'no uncertainty gate': a `RecursiveLeastSquares(floor_every=\"auto\")` with "
         "`recall_uncertainty=None` passed as the MF-CTC estimator (updates only on innovation above the threshold "
         "or after 100 skipped samples). RLS flops saved: from the formula above and the update fraction.",
         "",

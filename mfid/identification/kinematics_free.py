@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from mfid.errors import DatasetError, ExcitationError, MfidError
-from mfid.estimators import ForgettingRLS, RecursiveLeastSquares
+from mfid.estimators import RecursiveLeastSquares
 from mfid.estimators.batch import LMI, ConstrainedLeastSquares, compress
 from mfid.evaluation import torque_rmse
 from mfid.identification.results import BatchDiagnostics, FitInfo, Preprocessing, RLSDiagnostics
@@ -109,7 +109,7 @@ def identify_kinematics_free(
     memory: float | None = None,
     recall: float | None = None,
     recall_max_interval: int = 100,
-    floor_every: int | None = None,
+    floor_every: int | str | None = None,
     alpha: float = 1e4,
     eps: float = 1e-6,
     n_constraint_states: int = 100,
@@ -131,8 +131,8 @@ def identify_kinematics_free(
     memory : RLS memory dt / (1 - lam) [s].
     recall : adaptive-recall threshold on e^T S^-1 e [N^2 m^2] (update only above it).
     recall_max_interval : force an update after this many skipped samples.
-    floor_every : None (RecursiveLeastSquares: the covariance floor on every step once reached) or K
-        (ForgettingRLS: the floor every K updates, O(p^3) / K per step).
+    floor_every : RLS information-floor policy: None (the floor whenever trace(P) would pass its bound),
+        K (every K updates, O(p^3) / K per step) or "auto" (K from the parameter count).
     alpha : initial RLS covariance P_0 = alpha I.
     eps : batch fits: M(q_s) >= eps I [kg m^2].
     n_constraint_states : batch fits: states spread over the log where the LMIs are imposed first.
@@ -208,8 +208,7 @@ def _fit_batch(reg, stats, q, qd, method, eps, n_constraint_states):
 
 
 def rls_estimator(forgetting, memory, step, alpha, recall, recall_max_interval, floor_every):
-    """The recursive least-squares estimator of ``method="rls"``: RecursiveLeastSquares (floor on every
-    step once reached) when ``floor_every`` is None, else ForgettingRLS (floor every K updates).
+    """The recursive least-squares estimator of ``method="rls"`` (:class:`mfid.estimators.RecursiveLeastSquares`).
 
     Parameters
     ----------
@@ -219,12 +218,12 @@ def rls_estimator(forgetting, memory, step, alpha, recall, recall_max_interval, 
     alpha : initial covariance P_0 = alpha I.
     recall : adaptive-recall threshold [N^2 m^2] or None.
     recall_max_interval : longest run of skipped updates.
-    floor_every : None or K (updates between covariance floors).
+    floor_every : the information-floor policy: None (floor whenever trace(P) would pass its bound),
+        K (every K updates) or "auto" (K from the parameter count).
     """
-    periodic = {} if floor_every is None else {"floor_every": floor_every}
-    return (ForgettingRLS if periodic else RecursiveLeastSquares)(
+    return RecursiveLeastSquares(
         forgetting if memory is None else None, memory=memory, dt=step, alpha=alpha, recall_threshold=recall,
-        recall_max_interval=recall_max_interval, **periodic)
+        recall_max_interval=recall_max_interval, floor_every=floor_every)
 
 
 def _fit_rls(reg, q, qd, qdd, tau, ds, forgetting, memory, recall, recall_max_interval, alpha, dt, floor_every):
@@ -243,9 +242,9 @@ def _fit_rls(reg, q, qd, qdd, tau, ds, forgetting, memory, recall, recall_max_in
         errs.append(rls.apriori_error_)
     err = np.vstack(errs)
     summary = rls.summary()
-    if not np.all(np.isfinite(rls.theta)):
+    if not np.all(np.isfinite(rls.theta_)):
         raise ExcitationError("recursive least squares produced non-finite parameters: check the data scale")
-    return rls.theta, RLSDiagnostics(
+    return rls.theta_, RLSDiagnostics(
         lam=rls.lam,
         memory_s=summary["memory_seconds"],
         recall_threshold=recall,

@@ -70,7 +70,7 @@ class RLSDiagnostics(_Flat):
     apriori_rmse : per-joint RMS of the one-step-ahead (a-priori) error [N m].
     apriori_rmse_after_warmup : the same after the first 10 % of the log [N m].
     covariance_bounded_steps : updates where the covariance floor acted.
-    floor_every : None or the floor period K (ForgettingRLS).
+    floor_every : the RLS floor policy: None, the floor period K, or "auto".
     """
 
     lam: float | None = None
@@ -80,7 +80,7 @@ class RLSDiagnostics(_Flat):
     apriori_rmse: list | None = None
     apriori_rmse_after_warmup: list | None = None
     covariance_bounded_steps: int | None = None
-    floor_every: int | None = None
+    floor_every: int | str | None = None
 
 
 @dataclass
