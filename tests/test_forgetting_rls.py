@@ -167,7 +167,7 @@ def test_cli_identify_floor_every(tmp_path):
     assert s["floor_every"] == 50 and s["covariance_bounded_steps"] == s["samples"] // 50
     r = subprocess.run([sys.executable, "-m", "mfid", "identify", str(PLANAR2_LOG), "--forgetting", "0.999",
                         "--floor-every", "0", "--out", str(tmp_path / "x.json")], capture_output=True, text=True)
-    assert r.returncode == 2 and "floor_every must be" in r.stderr
+    assert r.returncode == 2 and "--floor-every" in r.stderr and "integer >= 1" in r.stderr
 
 
 # ------------------------------------------------------------------ settings, shapes, data
