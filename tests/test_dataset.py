@@ -152,9 +152,9 @@ def test_trajectory_column_allows_time_restarts_only_between_runs():
 @pytest.mark.parametrize("suffix", SUFFIXES)
 def test_round_trip_is_exact(tmp_path, suffix):
     ds = make_dataset(N=40)
-    # values whose shortest decimal form is long, tiny, huge or subnormal
+    # values whose shortest decimal form is long, tiny, large (below MAX_MAGNITUDE) or subnormal
     tau = ds.tau
-    tau[:4, 0] = [1 / 3, 5e-324, 1.7976931348623157e308, -0.1 - 0.2]
+    tau[:4, 0] = [1 / 3, 5e-324, 9.876543210987654e11, -0.1 - 0.2]
     ds = ds.with_columns(tau=tau)
     path = ds.write(tmp_path / f"log{suffix}")
     assert path == tmp_path / f"log{suffix}" and path.is_file()
@@ -278,7 +278,7 @@ def test_failed_write_leaves_old_file_and_no_temporary(tmp_path, monkeypatch, su
 
 
 def test_failed_sidecar_write_leaves_old_pair(tmp_path, monkeypatch):
-    import mfid.io.dataset as dataset_module
+    import mfid.io.formats as formats_module
 
     target = make_dataset(seed=1).write(tmp_path / "log.csv")
     before = _snapshot(tmp_path)
@@ -287,7 +287,7 @@ def test_failed_sidecar_write_leaves_old_pair(tmp_path, monkeypatch):
         Path(tmp).write_text(text[:5])
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(dataset_module, "_write_sidecar", broken)
+    monkeypatch.setattr(formats_module, "_write_sidecar", broken)
     with pytest.raises(DatasetError, match=r"cannot write .*log\.csv: No space left"):
         make_dataset(seed=2).write(target)
     assert _snapshot(tmp_path) == before
@@ -341,3 +341,108 @@ def test_real_logs_load(name, n, has_t, has_qdd):
         assert {"trajectory", "tau_inertial_1", "M_11"} <= set(ds.columns)
         np.testing.assert_array_equal(ds.tau[:, 0], ds.frame["tau_1"].to_numpy())
         assert s["segments"] == 20 and "tau_inertial_1" in s["extra_columns"]
+
+
+# ---------------------------------------------------------------- hostile files (issue 11)
+def _meta_csv(tmp_path, meta, N=5, dt=DT):
+    ds = Dataset.from_arrays(q=np.zeros((N, 1)), qd=np.zeros((N, 1)), tau=np.zeros((N, 1)), t=np.arange(N) * dt)
+    path = ds.write(tmp_path / "log.csv")
+    sidecar_path(path).write_text(json.dumps(meta))
+    return path
+
+
+@pytest.mark.parametrize("meta, match", [
+    ({"dt": 0}, r"metadata dt = 0; expected .*positive"),
+    ({"dt": -0.001}, r"metadata dt = -0.001; expected .*positive"),
+    ({"dt": "0.001"}, r"metadata dt is '0.001' \(str\); expected .*JSON number"),
+    ({"dt": True}, r"metadata dt is True"),
+    ({"dt": 0.002}, r"metadata dt = 0.002 s contradicts column t, whose median step is 0.001 s"),
+    ({"tau_hold": "foh"}, r"metadata tau_hold = 'foh' is unknown; expected 'zoh'"),
+    ({"n": 3}, r"metadata n = 3 but the columns describe n = 1"),
+])
+def test_bad_metadata_is_refused_naming_the_key(tmp_path, meta, match):
+    path = _meta_csv(tmp_path, meta)
+    with pytest.raises(DatasetError, match=match) as info:
+        read_dataset(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_metadata_dt_agreeing_with_t_and_zoh_are_accepted(tmp_path):
+    path = _meta_csv(tmp_path, {"dt": DT * (1 + 1e-9), "tau_hold": "zoh", "n": 1})
+    assert read_dataset(path).meta["tau_hold"] == "zoh"
+
+
+def test_writing_a_dataset_whose_dt_contradicts_t_is_refused(tmp_path):
+    ds = make_dataset(N=20)
+    every_other = ds.select(np.arange(0, 20, 2))  # t steps 2 ms, metadata still says 1 ms
+    with pytest.raises(DatasetError, match="contradicts column t"):
+        every_other.write(tmp_path / "half.csv")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", [1e300, -1e13, 1.7976931348623157e308])
+def test_huge_values_are_refused(tmp_path, value):
+    text = f"t,q_1,qd_1,tau_1\n0,0,0,0\n0.001,0,0,{value!r}\n0.002,0,0,0\n"
+    with pytest.raises(DatasetError, match=r"column tau_1 has .*beyond \+-1e\+12 at row 1 .*units"):
+        read_dataset(write_text(tmp_path, "huge.csv", text))
+
+
+def test_truncated_gzip_is_a_dataset_error(tmp_path):
+    path = make_dataset(N=2000).write(tmp_path / "log.csv.gz")
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(DatasetError, match=r"log\.csv\.gz: damaged or truncated gzip file"):
+        read_dataset(path)
+
+
+def test_one_row_log_is_refused(tmp_path):
+    path = write_text(tmp_path, "one.csv", "t,q_1,qd_1,tau_1\n0,0,0,0\n")
+    with pytest.raises(DatasetError, match=r"one\.csv: only 1 data row; a log needs at least 2"):
+        read_dataset(path)
+
+
+def test_flipped_byte_in_a_parquet_page_is_detected(tmp_path):
+    ds = make_dataset(N=200)
+    path = ds.write(tmp_path / "log.parquet")
+    data = bytearray(path.read_bytes())
+    value = ds.tau[37, 1]
+    at = bytes(data).find(np.float64(value).tobytes())
+    assert at > 0, "value not stored verbatim: cannot aim the flip"
+    data[at + 3] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match=r"log\.parquet: damaged Parquet file: a data page fails its checksum"):
+        read_dataset(path)
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+@pytest.mark.parametrize("labels", [["run-a"] * 3 + ["run-b"] * 3, ["1", "1", "x", "x", "2", "2"]])
+def test_string_run_labels_are_kept(tmp_path, suffix, labels):
+    N = len(labels)
+    starts = [i for i in range(N) if i == 0 or labels[i] != labels[i - 1]]
+    t = np.array([i - max(s for s in starts if s <= i) for i in range(N)]) * DT  # t restarts per run
+    ds = Dataset.from_arrays(q=np.zeros((N, 1)), qd=np.zeros((N, 1)), tau=np.zeros((N, 1)), t=t,
+                             extra={"trajectory": np.array(labels)})
+    back = read_dataset(ds.write(tmp_path / f"log{suffix}"))
+    assert [str(v) for v in back.frame["trajectory"]] == labels
+    assert back.segments() == [(0, 2), (2, 4), (4, 6)] if labels[2] == "x" else [(0, 3), (3, 6)]
+
+
+def test_empty_run_label_is_refused(tmp_path):
+    text = "t,q_1,qd_1,tau_1,trajectory\n0,0,0,0,a\n0.001,0,0,0,\n0.002,0,0,0,a\n"
+    with pytest.raises(DatasetError, match=r"column trajectory has an empty label at row 1"):
+        read_dataset(write_text(tmp_path, "labels.csv", text))
+
+
+def test_csv_sidecar_is_renamed_before_the_data(tmp_path, monkeypatch):
+    import mfid.io.files as files_module
+
+    order = []
+    real = files_module.os.replace
+
+    def spy(src, dst):
+        order.append(Path(dst).name)
+        real(src, dst)
+
+    monkeypatch.setattr(files_module.os, "replace", spy)
+    make_dataset().write(tmp_path / "log.csv")
+    assert order == ["log.csv.meta.json", "log.csv"]

@@ -6,7 +6,13 @@ folder (created exclusively, so it follows the umask like any other file), the c
 the temporary files, and only when all of them are complete are they renamed into place,
 in the order given (put a sidecar before its data file).  On any exception, including
 ``SystemExit`` and ``KeyboardInterrupt``, the temporary files are removed and the targets
-are left as they were.
+are left as they were.  :func:`install_signal_cleanup` makes SIGTERM such an exception.
+
+Several files written together (a CSV and its sidecar) are renamed while holding an exclusive
+``flock`` on their folder, and :func:`folder_lock` with ``shared=True`` lets a reader open
+them all between two such groups of renames: two writers and a reader beside them never mix
+the files of different writes.  A writer killed by SIGKILL can leave its hidden temporary
+file ``.<name>.<random>.tmp`` (:func:`is_temporary`); no reader opens such names.
 
 JSON is standard: :func:`jsonable` turns numpy scalars and arrays, paths and sets into plain
 types and non-finite floats into ``null`` (JSON has no NaN or infinity).
@@ -17,15 +23,26 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import secrets
+import signal
+import threading
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["jsonable", "json_text", "staged_write", "temporary_name"]
+try:  # POSIX advisory locks; elsewhere folder_lock does nothing
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None
+
+__all__ = ["jsonable", "json_text", "staged_write", "temporary_name", "is_temporary", "folder_lock",
+           "install_signal_cleanup"]
+
+_TEMPORARY_RE = re.compile(r"^\..+\.[0-9a-f]{12}\.tmp$")
 
 
 def jsonable(obj: Any) -> Any:
@@ -63,6 +80,54 @@ def temporary_name(target: Path) -> Path:
     return target.with_name(f".{target.name}.{secrets.token_hex(6)}.tmp")
 
 
+def is_temporary(path: str | os.PathLike) -> bool:
+    """True for a name made by :func:`temporary_name` (a write in progress, or left by a kill -9)."""
+    return bool(_TEMPORARY_RE.match(Path(path).name))
+
+
+@contextmanager
+def folder_lock(folder: str | os.PathLike, *, shared: bool = False) -> Iterator[None]:
+    """Hold an advisory ``flock`` on a folder (exclusive, or shared for readers).
+
+    Writers of several related files rename them under the exclusive lock; a reader opens
+    them under the shared lock.  Does nothing where the folder cannot be opened or locking
+    is not supported (the lock only orders mfid's own readers and writers).
+    """
+    fd = None
+    if fcntl is not None:
+        try:
+            fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+            fcntl.flock(fd, fcntl.LOCK_SH if shared else fcntl.LOCK_EX)
+        except OSError:
+            if fd is not None:
+                os.close(fd)
+            fd = None
+    try:
+        yield
+    finally:
+        if fd is not None:
+            os.close(fd)  # closing releases the lock
+
+
+def _terminate(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def install_signal_cleanup() -> bool:
+    """Make SIGTERM raise ``SystemExit(143)`` so ``finally`` blocks (temporary-file cleanup) run.
+
+    SIGINT already raises KeyboardInterrupt.  Call once from the main thread of a program (the
+    CLI's ``main``); returns False (and does nothing) outside the main thread or when SIGTERM
+    already has a handler other than the default (ignored, or the host program's own).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    if signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, _terminate):
+        return False
+    signal.signal(signal.SIGTERM, _terminate)
+    return True
+
+
 @contextmanager
 def staged_write(*targets: str | os.PathLike) -> Iterator[list[Path]]:
     """Yield one temporary path per target; rename them all into place on success.
@@ -70,7 +135,8 @@ def staged_write(*targets: str | os.PathLike) -> Iterator[list[Path]]:
     The temporary files are created empty and exclusively (mode from the umask) in each
     target's folder, so the final rename is atomic on that file system.  On success they are
     renamed in the order of ``targets``; on any exception every temporary file still present
-    is removed and the exception propagates.  Raises OSError when a folder is missing or not
+    is removed and the exception propagates.  The renames happen under an exclusive
+    :func:`folder_lock` of every target folder.  Raises OSError when a folder is missing or not
     writable (callers turn it into their own MfidError).
     """
     paths = [Path(t) for t in targets]
@@ -81,8 +147,11 @@ def staged_write(*targets: str | os.PathLike) -> Iterator[list[Path]]:
             open(tmp, "xb").close()
             staged.append(tmp)
         yield list(staged)
-        for tmp, target in zip(staged, paths):
-            os.replace(tmp, target)
+        with ExitStack() as locks:
+            for folder in sorted({os.path.abspath(p.parent) for p in paths}):
+                locks.enter_context(folder_lock(folder))
+            for tmp, target in zip(staged, paths):
+                os.replace(tmp, target)
     finally:
         for tmp in staged:
             tmp.unlink(missing_ok=True)
