@@ -6,39 +6,41 @@ import json
 from pathlib import Path
 
 from mfid.errors import ModelError
-from mfid.models.base import SCHEMA_VERSION, ExtrapolationWarning, Model, ValidityRegion
+from mfid.models.base import SCHEMA_VERSION, ExtrapolationWarning, Model, ValidityRegion, check_model_target
+from mfid.models.budget import check_parameter_budget, parameter_count
 from mfid.models.dynamics_informed import DynamicsInformedModel
 from mfid.models.physical import PhysicalModel
+from mfid.models.schema import check_model_dict
 
 __all__ = ["Model", "DynamicsInformedModel", "PhysicalModel", "ValidityRegion", "ExtrapolationWarning", "load_model",
-           "model_from_dict", "SCHEMA_VERSION"]
+           "model_from_dict", "SCHEMA_VERSION", "check_model_dict", "check_model_target", "parameter_count",
+           "check_parameter_budget"]
 
 _KINDS = {cls.kind: cls for cls in (DynamicsInformedModel, PhysicalModel)}
 
 
-def model_from_dict(d: dict) -> Model:
-    """Rebuild a model from its JSON dictionary (raises ModelError if malformed)."""
-    if not isinstance(d, dict):
-        raise ModelError(f"a model file holds a JSON object, found {type(d).__name__}")
-    version = d.get("schema_version")
-    if version is None or int(version) > SCHEMA_VERSION:
-        raise ModelError(f"model schema_version {version!r} is not supported (this mfid reads <= {SCHEMA_VERSION})")
-    kind = d.get("kind")
-    if kind not in _KINDS:
-        raise ModelError(f"unknown model kind {kind!r}: expected one of {sorted(_KINDS)}")
-    return _KINDS[kind].from_dict(d)
+def model_from_dict(d: dict, *, allow_large: bool = False) -> Model:
+    """Rebuild a model from its JSON dictionary, after :func:`check_model_dict` (nothing is built
+    from a malformed or oversized description).  Raises ModelError naming the bad key."""
+    check_model_dict(d, allow_large=allow_large)
+    return _KINDS[d["kind"]].from_dict(d)
 
 
-def load_model(path) -> Model:
-    """Load a model written by `Model.save` (raises ModelError naming the file on any problem)."""
+def load_model(path, *, allow_large: bool = False) -> Model:
+    """Load a model written by `Model.save` (raises ModelError naming the file on any problem).
+
+    ``allow_large`` lifts the memory cap on the parameter count (:mod:`mfid.models.budget`).
+    """
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"{path}: model file not found")
     try:
-        d = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ModelError(f"{path}: not a JSON model file ({exc})") from exc
+        d = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read the model file ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise ModelError(f"{path}: not a JSON model file ({type(exc).__name__}: {str(exc)[:80]})") from None
     try:
-        return model_from_dict(d)
+        return model_from_dict(d, allow_large=allow_large)
     except ModelError as exc:
-        raise ModelError(f"{path}: {exc}") from exc
+        raise ModelError(f"{path}: {exc}") from None

@@ -10,8 +10,6 @@ it: kinematics-free bases such as the paper's linear one are local models.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,10 +19,14 @@ from scipy.stats import chi2
 
 from mfid._version import __version__
 from mfid.errors import ModelError
+from mfid.io.files import json_text, staged_write
+from mfid.models.schema import SCHEMA_VERSION, check_model_dict, is_model_dict
 
-__all__ = ["SCHEMA_VERSION", "ValidityRegion", "ExtrapolationWarning", "Model", "write_json_atomic"]
+__all__ = ["SCHEMA_VERSION", "MODEL_SUFFIX", "ValidityRegion", "ExtrapolationWarning", "Model", "write_json_atomic",
+           "check_model_target", "finite_parameters"]
 
-SCHEMA_VERSION = 1
+#: suffix of model files
+MODEL_SUFFIX = ".json"
 #: padding of the training range, as a fraction of the range per joint
 RANGE_PADDING = 0.1
 #: chi-square tail probability beyond which a state counts as far from the training states
@@ -87,40 +89,57 @@ class ValidityRegion:
 
 
 def write_json_atomic(obj: dict, path) -> Path:
-    """Write obj as JSON to path atomically (temporary file in the same folder, then rename)."""
+    """Write obj as standard JSON to path atomically (:func:`mfid.io.files.staged_write`: a unique
+    temporary file in the same folder, mode from the umask, then a rename; non-finite floats become
+    null).  Raises ModelError naming the file when the folder is missing or not writable, the
+    path is a folder, or the disk is full."""
     path = Path(path)
-    if not path.parent.exists():
+    if not path.parent.is_dir():
         raise ModelError(f"cannot write {path}: folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    if path.is_dir():
+        raise ModelError(f"cannot write {path}: it is a folder; expected a file name")
+    text = json_text(obj, indent=1)
     try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(_finite(obj), f, indent=1, default=_json_default, allow_nan=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        with staged_write(path) as (tmp,):
+            tmp.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise ModelError(f"cannot write {path}: {exc.strerror or exc}") from None
     return path
 
 
-def _finite(obj):
-    """Replace non-finite floats (e.g. an infinite RLS memory) by None, recursively."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _finite(obj.tolist())
-    if isinstance(obj, (float, np.floating)) and not np.isfinite(obj):
-        return None
-    return obj
+def check_model_target(path) -> Path:
+    """``path`` if a model may be written there: a ``.json`` name that is new or an mfid model file.
+
+    Raises ModelError for another suffix, a folder, or an existing file that is not an mfid
+    model (a dataset, a URDF, any file that is not JSON with a known model ``kind``): a model
+    never overwrites its own training data or anything else.
+    """
+    path = Path(path)
+    if path.suffix.lower() != MODEL_SUFFIX:
+        raise ModelError(f"cannot write a model to {path}: a model file name must end in {MODEL_SUFFIX}")
+    if path.is_dir():
+        raise ModelError(f"cannot write a model to {path}: it is a folder; expected a file name")
+    if path.exists() or path.is_symlink():
+        try:
+            with open(path, "rb") as f:
+                head = f.read(1).lstrip()
+                existing = json.loads(head + f.read()) if head == b"{" else None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            existing = None
+        if not is_model_dict(existing):
+            raise ModelError(f"refusing to overwrite {path}: it is not an mfid model file (not JSON with a "
+                             f"model kind); choose another name or remove that file yourself")
+    return path
 
 
-def _json_default(obj):
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    raise TypeError(f"cannot store {type(obj).__name__} in a model file")
+def finite_parameters(values, what: str) -> np.ndarray:
+    """``values`` as a float array; ModelError naming the first NaN/inf entry."""
+    arr = np.asarray(values, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(arr.ravel()))
+    if bad.size:
+        raise ModelError(f"{what} has {arr.ravel()[bad[0]]} at index {int(bad[0])} ({bad.size} non-finite value(s)); "
+                         "expected finite parameters: the fit failed (unexcited or bad data?)")
+    return arr
 
 
 class Model:
@@ -187,5 +206,14 @@ class Model:
                 "validity": None if self.validity is None else self.validity.to_dict(), "training": self.info}
 
     def save(self, path) -> Path:
-        """Write the model as JSON (atomic); returns the path."""
-        return write_json_atomic(self.to_dict(), path)
+        """Write the model as JSON (atomic, mode from the umask); returns the path.
+
+        Raises ModelError when ``path`` does not end in ``.json``, is a folder or an existing file
+        that is not an mfid model (:func:`check_model_target`), when the model does not pass the
+        file schema it will be read with (:func:`mfid.models.schema.check_model_dict`), or when
+        the file cannot be written.
+        """
+        path = check_model_target(path)
+        d = self.to_dict()
+        check_model_dict(json.loads(json_text(d)), allow_large=True)
+        return write_json_atomic(d, path)

@@ -15,11 +15,25 @@ import numpy as np
 import pinocchio as pin
 
 from mfid.errors import ModelError
-from mfid.models.base import Model, ValidityRegion
+from mfid.models.base import Model, ValidityRegion, finite_parameters
 
 __all__ = ["PhysicalModel", "FRICTION_BLOCKS"]
 
 FRICTION_BLOCKS = ("fv", "fc", "offset", "armature")
+
+
+def _check_names(names: list[str], robot) -> None:
+    """10 inertial names per link, then friction names ``<block>[j]`` (j from 1 to n)."""
+    links = robot.model.njoints - 1
+    if len(names) < 10 * links:
+        raise ModelError(f"physical model: {len(names)} parameters for robot {robot.name} with {links} links; "
+                         f"expected 10 per link ({10 * links}) plus friction")
+    for name in names[10 * links:]:
+        block, _, rest = str(name).partition("[")
+        j = rest[:-1] if rest.endswith("]") else ""
+        if block not in FRICTION_BLOCKS or not j.isdigit() or not 1 <= int(j) <= robot.n:
+            raise ModelError(f"physical model: parameter name {name!r} is not a friction parameter "
+                             f"<{'|'.join(FRICTION_BLOCKS)}>[j] with 1 <= j <= {robot.n}")
 
 
 class PhysicalModel(Model):
@@ -35,10 +49,11 @@ class PhysicalModel(Model):
                  coulomb_width=None, validity=None, info=None):
         super().__init__(robot.n, robot.joint_names, validity, info)
         self.robot = robot
-        self.parameters = np.asarray(parameters, dtype=float)
+        self.parameters = finite_parameters(parameters, "physical model parameters")
         self.parameter_names = list(parameter_names)
         if self.parameters.shape != (len(self.parameter_names),):
             raise ModelError(f"{self.parameters.size} parameters but {len(self.parameter_names)} names")
+        _check_names(self.parameter_names, robot)
         self.robot_spec = robot_spec or {"name": robot.name if robot.source is None else robot.source}
         self.base = base
         self.consistent = bool(consistent)
@@ -129,6 +144,8 @@ class PhysicalModel(Model):
         try:
             spec = d["robot"]
             robot = load_robot(spec["name"], lock=spec.get("lock"), end_effector=spec.get("end_effector"))
+            if robot.n != d["n"]:
+                raise ModelError(f"model key n = {d['n']} but robot {spec['name']!r} has n = {robot.n} joints")
             validity = None if d.get("validity") is None else ValidityRegion.from_dict(d["validity"])
             return cls(robot, d["standard_parameters"], d["parameter_names"], robot_spec=spec, base=d.get("base"),
                        consistent=d.get("physically_consistent", False), coulomb_width=d.get("coulomb_width"),
