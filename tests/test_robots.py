@@ -1,11 +1,16 @@
 """Ground-truth identities of the robots against Pinocchio, finite differences and closed forms."""
 
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import mfid
-from mfid.robots import PLANAR2, load_robot, robot_names
+from mfid.errors import RobotError
+from mfid.robots import CATALOG, PLANAR2, load_robot, planar2_urdf, robot_names
+from mfid.robots.catalog import example_robot_data_dir
+from mfid.robots.urdf_check import check_urdf, check_urdf_text
 
 SYM_TOL = 1e-12  # relative: M - M^T
 ID_TOL = 1e-9  # relative: inverse dynamics vs M qdd + C qd + G + friction
@@ -193,3 +198,57 @@ def test_reload_name_distinguishes_catalog_and_urdf_paths():
     plain = load_robot(str(path))  # same file, fingers NOT locked: must not be recorded as "panda"
     assert plain.reload_name == str(path.resolve())
     assert load_robot(plain.reload_name).n == plain.n == 9
+
+
+# ---------------------------------------------------------------- strict URDF reading (issue 11)
+
+_MASS = '<mass value="1.0"/>'
+_BAD_URDFS = [
+    ("mass-text", lambda t: t.replace(_MASS, '<mass value="abc"/>', 1), r"link 'link1': <mass value='abc'> is not a number"),
+    ("mass-negative", lambda t: t.replace(_MASS, '<mass value="-2"/>', 1), r"link 'link1': <mass value='-2'> is negative"),
+    ("mass-zero-inertia", lambda t: t.replace(_MASS, '<mass value="0"/>', 1),
+     r"link 'link1': zero mass with a non-zero inertia"),
+    ("inertia-nan", lambda t: t.replace('ixy="0"', 'ixy="nan"', 1), r"link 'link1': <inertia ixy='nan'> is not finite"),
+    ("inertia-not-psd", lambda t: t.replace('ixy="0"', 'ixy="5"', 1), r"link 'link1': <inertia> is not positive semi"),
+    ("all-massless", lambda t: re.sub(r"<inertial>.*?</inertial>", "", t), r"every moving link has zero mass"),
+    ("damping-negative", lambda t: t.replace('damping="3.0"', 'damping="-3"', 1),
+     r"joint 'joint1': <dynamics damping='-3'> is negative"),
+    ("origin-text", lambda t: t.replace('<origin xyz="0.0 0 0"', '<origin xyz="0 zero 0"', 1),
+     r"joint 'joint1': <origin xyz='0 zero 0'>; expected three finite numbers"),
+    ("doctype", lambda t: t.replace('<robot name="planar2">', '<!DOCTYPE r [<!ENTITY a "aaaa">]><robot name="&a;">'),
+     r"declares a DOCTYPE or entities"),
+    ("not-xml", lambda t: t[: len(t) // 2], r"not well-formed XML"),
+]
+
+
+@pytest.mark.parametrize("name, edit, match", _BAD_URDFS, ids=[c[0] for c in _BAD_URDFS])
+def test_bad_urdf_is_refused_naming_the_link(tmp_path, capfd, name, edit, match):
+    path = tmp_path / f"{name}.urdf"
+    path.write_text(edit(planar2_urdf()))
+    with pytest.raises(RobotError, match=match) as info:
+        load_robot(str(path))
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+    assert capfd.readouterr() == ("", "")  # nothing printed by urdfdom or anyone
+
+
+def test_urdfdom_alone_would_drop_a_text_mass(capfd):
+    """Why the strict pass exists: urdfdom prints and silently makes the link massless."""
+    text = planar2_urdf().replace(_MASS, '<mass value="abc"/>', 1)
+    model = pin.buildModelFromXML(text)
+    assert model.inertias[1].mass == 0.0
+    assert "not a float" in capfd.readouterr().err
+
+
+def test_urdfdom_messages_never_reach_stdout_or_stderr(tmp_path, capfd):
+    path = tmp_path / "nolimit.urdf"
+    path.write_text(planar2_urdf().replace("<limit lower", "<limiz lower", 1))  # revolute without limits
+    with pytest.raises(RobotError, match=r"Pinocchio cannot read this URDF .*urdfdom said: .*does not specify limits"):
+        load_robot(str(path))
+    assert capfd.readouterr() == ("", "")
+
+
+def test_every_catalog_urdf_passes_the_strict_check():
+    check_urdf_text(planar2_urdf(), "planar2")
+    for spec in CATALOG.values():
+        if spec.urdf is not None:
+            check_urdf(example_robot_data_dir() / spec.urdf)

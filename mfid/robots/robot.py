@@ -21,6 +21,7 @@ import pinocchio as pin
 
 from mfid.errors import RobotError
 from mfid.robots.catalog import CATALOG, RobotSpec, example_robot_data_dir, planar2_urdf
+from mfid.robots.urdf_check import check_urdf, quiet_native_output
 
 __all__ = ["Robot", "load_robot", "robot_names", "COULOMB_WIDTH"]
 
@@ -294,10 +295,16 @@ def robot_names() -> list[str]:
 
 
 def _read_urdf(path: Path) -> pin.Model:
-    try:
-        return pin.buildModelFromUrdf(str(path))
-    except (RuntimeError, ValueError) as exc:
-        raise RobotError(f"{path}: Pinocchio cannot read this URDF ({' '.join(str(exc).split())})") from exc
+    """Pinocchio model of a URDF file, after the strict checks of :func:`check_urdf`; urdfdom's own
+    messages are captured (never printed) and quoted in the error if Pinocchio fails."""
+    check_urdf(path)
+    with quiet_native_output() as said:
+        try:
+            return pin.buildModelFromUrdf(str(path))
+        except (RuntimeError, ValueError) as exc:
+            failure = " ".join(str(exc).split())
+    detail = f"; urdfdom said: {' / '.join(said)[:200]}" if said else ""
+    raise RobotError(f"{path}: Pinocchio cannot read this URDF ({failure}){detail}") from None
 
 
 def _build(spec: RobotSpec, urdf: Path | None, end_effector: str | None, lock, ee_offset, gravity=None,
