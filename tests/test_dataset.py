@@ -446,3 +446,22 @@ def test_csv_sidecar_is_renamed_before_the_data(tmp_path, monkeypatch):
     monkeypatch.setattr(files_module.os, "replace", spy)
     make_dataset().write(tmp_path / "log.csv")
     assert order == ["log.csv.meta.json", "log.csv"]
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".csv.gz"])
+def test_run_labels_that_look_missing_are_kept_as_text(tmp_path, suffix):
+    labels = ["NA"] * 2 + ["None"] * 2 + ["null"] * 2
+    z = np.zeros((6, 1))
+    t = np.array([0, 1, 0, 1, 0, 1.0]) * DT
+    ds = Dataset.from_arrays(q=z, qd=z, tau=z, t=t, extra={"trajectory": np.array(labels)})
+    back = read_dataset(ds.write(tmp_path / f"log{suffix}"))
+    assert list(back.frame["trajectory"]) == labels and back.segments() == [(0, 2), (2, 4), (4, 6)]
+
+
+def test_parquet_refuses_a_column_of_mixed_types(tmp_path):
+    z = np.zeros((2, 1))
+    ds = Dataset.from_arrays(q=z, qd=z, tau=z, extra={"trajectory": np.array([1, "a"], dtype=object)})
+    with pytest.raises(DatasetError, match=r"cannot write .*log\.parquet: .*one value type per column"):
+        ds.write(tmp_path / "log.parquet")
+    assert list(tmp_path.iterdir()) == []
+    assert list(read_dataset(ds.write(tmp_path / "log.csv")).frame["trajectory"]) == ["1", "a"]

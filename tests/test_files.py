@@ -47,3 +47,60 @@ def test_json_is_standard():
     assert "NaN" not in text and "Infinity" not in text
     with pytest.raises(TypeError, match="object"):
         jsonable(object())
+
+
+def test_temporary_names_are_recognised(tmp_path):
+    from mfid.io.files import is_temporary, temporary_name
+
+    tmp = temporary_name(tmp_path / "log.csv")
+    assert is_temporary(tmp) and tmp.name.startswith(".log.csv.")
+    assert not is_temporary(tmp_path / "log.csv") and not is_temporary(tmp_path / ".hidden.tmp")
+
+
+def test_install_signal_cleanup_turns_sigterm_into_system_exit(tmp_path):
+    import signal
+    import threading
+
+    from mfid.io.files import install_signal_cleanup
+
+    old = signal.getsignal(signal.SIGTERM)
+    try:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        assert install_signal_cleanup()
+        target = tmp_path / "a.txt"
+        with pytest.raises(SystemExit) as info:
+            with staged_write(target) as (tmp,):
+                tmp.write_text("half")
+                os.kill(os.getpid(), signal.SIGTERM)
+        assert info.value.code == 128 + signal.SIGTERM
+        assert list(tmp_path.iterdir()) == []  # the finally block removed the temporary
+        box = []
+        worker = threading.Thread(target=lambda: box.append(install_signal_cleanup()))
+        worker.start()
+        worker.join()
+        assert box == [False]  # only the main thread may install handlers
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        assert not install_signal_cleanup()  # a host program's choice is kept
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def test_folder_lock_excludes_writers_while_a_reader_holds_it(tmp_path):
+    import threading
+    import time
+
+    from mfid.io.files import folder_lock
+
+    events = []
+
+    def write():
+        with folder_lock(tmp_path):
+            events.append("writer")
+
+    with folder_lock(tmp_path, shared=True):
+        writer = threading.Thread(target=write)
+        writer.start()
+        time.sleep(0.2)
+        events.append("reader done")
+    writer.join(timeout=5)
+    assert events == ["reader done", "writer"]

@@ -212,3 +212,18 @@ def test_parameter_budget():
         check_parameter_budget(15810, what="rls", cap=2**30)
     assert check_parameter_budget(15810, cap=2**30, allow_large=True) == 8 * 15810**2
     assert check_parameter_budget(100) == 80000
+
+
+def test_full_disk_is_a_model_error_and_leaves_nothing(tmp_path, monkeypatch):
+    import mfid.models.base as base
+
+    path = _di_model().save(tmp_path / "m.json")
+    before = path.read_bytes()
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(base.Path, "write_text", full)
+    with pytest.raises(ModelError, match=r"cannot write .*m\.json: No space left on device"):
+        _di_model(seed=3).save(path)
+    assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["m.json"]

@@ -36,12 +36,16 @@ import pyarrow.parquet as pq
 
 from mfid.errors import DatasetError
 from mfid.io.files import folder_lock, staged_write
-from mfid.io.schema import EXPECTED
+from mfid.io.schema import EXPECTED, SEGMENT_COLUMN
 
 __all__ = ["SUFFIXES", "META_KEY", "file_format", "sidecar_path", "write_table", "read_table"]
 
 SUFFIXES = (".csv", ".csv.gz", ".parquet")
 META_KEY = b"mfid"
+#: cells read as missing in numeric columns (pandas' defaults); a run label is missing only when empty,
+#: so labels such as "NA" or "None" are kept as text
+MISSING_CELLS = ("", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-NaN", "-nan", "1.#IND", "1.#QNAN",
+                 "<NA>", "N/A", "NA", "NULL", "NaN", "None", "n/a", "nan", "null")
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:
@@ -80,7 +84,11 @@ def write_table(frame: pd.DataFrame, meta_text: str, path: Path) -> None:
             _write_sidecar(tmp_meta, meta_text)
             frame.to_csv(tmp_data, index=False, compression=compression)
         return
-    table = pa.Table.from_pandas(frame, preserve_index=False)
+    try:
+        table = pa.Table.from_pandas(frame, preserve_index=False)
+    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+        raise DatasetError(f"cannot write {path}: {_first_line(exc)}; Parquet holds one value type per column: "
+                           f"make that column all strings or all numbers, or write CSV") from None
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), META_KEY: meta_text.encode()})
     with staged_write(path) as (tmp,):
         pq.write_table(table, tmp, write_page_checksum=True)
@@ -134,7 +142,8 @@ def _parse_csv(path: Path, text: str) -> pd.DataFrame:
     try:
         with warnings.catch_warnings():  # too many fields in a row: refuse, do not drop data
             warnings.simplefilter("error", pd.errors.ParserWarning)
-            return pd.read_csv(io.StringIO(text), index_col=False)
+            missing = {c: (list(MISSING_CELLS) if c != SEGMENT_COLUMN else [""]) for c in header}
+            return pd.read_csv(io.StringIO(text), index_col=False, keep_default_na=False, na_values=missing)
     except pd.errors.EmptyDataError:
         raise DatasetError(f"{path}: empty file; expected a header row and one row per sample") from None
     except (pd.errors.ParserError, pd.errors.ParserWarning, ValueError, OverflowError) as exc:
