@@ -114,6 +114,11 @@ def _urdf(folder: Path, edit) -> Path:
     return _text(folder, "robot.urdf", edit(planar2_urdf()))
 
 
+def _with_check(case: Case, check) -> Case:
+    case.check = check
+    return case
+
+
 def _inspect(path):
     return ["inspect", str(path)]
 
@@ -161,9 +166,14 @@ def _truncated_gz(folder: Path) -> Path:
     return path
 
 
-def _labels(folder: Path) -> Path:
-    ds = _log(N=6).with_columns(trajectory=np.array(["a"] * 3 + ["b"] * 3))
+def _labels(folder: Path, labels=("a", "a", "a", "b", "b", "b")) -> Path:
+    ds = _log(N=6).with_columns(trajectory=np.array(labels))
     return ds.with_columns(t=np.array([0, 1, 2, 0, 1, 2]) * DT).write(folder / "runs.csv")
+
+
+def _mixed_labels_parquet(folder: Path):
+    ds = _log(N=6).with_columns(trajectory=np.array([1, 1, 1, "b", "b", "b"], dtype=object))
+    return (lambda: ds.with_columns(t=np.array([0, 1, 2, 0, 1, 2]) * DT).write(folder / "runs.parquet")), None
 
 
 # ----------------------------------------------------------------------------- faults
@@ -396,6 +406,12 @@ def cases() -> list[Case]:
         _dataset_case("empty run label", lambda f: _text(f, "lab.csv", "t,q_1,qd_1,tau_1,trajectory\n0,0,0,0,a\n"
                                                                        "0.001,0,0,0,\n0.002,0,0,0,a\n")),
         _dataset_case("string run labels (valid)", _labels, expected="ok"),
+        _with_check(_dataset_case("run labels \"NA\" and \"None\" (valid, kept as text)",
+                                  lambda f: _labels(f, ("NA",) * 3 + ("None",) * 3), expected="ok"),
+                    lambda f: None if list(read_dataset(f / "runs.csv").frame["trajectory"]) == ["NA"] * 3 + ["None"] * 3
+                    else "labels changed"),
+        Case("dataset file", "Parquet write of a label column mixing ints and strings", "error",
+             _mixed_labels_parquet),
         _units_case("qd in deg/s, log with t", qd_scale=DEG),
         _units_case("qd in deg/s, log without t", qd_scale=DEG, with_t=False),
         _model_case("n = 5000 in a 3 KB file", lambda d: d.update(n=5000)),
@@ -431,10 +447,11 @@ def _short(text: str, folder: Path, width: int = 110) -> str:
 
 
 def _library(call, folder: Path) -> tuple[str, bool]:
+    start = time.perf_counter()
     try:
         out = call()
     except MfidError as exc:
-        return f"{type(exc).__name__}: {_short(exc, folder)}", True
+        return f"{type(exc).__name__} in {time.perf_counter() - start:.3f} s: {_short(exc, folder)}", True
     except Exception as exc:  # an internal failure: not handled
         return f"internal {type(exc).__name__}: {_short(exc, folder)}", False
     return f"ok ({_short(out, folder, 40)})", False

@@ -1,6 +1,7 @@
 """Dataset files: the :class:`Dataset` type, reading/writing CSV and Parquet, schema checks.
 
-See :mod:`mfid.io.dataset` for the file contract and ``datasets/README.md`` for users.
+The contract's checks live in :mod:`mfid.io.schema`, the files in :mod:`mfid.io.formats`, unit
+suspicions in :mod:`mfid.io.units_check`; ``datasets/README.md`` is for users.
 """
 
 from mfid.io.dataset import (
