@@ -306,6 +306,32 @@ def _overwrite_input(folder: Path):
     return (lambda: model.save(data)), ["identify", str(data), "--method", "rls", "--out", str(data)]
 
 
+def _umask_save(folder: Path):
+    reg = DynamicsInformedRegressor(2, "linear")
+    model = DynamicsInformedModel(reg, np.zeros(reg.p))
+
+    def run():
+        old = os.umask(0o022)
+        try:
+            mode = model.save(folder / "m.json").stat().st_mode & 0o777
+        finally:
+            os.umask(old)
+        if mode != 0o644:
+            raise RuntimeError(f"mode {mode:o} under umask 022")
+        return f"mode {mode:o}"
+
+    return run, None
+
+
+def _out_folder(folder: Path):
+    data = _csv(folder)
+    (folder / "models.json").mkdir()
+    reg = DynamicsInformedRegressor(2, "linear")
+    model = DynamicsInformedModel(reg, np.zeros(reg.p))
+    return (lambda: model.save(folder / "models.json")), ["identify", str(data), "--method", "rls", "--out",
+                                                          str(folder / "models.json")]
+
+
 def _input_intact(folder: Path) -> str | None:
     return None if (folder / "log.csv").read_bytes() == (folder / "original").read_bytes() else "input overwritten"
 
@@ -425,6 +451,8 @@ def cases() -> list[Case]:
         _model_case("coulomb_width = 0", lambda d: d["regressor"].update(coulomb_width=0)),
         Case("output path", "identify X.csv --out X.csv (model over its input)", "input intact, exit 2",
              _overwrite_input, _input_intact),
+        Case("output path", "identify --out an existing folder", "error", _out_folder),
+        Case("output path", "model file mode under umask 022", "ok", _umask_save),
         _urdf_case("mass=\"abc\"", lambda t: t.replace('<mass value="1.0"/>', '<mass value="abc"/>', 1)),
         _urdf_case("negative mass", lambda t: t.replace('<mass value="1.0"/>', '<mass value="-1"/>', 1)),
         _urdf_case("zero mass with inertia", lambda t: t.replace('<mass value="1.0"/>', '<mass value="0"/>', 1)),
