@@ -122,9 +122,17 @@ def test_small_file_claiming_a_huge_model_fails_before_building(tmp_path, di_dic
     (lambda d: d.update(n=3, joint_names=None, validity=None), r"n = 3 but robot 'planar2' has n = 2"),
     (lambda d: d["parameter_names"].__setitem__(-1, "spring[1]"), r"'spring\[1\]' is not a friction parameter"),
     (lambda d: d.__setitem__("coulomb_width", -1), r"coulomb_width = -1; expected a positive"),
+    (lambda d: d["base"]["K"][1].__setitem__(2, None), r"base.K\[1\]\[2\] is null"),
+    (lambda d: d["base"].__setitem__("base_parameters", [1.0]), r"base.base_parameters has 1 values; expected 3"),
+    (lambda d: d["base"].__setitem__("covariance", [[1.0]]), r"base.covariance: expected a 3 x 3"),
+    (lambda d: d["base"].__setitem__("rank", 99), r"base.rank = 99; expected an integer from 1 to 28"),
 ])
 def test_malformed_physical_files_name_the_key(edit, match):
     d = json.loads(json.dumps(_physical_model().to_dict()))
+    K = np.eye(3, 28)
+    d["base"] = {"rank": 3, "K": K.tolist(), "base_parameters": [1.0, 2.0, 3.0], "covariance": np.eye(3).tolist(),
+                 "relative_std_percent": [1.0, None, 2.0]}
+    model_from_dict(copy.deepcopy(d))  # valid, with a base block (null allowed in the reported std)
     edit(d)
     with pytest.raises(ModelError, match=match):
         model_from_dict(d)

@@ -147,7 +147,14 @@ def _check_physical(d: dict, n: int) -> None:
     _vector(d.get("standard_parameters"), "standard_parameters", len(names))
     if d.get("coulomb_width") is not None:
         _positive(d["coulomb_width"], "coulomb_width")
-    _object(d, "base", optional=True)
+    base = _object(d, "base", optional=True)
+    if base is not None:
+        rank = _int(base.get("rank"), "base.rank", 1, len(names))
+        _matrix(base.get("K"), "base.K", rank, len(names))
+        _vector(base.get("base_parameters"), "base.base_parameters", rank)
+        cov = base.get("covariance")
+        if not (isinstance(cov, list) and len(cov) == rank and all(isinstance(r, list) and len(r) == rank for r in cov)):
+            raise ModelError(f"model key base.covariance: expected a {rank} x {rank} list of lists")
 
 
 def check_model_dict(d: Any, *, allow_large: bool = False) -> None:
