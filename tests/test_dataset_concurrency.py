@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mfid.io import read_dataset, sidecar_path
+from mfid.io import Dataset, read_dataset, sidecar_path
 from mfid.io.files import is_temporary
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,8 +85,6 @@ def test_two_writers_and_a_reader_never_mix_data_and_sidecar(tmp_path):
 def test_signal_during_a_large_write_keeps_the_old_file(tmp_path, sig):
     path = tmp_path / "log.csv"
     z = np.ones((10, 3))
-    from mfid.io import Dataset
-
     Dataset.from_arrays(q=z, qd=z, tau=z, t=np.arange(10) * 1e-3, meta={"version": "old"}).write(path)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     proc = subprocess.Popen([sys.executable, "-c", BIG_WRITER, str(path), "300000"], env=_env(),

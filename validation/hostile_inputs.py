@@ -26,7 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -35,11 +35,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from mfid import _jit  # noqa: E402
 from mfid.errors import MfidError  # noqa: E402
 from mfid.io import Dataset, read_dataset, sidecar_path  # noqa: E402
 from mfid.io.files import is_temporary  # noqa: E402
 from mfid.io.units_check import check_units  # noqa: E402
-from mfid.models import DynamicsInformedModel, load_model  # noqa: E402
+from mfid.models import DynamicsInformedModel, PhysicalModel, load_model  # noqa: E402
+from mfid.models.budget import check_parameter_budget, parameter_count  # noqa: E402
 from mfid.regressors import DynamicsInformedRegressor  # noqa: E402
 from mfid.robots import load_robot, planar2_urdf  # noqa: E402
 
@@ -62,7 +64,6 @@ class Case:
     make: Callable[[Path], tuple[Callable[[], object] | None, list[str] | None]]
     check: Callable[[Path], str | None] | None = None  # after both runs: None if the promise held, else why not
     owner: str = MINE
-    rows: list = field(default_factory=list)
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -208,8 +209,6 @@ def _run_kernel(env) -> subprocess.CompletedProcess:
 
 
 def _planted_cache(folder: Path):
-    from mfid import _jit
-
     env = _jit_env(folder)
     _run_kernel(env)  # a legitimate run writes the cache: learn its file names, then plant them
     fallback = folder / "tmp" / f"mfid-numba-{os.getuid()}" / _jit._digest()
@@ -233,8 +232,6 @@ def _no_marker(folder: Path) -> str | None:
 
 
 def _damaged_cache(folder: Path):
-    from mfid import _jit
-
     env = _jit_env(folder)
     _run_kernel(env)
     for i, p in enumerate(sorted((folder / "tmp" / f"mfid-numba-{os.getuid()}" / _jit._digest()).rglob("*.nb*"))):
@@ -354,8 +351,6 @@ def _units_case(name, **kw):
 
 
 def _physical_model_file(folder: Path, urdf: Path | None = None) -> Path:
-    from mfid.models import PhysicalModel
-
     robot = load_robot(str(urdf) if urdf else "planar2")
     names = [f"pi{k}" for k in range(10 * robot.n)] + [f"{b}[{j + 1}]" for b in ("fv", "fc", "offset", "armature")
                                                         for j in range(robot.n)]
@@ -390,8 +385,6 @@ def _constant_log(folder: Path) -> list[str]:
 
 
 def _budget_library(folder: Path):
-    from mfid.models.budget import check_parameter_budget, parameter_count
-
     return (lambda: check_parameter_budget(parameter_count(30, "linear"), what="rls on 30 joints")), None
 
 

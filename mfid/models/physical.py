@@ -16,6 +16,7 @@ import pinocchio as pin
 
 from mfid.errors import ModelError
 from mfid.models.base import Model, ValidityRegion, finite_parameters
+from mfid.robots import load_robot
 
 __all__ = ["PhysicalModel", "FRICTION_BLOCKS"]
 
@@ -139,8 +140,6 @@ class PhysicalModel(Model):
 
     @classmethod
     def from_dict(cls, d: dict) -> "PhysicalModel":
-        from mfid.robots import load_robot
-
         try:
             spec = d["robot"]
             robot = load_robot(spec["name"], lock=spec.get("lock"), end_effector=spec.get("end_effector"))
