@@ -138,17 +138,19 @@ def test_malformed_physical_files_name_the_key(edit, match):
         model_from_dict(d)
 
 
-def test_non_finite_parameters_are_refused_in_memory():
+def test_non_finite_parameters_are_never_saved(tmp_path):
+    """In memory a failed fit may hold NaN (export refuses it unless forced); a model file never does."""
     reg = DynamicsInformedRegressor(2, "linear")
     theta = np.zeros(reg.p)
     theta[4] = np.nan
-    with pytest.raises(ModelError, match=r"theta has nan at index 4"):
-        DynamicsInformedModel(reg, theta)
+    with pytest.raises(ModelError, match=r"parameters.M\[4\] is null \(a NaN or infinity when written\)"):
+        DynamicsInformedModel(reg, theta).save(tmp_path / "m.json")
     robot = load_robot("planar2")
     params = robot.inertial_parameters()
     params[0] = np.inf
-    with pytest.raises(ModelError, match=r"physical model parameters has inf at index 0"):
-        PhysicalModel(robot, params, [f"pi{k}" for k in range(20)])
+    with pytest.raises(ModelError, match=r"standard_parameters\[0\] is null"):
+        PhysicalModel(robot, params, [f"pi{k}" for k in range(20)]).save(tmp_path / "p.json")
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("content", [b"t,q_1,qd_1,tau_1\n0,0,0,0\n", b"<?xml version='1.0'?><robot name='r'/>",

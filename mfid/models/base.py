@@ -23,7 +23,7 @@ from mfid.io.files import json_text, staged_write
 from mfid.models.schema import SCHEMA_VERSION, check_model_dict, is_model_dict
 
 __all__ = ["SCHEMA_VERSION", "MODEL_SUFFIX", "ValidityRegion", "ExtrapolationWarning", "Model", "write_json_atomic",
-           "check_model_target", "finite_parameters"]
+           "check_model_target"]
 
 #: suffix of model files
 MODEL_SUFFIX = ".json"
@@ -130,16 +130,6 @@ def check_model_target(path) -> Path:
             raise ModelError(f"refusing to overwrite {path}: it is not an mfid model file (not JSON with a "
                              f"model kind); choose another name or remove that file yourself")
     return path
-
-
-def finite_parameters(values, what: str) -> np.ndarray:
-    """``values`` as a float array; ModelError naming the first NaN/inf entry."""
-    arr = np.asarray(values, dtype=float)
-    bad = np.flatnonzero(~np.isfinite(arr.ravel()))
-    if bad.size:
-        raise ModelError(f"{what} has {arr.ravel()[bad[0]]} at index {int(bad[0])} ({bad.size} non-finite value(s)); "
-                         "expected finite parameters: the fit failed (unexcited or bad data?)")
-    return arr
 
 
 class Model:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from mfid.errors import ModelError
-from mfid.models.base import Model, ValidityRegion, finite_parameters
+from mfid.models.base import Model, ValidityRegion
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
 
@@ -32,10 +32,10 @@ class DynamicsInformedModel(Model):
     def __init__(self, regressor, theta, *, covariance=None, joint_names=None, validity=None, info=None):
         super().__init__(regressor.n, joint_names, validity, info)
         self.regressor = regressor
-        self.theta = finite_parameters(theta, "theta")
+        self.theta = np.asarray(theta, dtype=float)
         if self.theta.shape != (regressor.p,):
             raise ModelError(f"theta has shape {self.theta.shape}, the regressor has p = {regressor.p}")
-        self.covariance = None if covariance is None else finite_parameters(covariance, "covariance")
+        self.covariance = None if covariance is None else np.asarray(covariance, dtype=float)
 
     @property
     def variant(self) -> str:

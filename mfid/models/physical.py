@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from mfid.errors import ModelError
-from mfid.models.base import Model, ValidityRegion, finite_parameters
+from mfid.models.base import Model, ValidityRegion
 from mfid.robots import load_robot
 
 __all__ = ["PhysicalModel", "FRICTION_BLOCKS"]
@@ -50,7 +50,7 @@ class PhysicalModel(Model):
                  coulomb_width=None, validity=None, info=None):
         super().__init__(robot.n, robot.joint_names, validity, info)
         self.robot = robot
-        self.parameters = finite_parameters(parameters, "physical model parameters")
+        self.parameters = np.asarray(parameters, dtype=float)
         self.parameter_names = list(parameter_names)
         if self.parameters.shape != (len(self.parameter_names),):
             raise ModelError(f"{self.parameters.size} parameters but {len(self.parameter_names)} names")
