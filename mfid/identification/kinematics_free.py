@@ -24,6 +24,7 @@ from mfid.evaluation import torque_rmse
 from mfid.identification.results import BatchDiagnostics, FitInfo, Preprocessing, RLSDiagnostics
 from mfid.io import Dataset
 from mfid.models import DynamicsInformedModel, ValidityRegion
+from mfid.models.budget import check_parameter_budget, parameter_count
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
 from mfid.signals import QDD_CUTOFF_HZ, prepare, sample_time
@@ -117,6 +118,7 @@ def identify_kinematics_free(
     qdd_cutoff_hz: float = QDD_CUTOFF_HZ,
     dt: float | None = None,
     decimate=None,
+    allow_large: bool = False,
 ) -> DynamicsInformedModel:
     """Fit the dynamics-informed regressor to `ds` by `method`; returns a model whose `info` holds diagnostics.
 
@@ -138,12 +140,19 @@ def identify_kinematics_free(
     n_constraint_states : batch fits: states spread over the log where the LMIs are imposed first.
     weights : per-joint weights (n,) of the normal equations (default 1).
     qdd_cutoff_hz, dt, decimate : preprocessing (:func:`mfid.signals.prepare_rows`).
+    allow_large : lift the cap on the parameter count (:func:`mfid.models.budget.check_parameter_budget`:
+        a p x p matrix beyond min(1 GiB, RAM / 4) is refused before anything is allocated).
 
-    Raises DatasetError for unusable data, ExcitationError for unexcited data, SolverError.
+    Raises DatasetError for unusable data, ExcitationError for unexcited data, ModelError for a parameter
+    count beyond the memory cap, SolverError.
     """
     if method not in KINEMATICS_FREE_METHODS:
         raise MfidError(f"unknown kinematics-free method {method!r}: expected one of "
                         f"{', '.join(KINEMATICS_FREE_METHODS)}")
+    check_parameter_budget(
+        parameter_count(ds.n, basis, variant="free-c" if method == "batch-free-c" else "christoffel",
+                        damping=damping, stiffness=stiffness, coulomb=coulomb, offset=offset),
+        what=f"{method} with basis {basis} on {ds.n} joints", allow_large=allow_large)
     q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     n = q.shape[1]
     reg = _regressor_for(method, n, basis, damping, stiffness, coulomb, offset)
