@@ -1,0 +1,188 @@
+"""Where per-file tasks run: serially, on local processes, or on a Dask distributed cluster.
+
+Every executor has one method, ``run(fn, items, labels, progress=None) -> list`` (results in the order
+of ``items``), and the same failure contract: the first task that raises makes the whole run raise (no
+partial result is ever returned), an :class:`~mfid.errors.MfidError` from a task is re-raised as is (it
+names the file), and a worker that dies raises MfidError naming the task's label.  Retries of lost
+workers are Dask's (``retries=``); the local process pool does not retry.
+
+Tasks and their arguments must be picklable module-level functions and values (a robot is passed by
+name or URDF path and rebuilt in the worker).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+
+from mfid.errors import MfidError
+
+__all__ = ["Progress", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "executor_for", "WorkerError"]
+
+
+class WorkerError(MfidError, RuntimeError):
+    """A worker process died or the cluster lost a task (exit status 1 at the CLI: not bad input)."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Progress of a streamed pass, given to the ``progress`` callback after every finished file.
+
+    stage : "count", "statistics" or "residuals"; files_done / files_total; samples_done : prepared
+    samples of the finished files; elapsed_s [s]; samples_per_s : samples_done / elapsed_s.
+    """
+
+    stage: str
+    files_done: int
+    files_total: int
+    samples_done: int
+    elapsed_s: float
+
+    @property
+    def samples_per_s(self) -> float:
+        return self.samples_done / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+
+class _Reporter:
+    def __init__(self, stage, total, progress):
+        self.stage, self.total, self.progress = stage, total, progress
+        self.done, self.samples, self.t0 = 0, 0, time.perf_counter()
+
+    def __call__(self, result):
+        self.done += 1
+        self.samples += int(getattr(result, "samples", 0))
+        if self.progress is not None:
+            self.progress(Progress(self.stage, self.done, self.total, self.samples, time.perf_counter() - self.t0))
+
+
+class SerialExecutor:
+    """Run tasks one after the other in this process."""
+
+    workers = 1
+
+    def run(self, fn, items, labels, progress=None, stage="statistics"):
+        """Results of ``fn(item)`` in order; progress(Progress) after each (see the module docstring)."""
+        report = _Reporter(stage, len(items), progress)
+        out = []
+        for item in items:
+            out.append(fn(item))
+            report(out[-1])
+        return out
+
+
+class ProcessExecutor:
+    """Run tasks on ``workers`` local processes (``spawn`` start: no state inherited from a threaded parent).
+
+    workers : number of processes (>= 1).  Raises MfidError for a bad count.
+    """
+
+    def __init__(self, workers: int):
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise MfidError(f"workers must be a positive integer, got {workers!r}")
+        self.workers = workers
+
+    def run(self, fn, items, labels, progress=None, stage="statistics"):
+        """Results of ``fn(item)`` in order; the first failure cancels the rest and is raised."""
+        report = _Reporter(stage, len(items), progress)
+        ctx = multiprocessing.get_context("spawn")
+        out = [None] * len(items)
+        with ProcessPoolExecutor(max_workers=min(self.workers, max(len(items), 1)), mp_context=ctx) as pool:
+            futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+            pending = set(futures)
+            try:
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                    for f in done:
+                        i = futures[f]
+                        try:
+                            out[i] = f.result()
+                        except BrokenProcessPool as exc:
+                            raise WorkerError(f"a worker process died while processing {labels[i]} ({exc}); "
+                                              "no model was fitted: rerun, with fewer workers if memory ran out") from None
+                        report(out[i])
+            finally:
+                for f in pending:
+                    f.cancel()
+        return out
+
+
+class DaskExecutor:
+    """Run tasks on a Dask distributed cluster: a ``dask.distributed.Client`` or a scheduler address.
+
+    client : a Client, or None to connect to ``scheduler`` ("tcp://host:8786").  retries : Dask's
+    retries of a task whose worker was lost.  Raises MfidError when dask is not installed or the
+    scheduler cannot be reached.
+    """
+
+    def __init__(self, client=None, scheduler: str | None = None, retries: int = 0):
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise MfidError("Dask is not installed: pip install 'mfid[dask]' (dask[distributed]) to use "
+                            "--scheduler or a dask Client") from None
+        if client is None:
+            if not scheduler:
+                raise MfidError("DaskExecutor needs a dask.distributed.Client or a scheduler address")
+            try:
+                client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise MfidError(f"cannot connect to the Dask scheduler {scheduler}: {exc}") from None
+            self._owned = True
+        else:
+            self._owned = False
+        self.client, self.retries = client, int(retries)
+        self.workers = max(1, len(client.scheduler_info().get("workers", {})))
+
+    def run(self, fn, items, labels, progress=None, stage="statistics"):
+        """Results of ``fn(item)`` in order; a task error or a lost worker cancels the rest and is raised."""
+        from dask.distributed import as_completed
+
+        report = _Reporter(stage, len(items), progress)
+        futures = self.client.map(fn, items, key=[f"mfid-{stage}-{os.getpid()}-{time.time_ns()}-{i}"
+                                                  for i in range(len(items))],
+                                  retries=self.retries, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        out = [None] * len(items)
+        try:
+            for f in as_completed(futures):
+                i = index[f.key]
+                try:
+                    out[i] = f.result()
+                except MfidError:
+                    raise
+                except Exception as exc:  # KilledWorker, CommClosedError, ...: the cluster failed the task
+                    raise WorkerError(f"the Dask cluster failed the task of {labels[i]}: {type(exc).__name__}: "
+                                      f"{exc}; no model was fitted") from None
+                report(out[i])
+        finally:
+            self.client.cancel([f for f in futures if not f.done()])
+        return out
+
+    def close(self):
+        """Close the client when this executor opened it."""
+        if self._owned:
+            self.client.close()
+
+
+def executor_for(workers: int | None = None, scheduler: str | None = None, client=None):
+    """The executor of the CLI options: a Dask client or ``--scheduler ADDRESS`` (Dask), ``--workers N``
+    (N > 1: local processes) or serial.
+
+    Parameters
+    ----------
+    workers : local processes (None or 1: serial).  scheduler : Dask scheduler address.
+    client : a dask.distributed.Client (wins over scheduler).
+
+    Raises MfidError when both workers > 1 and a scheduler or client are given.
+    """
+    if (client is not None or scheduler) and workers not in (None, 1):
+        raise MfidError("give either --workers (local processes) or --scheduler (Dask), not both")
+    if client is not None or scheduler:
+        return DaskExecutor(client=client, scheduler=scheduler)
+    if workers is None or workers == 1:
+        return SerialExecutor()
+    return ProcessExecutor(workers)

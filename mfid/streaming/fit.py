@@ -1,0 +1,383 @@
+"""Streamed identification: many files in, the same model object as :func:`mfid.identify` on their
+concatenation out, with memory bounded by one file and one chunk.
+
+    model = identify_streamed(["logs/*.parquet"], "wls", robot="panda", workers=2, progress=print)
+
+Passes over the files (each on the executor, file by file):
+
+1. *count* (only for ``physical`` with ``prior_weight="auto"`` and the kinematics-free batch fits):
+   prepared rows per file, so that global row positions are known (the held-out last
+   ``PRIOR_VALIDATION_FRACTION`` of the samples; the evenly spaced constraint and check states).
+2. *statistics*: per file, per chunk of ``chunk_rows`` prepared rows, the TSQR factors of
+   :mod:`mfid.streaming.statistics`, merged per file on the worker and across files here.
+
+Then every estimator starts from the merged statistics: OLS, WLS (per-joint variances from the
+residual sums of squares ``||R_j [x; -1]||^2`` at the OLS solution: the merged residual pass needs no
+second read of the data, R is the data's exact compression), the LMI fit, and the kinematics-free
+constrained batch fit (its LMIs at the gathered states).  Training RMSE comes from the same residual
+sums at the fitted parameters.  ``rls`` is sequential and is not streamed.
+
+Preprocessing: each file is a run prepared whole (:mod:`mfid.streaming.sources`).  Failures (a file of
+another joint count, a corrupt file, a dead worker) raise before any estimate is formed: there are
+no partial statistics.
+"""
+
+from __future__ import annotations
+
+import time
+from types import SimpleNamespace
+
+import numpy as np
+
+from mfid.errors import DatasetError, ExcitationError, MfidError
+from mfid.estimators import (
+    OrdinaryLeastSquares,
+    PhysicallyConsistentLeastSquares,
+    WeightedLeastSquares,
+    pseudo_inertia,
+    select_prior_weight,
+)
+from mfid.estimators.batch import compress
+from mfid.estimators.lmi import check_prior_weight
+from mfid.estimators.prior_weight import DEFAULT_PRIOR_GRID, DEFAULT_PRIOR_TOLERANCE
+from mfid.identification.kinematics_free import CHECK_STATES, _fit_batch
+from mfid.identification.physical import (
+    FALLBACK_PRIOR_WEIGHT,
+    PHYSICAL_METHODS,
+    PRIOR_VALIDATION_FRACTION,
+    anchored_standard_parameters,
+    com_regions_for,
+    mass_bounds_for,
+    reference_role,
+)
+from mfid.identification.results import BatchDiagnostics, FitInfo, Preprocessing
+from mfid.models import DynamicsInformedModel
+from mfid.models.base import ValidityRegion
+from mfid.models.physical import PhysicalModel
+from mfid.plausibility import plausibility_report
+from mfid.regressors import base_parameters
+from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
+from mfid.regressors.physical import sum_normal_equations
+from mfid.robots import Robot, load_robot
+from mfid.robots.geometry import link_regions
+from mfid.signals import QDD_CUTOFF_HZ
+from mfid.streaming.executors import executor_for
+from mfid.streaming.sources import expand_inputs, prepare_run
+from mfid.streaming.statistics import merge_all, probe_scales
+from mfid.streaming.tasks import FileTask, RegressorSpec, count_file, file_statistics, regressor_of, regressor_rows
+
+__all__ = ["identify_streamed", "STREAMED_METHODS", "DEFAULT_CHUNK_ROWS", "PROBE_ROWS", "SampledStates"]
+
+STREAMED_METHODS = ("ols", "wls", "physical", "batch", "batch-free-c")
+#: prepared samples per chunk (a 7-DoF physical regressor chunk is then about 50 MB)
+DEFAULT_CHUNK_ROWS = 8192
+#: rows of the first file whose regressor fixes the column scales
+PROBE_ROWS = 512
+#: WLS: relative floor of the per-joint noise std (WeightedLeastSquares' default)
+WLS_SIGMA_FLOOR = 1e-6
+
+
+class SampledStates:
+    """The joint positions (or velocities) of a streamed log, known only at the rows the constrained
+    batch fit reads: ``shape`` (N, n), ``x[rows]`` for gathered rows, ``min``/``max``/``argmin``/
+    ``argmax`` along axis 0 (first occurrence, as numpy on the concatenated log).
+
+    Parameters
+    ----------
+    N, n : rows and joints of the log.  rows : {global row: (n,) values}.  lower, upper : (n,) extremes;
+    argmin, argmax : (n,) their global rows.
+    """
+
+    def __init__(self, N, n, rows, lower, upper, argmin, argmax):
+        self.shape = (int(N), int(n))
+        self._rows, self._lo, self._hi = rows, np.asarray(lower), np.asarray(upper)
+        self._amin, self._amax = np.asarray(argmin), np.asarray(argmax)
+
+    def __getitem__(self, idx):
+        idx = np.asarray(idx)
+        missing = [int(i) for i in np.ravel(idx) if int(i) not in self._rows]
+        if missing:
+            raise MfidError(f"streamed log rows {missing[:5]} were not gathered")
+        return np.array([self._rows[int(i)] for i in np.ravel(idx)]).reshape(idx.shape + (self.shape[1],))
+
+    def min(self, axis=None, **_):
+        return self._lo.copy()
+
+    def max(self, axis=None, **_):
+        return self._hi.copy()
+
+    def argmin(self, axis=None, **_):
+        return self._amin.copy()
+
+    def argmax(self, axis=None, **_):
+        return self._amax.copy()
+
+
+def _physical_options(options: dict) -> dict:
+    defaults = dict(friction=DEFAULT_FRICTION_SPEC, prior_weight="auto", prior_grid=DEFAULT_PRIOR_GRID,
+                    prior_tolerance=DEFAULT_PRIOR_TOLERANCE, mass_bounds=None, mass_ratio=None, com_bounds="box",
+                    base_states=500, seed=0, eps=1e-8, solver_options=None, check_units_against_limits=True)
+    return _merge_options(defaults, options, "physical")
+
+
+def _batch_options(options: dict) -> dict:
+    defaults = dict(basis="linear", damping=True, stiffness=True, coulomb=False, offset=False, eps=1e-6,
+                    n_constraint_states=100)
+    return _merge_options(defaults, options, "kinematics-free batch")
+
+
+def _merge_options(defaults, options, what):
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        raise TypeError(f"unknown option(s) of the streamed {what} fit: {', '.join(unknown)}")
+    return {**defaults, **options}
+
+
+def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int | None = None,
+                      scheduler: str | None = None, client=None, executor=None,
+                      chunk_rows: int = DEFAULT_CHUNK_ROWS, progress=None, qdd_cutoff_hz: float = QDD_CUTOFF_HZ,
+                      dt: float | None = None, decimate=None, **options):
+    """Identify one model from many log files, streamed (module docstring); the model equals
+    ``mfid.identify(concatenate_runs(inputs), method, ...)`` to round-off.
+
+    Parameters
+    ----------
+    inputs : files, glob patterns and directories (:func:`mfid.streaming.expand_inputs`); each file a run.
+    method : ``"ols"``, ``"wls"``, ``"physical"`` (with ``robot``; options of
+        :func:`mfid.identification.identify_physical`) or ``"batch"``, ``"batch-free-c"`` (options
+        basis, damping, stiffness, coulomb, offset, eps, n_constraint_states of
+        :func:`mfid.identification.identify_kinematics_free`).
+    robot : name, URDF path or Robot (default: the first file's metadata).
+    workers, scheduler, client, executor : where files are processed (:func:`executor_for`; an
+        explicit executor wins).
+    chunk_rows : prepared samples per chunk (peak memory per worker ~ chunk_rows * n * p * 24 bytes).
+    progress : callable receiving :class:`mfid.streaming.Progress` after each file.
+    qdd_cutoff_hz, dt, decimate : preprocessing, as :func:`mfid.signals.prepare`.
+
+    Raises DatasetError naming the file (missing, corrupt, other joint count or robot, too short),
+    WorkerError (a worker died; exit 1 at the CLI), ExcitationError, SolverError, ModelError, MfidError
+    for an unknown or sequential method, TypeError for unknown options.
+    """
+    if method not in STREAMED_METHODS:
+        raise MfidError(f"method {method!r} cannot be streamed: expected one of {', '.join(STREAMED_METHODS)} "
+                        "(rls is sequential: run it on one file)")
+    if isinstance(chunk_rows, bool) or not isinstance(chunk_rows, (int, np.integer)) or chunk_rows < 1:
+        raise MfidError(f"chunk_rows must be a positive integer, got {chunk_rows!r}")
+    files = expand_inputs(inputs)
+    prep = dict(qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
+    first = prepare_run(files[0], **prep)
+    ex = executor if executor is not None else executor_for(workers, scheduler, client)
+    job = SimpleNamespace(files=files, prep=prep, first=first, ex=ex, chunk_rows=int(chunk_rows), progress=progress)
+    try:
+        if method in PHYSICAL_METHODS:
+            return _physical(job, method, robot, _physical_options(options))
+        return _batch(job, method, _batch_options(options))
+    finally:
+        if executor is None and hasattr(ex, "close"):
+            ex.close()
+
+
+def _tasks(job, spec, scale, units, offsets=None, split_at=None, gather=None):
+    ref = (job.first.meta, job.first.n)
+    return [FileTask(path, spec, job.prep, ref, job.chunk_rows, scale, None if offsets is None else int(offsets[i]),
+                     split_at, gather, units) for i, path in enumerate(job.files)]
+
+
+def _count(job, spec, units):
+    counts = job.ex.run(count_file, _tasks(job, spec, None, units), [str(p) for p in job.files], job.progress, "count")
+    sizes = np.array([c.samples for c in counts], dtype=int)
+    return np.concatenate([[0], np.cumsum(sizes)[:-1]]), int(sizes.sum())
+
+
+def _statistics(job, tasks):
+    return job.ex.run(file_statistics, tasks, [str(p) for p in job.files], job.progress, "statistics")
+
+
+def _scale(job, reg):
+    k = min(job.first.N, PROBE_ROWS)
+    f = job.first
+    return probe_scales(regressor_rows(reg, f.q[:k], f.qd[:k], f.qdd[:k]))
+
+
+def _notes(job, results) -> dict:
+    """Preprocessing notes of the concatenated log (as :func:`mfid.signals.prepare_rows` on it)."""
+    notes = {k: v for k, v in results[0].notes.items() if k not in ("trajectories", "trajectories_dropped_too_short")}
+    notes["trimmed_samples"] = int(sum(r.notes.get("trimmed_samples", 0) for r in results))
+    runs = sum(r.runs for r in results)
+    if runs > 1:
+        notes["trajectories"] = runs
+        notes["trajectories_dropped_too_short"] = int(sum(r.notes.get("trajectories_dropped_too_short", 0)
+                                                          for r in results))
+    return notes
+
+
+def _streaming_info(job, samples, seconds) -> dict:
+    return {"files": [str(p) for p in job.files], "executor": type(job.ex).__name__,
+            "workers": int(getattr(job.ex, "workers", 1)), "chunk_rows": job.chunk_rows,
+            "preprocessing": "each file prepared whole as one run; chunks are prepared rows",
+            "samples_per_s": samples / seconds if seconds > 0 else None}
+
+
+def _physical(job, method, robot, o):
+    t_start = time.perf_counter()
+    meta = job.first.meta
+    if robot is None:
+        robot = meta.get("robot")
+        if robot is None:
+            raise MfidError(f"method {method!r} needs the robot's kinematics: give --robot NAME or a URDF path")
+    rob = robot if isinstance(robot, Robot) else load_robot(robot)
+    if rob.n != job.first.n:
+        raise DatasetError(f"{job.files[0]}: robot {rob.name} has {rob.n} joints but the file has {job.first.n}")
+    prior_weight = o["prior_weight"]
+    if not (isinstance(prior_weight, str) and prior_weight == "auto"):
+        prior_weight = check_prior_weight(prior_weight)
+    spec = RegressorSpec("physical", robot=rob.reload_name, friction=o["friction"])
+    reg = regressor_of(spec)
+    reference = reg.true_parameters()
+    physical = method == "physical"
+    auto = physical and isinstance(prior_weight, str)
+    selection, prior_note = None, None
+    if auto and np.min(np.linalg.eigvalsh(pseudo_inertia(reference[: 10 * reg.n_links]))) <= 0:
+        auto, prior_weight = False, None
+        prior_note = "no prior: a URDF link has no physical inertia (pseudo-inertia not positive definite)"
+    units = bool(o["check_units_against_limits"])
+    offsets, split_at = None, None
+    if auto:
+        offsets, total = _count(job, spec, units)
+        split_at = int(round(total * (1.0 - PRIOR_VALIDATION_FRACTION)))
+    results = _statistics(job, _tasks(job, spec, _scale(job, reg), units, offsets, split_at))
+    t0 = time.perf_counter()
+    base = base_parameters(reg, n_states=o["base_states"], seed=o["seed"])
+    parts = [r.train for r in results if r.train is not None], [r.held for r in results if r.held is not None]
+    full = merge_all(parts[0] + parts[1])
+    regions = link_regions(rob)
+    if auto:
+        train, held = (merge_all(p).normal_equations() for p in parts)
+        eqs = [a + b for a, b in zip(train, held)]
+    else:
+        eqs = full.normal_equations()
+    if method == "wls":  # Gautier's two steps, the per-joint variances from the stable residual sums
+        est = WeightedLeastSquares(sigma=_wls_sigma(full, eqs, base)).fit(eqs, base)
+    elif method == "ols":
+        est = OrdinaryLeastSquares().fit(eqs, base)
+    if not physical:
+        pi = anchored_standard_parameters(base.K, est.base_parameters_, reference)
+    else:
+        options = dict(
+            nonnegative=reg.nonnegative_indices, eps=o["eps"], prior=reference, solver_options=o["solver_options"],
+            mass_bounds=mass_bounds_for(reference[0: 10 * reg.n_links: 10], o["mass_bounds"], o["mass_ratio"]),
+            com_regions=com_regions_for(rob, o["com_bounds"], regions),
+        )
+        if auto:
+            try:
+                selection = select_prior_weight(PhysicallyConsistentLeastSquares(reg.n_links, **options), train,
+                                                held, base, grid=o["prior_grid"], tolerance=o["prior_tolerance"])
+                prior_weight = selection.weight
+            except ExcitationError as exc:
+                prior_weight = FALLBACK_PRIOR_WEIGHT
+                prior_note = (f"fixed weight {FALLBACK_PRIOR_WEIGHT:g}: the first {100 - 100 * PRIOR_VALIDATION_FRACTION:.0f} % "
+                              f"of the samples alone cannot choose it ({str(exc)[:160]}...)")
+        est = PhysicallyConsistentLeastSquares(reg.n_links, prior_weight=prior_weight, **options).fit(eqs, base)
+        pi = est.parameters_
+    terms, armature = parse_friction(o["friction"])
+    info = {
+        "method": method, "robot": rob.name, "friction": list(terms) + (["armature"] if armature else []),
+        "samples": int(full.N), "parameters": reg.p, "rank": base.rank,
+        "condition_number": est.condition_number_, "condition_number_normalized": est.condition_number_normalized_,
+        "residual_rms": np.asarray(est.residual_rms_).tolist(), "noise_sigma": np.asarray(est.sigma_).tolist(),
+        "unmodelled_terms": reg.unmodelled_terms(), "fit_time_s": time.perf_counter() - t0,
+        "dataset": str(job.files[0]) if len(job.files) == 1 else None, "source": meta.get("source"),
+        "urdf_role": reference_role(SimpleNamespace(meta=meta)), **_notes(job, results),
+    }
+    if physical:
+        info.update({"solver": est.solver_, "status": est.status_, "solve_time_s": est.solve_time_,
+                     "prior_weight": prior_weight,
+                     "prior": ("log-det divergence toward the URDF inertials (a reference)"
+                               + (f"; {prior_note}" if prior_note else "") if prior_weight else prior_note or "none"),
+                     "min_pseudo_inertia_eigenvalue": float(np.min(est.pseudo_inertia_eigenvalues_)),
+                     "bounds": {"mass": None if options["mass_bounds"] is None else options["mass_bounds"].tolist(),
+                                "com": None if options["com_regions"] is None else o["com_bounds"]}})
+        if selection is not None:
+            info["prior_selection"] = selection.to_dict()
+    base_info = {"rank": base.rank, "names": list(base.names), "base_indices": np.asarray(base.base_indices).tolist(),
+                 "K": np.asarray(base.K).tolist(), "base_parameters": np.asarray(est.base_parameters_).tolist(),
+                 "covariance": np.asarray(est.covariance_).tolist(), "std": np.asarray(est.std_).tolist(),
+                 "relative_std_percent": np.asarray(est.relative_std_).tolist()}
+    model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name,
+                          "end_effector": rob.end_effector_frame}, base=base_info, consistent=physical, info=info)
+    model.info["training_rmse"] = np.sqrt(full.rss(pi) / full.N).tolist()
+    report = plausibility_report(model, regions=regions, reference=f"URDF {info['urdf_role']}")
+    model.info["plausible"] = report.plausible
+    model.info["plausibility"] = report.to_dict()
+    model.info["streaming"] = _streaming_info(job, full.N, time.perf_counter() - t_start)
+    return model
+
+
+def _wls_sigma(full, eqs, base, floor: float = WLS_SIGMA_FLOOR) -> np.ndarray:
+    """Per-joint noise std s_j = sqrt(RSS_j / (N - r / n)) [N m] at the OLS solution, RSS_j from the R
+    factors (no cancellation), floored at ``floor * rms(tau_j)`` (as WeightedLeastSquares does)."""
+    x = OrdinaryLeastSquares().fit(eqs, base).base_parameters_
+    rss = full.rss(base.to_standard(x))
+    rows = np.full(full.n, float(full.N))
+    s = np.sqrt(rss / (rows - base.rank * rows / rows.sum()))
+    tau_rms = np.sqrt(np.array([e.c for e in eqs]) / rows)
+    s = np.maximum(s, floor * tau_rms)
+    return np.where(s > 0, s, s.max()) if (s > 0).any() else np.ones_like(s)
+
+
+def _batch(job, method, o):
+    t_start = time.perf_counter()
+    n = job.first.n
+    spec = RegressorSpec(method, n=n, basis=o["basis"], flags=(o["damping"], o["stiffness"], o["coulomb"], o["offset"]))
+    reg = regressor_of(spec)
+    offsets, total = _count(job, spec, False)
+    S = o["n_constraint_states"]
+    gather = np.union1d(np.linspace(0, total - 1, min(S, total)).round().astype(int),
+                        np.linspace(0, total - 1, min(total, CHECK_STATES)).round().astype(int))
+    results = _statistics(job, _tasks(job, spec, _scale(job, reg), False, offsets, None, gather))
+    full = merge_all([r.train for r in results if r.train is not None])
+    moments = merge_all([r.moments for r in results])
+    t0 = time.perf_counter()
+    stats = sum_normal_equations(full.normal_equations())
+    _, _, rank, cond, _ = compress(stats)
+    q, qd = _sampled(results, total, n)
+    info = FitInfo(method=method, basis=reg.basis.spec, samples=int(full.N), parameters=reg.p, rank=rank,
+                   condition_number=cond, dropped_blocks=[{"block": b, "reason": r} for b, r in reg.dropped],
+                   dataset=str(job.files[0]) if len(job.files) == 1 else None,
+                   dataset_meta={k: job.first.meta.get(k) for k in ("robot", "source", "controller", "seed")
+                                 if k in job.first.meta},
+                   preprocessing=Preprocessing(**_notes(job, results)))
+    theta, info.batch = _fit_batch(reg, stats, q, qd, method, o["eps"], S)
+    if rank < reg.p and method == "batch":
+        info.batch.unexcited_directions = reg.p - rank
+    info.fit_time_s = time.perf_counter() - t0
+    validity = ValidityRegion(moments.lower, moments.upper, moments.mean, moments.cov, moments.N)
+    model = DynamicsInformedModel(reg, theta, validity=validity, joint_names=job.first.meta.get("joint_names"))
+    info.training_rmse = np.sqrt(full.rss(theta) / full.N).tolist()
+    model.info = info.to_dict()
+    model.info["streaming"] = _streaming_info(job, full.N, time.perf_counter() - t_start)
+    return model
+
+
+def _sampled(results, total, n):
+    """SampledStates of q and qd from the files' gathered rows and extremes (first occurrence wins)."""
+    rows_q, rows_qd = {}, {}
+    for r in results:
+        for k, (qk, qdk) in r.gathered.items():
+            rows_q[k], rows_qd[k] = qk, qdk
+    ext = {}
+    for which, sign in (("q_min", 1.0), ("q_max", -1.0)):
+        best = []
+        for j in range(n):
+            cands = [r.__dict__[which][j] for r in results]
+            v, k, qk, qdk = min(cands, key=lambda c: (sign * c[0], c[1]))
+            rows_q[k], rows_qd[k] = qk, qdk
+            best.append((v, k))
+        ext[which] = best
+    lo = [v for v, _ in ext["q_min"]]
+    hi = [v for v, _ in ext["q_max"]]
+    amin = [k for _, k in ext["q_min"]]
+    amax = [k for _, k in ext["q_max"]]
+    q = SampledStates(total, n, rows_q, lo, hi, amin, amax)
+    qd = SampledStates(total, n, rows_qd, lo, hi, amin, amax)  # only rows of qd are read
+    return q, qd
