@@ -11,8 +11,9 @@
 from mfid.streaming.executors import DaskExecutor, ProcessExecutor, Progress, SerialExecutor, WorkerError, executor_for
 from mfid.streaming.fit import DEFAULT_CHUNK_ROWS, STREAMED_METHODS, identify_streamed
 from mfid.streaming.sources import concatenate_runs, expand_inputs
+from mfid.streaming.sweeps import collect_sweep, parse_seeds
 from mfid.streaming.statistics import SquareRootStatistics, StateMoments, chunk_statistics, merge_all, probe_scales
 
 __all__ = ["identify_streamed", "STREAMED_METHODS", "DEFAULT_CHUNK_ROWS", "expand_inputs", "concatenate_runs",
            "SquareRootStatistics", "StateMoments", "chunk_statistics", "merge_all", "probe_scales",
-           "Progress", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "WorkerError", "executor_for"]
+           "collect_sweep", "parse_seeds", "Progress", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "WorkerError", "executor_for"]

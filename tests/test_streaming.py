@@ -1,0 +1,169 @@
+"""mfid.streaming: streamed fits over many files equal the in-memory fit of their concatenation; chunking
+and merge order do not matter; bad input fails the whole fit naming the file; executors agree."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mfid
+from mfid.errors import DatasetError, MfidError
+from mfid.streaming import (
+    ProcessExecutor,
+    SerialExecutor,
+    WorkerError,
+    chunk_statistics,
+    collect_sweep,
+    concatenate_runs,
+    expand_inputs,
+    identify_streamed,
+    merge_all,
+    parse_seeds,
+    probe_scales,
+)
+
+BENCH = Path(__file__).resolve().parents[1] / "validation" / "streaming_benchmark.py"
+_spec = importlib.util.spec_from_file_location("_validation_streaming_benchmark", BENCH)
+bench = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench)
+
+#: streamed vs in-memory: both reduce the same rows; only the order of the floating-point sums differs
+EQUAL_RTOL = 1e-10
+#: the constrained batch fit solves a conic program (ConstrainedLeastSquares): its default accuracy
+BATCH_RTOL = 1e-8
+#: interior-point solutions (the LMI fit) reproduce to the solver's accuracy, not to round-off
+SOLVER_RTOL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def planar_logs(tmp_path_factory):
+    robot = mfid.load_robot("planar2")
+    folder = tmp_path_factory.mktemp("planar")
+    return robot, bench.write_logs(robot, folder, 3, 2500)
+
+
+@pytest.mark.parametrize("method", ["ols", "wls"])
+def test_streamed_least_squares_equal_in_memory(planar_logs, method):
+    robot, paths = planar_logs
+    ref = mfid.identify(concatenate_runs(paths), method, robot=robot)
+    got = identify_streamed(paths, method, robot=robot, chunk_rows=333)
+    assert bench.relative(got.parameters, ref.parameters) < EQUAL_RTOL
+    assert bench.relative(got.base["covariance"], ref.base["covariance"]) < EQUAL_RTOL
+    assert bench.relative(got.info["training_rmse"], ref.info["training_rmse"]) < EQUAL_RTOL
+    assert got.info["samples"] == ref.info["samples"]
+    assert got.info["trimmed_samples"] == ref.info["trimmed_samples"]
+    assert got.info["trajectories"] == 3
+
+
+def test_streamed_batch_equals_in_memory(planar_logs):
+    _, paths = planar_logs
+    ref = mfid.identify(concatenate_runs(paths), "batch")
+    got = identify_streamed(paths, "batch", chunk_rows=500)
+    assert bench.relative(got.theta, ref.theta) < BATCH_RTOL
+    assert bench.relative(got.info["training_rmse"], ref.info["training_rmse"]) < EQUAL_RTOL
+    assert got.info["constraint_states"] == ref.info["constraint_states"]
+    np.testing.assert_allclose(got.validity.cov, ref.validity.cov, rtol=1e-12, atol=1e-15)
+
+
+def test_streamed_physical_matches_in_memory_to_solver_accuracy(planar_logs):
+    robot, paths = planar_logs
+    opts = dict(robot=robot, prior_weight=1e-3)
+    ref = mfid.identify(concatenate_runs(paths), "physical", **opts)
+    got = identify_streamed(paths, "physical", chunk_rows=400, **opts)
+    K = np.asarray(ref.base["K"])
+    assert bench.relative(K @ got.parameters, K @ ref.parameters) < SOLVER_RTOL
+    assert got.info["status"] == "optimal"
+
+
+def test_chunks_do_not_change_the_statistics(planar_logs):
+    robot, paths = planar_logs
+    one = identify_streamed(paths[:1], "wls", robot=robot, chunk_rows=10**6)
+    many = identify_streamed(paths[:1], "wls", robot=robot, chunk_rows=37)
+    assert bench.relative(many.parameters, one.parameters) < EQUAL_RTOL
+    assert bench.relative(many.info["noise_sigma"], one.info["noise_sigma"]) < EQUAL_RTOL
+
+
+def test_merge_is_associative_and_rss_is_the_residual():
+    rng = np.random.default_rng(1)
+    Y, tau = rng.normal(size=(300, 2, 5)), rng.normal(size=(300, 2))
+    s = probe_scales(Y)
+    parts = [chunk_statistics(Y[a:b], tau[a:b], s) for a, b in ((0, 3), (3, 120), (120, 300))]
+    left = (parts[0] + parts[1]) + parts[2]
+    right = parts[0] + (parts[1] + parts[2])
+    whole = chunk_statistics(Y, tau, s)
+    for st in (left, right, merge_all(parts)):
+        for e, w in zip(st.normal_equations(), whole.normal_equations()):
+            np.testing.assert_allclose(e.A, w.A, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(e.b, w.b, rtol=1e-12, atol=1e-12)
+    x = rng.normal(size=5)
+    direct = np.sum((tau - Y @ x) ** 2, axis=0)
+    np.testing.assert_allclose(left.rss(x), direct, rtol=1e-12)
+    assert np.all(np.log2(s) == np.round(np.log2(s)))  # powers of two: scaling is exact
+
+
+def test_inputs_expand_globs_and_directories(planar_logs, tmp_path):
+    _, paths = planar_logs
+    folder = paths[0].parent
+    assert expand_inputs([folder]) == sorted(paths)
+    assert expand_inputs([str(folder / "run*.parquet"), paths[0]]) == sorted(paths)
+    with pytest.raises(DatasetError, match="no dataset file"):
+        expand_inputs([str(tmp_path / "*.parquet")])
+    with pytest.raises(DatasetError, match="missing.parquet"):
+        identify_streamed([paths[0], tmp_path / "missing.parquet"], "ols")
+
+
+def test_other_joint_count_names_the_file(planar_logs, tmp_path):
+    robot, paths = planar_logs
+    bad = bench.synthetic_log(mfid.load_robot("ur5"), 1500, 7).write(tmp_path / "ur5.parquet")
+    with pytest.raises(DatasetError, match=r"ur5\.parquet: 6 joints, but the first file has 2"):
+        identify_streamed([*paths, bad], "ols", robot=robot)
+
+
+def test_corrupt_file_among_many_names_it(planar_logs, tmp_path):
+    robot, paths = planar_logs
+    bad = tmp_path / "broken.parquet"
+    bad.write_bytes(b"PAR1 this is not a parquet file")
+    with pytest.raises(DatasetError, match="broken.parquet"):
+        identify_streamed([*paths, bad], "wls", robot=robot)
+
+
+def _die(item):
+    os._exit(3)
+
+
+def test_killed_worker_fails_the_whole_run():
+    with pytest.raises(WorkerError, match="worker process died while processing b"):
+        ProcessExecutor(1).run(_die, [1], ["b"])
+
+
+def test_progress_reports_every_file(planar_logs):
+    robot, paths = planar_logs
+    seen = []
+    identify_streamed(paths, "ols", robot=robot, executor=SerialExecutor(), progress=seen.append)
+    assert [p.files_done for p in seen] == [1, 2, 3]
+    assert all(p.files_total == 3 for p in seen) and seen[-1].samples_per_s > 0
+
+
+def test_dask_local_cluster_gives_the_serial_parameters(planar_logs):
+    distributed = pytest.importorskip("dask.distributed")
+    robot, paths = planar_logs
+    serial = identify_streamed(paths, "wls", robot=robot)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,  # in-process comms only
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        got = identify_streamed(paths, "wls", robot=robot, client=client)
+    assert bench.relative(got.parameters, serial.parameters) < 1e-14
+    assert got.info["streaming"]["executor"] == "DaskExecutor"
+
+
+def test_sweep_writes_one_file_per_seed(tmp_path):
+    assert parse_seeds("2:5") == [2, 3, 4] and parse_seeds("1,7") == [1, 7]
+    with pytest.raises(MfidError, match="START:STOP"):
+        parse_seeds("a:b")
+    paths = collect_sweep(parse_seeds("0:2"), tmp_path, robot="planar2", duration=0.5)
+    assert [p.name for p in paths] == ["seed0000.parquet", "seed0001.parquet"]
+    assert [mfid.read_dataset(p).meta["seed"] for p in paths] == [0, 1]
+    assert not list(tmp_path.glob("*.tmp*"))
