@@ -84,30 +84,40 @@ class ProcessExecutor:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise MfidError(f"workers must be a positive integer, got {workers!r}")
         self.workers = workers
+        self._pool = None
 
     def run(self, fn, items, labels, progress=None, stage="statistics"):
-        """Results of ``fn(item)`` in order; the first failure cancels the rest and is raised."""
+        """Results of ``fn(item)`` in order; the first failure cancels the rest and is raised.  The pool is
+        started on the first run and kept for the next ones (a fit's passes) until :meth:`close`."""
         report = _Reporter(stage, len(items), progress)
-        ctx = multiprocessing.get_context("spawn")
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
         out = [None] * len(items)
-        with ProcessPoolExecutor(max_workers=min(self.workers, max(len(items), 1)), mp_context=ctx) as pool:
-            futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
-            pending = set(futures)
-            try:
-                while pending:
-                    done, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                    for f in done:
-                        i = futures[f]
-                        try:
-                            out[i] = f.result()
-                        except BrokenProcessPool as exc:
-                            raise WorkerError(f"a worker process died while processing {labels[i]} ({exc}); "
-                                              "no model was fitted: rerun, with fewer workers if memory ran out") from None
-                        report(out[i])
-            finally:
-                for f in pending:
-                    f.cancel()
+        futures = {self._pool.submit(fn, item): i for i, item in enumerate(items)}
+        pending = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for f in sorted(done, key=futures.get):
+                    i = futures[f]
+                    try:
+                        out[i] = f.result()
+                    except BrokenProcessPool as exc:
+                        self.close()
+                        raise WorkerError(f"a worker process died while processing {labels[i]} ({exc}); "
+                                          "no model was fitted: rerun, with fewer workers if memory ran out") from None
+                    report(out[i])
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            raise
         return out
+
+    def close(self):
+        """Shut the worker processes down."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
 
 class DaskExecutor:
