@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import mfid
+import mfid.signals
 from mfid.errors import DatasetError, MfidError
 from mfid.streaming import (
     ProcessExecutor,
@@ -24,6 +25,7 @@ from mfid.streaming import (
     merge_all,
     parse_seeds,
     probe_scales,
+    validate_streamed,
 )
 
 BENCH = Path(__file__).resolve().parents[1] / "validation" / "streaming_benchmark.py"
@@ -167,3 +169,15 @@ def test_sweep_writes_one_file_per_seed(tmp_path):
     assert [p.name for p in paths] == ["seed0000.parquet", "seed0001.parquet"]
     assert [mfid.read_dataset(p).meta["seed"] for p in paths] == [0, 1]
     assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_streamed_validation_equals_the_concatenated_log(planar_logs, tmp_path):
+    robot, paths = planar_logs
+    model = identify_streamed(paths[:2], "wls", robot=robot)
+    path = model.save(tmp_path / "m.json")
+    got = validate_streamed(path, paths, chunk_rows=301)
+    q, qd, qdd, tau, _ = mfid.signals.prepare(concatenate_runs(paths))
+    err = tau - mfid.load_model(path).inverse_dynamics(q, qd, qdd)
+    np.testing.assert_allclose(got["rmse"], np.sqrt(np.mean(err**2, axis=0)), rtol=1e-12)
+    np.testing.assert_allclose(got["nrmse"], np.sqrt(np.mean(err**2, axis=0)) / tau.std(axis=0), rtol=1e-9)
+    assert got["samples"] == q.shape[0]

@@ -224,6 +224,7 @@ def main(argv=None) -> Path:
         gen_s = time.perf_counter() - t
         load0 = _load()
         base = _run_child("baseline", folder, 0, 1)
+        small = _run_child("streamed", folder, max(1, args.files // 4), 2)
         big = _run_child("streamed", folder, args.files, 2)
         mem = _run_child("memory", folder, args.memory_files, 1)
         sub = min(args.speedup_files, args.files)
@@ -242,8 +243,10 @@ def main(argv=None) -> Path:
                   f"Load average before: {load0}.", "",
                   markdown_table(["fit", "samples", "seconds", "samples/s", "peak RSS [MB]",
                                   "bytes / sample"],
-                                 [[f"streamed, workers=2, {big['files']} files", big["samples"], big["seconds"],
-                                   big["samples"] / big["seconds"], rss(big) / 2**20, rss(big) / big["samples"]],
+                                 [[f"streamed, workers=2, {r['files']} files", r["samples"], r["seconds"],
+                                   r["samples"] / r["seconds"], rss(r) / 2**20, rss(r) / r["samples"]]
+                                  for r in (small, big)] +
+                                 [
                                   [f"in memory, {mem['files']} files concatenated", mem["samples"], mem["seconds"],
                                    mem["samples"] / mem["seconds"], rss(mem) / 2**20, rss(mem) / mem["samples"]]]),
                   "", f"Streamed parameters vs in-memory ({mem['files']} files) are on different logs; masses "

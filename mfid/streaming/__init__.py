@@ -11,9 +11,10 @@
 from mfid.streaming.executors import DaskExecutor, ProcessExecutor, Progress, SerialExecutor, WorkerError, executor_for
 from mfid.streaming.fit import DEFAULT_CHUNK_ROWS, STREAMED_METHODS, identify_streamed
 from mfid.streaming.sources import concatenate_runs, expand_inputs
+from mfid.streaming.validation import validate_streamed
 from mfid.streaming.sweeps import collect_sweep, parse_seeds
 from mfid.streaming.statistics import SquareRootStatistics, StateMoments, chunk_statistics, merge_all, probe_scales
 
 __all__ = ["identify_streamed", "STREAMED_METHODS", "DEFAULT_CHUNK_ROWS", "expand_inputs", "concatenate_runs",
            "SquareRootStatistics", "StateMoments", "chunk_statistics", "merge_all", "probe_scales",
-           "collect_sweep", "parse_seeds", "Progress", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "WorkerError", "executor_for"]
+           "validate_streamed", "collect_sweep", "parse_seeds", "Progress", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "WorkerError", "executor_for"]

@@ -32,7 +32,7 @@ class WorkerError(MfidError, RuntimeError):
 class Progress:
     """Progress of a streamed pass, given to the ``progress`` callback after every finished file.
 
-    stage : "count", "statistics" or "residuals"; files_done / files_total; samples_done : prepared
+    stage : "count", "statistics" or "collect"; files_done, files_total : finished and all files; samples_done : prepared
     samples of the finished files; elapsed_s [s]; samples_per_s : samples_done / elapsed_s.
     """
 

@@ -142,7 +142,8 @@ def chunk_statistics(Y, tau, scale) -> SquareRootStatistics:
 
 @dataclass
 class StateMoments:
-    """Count, mean (n,), scatter sum (q - mean)(q - mean)^T (n, n), min and max (n,) of joint positions."""
+    """Moments of joint positions: N (count), mean (n,), scatter (sum of (q - mean)(q - mean)^T, (n, n)),
+    lower and upper (n,) the minimum and maximum [rad]."""
 
     N: int
     mean: np.ndarray
