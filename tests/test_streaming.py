@@ -14,6 +14,7 @@ import mfid
 import mfid.signals
 from mfid.errors import DatasetError, MfidError
 from mfid.streaming import (
+    DaskExecutor,
     ProcessExecutor,
     SerialExecutor,
     WorkerError,
@@ -133,6 +134,16 @@ def test_corrupt_file_among_many_names_it(planar_logs, tmp_path):
         identify_streamed([*paths, bad], "wls", robot=robot)
 
 
+def _fail(item):
+    if item == 2:
+        raise RuntimeError("lost")
+    return item
+
+
+def _bad_input(item):
+    raise DatasetError("broken.parquet: not a table")
+
+
 def _die(item):
     os._exit(3)
 
@@ -157,6 +168,11 @@ def test_dask_local_cluster_gives_the_serial_parameters(planar_logs):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,  # in-process comms only
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         got = identify_streamed(paths, "wls", robot=robot, client=client)
+        ex = DaskExecutor(client=client)
+        with pytest.raises(WorkerError, match="Dask cluster failed the task of file-b"):
+            ex.run(_fail, [1, 2], ["file-a", "file-b"])
+        with pytest.raises(DatasetError, match="broken"):
+            ex.run(_bad_input, [1], ["x"])
     assert bench.relative(got.parameters, serial.parameters) < 1e-14
     assert got.info["streaming"]["executor"] == "DaskExecutor"
 

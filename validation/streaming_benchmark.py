@@ -93,7 +93,7 @@ def _child(argv) -> dict:
     rob = mfid.load_robot("panda")
     t0 = time.perf_counter()
     if kind == "baseline":  # imports and the robot only
-        import mfid.streaming  # noqa: F401
+        from mfid import streaming  # noqa: F401
         own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
         return {"kind": kind, "rss_self": own, "rss_children_max": 0}
     if kind == "streamed":
