@@ -187,6 +187,27 @@ def bad_input_rows(tmp: Path) -> list[list]:
     return rows
 
 
+def _executors_only(args, markdown_table, lines) -> Path:
+    with tempfile.TemporaryDirectory() as td:
+        folder = Path(td) / "fleet"
+        write_logs(mfid.load_robot("panda"), folder, args.speedup_files, args.samples)
+        rows = []
+        for attempt in (1, 2):
+            load = _load()
+            w1 = _run_child("streamed", folder, args.speedup_files, 1)
+            w2 = _run_child("streamed", folder, args.speedup_files, 2)
+            rows.append([attempt, load, _load(), w1["seconds"], w2["seconds"], w1["seconds"] / w2["seconds"],
+                         relative(w2["parameters"], w1["parameters"])])
+    lines += [f"## workers=2 against workers=1, {args.speedup_files} files of {args.samples} samples (Panda, WLS)", "",
+              markdown_table(["attempt", "load before", "load after", "workers=1 [s]", "workers=2 [s]", "speed-up",
+                              "rel. diff parameters"], rows), ""]
+    target = args.out / "streaming_benchmark_executors.md"
+    with staged_write(target) as (tmpfile,):
+        tmpfile.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return target
+
+
 def main(argv=None) -> Path:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a few small files (smoke test)")
@@ -195,6 +216,8 @@ def main(argv=None) -> Path:
     ap.add_argument("--memory-files", type=int, default=10, help="files of the in-memory reference fit")
     ap.add_argument("--speedup-files", type=int, default=8, help="files of the workers=1 / 2 comparison")
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--executors-only", action="store_true",
+                    help="only workers=1 against workers=2 on --speedup-files files (re-measure when the load is lower)")
     ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -207,6 +230,8 @@ def main(argv=None) -> Path:
 
     lines = [f"# Streamed identification (mfid.streaming){' (quick)' if args.quick else ''}", "",
              f"Load average at start (1, 5, 15 min; the machine has {os.cpu_count()} cores): {_load()}", ""]
+    if args.executors_only:
+        return _executors_only(args, markdown_table, lines)
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         t = time.perf_counter()
