@@ -2,11 +2,17 @@
 
 1. control: the paper's model-free computed-torque controller (online Jacobian estimate, task-space
    PID, RLS-learned dynamics) on scenario paper-b, beside PID with the estimated Jacobian;
-2. collect an excitation log on the black-box plant (the MF-CTC log carries an unmeasured
-   disturbance and moves slowly along one path: not identification data);
-3. identify (kinematics-free RLS and constrained batch; physical with the known kinematics), validate
-   on the held-out last 30 % against Pinocchio's ground truth, export the models (JSON, URDF);
+2. collect the identification log: MF-CTC drives the black-box plant along the ``excite-task``
+   reference (a band-limited multi-sine inside the workspace; no disturbance, no payload change),
+   with measurement noise: a closed-loop log;
+3. identify from that log (kinematics-free RLS and constrained batch; physical with the known
+   kinematics) after parallel filtering and decimation (``DECIMATE``), validate on the held-out
+   last 30 % against Pinocchio's ground truth, with the parameter error of every model (:func:`mfid.best_in_class.parameter_error`: base-parameter error
+   for the physical model, best-in-class error for the kinematics-free ones), export the models;
 4. a summary table and figures (XY path of the controllers, held-out torques).
+
+Per-step compute figures leave out the first step, which compiles (or loads) the numba kernels;
+its time is reported apart (``first_step_seconds``).
 """
 
 from __future__ import annotations
@@ -17,12 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from mfid.best_in_class import parameter_error
 from mfid.evaluation import evaluate
 from mfid.export import export_urdf
 from mfid.identification import FitInfo, identify
 from mfid.models import ExtrapolationWarning
 from mfid.robots import load_robot
-from mfid.signals import prepare
+from mfid.signals import prepare_rows
 from mfid.simulation import collect, run_scenario
 from mfid.text import format_demo
 
@@ -36,6 +43,11 @@ DEMO_FITS = (
     ("constrained batch, trig:2", "batch", "trig:2"),
     ("physical (LMI), known URDF", "physical", None),
 )
+#: preprocessing of the fits and scores: parallel filtering and decimation by this factor (q, qd and tau
+#: through one zero-phase low-pass, then every 5th sample kept: 200 Hz, well above 2.5x the cutoff), which
+#: removes from the torques the MF-CTC's high-frequency Jacobian-probing perturbation that the low-passed
+#: qdd cannot follow
+DECIMATE = 5
 #: controllers compared on paper-b
 DEMO_CONTROLLERS = (("PID, estimated Jacobian", "pid-jac"), ("model-free CTC (paper)", "mfctc"))
 
@@ -80,6 +92,21 @@ def _figure(path: Path, t, tau, preds: dict) -> None:
     plt.close(fig)
 
 
+def _parameter_lines(perr: dict, control: dict, collection) -> str:
+    """The parameter-error table and the first-step (compile) times of the closed loops."""
+    lines = ["", "parameter error (physical: ||beta - beta_true|| / ||beta_true||; kinematics-free: best-in-class "
+             "||P (theta - theta*)|| / ||theta*||,", "  theta* = least-squares projection of the true dynamics on the "
+             "basis over the training states)", f"{'model':<28} {'parameter error':>16} {'kind':>16}"]
+    for label, e in perr.items():
+        val = "-" if e.relative_error is None else f"{e.relative_error:.4f}"
+        lines.append(f"{label:<28} {val:>16} {e.kind:>16}")
+    first = [f"{label} {sm['first_step_seconds']:.2f} s" for label, sm in control.items()]
+    first.append(f"excite-task log {collection.scenario['first_step_seconds']:.2f} s")
+    lines += ["first control step (numba compile or cache load; not in the per-step figures): " + ", ".join(first),
+              f"identification log: closed loop (MF-CTC on scenario '{collection.scenario['scenario']}')"]
+    return "\n".join(lines)
+
+
 def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict:
     """Run the pipeline; write the dataset, models and a figure to out_dir; return a summary dict
     (key "text" holds the printable report)."""
@@ -90,28 +117,31 @@ def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict
     runs = {label: run_scenario("paper-b", kind, seed=seed) for label, kind in DEMO_CONTROLLERS}
     path_fig = out / "demo_paper_b.png"
     _path_figure(path_fig, runs)
-    ds, summary = collect(robot, "excite", duration=duration, seed=seed, noise_q=1e-5, noise_qd=1e-4,
-                          noise_tau=0.01)
-    summary.out = str(ds.write(out / "planar2_excite.parquet"))
+    ds, summary = collect(robot, "mfctc", scenario="excite-task", duration=duration, seed=seed, noise_q=1e-5,
+                          noise_qd=1e-4, noise_tau=0.01)
+    summary.out = str(ds.write(out / "planar2_mfctc_excite_task.parquet"))
     train, test = ds.split(0.7)
-    preds, fits, scores = {}, {}, {}
-    q, qd, qdd, tau = prepare(test)[:4]
+    preds, fits, scores, perr = {}, {}, {}, {}
+    q, qd, qdd, tau, _, rows = prepare_rows(test, decimate=DECIMATE)
     for label, method, basis in DEMO_FITS:
         kw = {"basis": basis} if basis else {"robot": robot}
-        model = identify(train, method, **kw)
+        model = identify(train, method, decimate=DECIMATE, **kw)
         stem = f"model_{method}" + (f"_{basis.replace(':', '')}" if basis else "")
         path = model.save(out / f"{stem}.json")
         if method == "physical":
             export_urdf(model, out / "planar2_identified.urdf")
-        v = evaluate(model, test, robot)
+        v = evaluate(model, test, robot, decimate=DECIMATE)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
             preds[label] = model.inverse_dynamics(q, qd, qdd)
-        fits[label] = {"model": str(path), "validation": v.to_dict(), "info": model.info}
+        perr[label] = parameter_error(model, train, robot)
+        fits[label] = {"model": str(path), "validation": v.to_dict(), "info": model.info,
+                       "parameter_error": perr[label].to_dict()}
         scores[label] = (FitInfo.from_dict(model.info), v)
     fig = out / "demo_torques.png"
-    _figure(fig, test.t[: q.shape[0]], tau, preds)
+    _figure(fig, test.t[rows], tau, preds)
     text = format_demo({label: run.summary for label, run in runs.items()}, summary, scores, train.N, test.N,
                        [path_fig, fig], out, time.perf_counter() - t_start)
+    text += "\n" + _parameter_lines(perr, {label: run.summary for label, run in runs.items()}, summary)
     return {"control": {label: run.summary for label, run in runs.items()}, "collect": summary.to_dict(), "fits": fits,
             "figures": [str(path_fig), str(fig)], "text": text}

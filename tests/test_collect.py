@@ -92,10 +92,11 @@ def test_cli_robots():
 
 
 def test_demo_runs(tmp_path):
-    r = _cli("demo", "--out-dir", str(tmp_path), "--duration", "2")
+    r = _cli("demo", "--out-dir", str(tmp_path), "--duration", "4")
     assert r.returncode == 0, r.stderr
     assert "planar2" in r.stdout
-    assert (tmp_path / "planar2_excite.parquet").exists()
+    assert (tmp_path / "planar2_mfctc_excite_task.parquet").exists()
+    assert "parameter error" in r.stdout and "closed loop" in r.stdout
 
 
 def test_unknown_keyword_raises_type_error():

@@ -22,7 +22,9 @@ from mfid.io.dataset import TAU_HOLD_META
 from mfid.plant import Noise
 from mfid.robots import Robot, load_robot
 from mfid.signals import accelerations
-from mfid.simulation.runs import check_positive, run_excitation, run_scenario
+from mfid.control.excite_task import FAMILY
+from mfid.simulation.excite import resolve_scenario
+from mfid.simulation.runs import check_positive, run_excitation, run_scenario, scenario_description
 
 __all__ = ["collect", "Collection", "CONTROLLERS", "DEFAULT_SCENARIO", "NOISY_QDD_CUTOFF_HZ"]
 
@@ -150,7 +152,7 @@ def collect(
         excitation_kwargs["trajectory"] = traj
     run = run_excitation(rob, duration=duration, dt=dt, noise=noise, seed=seed, **excitation_kwargs)
     log = run.log
-    meta = {"trajectory": run.trajectory.to_dict(), "gains": {k: v.tolist() for k, v in run.gains.items()}}
+    meta = {"closed_loop": True, "trajectory": run.trajectory.to_dict(), "gains": {k: v.tolist() for k, v in run.gains.items()}}
     if design is not None:
         meta["excitation_design"] = {k: v for k, v in design.items() if k != "runs"}
     extra = {f"{block}_{j + 1}": log[block][:, j]
@@ -202,10 +204,11 @@ def _collect_closed_loop(robot, controller, scenario, duration, dt, noise, seed,
                             f"(one of {', '.join(scenario_names())})")
         scenario = DEFAULT_SCENARIO[name]
     try:
-        sc = get_scenario(scenario)
+        sc = resolve_scenario(scenario, robot, duration=duration, seed=seed) if str(scenario).endswith(FAMILY) \
+            else get_scenario(scenario)
     except ControlError as exc:
         raise MfidError(str(exc)) from None
-    if sc.robot != name:
+    if sc.robot != name and not (isinstance(robot, Robot) and sc.robot == robot.source):
         raise MfidError(f"--scenario {sc.name} is for robot {sc.robot}, not {name}")
     if dt != sc.dt:
         sc = sc.replace(dt=float(dt))
@@ -221,7 +224,8 @@ def _collect_closed_loop(robot, controller, scenario, duration, dt, noise, seed,
         extra["rls_updated"] = log["rls_updated"].astype(float)
         extra["tau_model"] = log["tau_model"]
     targets = {"x_des": log["target"]} if sc.space == "task" else {"q_des": log["target"]}
-    meta = {"scenario": sc.name, "scenario_settings": sc.describe(), "diverged": s["diverged"]}
+    meta = {"closed_loop": True, "scenario": sc.name, "scenario_description": scenario_description(sc),
+            "scenario_settings": sc.describe(), "diverged": s["diverged"]}
     ds, qdd_method = _dataset(rob, controller, log, sc.dt, noise, seed, qdd_cutoff_hz, extra, meta, targets)
     summary = Collection(
         robot=s["robot"], controller=controller, n=s["n"], samples=s["samples"], duration=s["duration"],

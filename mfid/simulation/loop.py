@@ -3,7 +3,9 @@
 Sample k holds the state measured at t_k and the torque applied over [t_k, t_k + dt) (zero-order hold):
 q, qd, x (measured), tau (measured applied torque), true_q, true_qd, true_qdd, true_tau (ground truth)
 and ``target`` (the controller's reference at t_k: ``q_des`` for joint control, ``x_des`` in task space).
-Controller and plant time are measured apart (logging excluded).
+Controller and plant time are measured apart (logging excluded); the first step, which compiles or
+loads the compiled kernels, is timed on its own (``first_step_seconds``) and left out of the per-step
+figures.
 """
 
 from __future__ import annotations
@@ -35,7 +37,9 @@ class LoopRun:
     steps : samples logged (fewer than asked when the run stopped early).
     failure : why the run stopped early, or None.
     error : the MfidError the plant raised, or None.
-    controller_seconds, plant_seconds : time in ``controller.command`` and ``plant.step`` [s].
+    controller_seconds, plant_seconds : time in ``controller.command`` and ``plant.step`` [s] over the
+        steps after the first.
+    first_step_seconds : controller plus plant time of the first step [s] (compilation or cache loading).
     """
 
     log: dict
@@ -44,6 +48,12 @@ class LoopRun:
     error: MfidError | None
     controller_seconds: float
     plant_seconds: float
+    first_step_seconds: float = 0.0
+
+    @property
+    def timed_steps(self) -> int:
+        """Steps in ``controller_seconds`` and ``plant_seconds`` (all but the first)."""
+        return max(self.steps - 1, 0)
 
 
 def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], probes: dict | None = None,
@@ -75,7 +85,7 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
     pc = CLOCKS[clock]
     gt = plant.ground_truth
     meas = plant.measure()
-    t_ctrl = t_plant = 0.0
+    t_ctrl = t_plant = t_first = 0.0
     done, failure, error = steps, None, None
     for k in range(steps):
         log["q"][k], log["qd"][k], log["x"][k] = meas.q, meas.qd, meas.x
@@ -88,8 +98,11 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
         except MfidError as exc:
             done, failure, error = k, str(exc), exc
             break
-        t_plant += pc() - b
-        t_ctrl += b - a
+        if k == 0:
+            t_first = pc() - a
+        else:
+            t_plant += pc() - b
+            t_ctrl += b - a
         log["target"][k] = getattr(controller, aim)
         log["tau"][k] = meas.tau
         log["true_tau"][k] = gt.tau_applied
@@ -104,4 +117,4 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
     if done < steps:
         log = {key: v[:done] for key, v in log.items()}
     log["t"] = np.arange(done) * plant.dt
-    return LoopRun(log, done, failure, error, t_ctrl, t_plant)
+    return LoopRun(log, done, failure, error, t_ctrl, t_plant, t_first)

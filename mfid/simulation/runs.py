@@ -25,7 +25,7 @@ from mfid.robots import Robot, load_robot
 from mfid.simulation.kinematics import inverse_kinematics
 from mfid.simulation.loop import CLOCKS, simulate
 
-__all__ = ["run_excitation", "ExcitationRun", "run_scenario", "ScenarioRun", "DIVERGED_ERROR", "check_positive"]
+__all__ = ["run_excitation", "ExcitationRun", "run_scenario", "ScenarioRun", "PostureSchedule", "scenario_description", "DIVERGED_ERROR", "check_positive"]
 
 #: A run counts as diverged when the tracking error exceeds this (task [m] or joint [rad]).
 DIVERGED_ERROR = 0.5
@@ -129,7 +129,22 @@ def run_excitation(
     log = run.log
     log["q_des"] = log.pop("target")
     return ExcitationRun(log, traj, {"kp": kp, "kd": kd, "ki": ki}, N,
-                         (run.controller_seconds + run.plant_seconds) / max(N, 1))
+                         (run.controller_seconds + run.plant_seconds) / max(run.timed_steps, 1))
+
+
+class PostureSchedule:
+    """A task-space controller whose null-space posture target follows ``posture(t)`` (t -> (q (n,), ...)):
+    sets ``controller.q_null`` before each command; every other attribute is the controller's."""
+
+    def __init__(self, controller, posture):
+        self.__dict__["_inner"], self.__dict__["_posture"] = controller, posture
+
+    def command(self, meas):
+        self._inner.q_null = np.asarray(self._posture(meas.t)[0], dtype=float)
+        return self._inner.command(meas)
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
 
 
 @dataclass
@@ -146,6 +161,20 @@ class ScenarioRun:
     summary: dict
     controller: object
     plant: Plant
+
+
+def scenario_description(sc: Scenario) -> dict:
+    """What a log's reader needs about its scenario: {"name", "robot", "text" (the description),
+    "space", "duration" [s], "disturbance" (the callable's name or None), "payload_changes"
+    ([{"t" [s], "mass" [kg]}]), "posture_excitation" (bool), "reference" (its ``to_dict()`` when it has one)}."""
+    ref = sc.reference if sc.reference is not None else sc.reference_factory
+    return {
+        "name": sc.name, "robot": sc.robot, "text": sc.description, "space": sc.space, "duration": sc.duration,
+        "disturbance": None if sc.disturbance is None else getattr(sc.disturbance, "__name__", "callable"),
+        "payload_changes": [] if sc.payload is None else [{"t": float(sc.payload[0]), "mass": float(sc.payload[1])}],
+        "posture_excitation": getattr(sc, "posture", None) is not None,
+        "reference": ref.to_dict() if hasattr(ref, "to_dict") else getattr(ref, "__name__", "callable"),
+    }
 
 
 def _rms(a, axis=0):
@@ -166,6 +195,7 @@ def run_scenario(
     jacobian_error: bool = True,
     clock: str = "cpu",
     engine: str = "auto",
+    plant_robot: Robot | None = None,
 ) -> ScenarioRun:
     """Run one closed-loop scenario.
 
@@ -180,12 +210,18 @@ def run_scenario(
     jacobian_error : compute ``true_J_err`` (relative Frobenius error of the controller's J against
     the true J at the true q) after the run.
     engine : the plant's integration engine (:data:`mfid.plant.ENGINES`; default "auto").
+    plant_robot : the arm the plant simulates (default the scenario's robot): e.g. an identified model
+    as a Robot, to simulate it along the same reference (instruments of :mod:`mfid.estimators.instrumental`).
+
+    A scenario with a ``posture`` schedule (:class:`~mfid.control.excite_task.ExciteTaskScenario`)
+    sets the controller's null-space posture target ``q_null = posture(t)`` before every command.
 
     The tracking error is measured against the *true* position (no measurement noise).  A run
     that makes the plant state non-finite, or whose error exceeds ``DIVERGED_ERROR``, is
     reported with ``summary["diverged"] = True`` (the log is cut where the plant failed).
     Timing: ``controller_seconds_per_step`` (command() alone), ``plant_seconds_per_step``
-    (plant.step alone) and their sum ``seconds_per_step``; logging is excluded.  ``clock="cpu"``
+    (plant.step alone) and their sum ``seconds_per_step``, over the steps after the first; the first
+    step (compiling or loading the compiled kernels) is ``first_step_seconds``; logging is excluded.  ``clock="cpu"``
     (default) measures this thread's CPU time (``time.thread_time``, so
     other processes on a shared machine do not inflate the figures); ``"wall"`` uses
     ``time.perf_counter``.
@@ -196,7 +232,7 @@ def run_scenario(
     if duration is not None:
         check_positive("duration", duration)
         sc = sc.replace(duration=float(duration))
-    rob = load_robot(sc.robot)
+    rob = load_robot(sc.robot) if plant_robot is None else plant_robot
     n, m = rob.n, (rob.m if sc.space == "task" else rob.n)
     if sc.q0 is not None:
         q0 = np.asarray(sc.q0, dtype=float)
@@ -213,6 +249,8 @@ def run_scenario(
                   torque_limit=limit, engine=engine)
     ctrl = make_controller(controller, sc, robot=rob, reference=ref, x0=x0, seed=ctrl_seed, gains=gains,
                            truth=rob, **(controller_options or {}))
+    if getattr(sc, "posture", None) is not None:
+        ctrl = PostureSchedule(ctrl, sc.posture)
     N = int(round(sc.duration / sc.dt))
     probes = {}
     if getattr(ctrl, "estimator", None) is not None and jacobian_error:
@@ -238,6 +276,8 @@ def run_scenario(
         log["true_J_err"] = np.linalg.norm(Js - J_true, axis=(1, 2)) / np.linalg.norm(J_true, axis=(1, 2))
     summary = _scenario_summary(sc, controller, log, rob, steps, N, run.controller_seconds, run.plant_seconds,
                                 run.failure, seed, noise, pay, ctrl)
+    summary["scenario_description"] = scenario_description(sc.replace(payload=pay, disturbance=dist))
+    summary["first_step_seconds"] = run.first_step_seconds
     summary["timing_clock"] = "thread CPU time" if clock == "cpu" else "wall time"
     summary["plant_engine"] = plant.engine
     return ScenarioRun(sc, controller, log, summary, ctrl, plant)
@@ -247,7 +287,7 @@ def _scenario_summary(sc, kind, log, rob, steps, N, t_ctrl, t_plant, failure, se
     err = log["error"]
     e_norm = np.linalg.norm(err, axis=1)
     warm = log["t"] >= sc.warmup
-    steps_timed = max(steps, 1)
+    steps_timed = max(steps - 1, 1)  # the first step (compilation) is timed apart
     diverged = failure is not None or (steps > 0 and float(e_norm.max()) > DIVERGED_ERROR)
     limit = np.broadcast_to(np.asarray(sc.torque_limit if sc.torque_limit is not None else rob.effort_limit,
                                        float), (rob.n,))

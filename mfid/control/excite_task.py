@@ -1,0 +1,143 @@
+"""The ``excite-task`` scenario family: exciting task-space references for the model-free controller.
+
+Identification data from MF-CTC (issue 13): the controller tracks a band-limited multi-sine
+task-space reference, ramped in from rest, that stays inside the reachable workspace and the joint
+limits; redundant arms (n > m) also get a joint-space multi-sine posture in the task null space
+(the posture term ``N^T (Kp_null (q_null(t) - q) - Kd_null qd)`` of the task PID, with a
+time-varying ``q_null``).  No disturbance and no payload change unless asked.
+
+Reference (per task axis a, harmonics k = 1..K of the base frequency f_0)::
+
+    x_a(t) = c_a + s(t) sum_k A_ka sin(2 pi k f_0 t + phi_ka)
+    s(t)   = 10 u^3 - 15 u^4 + 6 u^5,  u = min(t / T_ramp, 1)     (rest at t = 0)
+
+with amplitudes ``A_ka = r w_k / sum_k w_k``, ``w_k = 1 / k`` (so |x_a - c_a| <= r).  The posture
+``q_null(t) = q_0 + s(t) sum_k B_kj sin(2 pi k f_0 t + psi_kj)`` likewise, with radius ``r_null``.
+
+This module holds what the controller sees (the reference, the posture schedule, the gains per
+robot); the harness side, which uses the robot's kinematics (the workspace check by inverse
+kinematics, building and registering the scenario for an arm), is :mod:`mfid.simulation.excite`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from mfid.control.scenarios import SCENARIOS, Scenario
+
+__all__ = [
+    "FAMILY",
+    "MultiSine",
+    "ExciteTaskScenario",
+    "SETTINGS",
+    "family_name",
+]
+
+#: the family's name (``collect --scenario excite-task`` resolves it per robot)
+FAMILY = "excite-task"
+
+#: per-robot settings (read by :func:`mfid.simulation.excite.excite_task_scenario`): task centre offset from the home end-effector position [m], radius [m],
+#: posture radius [rad], (kp, kd, ki) of the task PID, null-space (kp, kd), home posture source
+SETTINGS = {
+    "planar2": dict(q0=(-0.9, 1.6), radius=0.35, null_radius=0.0, gains=(400.0, 40.0, 20.0), null=(0.0, 0.0),
+                    torque_limit=18.0),
+    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=0.2, null_radius=0.6, gains=(2000.0, 200.0, 500.0),
+                null=(50.0, 10.0)),
+    "panda": dict(q0=SCENARIOS["panda-task"].q0, radius=0.2, null_radius=0.6, gains=(2000.0, 200.0, 500.0),
+                  null=(20.0, 5.0)),
+}
+
+
+def _ramp(t, T: float):
+    """Quintic smoothstep s(t) and its first two time derivatives (arrays shaped like t)."""
+    u = np.clip(np.asarray(t, dtype=float) / T, 0.0, 1.0)
+    inside = (u > 0) & (u < 1)
+    s = u**3 * (10 - 15 * u + 6 * u**2)
+    ds = np.where(inside, 30 * u**2 * (1 - u) ** 2 / T, 0.0)
+    dds = np.where(inside, 60 * u * (1 - u) * (1 - 2 * u) / T**2, 0.0)
+    return s, ds, dds
+
+
+@dataclass(frozen=True)
+class MultiSine:
+    """Ramped multi-sine ``y(t) = centre + s(t) sum_k A_k sin(2 pi k f_0 t + phi_k)`` (module docstring).
+
+    centre : (m,).  amplitudes, phases : (K, m) [unit of y, rad].  f_base : f_0 [Hz].  ramp : T_ramp [s].
+    Calling it with a time t [s] (scalar or (N,)) returns (y, dy/dt, d2y/dt2), each (m,) or (N, m).
+    """
+
+    centre: tuple
+    amplitudes: tuple
+    phases: tuple
+    f_base: float
+    ramp: float = 1.0
+
+    @classmethod
+    def random(cls, centre, radius: float, *, harmonics: int = 5, f_base: float = 0.1, ramp: float = 1.0,
+               rng=None) -> "MultiSine":
+        """Amplitudes ``radius w_k / sum w``, ``w_k = 1/k``, per axis; random phases from ``rng``."""
+        centre = np.asarray(centre, dtype=float)
+        rng = np.random.default_rng(rng)
+        w = 1.0 / np.arange(1, harmonics + 1)
+        amp = np.outer(radius * w / w.sum(), np.ones(centre.size))
+        ph = rng.uniform(0, 2 * np.pi, size=amp.shape)
+        return cls(tuple(centre), tuple(map(tuple, amp)), tuple(map(tuple, ph)), float(f_base), float(ramp))
+
+    def scaled(self, factor: float) -> "MultiSine":
+        """The same reference with its amplitudes times ``factor``."""
+        amp = np.asarray(self.amplitudes) * factor
+        return MultiSine(self.centre, tuple(map(tuple, amp)), self.phases, self.f_base, self.ramp)
+
+    @property
+    def radius(self) -> float:
+        """Largest excursion bound sum_k |A_ka| over the axes."""
+        return float(np.abs(np.asarray(self.amplitudes)).sum(axis=0).max())
+
+    def __call__(self, t):
+        t_arr = np.asarray(t, dtype=float)
+        single = t_arr.ndim == 0
+        tt = np.atleast_1d(t_arr)[:, None, None]  # (N, 1, 1)
+        amp, ph = np.asarray(self.amplitudes), np.asarray(self.phases)  # (K, m)
+        w = 2 * math.pi * self.f_base * np.arange(1, amp.shape[0] + 1)[:, None]  # (K, 1)
+        arg = w * tt + ph
+        sn, cs = np.sin(arg), np.cos(arg)
+        d = np.sum(amp * sn, axis=1)
+        dd = np.sum(amp * w * cs, axis=1)
+        ddd = -np.sum(amp * w * w * sn, axis=1)
+        s, ds, dds = (a[:, None] for a in _ramp(np.atleast_1d(t_arr), self.ramp))
+        y = np.asarray(self.centre) + s * d
+        v = ds * d + s * dd
+        a = dds * d + 2 * ds * dd + s * ddd
+        return (y[0], v[0], a[0]) if single else (y, v, a)
+
+    def to_dict(self) -> dict:
+        """JSON-able description."""
+        return {"kind": "multisine", "centre": list(self.centre), "amplitudes": [list(a) for a in self.amplitudes],
+                "phases": [list(p) for p in self.phases], "f_base_hz": self.f_base,
+                "harmonics": len(self.amplitudes), "ramp_s": self.ramp}
+
+
+@dataclass(frozen=True)
+class ExciteTaskScenario(Scenario):
+    """A :class:`~mfid.control.scenarios.Scenario` whose ``reference`` is a :class:`MultiSine` and whose
+    ``posture`` (a :class:`MultiSine` in joint space, or None) drives the null-space posture target;
+    ``check`` is the workspace check's report (:func:`check_reference`)."""
+
+    posture: Callable | None = None
+    check: dict = field(default_factory=dict)
+
+    def describe(self) -> dict:
+        """The settings (as :meth:`Scenario.describe`) with the reference and posture spelled out."""
+        d = super().describe()
+        d["reference"] = self.reference.to_dict()
+        d["posture"] = None if self.posture is None else self.posture.to_dict()
+        return d
+
+
+def family_name(robot_name: str) -> str:
+    """Registered name of the family's scenario for ``robot_name``: ``"<robot>-excite-task"``."""
+    return f"{robot_name}-{FAMILY}"
