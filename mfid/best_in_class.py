@@ -15,7 +15,9 @@ training states do not excite are arbitrary for every fit::
     e = || P (theta - theta*) || / || theta* ||
 
 For a physical model the error is its base-parameter error ``||beta - beta_true|| / ||beta_true||``
-(:func:`mfid.evaluation.physical_checks`), the same quantity for the true parameters.
+with ``beta_true = K pi_true`` (:func:`base_parameter_error`; K is the model's base projection), the
+same quantity for the true parameters.  This module imports no evaluation code, so that
+:mod:`mfid.evaluation` can report these errors in ``validate``.
 """
 
 from __future__ import annotations
@@ -25,10 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mfid.errors import DatasetError, ModelError
-from mfid.evaluation import physical_checks
 from mfid.models import PhysicalModel
+from mfid.regressors import PhysicalRegressor
+from mfid.regressors.friction import DEFAULT_FRICTION
 
-__all__ = ["ParameterError", "best_in_class", "parameter_error", "MAX_STATES"]
+__all__ = ["ParameterError", "best_in_class", "base_parameter_error", "parameter_error", "MAX_STATES"]
 
 #: training states used at most (evenly spaced over the log)
 MAX_STATES = 3000
@@ -101,6 +104,20 @@ def best_in_class(model, dataset, robot, *, max_states: int = MAX_STATES, rcond:
     return theta, V @ V.T, r, resid, q.shape[0]
 
 
+def base_parameter_error(model, robot) -> float | None:
+    """||beta - K pi_true|| / ||K pi_true|| of a physical ``model`` (None when it stores no base projection).
+
+    Raises ModelError when the model's parameters are not the robot's regressor's (other robot or friction)."""
+    if model.base is None:
+        return None
+    reg = PhysicalRegressor(robot, friction=model.info.get("friction", DEFAULT_FRICTION))
+    if reg.parameter_names != model.parameter_names:
+        raise ModelError("the model's parameters do not match the robot's regressor: different robot or friction")
+    beta_true = np.asarray(model.base["K"], dtype=float) @ reg.true_parameters()
+    err = np.asarray(model.base["base_parameters"], dtype=float) - beta_true
+    return float(np.linalg.norm(err) / np.linalg.norm(beta_true))
+
+
 def parameter_error(model, dataset, robot, *, max_states: int = MAX_STATES) -> ParameterError:
     """Relative parameter error of ``model`` (module docstring): best-in-class error for a kinematics-free
     model on ``dataset``'s (its training log's) true states, base-parameter error for a physical one.
@@ -115,7 +132,7 @@ def parameter_error(model, dataset, robot, *, max_states: int = MAX_STATES) -> P
     Raises DatasetError without true_ columns; ModelError for mismatched joint counts or parameters.
     """
     if isinstance(model, PhysicalModel):
-        return ParameterError(physical_checks(model, robot).base_parameter_error, "base-parameters",
+        return ParameterError(base_parameter_error(model, robot), "base-parameters",
                               p=len(model.parameter_names))
     theta_star, P, r, resid, N = best_in_class(model, dataset, robot, max_states=max_states)
     denom = float(np.linalg.norm(theta_star))

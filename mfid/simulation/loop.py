@@ -2,7 +2,7 @@
 
 Sample k holds the state measured at t_k and the torque applied over [t_k, t_k + dt) (zero-order hold):
 q, qd, x (measured), tau (measured applied torque), true_q, true_qd, true_qdd, true_tau (ground truth)
-and ``target`` (the controller's reference at t_k: ``q_des`` for joint control, ``x_des`` in task space).
+``true_x`` when x is measured without noise, and ``target`` (the controller's reference at t_k: ``q_des`` for joint control, ``x_des`` in task space).
 Controller and plant time are measured apart (logging excluded); the first step, which compiles or
 loads the compiled kernels, is timed on its own (``first_step_seconds``) and left out of the per-step
 figures.
@@ -69,7 +69,11 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
         command (``("q_des", n)`` for joint control, ``("x_des", m)`` in task space).
     probes : name -> (shape of one sample, function controller -> value) logged after each step.
     stop : called every 100 steps as ``stop(k, controller)``; a string return stops the run (the reason).
-    clock : ``"cpu"`` or ``"wall"`` (``CLOCKS``).
+    clock : ``"cpu"`` or ``"wall"`` (``CLOCKS``).  The per-step split is always read from the cheap
+        wall clock (``time.perf_counter``); with ``"cpu"`` the thread CPU time of the whole loop (read
+        twice: the thread CPU clock costs a system call per read) is attributed to the controller and
+        the plant in proportion to their wall times, so that other processes on a shared machine do
+        not inflate the figures and the clock does not dominate a 1 kHz loop.
 
     A plant failure (MfidError from ``plant.step``, e.g. a non-finite state) stops the run; it is
     returned in ``error`` and ``failure``, and the log is cut there.
@@ -82,7 +86,8 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
     probes = probes or {}
     for name, (shape, _) in probes.items():
         log[name] = np.zeros((steps, *shape))
-    pc = CLOCKS[clock]
+    pc = time.perf_counter
+    cpu_start, wall_start = CLOCKS[clock](), pc()
     gt = plant.ground_truth
     meas = plant.measure()
     t_ctrl = t_plant = t_first = 0.0
@@ -114,7 +119,12 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
             if reason:
                 done, failure = k + 1, reason
                 break
+    if clock != "wall":  # attribute the loop's CPU time in proportion to the wall times
+        scale = (CLOCKS[clock]() - cpu_start) / max(pc() - wall_start, 1e-12)
+        t_ctrl, t_plant, t_first = t_ctrl * scale, t_plant * scale, t_first * scale
     if done < steps:
         log = {key: v[:done] for key, v in log.items()}
+    if not plant.noise.x:  # the measured x is the true one: log it as true_x (no kinematics afterwards)
+        log["true_x"] = log["x"].copy()
     log["t"] = np.arange(done) * plant.dt
     return LoopRun(log, done, failure, error, t_ctrl, t_plant, t_first)

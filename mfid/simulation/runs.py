@@ -269,7 +269,8 @@ def run_scenario(
     Js = log.pop("J", None)
     if "rls_updated" in log:
         log["rls_updated"] = log["rls_updated"].astype(bool)
-    log["true_x"] = rob.end_effector(log["true_q"]) if steps else np.zeros((0, rob.m))
+    if "true_x" not in log:
+        log["true_x"] = rob.end_effector(log["true_q"]) if steps else np.zeros((0, rob.m))
     log["error"] = log["target"] - (log["true_x"] if sc.space == "task" else log["true_q"])
     if Js is not None and steps:
         J_true = rob.jacobian(log["true_q"])
