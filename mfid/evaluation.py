@@ -22,12 +22,15 @@ import numpy as np
 from mfid.errors import ModelError
 from mfid.io import Dataset
 from mfid.models import ExtrapolationWarning, PhysicalModel
+from mfid.models.base import RANGE_PADDING
 from mfid.regressors import PhysicalRegressor
 from mfid.regressors.friction import DEFAULT_FRICTION
-from mfid.signals import QDD_CUTOFF_HZ, prepare_rows
+from mfid.plausibility import plausibility_report
+from mfid.signals import QDD_CUTOFF_HZ, check_units, prepare_rows
 
-__all__ = ["validate", "evaluate", "Validation", "Consistency", "GroundTruthErrors", "PhysicalChecks", "consistency",
-           "ground_truth_errors", "physical_checks", "torque_rmse", "MAX_STATES"]
+__all__ = ["validate", "evaluate", "Validation", "Consistency", "GroundTruthErrors", "PhysicalChecks", "Verdict",
+           "consistency", "ground_truth_errors", "physical_checks", "torque_rmse", "extrapolation_share", "verdict",
+           "MAX_STATES"]
 
 #: states used for matrix-valued checks (evenly spaced over the log)
 MAX_STATES = 2000
@@ -111,6 +114,9 @@ class Validation:
     ground_truth : :class:`GroundTruthErrors` (with a robot), or None.
     urdf_torque_rmse : per-joint torque RMSE of the robot's own model (with a robot) [N m], or None.
     physical : :class:`PhysicalChecks` (physical models), or None.
+    extrapolation_share : per joint, fraction of samples outside the model's padded training range (None when
+        the model records no validity region).
+    verdict : :class:`Verdict` (what to trust), or None.
     """
 
     samples: int
@@ -124,6 +130,8 @@ class Validation:
     ground_truth: GroundTruthErrors | None = None
     urdf_torque_rmse: list | None = field(default=None, metadata={"unit": "N m"})
     physical: PhysicalChecks | None = None
+    extrapolation_share: list | None = None
+    verdict: "Verdict | None" = None
 
     @property
     def status(self) -> str:
@@ -136,7 +144,99 @@ class Validation:
         for name in ("consistency", "ground_truth", "physical"):
             if name in out:
                 out[name] = _without_none(out[name])
+        if "verdict" in out:
+            out["verdict"] = self.verdict.to_dict()
         return out
+
+
+@dataclass
+class Verdict:
+    """What to trust in a validation, as findings.
+
+    Parameters
+    ----------
+    worse_than_zero : joints (numbered from 1) whose torque NRMSE exceeds 1 (worse than predicting zero).
+    extrapolation_share : per joint, fraction of samples outside the training range (or None).
+    M_positive_definite_fraction, M_min_eigenvalue : from :class:`Consistency` [1, kg m^2].
+    solver, solver_status : the fit's solver and its status (from the model's info), or None.
+    unit_warnings : :func:`mfid.signals.check_units` findings on the scored data.
+    plausibility : :meth:`mfid.plausibility.PlausibilityReport.to_dict` (physical models), or None.
+    reference : how the URDF relates to the log ("reference" for real logs), or None.
+    """
+
+    worse_than_zero: list
+    extrapolation_share: list | None
+    M_positive_definite_fraction: float
+    M_min_eigenvalue: float
+    solver: str | None
+    solver_status: str | None
+    unit_warnings: list
+    plausibility: dict | None = None
+    reference: str | None = None
+
+    @property
+    def problems(self) -> list[str]:
+        """One sentence per finding that should stop a user from trusting the model as it is."""
+        out = [f"joint {j}: NRMSE above 1, worse than predicting zero torque" for j in self.worse_than_zero]
+        if self.extrapolation_share is not None:
+            out += [f"joint {j + 1}: {100 * s:.0f} % of the samples outside the training range"
+                    for j, s in enumerate(self.extrapolation_share) if s > 0.05]
+        if self.M_positive_definite_fraction < 1:
+            out.append(f"M positive definite at only {100 * self.M_positive_definite_fraction:.1f} % of the states "
+                       f"(min eigenvalue {self.M_min_eigenvalue:.3g} kg m^2)")
+        if self.solver_status is not None and self.solver_status != "optimal":
+            out.append(f"solver {self.solver} ended with status {self.solver_status!r}")
+        out += [f"units: {w}" for w in self.unit_warnings]
+        if self.plausibility is not None and not self.plausibility["plausible"]:
+            out += [f"implausible: {f}" for f in self.plausibility["flags"]]
+        return out
+
+    @property
+    def ok(self) -> bool:
+        """True when there is no problem."""
+        return not self.problems
+
+    def to_dict(self) -> dict:
+        """Plain dict (JSON-able) with ``ok`` and ``problems``."""
+        return {**dataclasses.asdict(self), "ok": self.ok, "problems": self.problems}
+
+
+def extrapolation_share(model, q) -> list | None:
+    """Per joint, the fraction of states whose q_j leaves the model's padded training range
+    [q_min - pad, q_max + pad] (pad = RANGE_PADDING x range, as the model's own check); None without a region.
+
+    Parameters
+    ----------
+    model : an identified model.
+    q : states (N, n) [rad].
+    """
+    region = getattr(model, "validity", None)
+    if region is None:
+        return None
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    pad = RANGE_PADDING * np.maximum(region.q_max - region.q_min, 1e-3)
+    return np.mean((q < region.q_min - pad) | (q > region.q_max + pad), axis=0).tolist()
+
+
+def verdict(model, v: "Validation", unit_warnings=(), plausibility=None, reference=None) -> Verdict:
+    """The :class:`Verdict` of validation ``v`` of ``model``.
+
+    Parameters
+    ----------
+    model : the model scored (its info gives the solver status).
+    v : the :class:`Validation`.
+    unit_warnings : unit findings (strings) on the scored data.
+    plausibility : plausibility report dict (physical models), or None.
+    reference : how the URDF relates to the log, or None.
+    """
+    info = model.info
+    return Verdict(
+        worse_than_zero=[j + 1 for j, e in enumerate(v.torque_nrmse) if e > 1.0],
+        extrapolation_share=v.extrapolation_share,
+        M_positive_definite_fraction=v.consistency.M_positive_definite_fraction,
+        M_min_eigenvalue=v.consistency.M_min_eigenvalue,
+        solver=info.get("solver"), solver_status=info.get("status"), unit_warnings=[str(w) for w in unit_warnings],
+        plausibility=plausibility, reference=reference)
 
 
 def torque_rmse(model, q, qd, qdd, tau) -> np.ndarray:
@@ -246,7 +346,7 @@ def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
 
 
 def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None,
-             decimate=None) -> Validation:
+             decimate=None, keep_series: bool = False) -> Validation:
     """Score `model` on `ds` (module docstring); returns a :class:`Validation`.
 
     Parameters
@@ -255,6 +355,13 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
     ds : held-out dataset.
     robot : the true robot for the ground-truth comparison, or None.
     qdd_cutoff_hz, dt, decimate : preprocessing (:func:`mfid.signals.prepare_rows`).
+    keep_series : keep the scored arrays as ``result.series`` (a dict, not in ``to_dict()``: t (N,) or None,
+        q, qd, qdd, tau, predicted (N, n), the matrix-check states q_states (S, n)) for plots.
+
+    The result's ``verdict`` (:class:`Verdict`) gathers joints worse than zero prediction, the
+    extrapolation share per joint, M's positive definiteness, the fit's solver status, unit warnings
+    (:func:`mfid.signals.check_units`) and, for physical models, the plausibility report against the URDF
+    (named a reference, not ground truth, for logs with ``source = real``).
 
     Raises ModelError if the joint counts differ.
     """
@@ -290,4 +397,17 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
             out.ground_truth = ground_truth_errors(model, robot, qs, qds)
             ref = robot.inverse_dynamics(q, qd, qdd)
             out.urdf_torque_rmse = np.sqrt(np.mean((tau - ref) ** 2, axis=0)).tolist()
+        out.extrapolation_share = extrapolation_share(model, q)
+    t = None if ds.t is None else ds.t[rows]
+    limit = getattr(robot if robot is not None else getattr(model, "robot", None), "effort_limit", None)
+    units = check_units(q, qd, tau, t, limit)
+    report, reference = None, None
+    if isinstance(model, PhysicalModel):
+        real = ds.meta.get("source") == "real"
+        reference = ("URDF (reference: CAD values, not ground truth for a real robot)" if real
+                     else "URDF (reference; ground truth only if the log was simulated from it)")
+        report = plausibility_report(model, reference=reference).to_dict()
+    out.verdict = verdict(model, out, units, report, reference)
+    if keep_series:
+        out.series = {"t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau, "predicted": pred, "q_states": qs}
     return out

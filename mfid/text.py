@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from mfid.io.files import json_text
 
-__all__ = ["fmt_vector", "format_identify_summary", "format_validation", "format_collect_summary",
+__all__ = ["fmt_vector", "format_identify_summary", "format_validation", "format_verdict", "format_plausibility_dict",
+           "format_split", "format_collect_summary",
            "format_summary", "format_robots", "format_export", "format_demo", "DATASET_UNITS"]
 
 #: units of the dataset blocks, as `mfid inspect` prints them
@@ -53,7 +54,16 @@ def format_identify_summary(info, *, kind: str = "", out=None) -> str:
         p = info.physical
         lines.append(f"  solver {p.solver} ({p.status}); min pseudo-inertia eigenvalue "
                      f"{p.min_pseudo_inertia_eigenvalue:.3g}")
+    extra = info.extra or {}
+    if "prior" in extra:
+        how = " (chosen on held-out data from the grid)" if extra.get("prior_selection") else ""
+        weight = info.physical.prior_weight if info.physical is not None else None
+        lines.append(f"  prior weight {'none' if not weight else f'{weight:.3g}'}{how}: {extra.get('prior')}")
+    if extra.get("split"):
+        lines.append(f"  trained on {format_split(extra['split'])}")
     lines.append(f"  qdd: {info.preprocessing.qdd}")
+    if extra.get("plausibility"):
+        lines.append(format_plausibility_dict(extra["plausibility"], indent="  "))
     if out is not None:
         lines.append(f"  wrote {out}")
     return "\n".join(lines)
@@ -89,6 +99,68 @@ def format_validation(v) -> str:
             line += (f"; base-parameter error vs URDF {p.base_parameter_error:.3g}, NEES {p.nees:.3g} "
                      "(about 1 when the Cramer-Rao bound holds)")
         lines.append(line)
+    if v.verdict is not None:
+        lines.append(format_verdict(v.verdict))
+    return "\n".join(lines)
+
+
+def format_split(split: dict) -> str:
+    """'the first 70 % of each run' or 'samples with 0 <= t < 20 s in each run' (a split record)."""
+    if "train_fraction" in split:
+        return f"the first {100 * split['train_fraction']:.4g} % of each run"
+    lo, hi = split["time_window"]
+    return (f"samples with {'-inf' if lo is None else f'{lo:g}'} <= t < {'inf' if hi is None else f'{hi:g}'} s "
+            "in each run")
+
+
+def format_plausibility_dict(report: dict, indent: str = "") -> str:
+    """Table (one line per link) and flags of a plausibility report dict
+    (:meth:`mfid.plausibility.PlausibilityReport.to_dict`).
+
+    Parameters
+    ----------
+    report : the dict.
+    indent : prefix of every line.
+    """
+    head = "plausible" if report["plausible"] else f"{len(report['flags'])} flag(s)"
+    lines = [f"plausibility against the {report['reference']}: {head}",
+             "  link  mass [kg]  URDF [kg]  ratio  CoM shift [mm]  CoM in region  moment ratios"]
+    for ln in report["links"]:
+        inside = {None: "-", True: "yes", False: "NO"}[ln["com_inside"]]
+        ratios = " ".join("-" if r is None else f"{r:.2g}" for r in ln["moment_ratios"])
+        ratio = "-" if ln["mass_ratio"] is None else f"{ln['mass_ratio']:.3g}"
+        shift = "-" if ln["com_distance"] is None else f"{1000 * ln['com_distance']:.1f}"
+        lines.append(f"  {ln['link']:>4}  {ln['mass']:9.4g}  {ln['reference_mass']:9.4g}  {ratio:>5}  {shift:>14}  "
+                     f"{inside:>13}  {ratios}")
+    lines += [f"  warning: {f}" for f in report["flags"]]
+    return "\n".join(indent + line for line in lines)
+
+
+def format_verdict(v) -> str:
+    """The verdict block of `mfid validate`.
+
+    Parameters
+    ----------
+    v : :class:`mfid.evaluation.Verdict`.
+    """
+    lines = ["verdict: " + ("no problem found" if v.ok else f"{len(v.problems)} problem(s)")]
+    if v.worse_than_zero:
+        lines.append(f"  worse than predicting zero (NRMSE > 1): joints {', '.join(map(str, v.worse_than_zero))}")
+    else:
+        lines.append("  every joint better than predicting zero (NRMSE < 1)")
+    if v.extrapolation_share is not None:
+        lines.append("  samples outside the training range per joint: "
+                     + " ".join(f"{100 * s:.0f}%" for s in v.extrapolation_share))
+    else:
+        lines.append("  samples outside the training range: not tracked (the model records no training region)")
+    lines.append(f"  M positive definite at {100 * v.M_positive_definite_fraction:.1f} % of the states, "
+                 f"min eigenvalue {v.M_min_eigenvalue:.3g} kg m^2")
+    if v.solver_status is not None:
+        lines.append(f"  solver of the fit: {v.solver} ({v.solver_status})")
+    lines.append("  units: " + ("; ".join(v.unit_warnings) if v.unit_warnings else "no suspicion"))
+    if v.plausibility is not None:
+        lines.append(format_plausibility_dict(v.plausibility, indent="  "))
+    lines += [f"  problem: {p}" for p in v.problems]
     return "\n".join(lines)
 
 
@@ -189,6 +261,9 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.append(f"  {label:<5}  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths)))
         for j, row in enumerate(cells):
             lines.append(f"  {j + 1:<5}  " + "  ".join(c.rjust(w) for c, w in zip(row, widths)))
+    if "unit_warnings" in s:
+        lines.append("units       " + ("; ".join(s["unit_warnings"]) or "no suspicion"))
+    lines += [f"wrote       {p}" for p in s.get("figures", [])]
     return "\n".join(lines)
 
 

@@ -12,6 +12,7 @@ from mfid.export.document import export_json
 from mfid.export.mjcf import export_mjcf
 from mfid.export.urdf import export_urdf
 from mfid.models import Model, PhysicalModel
+from mfid.plausibility import is_plausible, plausibility_report
 
 __all__ = ["FORMATS", "export_model"]
 
@@ -35,8 +36,13 @@ def _parameters(model: Model) -> tuple[np.ndarray, list[str]]:
 def _check_exportable(model: Model) -> None:
     """Refuse to export a model a controller should not use (ModelError saying why; force=True skips this).
 
-    Today: NaN or infinite parameters, and a physical model whose links are all massless and inertia-free
-    (every inertial parameter zero).
+    Refused: NaN or infinite parameters; a physical model whose links are all massless and inertia-free
+    (every inertial parameter zero); a physically consistent model (``model.consistent``, the ``physical``
+    method: the one that claims physical parameters a simulator can use) that is implausible against its URDF reference
+    (:func:`mfid.plausibility.is_plausible`: masses outside 1/3..3x the URDF's, near-zero masses, centres of
+    mass outside the link's bounding region, principal moments violating the triangle inequality or off
+    by more than 10x); the message names the links and why.  OLS/WLS models are not physical bodies in the
+    first place (URDF and MJCF refuse them; the C header and JSON reproduce whatever parameters they hold).
     """
     values, names = _parameters(model)
     bad = np.flatnonzero(~np.isfinite(values))
@@ -48,6 +54,14 @@ def _check_exportable(model: Model) -> None:
     if isinstance(model, PhysicalModel) and not np.any(model.link_parameters):
         raise ModelError(f"every link of the physical model is massless (all inertial parameters are zero): it "
                          f"predicts no inertia and no gravity; identify again, or {override}")
+    if isinstance(model, PhysicalModel) and model.consistent:
+        report = plausibility_report(model)
+        if not is_plausible(report):
+            flags = report.flags
+            shown = "; ".join(flags[:4]) + (f"; and {len(flags) - 4} more" if len(flags) > 4 else "")
+            raise ModelError(f"the physical model is implausible against the {report.reference}: {shown}; a "
+                             "simulator or controller would use these values: identify again (mfid identify "
+                             f"--prior-weight auto, --mass-ratio LO:HI), or {override}")
 
 
 def export_model(model: Model, path, fmt: str = "json", *, force: bool = False) -> Path:
