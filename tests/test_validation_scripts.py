@@ -157,16 +157,16 @@ def test_real_logs(tmp_path):
 
 
 @pytest.mark.skipif(not SHARED_DATA.is_dir(), reason="../shared/data (the DeLaN data set) is not present")
-def test_delan_2link():
-    text = _load("delan_2link").main()
+def test_delan_2link(tmp_path):
+    text = _run("delan_2link", tmp_path)
     header, rows = _table_with(text, "torque MSE")
     assert any(r[0] == "mfid batch trig:2" for r in rows) and any("DeLaN" in r[0] for r in rows)
     batch = next(r for r in rows if r[0] == "mfid batch trig:2")
     assert float(batch[header.index("torque MSE")]) < 4.327e-4  # better than the published DeLaN figure
 
 
-def test_closed_loop_robustness_quick():
-    text = _load("closed_loop_robustness").main(["--quick"])
+def test_closed_loop_robustness_quick(tmp_path):
+    text = _run("closed_loop_robustness", tmp_path)
     header, rows = _table_with(text, "diverged")
     assert len(rows) == 2 and all(r[header.index("diverged")] == "0" for r in rows)
     header, rows = _table_with(text, "real-time factor")
@@ -189,3 +189,57 @@ def test_covariance_honesty(tmp_path):
     nees = {(r[2], r[3] == "every sample"): _float(r[6]) for r in rows}
     for method in ("wls", "physical"):
         assert nees[method, False] < 3.0 < nees[method, True]  # decimated: honest; every sample: optimistic
+
+
+SCRIPTS = sorted(p.stem for p in VALIDATION_DIR.glob("*.py") if not p.stem.startswith("_"))
+DATA_SCRIPTS = ("delan_2link", "plausible_physical", "real_logs")
+
+
+def _cli(*args, env=None):
+    import os
+    import subprocess
+
+    return subprocess.run([sys.executable, *args], cwd=VALIDATION_DIR, capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, **(env or {})))
+
+
+def test_every_script_takes_the_common_arguments():
+    """--quick, --write and --out everywhere (committed results are rewritten only with --write), --data-dir
+    where the shared data is read; --bogus is refused (exit 2) instead of running the benchmark."""
+    for name in SCRIPTS:
+        parser_text = (VALIDATION_DIR / f"{name}.py").read_text()
+        assert "add_output_arguments(parser" in parser_text and "parse_args(parser, argv)" in parser_text, name
+    r = _cli("delan_2link.py", "--bogus")
+    assert r.returncode == 2 and "unrecognized arguments: --bogus" in r.stderr
+
+
+@pytest.mark.parametrize("name", DATA_SCRIPTS)
+def test_missing_shared_data_is_one_line_exit_2(name, tmp_path):
+    before = {p.name: p.stat().st_mtime_ns for p in (VALIDATION_DIR / "results").iterdir()}
+    r = _cli(f"{name}.py", "--quick", env={"MFID_DATA_DIR": str(tmp_path / "absent")})
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "--data-dir" in r.stderr and "Traceback" not in r.stderr
+    r = _cli(f"{name}.py", "--quick", "--data-dir", str(tmp_path / "also_absent"))
+    assert r.returncode == 2 and str(tmp_path / "also_absent") in r.stderr
+    assert {p.name: p.stat().st_mtime_ns for p in (VALIDATION_DIR / "results").iterdir()} == before
+
+
+def test_results_are_written_only_with_write_or_out(tmp_path):
+    common = _load("_common")
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    common.add_output_arguments(parser, data=True)
+    assert common.parse_args(parser, ["--write"]).out == common.RESULTS
+    assert common.parse_args(parser, ["--out", str(tmp_path)]).out == tmp_path
+    scratch = common.parse_args(parser, ["--quick"]).out
+    assert scratch != common.RESULTS and scratch.is_dir() and common.RESULTS not in scratch.parents
+
+
+def test_progress_counter_never_overruns(capsys):
+    common = _load("_common")
+    progress = common.Progress(2)
+    for _ in range(3):
+        progress.step("case")
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines] == ["[1/2", "[2/2", "[3/3"]

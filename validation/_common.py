@@ -1,19 +1,43 @@
-"""Shared helpers of the validation scripts: locating the shared data, writing Markdown tables."""
+"""Shared helpers of the validation scripts: their common arguments, locating the shared data, writing results.
+
+Every script takes (``add_output_arguments`` + ``parse_args``):
+  --quick            a small fast run (smoke test); its files are named <name>_quick
+  --write            rewrite the committed results in validation/results (never without it)
+  --out FOLDER       write the result file and figures to FOLDER instead (default: a new temporary folder,
+                     printed, when neither --write nor --out is given)
+  --data-dir DIR     the shared datasets (default: $MFID_DATA_DIR, else ../shared/data beside the repository);
+                     a missing file is a one-line error, exit 2
+"""
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
 from pathlib import Path
 
+from mfid.io.files import staged_write
+
 ROOT = Path(__file__).resolve().parents[1]
+DATA_ENV = "MFID_DATA_DIR"
 SHARED_DATA = (ROOT / ".." / "shared" / "data").resolve()
 RESULTS = ROOT / "validation" / "results"
+_data = {"dir": None}
+
+
+def data_dir(arg=None) -> Path:
+    """--data-dir ``arg``, else $MFID_DATA_DIR, else ../shared/data beside the repository."""
+    return Path(arg or os.environ.get(DATA_ENV) or SHARED_DATA).expanduser()
 
 
 def shared(name: str) -> Path:
-    """Path of a file in ../shared/data (raises FileNotFoundError with a hint if absent)."""
-    path = SHARED_DATA / name
+    """Path of a file of the shared data folder (:func:`data_dir`, or the script's --data-dir); when absent, one
+    line on stderr naming the file and how to point elsewhere, and exit status 2."""
+    path = (_data["dir"] or data_dir()) / name
     if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: the shared datasets live in ../shared/data beside the project")
+        print(f"{Path(sys.argv[0]).name}: error: {path} not found: give --data-dir DIR (or set {DATA_ENV}) to the "
+              "folder holding the shared datasets", file=sys.stderr)
+        raise SystemExit(2)
     return path
 
 
@@ -34,7 +58,8 @@ def write_result(name: str, text: str, folder=None) -> Path:
     folder = RESULTS if folder is None else Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.md"
-    path.write_text(text if text.endswith("\n") else text + "\n")
+    with staged_write(path) as (tmp,):
+        tmp.write_text(text if text.endswith("\n") else text + "\n")
     return path
 
 
@@ -42,8 +67,7 @@ def write_result(name: str, text: str, folder=None) -> Path:
 # helpers added for the physical-identification scripts (real_logs, monte_carlo_crb, report, ...)
 # ---------------------------------------------------------------------------------------------
 
-import re  # noqa: E402
-import sys  # noqa: E402
+import re  # noqa: E402,F401
 import time  # noqa: E402
 
 def blas_threads(n: int = 1):
@@ -58,7 +82,8 @@ def blas_threads(n: int = 1):
 
 
 class Progress:
-    """Prints one line per finished case with the elapsed wall time: `[ 3/24  12.3 s] text`."""
+    """Prints one line per finished case with the elapsed wall time: `[ 3/24  12.3 s] text`; a step past the
+    announced total raises the total (the counter never reads 10/9)."""
 
     def __init__(self, total: int, stream=None):
         self.total, self.done, self.t0 = int(total), 0, time.perf_counter()
@@ -69,6 +94,7 @@ class Progress:
 
     def step(self, text: str) -> None:
         self.done += 1
+        self.total = max(self.total, self.done)
         width = len(str(self.total))
         print(f"[{self.done:>{width}}/{self.total} {self.elapsed():7.1f} s] {text}", file=self.stream, flush=True)
 
@@ -118,12 +144,27 @@ def figure_path(name: str, folder=None) -> Path:
     return folder / f"{name}.png"
 
 
-def add_output_arguments(parser) -> None:
-    """--quick and --out FOLDER, shared by the scripts that write a result file and figures."""
+def add_output_arguments(parser, data: bool = False) -> None:
+    """--quick, --write, --out FOLDER (and --data-dir DIR when ``data``): the module docstring."""
     parser.add_argument("--quick", action="store_true", help="small fast run (smoke test); results go to "
                         "<name>_quick.md / .png so that a smoke run never overwrites the full results")
-    parser.add_argument("--out", type=Path, default=RESULTS, help="folder for the result file and figures "
-                        "(default validation/results)")
+    parser.add_argument("--write", action="store_true", help="rewrite the committed results in validation/results")
+    parser.add_argument("--out", type=Path, default=None, help="folder for the result file and figures (default: "
+                        "validation/results with --write, else a new temporary folder)")
+    if data:
+        parser.add_argument("--data-dir", type=Path, default=None, help=f"folder of the shared datasets (default: "
+                            f"${DATA_ENV}, else ../shared/data beside the repository)")
+
+
+def parse_args(parser, argv):
+    """``parser.parse_args(argv)`` with ``args.out`` resolved (--out, else validation/results with --write, else a
+    new temporary folder) and the shared-data folder set from --data-dir."""
+    args = parser.parse_args(argv)
+    if args.out is None:
+        args.out = RESULTS if args.write else Path(tempfile.mkdtemp(prefix="mfid-validation-"))
+    if getattr(args, "data_dir", None) is not None:
+        _data["dir"] = data_dir(args.data_dir)
+    return args
 
 
 def output_name(name: str, quick: bool) -> str:

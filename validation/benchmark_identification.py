@@ -33,7 +33,7 @@ from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.robots import load_robot
 
-from _common import add_output_arguments, blas_threads, markdown_table, output_name, write_result
+from _common import parse_args, add_output_arguments, blas_threads, markdown_table, output_name, write_result
 
 NOISE_TAU = 0.1  # N m
 try:  # does the library limit BLAS threads around its hot loops itself?
@@ -83,7 +83,7 @@ def main(argv=None) -> str:
     parser.add_argument("--no-threaded", action="store_true",
                         help="skip the extra run of the normal equations with OpenBLAS's default thread count")
     add_output_arguments(parser)
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     name = output_name("benchmark_identification", args.quick)
     N = 10_000 if args.quick else args.samples
     repeats = 1 if args.quick else max(1, args.repeats)

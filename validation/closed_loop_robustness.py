@@ -16,13 +16,13 @@ import time
 
 from mfid.simulation import benchmark_closed_loop, seed_sweep
 
-from _common import markdown_table, write_result
+from _common import add_output_arguments, markdown_table, output_name, parse_args, write_result
 
 
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="3 seeds, 1 s benchmark runs")
-    args = parser.parse_args(argv)
+    add_output_arguments(parser)  # --quick: 3 seeds, 1 s benchmark runs
+    args = parse_args(parser, argv)
     seeds = range(3) if args.quick else range(50)
     t0 = time.perf_counter()
     rows = []
@@ -54,13 +54,10 @@ def main(argv=None) -> str:
         f"Run time {time.perf_counter() - t0:.0f} s. Reproduce: `python validation/closed_loop_robustness.py"
         f"{' --quick' if args.quick else ''}`.",
     ])
+    print(text)
+    print(f"\nwrote {write_result(output_name('closed_loop_robustness', args.quick), text, args.out)}")
     return text
 
 
 if __name__ == "__main__":
-    import sys
-
-    text = main()
-    print(text)
-    quick = "--quick" in sys.argv
-    print(f"\nwrote {write_result('closed_loop_robustness' + ('_quick' if quick else ''), text)}")
+    main()

@@ -38,7 +38,7 @@ from mfid.robots import load_robot
 from mfid.signals import prepare
 from mfid.simulation import collect
 
-from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
+from _common import (parse_args, Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name, vec, write_result)
 
 PAYLOAD_KG = 2.0
@@ -76,7 +76,7 @@ def main(argv=None) -> str:
     parser.add_argument("--duration", type=float, default=20.0, help="tracking run length [s] (default 20)")
     parser.add_argument("--seed", type=int, default=5)
     add_output_arguments(parser)
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     name = output_name("computed_torque_exported", args.quick)
     excite_s, track_s = (4.0, 2.0) if args.quick else (args.excitation, args.duration)
     f_base = 0.3 if args.quick else 0.1  # quick: a faster excitation so that 4 s excite every base parameter

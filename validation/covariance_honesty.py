@@ -24,7 +24,7 @@ from mfid.identification import identify
 from mfid.robots import load_robot
 from mfid.simulation import collect
 
-from _common import add_output_arguments, footer, blas_threads, markdown_table, output_name, write_result
+from _common import parse_args, add_output_arguments, footer, blas_threads, markdown_table, output_name, write_result
 
 ROBOTS = {"planar2": 1.0, "ur5": 5.0, "panda": 2.0}  # robot -> torque-noise scale
 LEVELS = {"low": (1e-5, 1e-4, 0.01), "high": (1e-4, 1e-3, 0.1)}  # q [rad], qd [rad/s], tau [N m] (x scale)
@@ -35,7 +35,7 @@ METHODS = ("wls", "physical")
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_output_arguments(parser)
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     duration = 6.0 if args.quick else 15.0
     robots = {"ur5": 5.0} if args.quick else ROBOTS
     levels = {"low": LEVELS["low"]} if args.quick else LEVELS

@@ -5,28 +5,32 @@ with the exact split tau = tau_inertial + tau_coriolis + tau_gravity and M).  As
 (ICLR 2019): train on 17 characters, test on 'e', 'q', 'v'.  Printed side by side with DeLaN's
 published torque MSE 4.327e-4.
 
-Run:  python validation/delan_2link.py      (writes validation/results/delan_2link.md)
+Run:  python validation/delan_2link.py --write   (rewrites validation/results/delan_2link.md; --quick: two
+      fits only; --data-dir DIR or $MFID_DATA_DIR for the shared data)
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 import warnings
 
 import numpy as np
-import pandas as pd
 
 from mfid.identification import identify
 from mfid.io import read_dataset
 from mfid.models import ExtrapolationWarning
 
-from _common import markdown_table, shared, write_result
+from _common import add_output_arguments, markdown_table, output_name, parse_args, shared, write_result
 
 DELAN_TORQUE_MSE = 4.327e-4  # published, 2-DoF, trained on 17 characters, tested on e, q, v
 TEST = ("e", "q", "v")
 
 
-def main() -> str:
+def main(argv=None) -> str:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_output_arguments(parser, data=True)
+    args = parse_args(parser, argv)
     ds = read_dataset(shared("delan_2link_characters.csv.gz"))
     frame = ds.frame
     test_rows = frame["trajectory"].isin(TEST).to_numpy()
@@ -35,7 +39,8 @@ def main() -> str:
     truth = {c: test.frame[[f"tau_{c}_1", f"tau_{c}_2"]].to_numpy() for c in ("inertial", "coriolis", "gravity")}
     M_true = test.frame[["M_11", "M_12", "M_22"]].to_numpy()
     rows = []
-    for method, basis in [("batch", "trig:2"), ("rls", "trig:2"), ("batch", "linear"), ("rls", "linear")]:
+    fits = [("batch", "trig:2"), ("rls", "trig:2"), ("batch", "linear"), ("rls", "linear")]
+    for method, basis in ([fits[0], fits[3]] if args.quick else fits):
         t0 = time.perf_counter()
         model = identify(train, method, basis=basis)
         fit_s = time.perf_counter() - t0
@@ -65,12 +70,12 @@ def main() -> str:
         "",
         markdown_table(header, rows),
         "",
-        "Reproduce: `python validation/delan_2link.py`.",
+        f"Reproduce: `python validation/delan_2link.py{' --quick' if args.quick else ''}`.",
     ])
+    print(text)
+    print(f"\nwrote {write_result(output_name('delan_2link', args.quick), text, args.out)}")
     return text
 
 
 if __name__ == "__main__":
-    text = main()
-    print(text)
-    print(f"\nwrote {write_result('delan_2link', text)}")
+    main()

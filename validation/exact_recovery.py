@@ -36,7 +36,7 @@ from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.robots import load_robot
 from mfid.simulation import collect
 
-from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
+from _common import (parse_args, Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name,
                      write_result)
 
@@ -155,7 +155,7 @@ def main(argv=None) -> str:
     parser.add_argument("--duration", type=float, default=10.0, help="seconds per simulated log (default 10)")
     parser.add_argument("--seed", type=int, default=1)
     add_output_arguments(parser)
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     name = output_name("exact_recovery", args.quick)
     # quick: 2 s logs with a 5x faster excitation
     durations = ({"ur5": 2.0, "panda": 2.0, "kinova": 2.0, "z1": 2.0} if args.quick

@@ -19,7 +19,7 @@ import time
 from mfid.plant import Noise
 from mfid.simulation import run_scenario
 
-from _common import add_output_arguments, footer, markdown_table, output_name, write_result
+from _common import parse_args, add_output_arguments, footer, markdown_table, output_name, write_result
 
 NOISE_LEVELS = (0.0, 1e-6, 1e-5, 1e-4)  # std of q [rad] and of x [m]; qd gets 100x, tau 0.01 N m if > 0
 SETTINGS = (
@@ -38,7 +38,7 @@ def _noise(level: float) -> Noise | None:
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_output_arguments(parser)
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     duration = 1.5 if args.quick else 5.0
     levels = NOISE_LEVELS[::2] if args.quick else NOISE_LEVELS
     settings = SETTINGS[:2] if args.quick else SETTINGS

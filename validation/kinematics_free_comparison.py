@@ -26,7 +26,7 @@ from mfid.robots import load_robot
 from mfid.signals import prepare
 from mfid.simulation import collect
 
-from _common import markdown_table, write_result
+from _common import add_output_arguments, markdown_table, output_name, parse_args, write_result
 
 # noise std per level: q [rad], qd [rad/s], tau [N m] (tau scaled per robot below)
 LEVELS = {"low": (1e-5, 1e-4, 0.01), "high": (1e-4, 1e-3, 0.1)}
@@ -82,8 +82,8 @@ def run(duration: float, quick: bool):
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=20.0, help="seconds per log")
-    parser.add_argument("--quick", action="store_true", help="2 s logs (smoke test)")
-    args = parser.parse_args(argv)
+    add_output_arguments(parser)  # --quick: 2 s logs
+    args = parse_args(parser, argv)
     duration = 2.0 if args.quick else args.duration
     rows = run(duration, args.quick)
     header = ["robot", "noise", "basis", "method", "rank/p", "cond(Y)", "param err vs best-in-class",
@@ -107,10 +107,10 @@ def main(argv=None) -> str:
         "",
         f"Reproduce: `python validation/kinematics_free_comparison.py{' --quick' if args.quick else ''}`.",
     ])
+    print(text)
+    print(f"\nwrote {write_result(output_name('kinematics_free_comparison', args.quick), text, args.out)}")
     return text
 
 
 if __name__ == "__main__":
-    text = main()
-    print(text)
-    print(f"\nwrote {write_result('kinematics_free_comparison', text)}")
+    main()

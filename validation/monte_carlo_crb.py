@@ -33,7 +33,7 @@ from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.robots import load_robot
 
-from _common import add_output_arguments, blas_threads, figure_path, markdown_table, output_name, write_result
+from _common import parse_args, add_output_arguments, blas_threads, figure_path, markdown_table, output_name, write_result
 
 #: per-joint torque noise std [N m]: tenfold between the shoulder/elbow and the wrist
 SIGMA = np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
@@ -87,7 +87,7 @@ def main(argv=None) -> str:
     parser.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials")
     parser.add_argument("--seed", type=int, default=0)
     add_output_arguments(parser)  # --quick: 100 states x 40 trials; --out FOLDER
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     name = output_name("monte_carlo_crb", args.quick)
     n_states, n_trials = (100, 40) if args.quick else (args.states, args.trials)
     with blas_threads(1):

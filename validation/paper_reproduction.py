@@ -32,7 +32,7 @@ from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 from mfid.robots import load_robot
 from mfid.simulation import inverse_kinematics, run_scenario
 
-from _common import add_output_arguments, blas_threads, figure_path, markdown_table, output_name, write_result
+from _common import parse_args, add_output_arguments, blas_threads, figure_path, markdown_table, output_name, write_result
 
 LABELS = {"pid": "PID (identity J)", "pid-jac": "PID (estimated J)", "mfctc": "MF-CTC", "ctc": "analytic CTC",
           "pid-fixedJ": "PID (fixed J)"}
@@ -434,7 +434,7 @@ def claims(runs, cost_raw, recall_raw):
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_output_arguments(parser)
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     name = output_name("paper_reproduction", args.quick)
     sfx = "_quick" if args.quick else ""
     # quick: 2 s closed loops (1 s after the warm-up), 150 timed steps per controller and arm

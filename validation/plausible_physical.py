@@ -21,7 +21,6 @@ Only --write (without --quick) rewrites validation/results/plausible_physical.md
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import time
@@ -33,13 +32,13 @@ import numpy as np
 
 import mfid
 from mfid.io import Dataset
-from mfid.io.files import staged_write
 from mfid.plausibility import plausibility_report
 from mfid.robots import load_robot
 from mfid.robots.catalog import example_robot_data_dir
 
+from _common import add_output_arguments, output_name, parse_args, shared, write_result
+
 ROOT = Path(__file__).resolve().parents[1]
-RESULT = ROOT / "validation" / "results" / "plausible_physical.md"
 PANDA_FILE = "panda_gaz2019_exciting.csv.gz"
 #: the authors' released model on the last 30 % of this log [N m] (../shared/data/README.md)
 PUBLISHED_LAST30 = np.array([0.490, 0.873, 0.482, 0.525, 0.146, 0.137, 0.066])
@@ -53,15 +52,6 @@ COM_SHIFT = np.array([[0.03, 0.0, 0.0], [0.0, 0.03, -0.04], [0.0, -0.03, 0.05], 
 DAMPING, FRICTION = 0.5, 1.0  # true viscous [N m s/rad] and Coulomb [N m] friction per joint
 TORQUE_NOISE = 0.2  # [N m]
 NARROW, WIDE = 0.3, 1.2  # trajectory amplitudes [rad]
-
-
-def data_dir(arg) -> Path:
-    """--data-dir, else $MFID_DATA_DIR, else ../shared/data beside the repository."""
-    d = Path(arg or os.environ.get("MFID_DATA_DIR") or ROOT.parent / "shared" / "data").expanduser()
-    if not (d / PANDA_FILE).is_file():
-        raise SystemExit(f"plausible_physical: {d / PANDA_FILE} not found: give --data-dir DIR (or set MFID_DATA_DIR) "
-                         "to the folder holding the shared datasets")
-    return d
 
 
 def fmt(x, digits=3) -> str:
@@ -272,12 +262,9 @@ def ur5_part(quick: bool) -> list[str]:
 
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="small fast run (smoke test), never written")
-    parser.add_argument("--write", action="store_true", help="rewrite validation/results/plausible_physical.md")
-    parser.add_argument("--data-dir", default=None, help="folder of the shared datasets (default ../shared/data "
-                        "beside the repository, or $MFID_DATA_DIR)")
-    args = parser.parse_args(argv)
-    folder = data_dir(args.data_dir)
+    add_output_arguments(parser, data=True)
+    args = parse_args(parser, argv)
+    folder = shared(PANDA_FILE).parent
     t0 = time.perf_counter()
     lines = ["# Plausible physical identification" + (" (quick run)" if args.quick else ""), "",
              f"mfid {mfid.__version__}; command: `python3 validation/plausible_physical.py"
@@ -287,10 +274,7 @@ def main(argv=None) -> str:
     lines += [f"Total run time {time.perf_counter() - t0:.0f} s."]
     text = "\n".join(lines) + "\n"
     print(text)
-    if args.write and not args.quick:
-        with staged_write(RESULT) as (tmp,):
-            tmp.write_text(text)
-        print(f"wrote {RESULT}", file=sys.stderr)
+    print(f"wrote {write_result(output_name('plausible_physical', args.quick), text, args.out)}", file=sys.stderr)
     return text
 
 

@@ -47,7 +47,7 @@ from mfid.robots import load_robot
 from mfid.signals import QDD_CUTOFF_HZ, accelerations, prepare
 from mfid.signals.preprocess import TRIM_TIME_CONSTANTS
 
-from _common import (Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
+from _common import (parse_args, Progress, add_output_arguments, bar_chart, blas_threads, exported_inverse_dynamics,
                      figure_path, load_exported_urdf, markdown_table, output_name, shared, vec, write_result)
 
 FRICTION = "viscous,coulomb,offset"
@@ -422,8 +422,8 @@ def _figures(panda_r, ur10_r, sarcos_r, name, folder):
 
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_output_arguments(parser)
-    args = parser.parse_args(argv)
+    add_output_arguments(parser, data=True)
+    args = parse_args(parser, argv)
     name = output_name("real_logs", args.quick)
     progress = Progress(9 if args.quick else 16)
     with blas_threads(1):

@@ -34,7 +34,7 @@ from mfid.identification import identify
 from mfid.robots import load_robot
 from mfid.simulation import collect
 
-from _common import (Progress, add_output_arguments, bar_chart, blas_threads, figure_path, markdown_table,
+from _common import (parse_args, Progress, add_output_arguments, bar_chart, blas_threads, figure_path, markdown_table,
                      output_name, write_result)
 
 ROBOTS = ("planar2", "ur5", "panda", "z1")
@@ -177,7 +177,7 @@ def main(argv=None) -> str:
     parser.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default planar2,ur5,panda,z1)")
     parser.add_argument("--seed", type=int, default=21)
     add_output_arguments(parser)
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     name = output_name("report", args.quick)
     robots = ["planar2"] if args.quick else [r.strip() for r in args.robots.split(",") if r.strip()]
     unknown = [r for r in robots if r not in DURATIONS]
