@@ -16,7 +16,7 @@ Data: random states (q uniform in the limits, qd and qdd uniform in +-pi), torqu
 machine; see _common.blas_threads).
 
 Run:  python validation/benchmark_identification.py [--quick] [--samples N] [--repeats R]
-      (writes validation/results/benchmark_identification.md; --quick: 10^4 samples, *_quick.md)
+      (with --write: rewrites validation/results/benchmark_identification.md; --quick: 10^4 samples, *_quick.md)
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
   Pinocchio plant engine (the reference: the compiled engine must equal it and be faster): real-time factor
   at dt = 1 ms.
 
-Run:  python validation/closed_loop_robustness.py [--quick]   (writes validation/results/closed_loop_robustness.md)
+Run:  python validation/closed_loop_robustness.py [--quick]   (with --write: rewrites validation/results/closed_loop_robustness.md)
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ truth).  Steps:
    report the tracking RMSE per joint of the true joint angles against the reference.
 
 Run:  python validation/computed_torque_exported.py [--quick]
-      (writes validation/results/computed_torque_exported.md and .png; --quick: *_quick.*)
+      (with --write: rewrites validation/results/computed_torque_exported.md and .png; --quick: *_quick.*)
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ nearly white.  For planar2, ur5 and panda excitation logs on the plant at two no
 script fits WLS and the physically consistent LMI model both ways (same log, same cutoff) and reports
 base-parameter error against the URDF, NEES and the median relative standard deviation %sigma.
 
-Run:  python validation/covariance_honesty.py [--quick]   (writes validation/results/covariance_honesty.md)
+Run:  python validation/covariance_honesty.py [--quick]   (with --write: rewrites validation/results/covariance_honesty.md)
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ Scored against the URDF's true parameters:
 Target: 1e-8 for the base parameters and the torques.
 
 Run:  python validation/exact_recovery.py [--quick] [--duration S]
-      (writes validation/results/exact_recovery.md and exact_recovery.png; --quick: *_quick.*)
+      (with --write: rewrites validation/results/exact_recovery.md and exact_recovery.png; --quick: *_quick.*)
 """
 
 from __future__ import annotations

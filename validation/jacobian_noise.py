@@ -8,7 +8,7 @@ and reports the relative Frobenius error of J against Pinocchio's at the true st
 percentile after the 1 s warm-up) and the task-space tracking RMSE; the identity-Jacobian PID is the
 reference run in the same process.
 
-Run:  python validation/jacobian_noise.py [--quick]   (writes validation/results/jacobian_noise.md)
+Run:  python validation/jacobian_noise.py [--quick]   (with --write: rewrites validation/results/jacobian_noise.md)
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ seed (held out) are collected on the black-box plant.  Each kinematics-free fit 
 - M, C qd and G against Pinocchio at the held-out true states (relative Frobenius / 2-norm errors);
 - torque-prediction NRMSE on the last 30 % of the log and on a log of another trajectory.
 
-Run:  python validation/kinematics_free_comparison.py [--quick]   (writes validation/results/kinematics_free_comparison.md)
+Run:  python validation/kinematics_free_comparison.py [--quick]   (with --write: rewrites validation/results/kinematics_free_comparison.md)
 """
 
 from __future__ import annotations

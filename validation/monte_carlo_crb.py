@@ -18,7 +18,7 @@ With T trials an empirical variance has a relative standard error of sqrt(2 / T)
 r parameters sits below the median even for an efficient estimator (see the oracle row).
 
 Run:  python validation/monte_carlo_crb.py [--quick] [--states N] [--trials T]
-      (writes validation/results/monte_carlo_crb.md and monte_carlo_crb.png; --quick: *_quick.*)
+      (with --write: rewrites validation/results/monte_carlo_crb.md and monte_carlo_crb.png; --quick: *_quick.*)
 """
 
 from __future__ import annotations

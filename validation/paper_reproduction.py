@@ -11,7 +11,7 @@ regressors of the controller's size p, and adaptive recall (MF-CTC ``recall_thre
 
 Every claim is printed next to our measurement with a column "agree?"; where we disagree we say so.
 
-Run:  python validation/paper_reproduction.py            (about 70 s; writes validation/results/paper_reproduction.md
+Run:  python validation/paper_reproduction.py            (about 70 s; with --write rewrites validation/results/paper_reproduction.md
                                                            and paper_*.png)
       python validation/paper_reproduction.py --quick    (short runs: paper_reproduction_quick.md, paper_*_quick.png)
 """

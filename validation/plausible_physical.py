@@ -15,7 +15,7 @@ b. Simulated UR5 whose true inertials differ from its URDF (masses +-30 %, centr
    from the regressor's structure.
 
 Run:  python3 validation/plausible_physical.py [--quick] [--write] [--data-dir DIR]
-Only --write (without --quick) rewrites validation/results/plausible_physical.md.
+Only --write rewrites validation/results/plausible_physical.md (plausible_physical_quick.md with --quick).
 """
 
 from __future__ import annotations

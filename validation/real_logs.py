@@ -23,7 +23,7 @@ Data: ../shared/data (see its README.md).
    a 44,484-row file that is not available here.
 
 Run:  python validation/real_logs.py [--quick]
-      (writes validation/results/real_logs.md and real_logs_*.png; --quick: *_quick.*, first samples only)
+      (with --write: rewrites validation/results/real_logs.md and real_logs_*.png; --quick: *_quick.*, first samples only)
 """
 
 from __future__ import annotations

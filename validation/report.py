@@ -17,7 +17,7 @@ One line is printed per finished case with the elapsed time.  Logs are 15 s (pla
 integrates its stiff URDF friction with an implicit step (compiled: ~0.07 ms per simulated step).
 
 Run:  python validation/report.py [--quick] [--robots planar2,ur5,...]
-      (writes validation/results/report.md and report_*.png; --quick: planar2 only, 3 s logs, *_quick.*)
+      (with --write: rewrites validation/results/report.md and report_*.png; --quick: planar2 only, 3 s logs, *_quick.*)
 """
 
 from __future__ import annotations
