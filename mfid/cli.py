@@ -54,6 +54,27 @@ class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return text + " (default: %(default)s)"
 
 
+class _StoreGiven(argparse._StoreAction):
+    """Store action that also records, in ``namespace._given``, that the user typed the option (for options whose
+    default must stay visible as the registry's value, e.g. --friction)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        super().__call__(parser, namespace, values, option_string)
+        namespace._given = set(getattr(namespace, "_given", ())) | {self.dest}
+
+
+def _given(args, dest: str) -> bool:
+    """True when the user gave option ``dest`` (a None / False sentinel default, or recorded by _StoreGiven)."""
+    if dest in _TRACKED:
+        return dest in getattr(args, "_given", ())
+    value = getattr(args, dest)
+    return value is not None and value is not False
+
+
+#: options with a real default whose "given" state _StoreGiven records
+_TRACKED = {"friction", "qdd_cutoff"}
+
+
 @contextlib.contextmanager
 def _one_line_warnings():
     """Library warnings (cvxpy UserWarning, numpy RuntimeWarning, ...) become one ``mfid: warning:`` line each
@@ -178,11 +199,10 @@ def _cmd_collect(args) -> int:
 def _check_identify_options(args, parser) -> None:
     """Options that do not apply to the method are errors (one line, exit 2); fills the defaults."""
     from mfid.identification import METHODS
-    from mfid.regressors.friction import DEFAULT_FRICTION_SPEC
 
     if args.method is None:
         args.method = "physical" if args.robot is not None else "rls"
-    given = lambda dest: getattr(args, dest) is not None and getattr(args, dest) is not False  # noqa: E731
+    given = lambda dest: _given(args, dest)  # noqa: E731
     physical = METHODS[args.method].needs_robot
     wrong = KINEMATICS_FREE_OPTIONS if physical else PHYSICAL_OPTIONS
     for dest, flag in wrong.items():
@@ -195,8 +215,7 @@ def _check_identify_options(args, parser) -> None:
         if given(dest) and args.method not in methods:
             flag = {**KINEMATICS_FREE_OPTIONS, **PHYSICAL_OPTIONS}[dest]
             parser.error(f"{flag} applies only to --method {' or '.join(methods)}, not {args.method}")
-    defaults = {"basis": "linear", "eps": 1e-6, "friction": DEFAULT_FRICTION_SPEC, "prior_weight": "auto",
-                "com_bounds": "box"}
+    defaults = {"basis": "linear", "eps": 1e-6, "prior_weight": "auto", "com_bounds": "box"}
     for dest, value in defaults.items():
         if getattr(args, dest) is None:
             setattr(args, dest, value)
@@ -206,16 +225,13 @@ def _read_for_fit(args, progress, what: str):
     """Read the dataset, check --qdd-cutoff against it, and cut the --train-fraction / --time-window part
     (``what``: "train" or "test"); returns (dataset, split record or None)."""
     from mfid.io import read_dataset
-    from mfid.signals import QDD_CUTOFF_HZ
     from mfid.split import split_dataset, split_description
 
     with progress.stage(f"read {args.dataset}"):
         ds = read_dataset(args.dataset)
-    if args.qdd_cutoff is not None and ds.has("qdd") and args.decimate is None:
+    if _given(args, "qdd_cutoff") and ds.has("qdd") and args.decimate is None:
         raise DatasetError(f"--qdd-cutoff: {args.dataset} has qdd columns, which are used as they are; leave "
                            "--qdd-cutoff out, or add --decimate to filter q, qd, tau and re-derive qdd")
-    if args.qdd_cutoff is None:
-        args.qdd_cutoff = QDD_CUTOFF_HZ
     split = None
     if args.train_fraction is not None or args.time_window is not None:
         train, test = split_dataset(ds, args.train_fraction, args.time_window)
@@ -392,9 +408,9 @@ def _add_preprocessing_arguments(p) -> None:
     """--qdd-cutoff, --dt and --decimate: how a log becomes (q, qd, qdd, tau) (identify and validate)."""
     from mfid.signals import QDD_CUTOFF_HZ
 
-    p.add_argument("--qdd-cutoff", type=float, default=None, metavar="HZ",
+    p.add_argument("--qdd-cutoff", type=float, default=QDD_CUTOFF_HZ, metavar="HZ", action=_StoreGiven,
                    help="logs without qdd: zero-phase Butterworth cutoff before differentiating qd [Hz]; an error "
-                        f"for logs with qdd unless --decimate (default: {QDD_CUTOFF_HZ:g})")
+                        "for logs with qdd unless --decimate")
     p.add_argument("--dt", type=float, default=None, help="sample time for logs without t [s]")
     p.add_argument("--decimate", type=_decimate_arg, default=None, metavar="auto|R",
                    help="parallel filtering: q, qd, tau through the --qdd-cutoff filter, qdd from the filtered qd, "
@@ -477,9 +493,8 @@ def _args_identify(p) -> None:
     p.add_argument("--robot", default=None,
                    help="ols, wls, physical: robot name or URDF path (default: none; with it --method defaults "
                         "to physical)")
-    p.add_argument("--friction", default=None,
-                   help=f"ols, wls, physical: friction columns (comma list of {', '.join(FRICTION_TERMS)}, or none) "
-                        f"(default: {DEFAULT_FRICTION_SPEC})")
+    p.add_argument("--friction", default=DEFAULT_FRICTION_SPEC, action=_StoreGiven,
+                   help=f"ols, wls, physical: friction columns (comma list of {', '.join(FRICTION_TERMS)}, or none)")
     p.add_argument("--prior-weight", type=_prior_weight_arg, default=None, metavar="auto|W",
                    help="physical only: weight of the log-det prior toward the URDF inertials; 'auto' chooses it "
                         "from held-out data (the largest weight whose held-out error is within the tolerance of "

@@ -403,9 +403,9 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
     units = check_units(q, qd, tau, t, limit)
     report, reference = None, None
     if isinstance(model, PhysicalModel):
-        real = ds.meta.get("source") == "real"
-        reference = ("URDF (reference: CAD values, not ground truth for a real robot)" if real
-                     else "URDF (reference; ground truth only if the log was simulated from it)")
+        reference = {"real": "URDF (reference: CAD values, not ground truth for a real robot)",
+                     "simulated": "URDF (reference; ground truth only if the log was simulated from it)"}.get(
+            ds.meta.get("source"), "URDF (reference; the log does not say whether it is real or simulated)")
         report = plausibility_report(model, reference=reference).to_dict()
     out.verdict = verdict(model, out, units, report, reference)
     if keep_series:

@@ -4,6 +4,8 @@ the API, as result dataclasses or, for datasets, :func:`mfid.io.summarize`'s dic
 
 from __future__ import annotations
 
+from typing import Any
+
 from mfid.io.files import json_text
 
 __all__ = ["fmt_vector", "format_identify_summary", "format_validation", "format_verdict", "format_plausibility_dict",
