@@ -244,7 +244,10 @@ def _cmd_identify(args) -> int:
     from mfid.identification import METHODS, FitInfo, identify
     from mfid.text import format_identify_summary
 
+    from mfid.models.base import check_model_target
+
     _check_identify_options(args, args._parser)
+    check_model_target(args.out)  # before the fit: a model never overwrites its input or a non-model file
     progress = _progress(args)
     ds, split = _read_for_fit(args, progress, "train")
     preprocessing = dict(qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
@@ -263,6 +266,12 @@ def _cmd_identify(args) -> int:
         model = identify(ds, args.method, **kwargs, **preprocessing)
     if split is not None:
         model.info["split"] = split
+    if ds.meta.get("closed_loop"):
+        changes = (ds.meta.get("scenario_description") or {}).get("payload_changes") or []
+        print(f"mfid: note: closed-loop log (controller {ds.meta.get('controller')}, scenario "
+              f"{ds.meta.get('scenario')}): least squares is biased by measurement noise fed back through the "
+              "controller; see validation/closed_loop_iv.py" + (f"; payload changes {changes}" if changes else ""),
+              file=sys.stderr)
     path = _save_model(model, args.out)
     if args.json:
         _print_json(dict(model.info, out=str(path), kind=model.kind))
@@ -576,6 +585,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from mfid.io.files import install_signal_cleanup
+
+    install_signal_cleanup()  # SIGTERM runs the finally blocks: no temporary file left behind
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     args = build_parser(command).parse_args(argv)
