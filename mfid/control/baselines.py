@@ -120,6 +120,17 @@ class _ModelBased:
         u = self.null_kp * (self.q_null - q) - self.null_kd * qd
         return u - Jp.dot(J.dot(u))
 
+    def _tracking(self, meas):
+        """The reference at ``meas.t`` and the tracking error in the controller's space:
+        ``(q, qd, target, vel, acc, e, kin)`` with ``e = target - q`` (joint space, ``kin`` None) or
+        ``e = target - x`` and ``kin = (J, Jdot, J^+)`` from :meth:`_kinematics` (task space)."""
+        q, qd = meas.q, meas.qd
+        target, vel, acc = self.reference(meas.t)
+        if self.space == "joint":
+            return q, qd, target, vel, acc, target - q, None
+        x, J, dJ = self._kinematics(q, qd)
+        return q, qd, target, vel, acc, target - x, (J, dJ, self._pinv(J))
+
     def _saturate(self, tau):
         if self.torque_limit is None or self.saturation is None:
             return tau
@@ -151,15 +162,11 @@ class AnalyticCTC(_ModelBased):
 
     def command(self, meas: Measurement) -> np.ndarray:
         """tau = RNEA(q, qd, qdd_ref) + friction(qd), saturated: (n,) [N m]."""
-        q, qd = meas.q, meas.qd
-        target, vel, acc = self.reference(meas.t)
-        if self.space == "joint":
-            e = target - q
+        q, qd, target, vel, acc, e, kin = self._tracking(meas)
+        if kin is None:
             qdd_ref = acc + self.kd * (vel - qd) + self.kp * e
         else:
-            x, J, dJ = self._kinematics(q, qd)
-            e = target - x
-            Jp = self._pinv(J)
+            J, dJ, Jp = kin
             qdd_ref = Jp.dot(acc + self.kd * (vel - J.dot(qd)) + self.kp * e - dJ.dot(qd))
             qdd_ref = qdd_ref + self._null(J, Jp, q, qd)
             self.J = J
@@ -226,16 +233,12 @@ class SlotineLiAdaptive(_ModelBased):
 
     def command(self, meas: Measurement) -> np.ndarray:
         """tau = Y theta_hat - K_D s; then theta_hat -= Gamma Y^T s dt.  (n,) [N m]."""
-        q, qd = meas.q, meas.qd
-        target, vel, acc = self.reference(meas.t)
-        if self.space == "joint":
-            e = target - q
+        q, qd, target, vel, acc, e, kin = self._tracking(meas)
+        if kin is None:
             qr_d = vel + self.lam * e
             qr_dd = acc + self.lam * (vel - qd)
         else:
-            x, J, dJ = self._kinematics(q, qd)
-            e = target - x
-            Jp = self._pinv(J)
+            J, dJ, Jp = kin
             qr_d = Jp.dot(vel + self.lam * e)
             if self.n > self.m and self.null_kp:
                 if self.q_null is None:

@@ -179,6 +179,18 @@ def _planar_task(name, description, kp, kd, ki, **kw) -> Scenario:
                     torque_limit=18.0, slotine=dict(lam=5.0, kd=5.0, gamma=5.0), **kw)
 
 
+def _arm_circle(name, robot, label, home, *, null, slotine_kd) -> Scenario:
+    """The redundant-arm task: a 0.1 m circle (:func:`circle_reference` about the start position) with
+    a 1 kg payload from t = 5 s; per arm the home posture, the null-space gains and Slotine-Li's K_D."""
+    return Scenario(
+        name=name, robot=robot, description=f"{label}: 0.1 m circle in the y-z plane, 4 s period, 1 kg payload at t = 5 s",
+        space="task", duration=10.0, kp=2000.0, kd=200.0, ki=500.0, q0=home,
+        reference_factory=lambda x0: circle_reference(x0), payload=(5.0, 1.0),
+        null_kp=null[0], null_kd=null[1], ctc_gains=(100.0, 20.0), ctc_null=(25.0, 10.0),
+        slotine=dict(lam=10.0, kd=slotine_kd, gamma=1.0, null_kp=5.0),
+    )
+
+
 _UR5_HOME = (0.0, -1.2, 1.6, -1.97, -1.571, 0.0)
 _PANDA_HOME = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
 
@@ -200,20 +212,8 @@ SCENARIOS: dict[str, Scenario] = {
             space="joint", duration=10.0, kp=50.0, kd=10.0, ki=0.0, reference=paper_c_reference, q0=(0.0, 0.0),
             torque_limit=18.0, slotine=dict(lam=5.0, kd=10.0, gamma=5.0),
         ),
-        Scenario(
-            name="ur5-task", robot="ur5", description="UR5: 0.1 m circle in the y-z plane, 4 s period, 1 kg payload at t = 5 s",
-            space="task", duration=10.0, kp=2000.0, kd=200.0, ki=500.0, q0=_UR5_HOME,
-            reference_factory=lambda x0: circle_reference(x0), payload=(5.0, 1.0),
-            null_kp=50.0, null_kd=10.0, ctc_gains=(100.0, 20.0), ctc_null=(25.0, 10.0),
-            slotine=dict(lam=10.0, kd=20.0, gamma=1.0, null_kp=5.0),
-        ),
-        Scenario(
-            name="panda-task", robot="panda", description="Panda: 0.1 m circle in the y-z plane, 4 s period, 1 kg payload at t = 5 s",
-            space="task", duration=10.0, kp=2000.0, kd=200.0, ki=500.0, q0=_PANDA_HOME,
-            reference_factory=lambda x0: circle_reference(x0), payload=(5.0, 1.0),
-            null_kp=20.0, null_kd=5.0, ctc_gains=(100.0, 20.0), ctc_null=(25.0, 10.0),
-            slotine=dict(lam=10.0, kd=10.0, gamma=1.0, null_kp=5.0),
-        ),
+        _arm_circle("ur5-task", "ur5", "UR5", _UR5_HOME, null=(50.0, 10.0), slotine_kd=20.0),
+        _arm_circle("panda-task", "panda", "Panda", _PANDA_HOME, null=(20.0, 5.0), slotine_kd=10.0),
     ]
 }
 

@@ -143,28 +143,28 @@ def sym_downdate(Ps, B, Yn, An):
             b0 = B[k]
             for j in range(p):
                 row[j] -= c0 * b0[j]
-        for m in range(Yn.shape[0]):
-            y = Yn[m, i]
-            if y != 0.0:
-                Am = An[m]
-                for j in range(p):
-                    Am[j] += y * row[j]
+        _add_column_times_row(An, Yn, i, row)
+
+
+@njit_fma
+def _add_column_times_row(A, Y, j, row):
+    """A (m, p) += Y[:, j] (m,) x row (p,), skipping the zero entries of Y[:, j]: the one accumulation
+    of ``Y P_s`` that :func:`sym_downdate` and :func:`_y_times_p` share (same order, so bitwise equal)."""
+    for k in range(Y.shape[0]):
+        y = Y[k, j]
+        if y != 0.0:
+            Ak = A[k]
+            for i in range(row.shape[0]):
+                Ak[i] += y * row[i]
 
 
 @njit_fma
 def _y_times_p(Ps, Y, At):
     """At (n, p) = Y P_s for a symmetric P_s (row j = column j), using only the non-zero entries of Y
     (rows of P_s in order, as :func:`sym_downdate` accumulates them)."""
-    n, p = Y.shape
     At[:, :] = 0.0
-    for j in range(p):
-        row = Ps[j]
-        for k in range(n):
-            y = Y[k, j]
-            if y != 0.0:
-                Ak = At[k]
-                for i in range(p):
-                    Ak[i] += y * row[i]
+    for j in range(Y.shape[1]):
+        _add_column_times_row(At, Y, j, Ps[j])
 
 
 @njit
