@@ -89,7 +89,10 @@ class _Problem:
 
 
 def excitation_criterion(Wb, criterion: str = "cond") -> float:
-    """log cond(W_b) ("cond") or -logdet(W_b^T W_b / rows) ("logdet") of a stacked base regressor."""
+    """log cond(W_b) ("cond") or -logdet(W_b^T W_b / rows) ("logdet") of a stacked base regressor.
+
+    Wb : (rows, r) base regressor stacked over the samples.  criterion : "cond" or "logdet".
+    Raises MfidError for another criterion."""
     s = np.linalg.svd(Wb, compute_uv=False)
     if criterion == "cond":
         return float(np.log(s[0] / max(s[-1], 1e-300)))
@@ -114,11 +117,18 @@ def optimize_excitation(
     criterion: str = "cond",
     seed: int = 0,
 ):
-    """Optimise a Fourier excitation of `robot` for its base regressor; returns (FourierTrajectory, report).
+    """Optimise a Fourier excitation of ``robot`` for its base regressor; returns (FourierTrajectory, report).
 
-    Limits: the URDF position limits (pi where absent), `velocity_limit` (default min(URDF, 2 rad/s)) and
-    `acceleration_limit` (default 5 rad/s^2), all times `margin`, on `grid` points per period.
+    robot : the Robot (URDF limits, kinematics).  harmonics : L, harmonics per joint.  f_base : base
+    frequency [Hz] (period 1 / f_base).  samples : points per period where the criterion's regressor is
+    stacked (>= 10).  criterion : "cond" or "logdet" (:func:`excitation_criterion`).
+    Limits: the URDF position limits (+-pi where absent), ``velocity_limit`` (n,) or scalar [rad/s] (default
+    min(URDF, 2 rad/s)) and ``acceleration_limit`` [rad/s^2] (default 5 rad/s^2), all times ``margin``, on
+    ``grid`` points per period.  friction : the friction columns of the regressor (default the package's
+    friction set).  starts : random feasible starts, each refined by SLSQP for at most ``max_iter``
+    iterations.  seed : seed of the starts and of the base-parameter states.
     report: criterion per start (random and optimised), condition numbers, time, iterations.
+    Raises MfidError for starts, harmonics < 1 or samples < 10.
     """
     if starts < 1 or harmonics < 1 or samples < 10:
         raise MfidError("need starts >= 1, harmonics >= 1 and samples >= 10")

@@ -95,16 +95,27 @@ def test_import_graph_is_acyclic():
             visit(m)
 
 
-#: modules whose public names are re-exported by the packages below but owned by other helpers this round
-#: (RLS unification, estimators/physical.py split, dataset/robot/model internals, export package): their
-#: docstrings are checked once they settle
-DOCSTRING_EXEMPT = ("mfid.estimators", "mfid.control", "mfid.robots", "mfid.models", "mfid.io.dataset",
-                    "mfid.export", "mfid.plant", "mfid.regressors.physical", "mfid.regressors.bases",
-                    "mfid.regressors.dynamics_informed", "mfid.identification.physical")
-#: modules whose public API this round regrouped: every parameter is named in the docstring
+#: modules owned by other helpers this round (robot, model and dataset internals): their docstrings are
+#: checked once they settle
+DOCSTRING_EXEMPT = ("mfid.robots", "mfid.models", "mfid.io.dataset")
+#: modules whose public API is checked: every parameter is named in the docstring
 DOCUMENTED = ["mfid.identification", "mfid.identification.results", "mfid.identification.kinematics_free",
+              "mfid.identification.physical",
               "mfid.signals", "mfid.signals.preprocess", "mfid.simulation", "mfid.evaluation", "mfid.text",
-              "mfid.regressors.friction", "mfid.io.summary"]
+              "mfid.io.summary", "mfid.excitation_design",
+              "mfid.estimators", "mfid.estimators.batch", "mfid.estimators.conic", "mfid.estimators.forgetting_rls",
+              "mfid.estimators.least_squares", "mfid.estimators.lmi", "mfid.estimators.monte_carlo",
+              "mfid.estimators.prior_weight", "mfid.estimators.pseudo_inertia", "mfid.estimators.rls",
+              "mfid.estimators._rls_kernels",
+              "mfid.control", "mfid.control.baselines", "mfid.control.excitation", "mfid.control.jacobian",
+              "mfid.control.joint_pid", "mfid.control.mfctc", "mfid.control.scenarios", "mfid.control.task_pid",
+              "mfid.control._kernels",
+              "mfid.plant", "mfid.plant.plant", "mfid.plant.compiled",
+              "mfid.regressors", "mfid.regressors.bases", "mfid.regressors.dynamics_informed",
+              "mfid.regressors.free_coriolis", "mfid.regressors.friction", "mfid.regressors.physical",
+              "mfid.regressors._states",
+              "mfid.export", "mfid.export.c_header", "mfid.export.document", "mfid.export.formats",
+              "mfid.export.mjcf", "mfid.export.tree", "mfid.export.urdf", "mfid.export._files"]
 
 
 def _public_callables():

@@ -2,9 +2,9 @@
 
 Each kernel is the one implementation of its equation: the classes of :mod:`mfid.control.jacobian`,
 :mod:`mfid.control.task_pid` and :mod:`mfid.control.mfctc` keep their settings, checks and logged
-attributes and call these on preallocated float64 buffers (a numpy call costs about 1 us, a kernel
-call about 0.5 us plus 0.1 us per array argument; returning a new array from a kernel costs another
-1 us, so outputs are passed in).  The arithmetic is that of the numpy code they replaced, in the
+attributes and call these on preallocated float64 buffers (at these sizes the fixed cost of each
+Python-level call and of allocating a returned array outweighs the arithmetic, so outputs are passed
+in; validation/bench_mfctc.py times the step, results in validation/results/bench_mfctc.md).  The arithmetic is that of the numpy code they replaced, in the
 same order up to the summation order of matrix products, so results agree with it to rounding.
 Sizes are checked against the buffers (``ControlError``): a wrong-sized input raises instead of
 writing out of bounds.

@@ -50,13 +50,19 @@ __all__ = ["basic_adaptive_pid", "estimated_jacobian_pid", "AnalyticCTC", "Sloti
 
 
 def basic_adaptive_pid(reference: Callable, kp, kd, ki=0.0, **options) -> TaskSpacePID:
-    """Task-space PID with J = I (tau = F): the paper's basic adaptive PID.  Needs m == n."""
+    """Task-space PID with J = I (tau = F): the paper's basic adaptive PID.  Needs m == n.
+
+    reference, kp, kd, ki : as in :class:`~mfid.control.task_pid.TaskSpacePID`.  options : its other
+    keyword arguments (``perturbation`` defaults to None: no excitation is needed without an estimate)."""
     options.setdefault("perturbation", None)
     return TaskSpacePID(reference, kp, kd, ki, jacobian="identity", **options)
 
 
 def estimated_jacobian_pid(reference: Callable, kp, kd, ki=0.0, *, jacobian="estimate", **options) -> TaskSpacePID:
-    """Task-space PID with tau = J^T F through the online estimate (default windowed LS)."""
+    """Task-space PID with tau = J^T F through the online estimate (default windowed LS).
+
+    reference, kp, kd, ki, jacobian : as in :class:`~mfid.control.task_pid.TaskSpacePID` (``jacobian``
+    default "estimate").  options : its other keyword arguments."""
     return TaskSpacePID(reference, kp, kd, ki, jacobian=jacobian, **options)
 
 
@@ -142,8 +148,11 @@ class AnalyticCTC(_ModelBased):
 
     robot : the true :class:`~mfid.robots.Robot` (passed in explicitly by the harness).
     reference : t -> (target, velocity, acceleration), task (m,) or joint (n,) per ``space``.
-    kp [1/s^2], kd [1/s] : outer-loop gains (scalars or per axis).  torque_limit, saturation :
-    as in the PID (default "clip").  null_kp [1/s^2], null_kd [1/s] : null-space posture (n > m).
+    kp [1/s^2], kd [1/s] : outer-loop gains (scalars or per axis).  dt : control period [s].
+    space : "task" (default) or "joint".  torque_limit, saturation : as in the PID (default "clip").
+    null_kp [1/s^2], null_kd [1/s] : null-space posture (n > m); q_null : (n,) posture [rad]
+    (default the first measured q).  pinv_damping : damping rho of ``J^+ = J^T (J J^T + rho^2 I)^-1``.
+    Raises ControlError for a non-callable reference, an unknown space, dt <= 0 or negative gains.
     """
 
     def __init__(self, robot, reference, kp, kd, *, dt: float, space: str = "task", torque_limit=None,
@@ -179,11 +188,15 @@ class SlotineLiAdaptive(_ModelBased):
     """Slotine-Li adaptive control with the true regressor structure (module docstring).
 
     robot : true Robot (kinematics and regressor structure; the parameters are adapted).
+    reference : t -> (target, velocity, acceleration), task (m,) or joint (n,) per ``space``.
+    dt : control period [s] (the Euler step of the adaptation).  torque_limit, saturation : as in
+    the PID (default "clip").  pinv_damping, q_null : as in :class:`AnalyticCTC`.
     lam : Lambda [1/s] (scalar).  kd : K_D [N m s/rad] (scalar or (n,)).  gamma : adaptation gain,
     scalar or (p,) diagonal of Gamma (p = 11 n: 10 inertial + 1 viscous per joint).
     theta0 : initial estimate (p,): "zero" (default), "true" (URDF values, for reference) or an
     array.  null_kp, null_kd : null-space terms of qr_d [1/s] (n > m; acceleration-free posture
     velocity ``N (null_kp (q_null - q))``).  ``theta`` holds the current estimate.
+    Raises ControlError for bad settings (Lambda <= 0, negative gains, a theta0 of the wrong shape).
     """
 
     def __init__(self, robot, reference, *, lam: float, kd, gamma=1.0, dt: float, space: str = "task",

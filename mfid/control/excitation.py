@@ -85,7 +85,12 @@ def random_fourier_trajectory(
     is min((upper - lower) / 2, max_range) around the middle (0 where unlimited), times `margin`.
     velocity_limit (n,) [rad/s] and the optional acceleration_limit (n,) [rad/s^2] are met with the same
     margin.  Coefficients a, b ~ N(0, 1), then each joint is scaled to the tightest of its limits,
-    checked on `grid` points of one period.  Raises MfidError for inconsistent limits.
+    checked on `grid` points of one period.
+
+    rng : numpy Generator drawing the coefficients.  harmonics : L >= 1.  f_base : base frequency
+    [Hz] (wf = 2 pi f_base).  margin : fraction of every limit used.  max_range : cap on the half range
+    [rad] (also the half range of unlimited joints).  grid : points per period for the limit check.
+    Raises MfidError for inconsistent limits, harmonics < 1 or f_base <= 0.
     """
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)

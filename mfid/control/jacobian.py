@@ -83,7 +83,9 @@ def linear_weights(window: int, first: float = 0.5, last: float = 1.5) -> np.nda
 
 
 def jacobian_relative_error(J_est, J_true) -> float:
-    """Relative Frobenius error ``||J_est - J_true||_F / ||J_true||_F`` (dimensionless)."""
+    """Relative Frobenius error ``||J_est - J_true||_F / ||J_true||_F`` (dimensionless).
+
+    J_est, J_true : (m, n) estimated and true Jacobians (any matching shape)."""
     J_est = np.asarray(J_est, dtype=float)
     J_true = np.asarray(J_true, dtype=float)
     return float(np.linalg.norm(J_est - J_true) / np.linalg.norm(J_true))
@@ -190,7 +192,9 @@ class BroydenJacobianEstimator(_PairEstimator):
     """Broyden's rank-one secant update (module docstring), the peer of the windowed estimator.
 
     gain in (0, 2) (default 1: the new pair is matched exactly when mu = 0); mu [rad^2]
-    regularizes tiny steps (default 1e-12); lag as in :class:`WindowedJacobianEstimator`.  ``update(q, x)`` returns J (m, n) (live array).
+    regularizes tiny steps (default 1e-12); lag, J0 (the (m, n) initial estimate) as in
+    :class:`WindowedJacobianEstimator`.  ``update(q, x)`` returns J (m, n) (live array).
+    Raises ControlError for a gain outside (0, 2), mu <= 0 or bad shapes.
     """
 
     def __init__(self, m: int, n: int, *, gain: float = 1.0, mu: float = 1e-12, lag: int = 1, J0=None):

@@ -21,7 +21,10 @@ __all__ = ["JointPID", "gains_from_inertia"]
 
 def gains_from_inertia(inertia_diag, bandwidth_hz: float = 4.0, zeta: float = 1.0, integral_rate: float = 2.0):
     """PID gains (kp, kd, ki) (n,) each for a unit-inertia-normalised second-order loop:
-    kp = w^2 I, kd = 2 zeta w I, ki = integral_rate kp, with w = 2 pi bandwidth_hz [rad/s]."""
+    kp = w^2 I, kd = 2 zeta w I, ki = integral_rate kp, with w = 2 pi bandwidth_hz [rad/s].
+
+    inertia_diag : (n,) joint-space inertia diagonal I [kg m^2].  bandwidth_hz : loop bandwidth [Hz].
+    zeta : damping ratio.  integral_rate : ki / kp [1/s]."""
     inertia = np.asarray(inertia_diag, dtype=float)
     w = 2 * np.pi * bandwidth_hz
     kp = w**2 * inertia
@@ -31,8 +34,9 @@ def gains_from_inertia(inertia_diag, bandwidth_hz: float = 4.0, zeta: float = 1.
 class JointPID:
     """PID tracking of `reference(t) -> (q_des, qd_des, qdd_des)`; `command(meas)` returns tau (n,) [N m].
 
+    reference : callable t [s] -> (q_des, qd_des, qdd_des), each (n,).  dt : control period [s] (integral step).
     kp [N m/rad], kd [N m s/rad], ki [N m/(rad s)]: (n,) or scalars; z_max (n,) [rad s] clamps the integral;
-    torque_limit (n,) [N m] clips the command (None: no clipping).
+    torque_limit (n,) [N m] clips the command (None: no clipping).  Raises MfidError for negative gains.
     """
 
     def __init__(self, reference: Callable, kp, kd, ki=0.0, *, dt: float, z_max=None, torque_limit=None):

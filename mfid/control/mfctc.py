@@ -199,10 +199,12 @@ class ModelFreeCTC(TaskSpacePID):
     """Model-free CTC (eq. 11); see the module docstring.  ``command(meas) -> tau`` (n,) [N m].
 
     Takes every :class:`~mfid.control.task_pid.TaskSpacePID` argument (reference, kp, kd, ki, dt,
-    n, m, space, jacobian, alpha, eps, torque_limit, perturbation, ...) for the J^T F term, plus:
+    n, and as ``pid_options`` m, space, jacobian, alpha, eps, torque_limit, perturbation, ...) for the
+    J^T F term, plus:
 
     lam : RLS forgetting factor in (0, 1] (default 0.98: memory dt / (1 - lam) = 50 ms at 1 kHz).
-    basis, damping, stiffness, coulomb : the dynamics-informed regressor (default "linear" with D).
+    basis, damping, stiffness, coulomb : the dynamics-informed regressor (default "linear" with the
+        damping and stiffness blocks, no Coulomb block).
     floor_every : the RLS floor policy (:class:`~mfid.estimators.rls.RecursiveLeastSquares`): "auto"
         (default: every K updates, K from the size), an integer K, or None (the floor step on every
         step once unexcited directions reach p_max: an O(p^3) solve per step at lam = 0.98;

@@ -61,7 +61,7 @@ CONTROLLER_KINDS = ("pid", "pid-jac", "mfctc", "ctc", "adaptive")
 
 # ----------------------------------------------------------------------------- references
 def paper_b_reference(t: float):
-    """Eq. 22: x_des = [0.05 + t/15, sin(t/10) - 0.9] [m], with velocity and acceleration (2,) each."""
+    """Eq. 22 at time t [s]: x_des = [0.05 + t/15, sin(t/10) - 0.9] [m], with velocity and acceleration (2,) each."""
     s, c = math.sin(0.1 * t), math.cos(0.1 * t)
     return (np.array([0.05 + t / 15.0, s - 0.9]), np.array([1.0 / 15.0, 0.1 * c]), np.array([0.0, -0.01 * s]))
 
@@ -74,13 +74,16 @@ def paper_b_disturbance(t: float, t_start: float = 5.0) -> np.ndarray:
 
 
 def paper_c_reference(t: float):
-    """Table II: q_des = [sin 0.5t, sin 0.8t] [rad], with velocity and acceleration (2,) each."""
+    """Table II at time t [s]: q_des = [sin 0.5t, sin 0.8t] [rad], with velocity and acceleration (2,) each."""
     s1, c1, s2, c2 = math.sin(0.5 * t), math.cos(0.5 * t), math.sin(0.8 * t), math.cos(0.8 * t)
     return (np.array([s1, s2]), np.array([0.5 * c1, 0.8 * c2]), np.array([-0.25 * s1, -0.64 * s2]))
 
 
 def circle_reference(center, radius: float = 0.1, period: float = 4.0, axes=(1, 2)) -> Callable:
-    """Circle through ``center`` (m,) [m] in the plane of ``axes``: x = center + r [sin wt, 1 - cos wt]."""
+    """Circle through ``center`` (m,) [m] in the plane of ``axes``: x = center + r [sin wt, 1 - cos wt].
+
+    radius : r [m].  period : [s] (w = 2 pi / period).  axes : the two task axes of the plane.
+    Returns the callable t [s] -> (x_des, xd_des, xdd_des), each (m,)."""
     center = np.asarray(center, dtype=float).copy()
     w = 2 * math.pi / period
     a, b = axes
@@ -102,7 +105,8 @@ def circle_reference(center, radius: float = 0.1, period: float = 4.0, axes=(1, 
 class Scenario:
     """One closed-loop experiment (module docstring).
 
-    robot : robot name.  space : "task" or "joint".  duration, dt : [s].
+    name : the key in ``SCENARIOS``.  robot : robot name.  description : one line for listings.
+    space : "task" or "joint".  duration, dt : [s].
     reference : t -> (target, velocity, acceleration), or None for ``reference_factory``.
     reference_factory : x0 (m,) -> reference, for targets defined relative to the start position.
     kp, kd, ki : PID gains (scalars or per axis).  alpha, eps : eq. 5 gain scheduling.
@@ -226,6 +230,7 @@ def scenario_names() -> list[str]:
 def get_scenario(name, **changes) -> Scenario:
     """The named scenario (or a Scenario, returned as is), with optional field changes.
 
+    name : a key of ``SCENARIOS`` or a Scenario.  changes : field name -> value (as ``Scenario.replace``).
     Raises ControlError for an unknown name; unknown field names raise TypeError.
     """
     if isinstance(name, Scenario):
@@ -259,6 +264,8 @@ def make_controller(kind: str, scenario, *, robot, reference=None, x0=None, seed
     robot : the nominal Robot (its n, m and effort limits only, for the model-free kinds).
     truth : the Robot handed to the model-based kinds ("ctc", "adaptive"); default ``robot``.
     reference : override of the scenario reference (default ``scenario.make_reference(x0)``).
+    x0 : start end-effector position (m,) [m] for references relative to it.  seed : seed of the
+    model-free kinds' perturbation torques.
     gains : gain-set name or (kp, ki, kd).  torque_limit : default the scenario's, else the URDF's.
     options : extra keyword arguments for the controller class.
     Raises ControlError for an unknown kind or a bad combination (identity Jacobian with m != n).

@@ -50,8 +50,8 @@ PERTURBATION_FRACTION = 0.03
 
 def saturate(tau: np.ndarray, limit: np.ndarray, kind: str | None) -> np.ndarray:
     """Saturate tau (n,) to +-limit (n,) [N m]: "tanh" L tanh(tau/L), "soft" (identity up to
-    0.8 L, then tanh to L; C1), "clip", or None (unchanged).  Returns a new array
-    (:func:`mfid.control._kernels.saturate_inplace`)."""
+    0.8 L, then tanh to L; C1), "clip", or None (unchanged): the ``kind``.  Returns a new array
+    (:func:`mfid.control._kernels.saturate_inplace`).  Raises ControlError for an unknown kind."""
     if not (kind is None or isinstance(kind, str)) or kind not in _kernels.SATURATION_CODES:
         raise ControlError(f"unknown saturation {kind!r}: expected one of {SATURATIONS}")
     out = np.array(tau, dtype=float)

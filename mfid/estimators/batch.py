@@ -61,7 +61,10 @@ class LMI:
 
 
 def spectrum(A) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues (descending) and eigenvectors of the symmetric A."""
+    """Eigenvalues (descending) and eigenvectors of the symmetric A.
+
+    A : (p, p) array, symmetrised as ``(A + A^T) / 2``.  Returns ``lam`` (p,) descending and
+    ``V`` (p, p) with the matching eigenvectors as columns."""
     lam, V = np.linalg.eigh(0.5 * (A + A.T))
     return lam[::-1], V[:, ::-1]
 
@@ -69,7 +72,11 @@ def spectrum(A) -> tuple[np.ndarray, np.ndarray]:
 def compress(stats, rtol: float = RANK_RTOL):
     """R (r, p), d (r,), rank r, condition number of Y (sqrt of A's) and the eigen-decomposition.
 
-    R^T R = A / N and R^T d = b / N restricted to the excited directions (lambda > rtol lambda_max)."""
+    R^T R = A / N and R^T d = b / N restricted to the excited directions (lambda > rtol lambda_max).
+
+    stats : normal equations with ``A`` (p, p), ``b`` (p,), ``N`` (samples); weights already inside.
+    rtol : relative eigenvalue threshold below which a direction counts as unexcited.
+    Raises ModelError when ``stats`` has no sample or a zero regressor."""
     if stats.N < 1:
         raise ModelError("no samples in the normal equations: nothing to fit")
     lam, V = spectrum(stats.A / stats.N)
@@ -85,7 +92,11 @@ def compress(stats, rtol: float = RANK_RTOL):
 
 
 def least_squares(stats, ridge: float = 0.0, rtol: float = RANK_RTOL) -> np.ndarray:
-    """Minimum-norm (or ridge-regularised) least-squares theta (p,) from the normal equations."""
+    """Minimum-norm (or ridge-regularised) least-squares theta (p,) from the normal equations.
+
+    stats : normal equations with ``A`` (p, p), ``b`` (p,), ``N`` (samples).
+    ridge : > 0 solves ``(A/N + ridge I) theta = b/N``; 0 (default) the minimum-norm solution
+        on the directions with eigenvalue > ``rtol`` times the largest."""
     lam, V = spectrum(stats.A / stats.N)
     g = V.T @ (stats.b / stats.N)
     if ridge > 0:
@@ -108,7 +119,7 @@ class ConstrainedLeastSquares:
 
     Settings: ridge (>= 0, relative to the mean eigenvalue of A/N) keeps unexcited directions
     bounded; solver "CLARABEL" (default) or "SCS"; fallback solver tried when the first fails
-    (None: no fallback); scs_eps for SCS.  `fit(stats, lmis=(), equalities=None)` returns self with
+    (None: no fallback); scs_eps for SCS; verbose passes cvxpy's solver log through.  `fit(stats, lmis=(), equalities=None)` returns self with
     theta_ (p,), status_, solver_, solve_time_, margins_ (LMI name -> min eigenvalue - eps),
     equality_residual_, rank_, cond_, objective_ (mean weighted squared residual per sample).
     """

@@ -47,7 +47,8 @@ def solve_conic(problem, variables, solvers, options=None, *, verbose: bool = Fa
     ``variables`` (the cvxpy Variables the caller reads).
 
     solvers : solver names in order (duplicates and None skipped).  options : dict solver name ->
-    keyword options (merged over :data:`DEFAULT_SOLVER_OPTIONS`).  what / hint : the SolverError
+    keyword options (merged over :data:`DEFAULT_SOLVER_OPTIONS`).  verbose : print the solvers'
+    logs (cvxpy's ``verbose``).  what / hint : the SolverError
     message's subject and its advice.  Raises SolverError when no solver returns an (inaccurate)
     optimum.
     """

@@ -71,7 +71,10 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         (:func:`mfid.estimators.pseudo_inertia.ellipsoid_matrix`: the whole mass inside it).
     eps : LMI margin (kg, kg m^2), default 1e-8.
     weighting : ``"wls"`` (per-joint s_j from OLS residuals, default), ``"ols"`` (one pooled s),
-        or an array of known per-joint noise std (N m).
+        or an array of known per-joint noise std (N m).  sigma_floor : relative floor of the
+        per-joint s_j (as in :class:`~mfid.estimators.least_squares.WeightedLeastSquares`).
+    max_condition : column-normalised condition number of the base regressor above which
+        ``fit`` raises ExcitationError.  verbose : print the solvers' logs.
     solver : cvxpy solver name (default ``"CLARABEL"``); fallback : tried when it fails
         (default ``"SCS"``, None for none); solver_options : dict of options per solver name.
         Solutions are accepted by the rule of :mod:`mfid.estimators.conic`.
@@ -364,7 +367,9 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
 
 
 def check_prior_weight(weight):
-    """None, or a finite float > 0: 0 and None mean no prior (None).  Raises ModelError otherwise."""
+    """The prior weight gamma as None or a finite float > 0.
+
+    weight : None, or a number >= 0; 0 and None mean no prior (None).  Raises ModelError otherwise."""
     if weight is None:
         return None
     try:

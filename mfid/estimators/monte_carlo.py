@@ -50,9 +50,13 @@ def monte_carlo_efficiency(
     Y : (N, n, p) regressor at fixed states (p columns; restricted by ``base`` if given, else
         taken as the base regressor).  tau : (N, n) noise-free torques (N m).
     sigma : (n,) noise std per joint (N m).  truth : (r,) true base parameters.
+    base : None or the base projection (``base_indices``, ``K``, as from
+        :func:`mfid.regressors.physical.base_parameters`) whose columns of Y are fitted.
     estimators : dict name -> estimator with ``fit(equations, base)`` (default OLS and WLS).
+    n_trials : number of noise draws T.  seed : int or numpy Generator for the noise.
     Each trial adds ``sigma_j * N(0, 1)`` to tau_j, forms per-joint normal equations (the fixed
     A_j are computed once) and fits every estimator.  Returns dict name -> MonteCarloResult.
+    Raises ModelError for mismatched shapes or a ``truth`` of the wrong length.
     """
     Y = np.asarray(Y, dtype=float)
     tau = np.asarray(tau, dtype=float)

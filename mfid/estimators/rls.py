@@ -78,7 +78,7 @@ _DEFAULT_ALPHA = 1e4
 
 
 def floor_period(p: int) -> int:
-    """The floor period K of ``floor_every="auto"``: 50 below 150 parameters, else 100 (the floor's
+    """The floor period K of ``floor_every="auto"`` for p parameters: 50 below 150, else 100 (the floor's
     O(p^3) solve every K updates; at lam = 0.98 the growth between floors is bounded by 2.7x and 7.5x)."""
     return 50 if p < 150 else 100
 

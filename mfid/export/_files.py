@@ -12,7 +12,7 @@ __all__ = ["write_texts", "format_float"]
 
 
 def format_float(x: float) -> str:
-    """Shortest text that reads back to the same double (``repr``)."""
+    """Shortest text that reads back to the same double as x (``repr``)."""
     return repr(float(x))
 
 
@@ -26,6 +26,7 @@ def _protected(model: Model) -> set[Path]:
 def write_texts(model: Model, *files: tuple[str | Path, str]) -> list[Path]:
     """Write ``(path, text)`` pairs with :func:`mfid.io.files.staged_write`, renamed in the order given.
 
+    model : the model exported (its robot's source URDF is protected).  files : ``(path, text)`` pairs.
     Every target is checked first (not a directory, folder exists, not the model's own source URDF), so a
     refused export leaves nothing behind; on any failure while writing, no target is changed.
     Returns the target paths.  Raises ModelError naming the path and what to do.

@@ -479,6 +479,6 @@ def c_header_text(model: Model) -> str:
 
 
 def export_c(model: Model, path) -> Path:
-    """Write the model's C99 header (e.g. ``model.h``); returns the path.  Raises ModelError for an unknown
+    """Write the model's C99 header to ``path`` (e.g. ``model.h``); returns the path.  Raises ModelError for an unknown
     model kind, a directory, a missing folder or the model's own source URDF."""
     return write_texts(model, (path, c_header_text(model)))[0]

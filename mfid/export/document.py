@@ -94,7 +94,7 @@ def _dynamics_informed(model: DynamicsInformedModel) -> dict:
 
 
 def export_document(model: Model) -> dict:
-    """The consumer document of `model` (module docstring), with numpy arrays (use ``json_text``)."""
+    """The consumer document of ``model`` (module docstring), with numpy arrays (use ``json_text``)."""
     equation = ("tau = M(q) qdd + C(q, qd) qd + G(q) + fv qd + fc tanh(qd / coulomb_width) + offset + armature qdd"
                 if isinstance(model, PhysicalModel) else
                 "tau = M(q) qdd + C(q, qd) qd + D qd + K q + G(q) + coulomb tanh(qd / coulomb_width) + offset")
@@ -108,6 +108,6 @@ def export_document(model: Model) -> dict:
 
 
 def export_json(model: Model, path) -> Path:
-    """Write the consumer document as standard JSON (no NaN: null); returns the path.  Raises ModelError for
+    """Write the consumer document of ``model`` to ``path`` as standard JSON (no NaN: null); returns the path.  Raises ModelError for
     a directory, a missing folder or the model's own source URDF."""
     return write_texts(model, (path, json_text(export_document(model), indent=1) + "\n"))[0]

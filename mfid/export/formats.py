@@ -51,9 +51,9 @@ def _check_exportable(model: Model) -> None:
 
 
 def export_model(model: Model, path, fmt: str = "json", *, force: bool = False) -> Path:
-    """Write `model` in format `fmt` (a key of FORMATS) to `path`; returns the path written.
+    """Write ``model`` in format ``fmt`` (a key of FORMATS) to ``path``; returns the path written.
 
-    Unless `force`, refuses models that fail :func:`_check_exportable`.  Raises ModelError for an unknown
+    Unless ``force``, refuses models that fail :func:`_check_exportable`.  Raises ModelError for an unknown
     format, a refused model, a format the model kind does not support, or a bad output path.
     """
     if fmt not in FORMATS:

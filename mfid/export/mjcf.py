@@ -102,7 +102,7 @@ def mjcf_text(model: PhysicalModel) -> str:
 
 
 def export_mjcf(model: PhysicalModel, path) -> Path:
-    """Write the physical model as an MJCF file; returns the path.
+    """Write the physical model as an MJCF file to ``path``; returns the path.
 
     Raises ModelError for models that are not physical or not physically consistent (MuJoCo needs positive
     masses and inertias) or with a link too light for MuJoCo, for a directory, a missing folder, or the

@@ -25,7 +25,15 @@ __all__ = ["Body", "body_tree", "quaternion_wxyz"]
 
 @dataclass(frozen=True)
 class Body:
-    """One moving joint and the body it carries (see the module docstring for frames and units)."""
+    """One moving joint and the body it carries (see the module docstring for frames and units).
+
+    joint, link : names.  parent : index of the parent body, -1 for the robot's base.
+    rotation (3, 3), translation (3,) [m] : the joint placement in the parent frame.
+    kind : "revolute" or "prismatic".  axis : (3,) unit vector in the joint frame.
+    continuous : revolute without position limits.  lower, upper : position limits [rad or m], +-inf
+    when absent.  parameters : (10,) identified standard parameters.  mass [kg], com (3,) [m] and
+    inertia_com (3, 3) [kg m^2] about the centre of mass, derived from them.
+    """
 
     joint: str
     link: str
@@ -50,7 +58,7 @@ class Body:
 
 
 def quaternion_wxyz(R) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (3, 3)."""
+    """Unit quaternion (w, x, y, z) of the rotation matrix R (3, 3)."""
     x, y, z, w = pin.Quaternion(np.asarray(R, dtype=float)).coeffs()
     return np.array([w, x, y, z])
 

@@ -37,7 +37,7 @@ _SIDECAR_TOL = 1e-12
 
 
 def friction_sidecar_path(urdf_path) -> Path:
-    """`<file>.friction.json` beside the exported URDF."""
+    """`<file>.friction.json` beside the exported URDF at ``urdf_path``."""
     p = Path(urdf_path)
     return p.with_name(p.name + ".friction.json")
 
@@ -50,7 +50,9 @@ def _source_urdf(model: PhysicalModel) -> str:
 
 
 def require_consistent(model, fmt: str) -> None:
-    """Raise ModelError unless `model` is physical with every pseudo-inertia >= -CONSISTENCY_TOL."""
+    """Raise ModelError unless ``model`` is physical with every pseudo-inertia >= -CONSISTENCY_TOL.
+
+    fmt : the export format named in the message ("urdf", "mjcf")."""
     if not isinstance(model, PhysicalModel):
         raise ModelError(f"a {model.kind} model has no kinematics: only physical models export to {fmt.upper()} "
                          "(use --format c or json)")
@@ -62,7 +64,8 @@ def require_consistent(model, fmt: str) -> None:
 
 
 def export_urdf(model: PhysicalModel, path) -> Path:
-    """Write the identified model as URDF plus the friction sidecar `<path>.friction.json`; returns the URDF path.
+    """Write the identified model as URDF to ``path`` plus the friction sidecar `<path>.friction.json`;
+    returns the URDF path.
 
     Both files are staged together and renamed sidecar first.  Raises ModelError for models that are not
     physical or whose inertias are not physically consistent, for a directory or a missing folder, and for
@@ -118,7 +121,8 @@ def export_urdf(model: PhysicalModel, path) -> Path:
 
 
 def load_friction_sidecar(path) -> dict:
-    """Read `<urdf>.friction.json` (lists of numbers as numpy arrays).  Raises ModelError if missing or not JSON."""
+    """Read the sidecar `<urdf>.friction.json` of the URDF at ``path`` (lists of numbers as numpy arrays).
+    Raises ModelError if missing or not JSON."""
     side = friction_sidecar_path(path)
     try:
         d = json.loads(side.read_text())
@@ -132,7 +136,7 @@ def load_friction_sidecar(path) -> dict:
 
 
 def load_urdf(path) -> PhysicalModel:
-    """Load an exported URDF and its friction sidecar as a PhysicalModel.
+    """Load the exported URDF at ``path`` and its friction sidecar as a PhysicalModel.
 
     The inertials come from the URDF; fv, fc, offset, armature, the Coulomb width w, gravity, end effector
     and validity region from the sidecar, so that ``inverse_dynamics`` gives

@@ -58,6 +58,9 @@ PHYSICAL_METHODS = ("ols", "wls", "physical")
 
 
 def physical_regressor_for(robot: Robot, friction) -> PhysicalRegressor:
+    """The :class:`PhysicalRegressor` of ``robot`` with the friction columns of ``friction`` (any spelling
+    :func:`mfid.regressors.friction.parse_friction` accepts, e.g. ``"viscous,coulomb,offset,armature"``).
+    Raises ModelError for an unknown friction term."""
     terms, armature = parse_friction(friction)
     return PhysicalRegressor(robot, friction=terms, armature=armature)
 
@@ -123,10 +126,10 @@ def _pairs(value, L: int, name: str, unit: str) -> np.ndarray:
 
 def com_regions_for(robot: Robot, kind: str | None, regions=None) -> list | None:
     """Centre-of-mass constraints for the LMI fit: None, or per link a box (lower, upper) [m] or an
-    ellipsoid matrix Q (4, 4), from :func:`mfid.robots.geometry.link_regions` (or the ``regions``
-    given).  kind : None / "none", "box" or "ellipsoid".  An ellipsoid is enlarged (axes scaled by the
+    ellipsoid matrix Q (4, 4), from :func:`mfid.robots.geometry.link_regions` of ``robot`` (or the
+    ``regions`` given).  kind : None / "none", "box" or "ellipsoid".  An ellipsoid is enlarged (axes scaled by the
     smallest factor >= 1, times ELLIPSOID_MARGIN) until it holds the URDF body itself (tr(Q J0) >= 0):
-    some URDF inertias (the UR5's wrists) spread beyond their meshes.  Raises MfidError for another kind."""
+    some URDF inertias (the UR5's wrists) spread beyond their meshes.  Raises ModelError for another kind."""
     if kind is None or kind == "none":
         return None
     if kind not in COM_BOUND_KINDS:
@@ -149,7 +152,9 @@ def com_regions_for(robot: Robot, kind: str | None, regions=None) -> list | None
 
 
 def reference_role(ds: Dataset) -> str:
-    """How the URDF relates to the log: only a simulated log can have it as ground truth."""
+    """How the URDF relates to the log: only a simulated log can have it as ground truth.
+
+    ds : the Dataset; its ``meta["source"]`` ("real", "simulated" or absent) decides the wording."""
     source = ds.meta.get("source")
     if source == "real":
         return "reference (CAD values; not ground truth for a real robot)"
@@ -179,8 +184,19 @@ def identify_physical(
     solver_options: dict | None = None,
     check_units_against_limits: bool = True,
 ) -> PhysicalModel:
-    """Identify inertial and friction parameters of `robot` (name, URDF path or Robot) from `ds`.
+    """Identify inertial and friction parameters of ``robot`` from the Dataset ``ds``.
 
+    method : one of ``PHYSICAL_METHODS``: "ols" / "wls" (base parameters by (weighted) least squares,
+    then the standard parameters closest to the URDF's, :func:`anchored_standard_parameters`) or
+    "physical" (the LMI fit of :class:`mfid.estimators.PhysicallyConsistentLeastSquares`).
+    robot : name, URDF path or Robot (default ``ds.meta["robot"]``); its n must equal the dataset's.
+    friction : the friction and armature columns (:func:`mfid.regressors.friction.parse_friction`).
+    qdd_cutoff_hz : cutoff [Hz] of the low-pass differentiation for qdd; dt : sample time [s] for
+    logs without t (:func:`mfid.signals.prepare`).
+    base_states : random states of the base-parameter QR (:func:`mfid.regressors.physical.base_parameters`),
+    drawn with ``seed``.  eps : LMI margin of the "physical" fit (kg, kg m^2).
+    check_units_against_limits : refuse logs whose q, qd, tau look like wrong units against the URDF
+    limits (DatasetError); False skips the check.
     prior_weight ("physical" only): "auto" (default): the weight gamma of the log-det prior toward
     the URDF's inertials is chosen from held-out data (:func:`mfid.estimators.select_prior_weight`:
     the last PRIOR_VALIDATION_FRACTION of the samples held out, the largest weight of ``prior_grid``

@@ -240,7 +240,7 @@ class PolynomialBasis(Basis):
 
 
 class LinearBasis(PolynomialBasis):
-    """The seed paper's basis ``[1, q_1, ..., q_n]`` (spec ``"linear"``; equals ``poly:1``)."""
+    """The seed paper's basis ``[1, q_1, ..., q_n]`` (spec ``"linear"``; equals ``poly:1``) for n joints."""
 
     family = "linear"
 
@@ -257,7 +257,7 @@ class TrigonometricBasis(Basis):
 
     Order: by number of factors, then joint subsets lexicographically, then cos before sin for
     each joint (n = 2, D = 2: ``1, c1, s1, c2, s2, c1c2, c1s2, s1c2, s1s2``).  Factor codes:
-    0 -> 1, 1 -> cos q_j, 2 -> sin q_j.
+    0 -> 1, 1 -> cos q_j, 2 -> sin q_j.  n : joints; degree : D, the most factors per term.
     """
 
     family = "trig"

@@ -527,6 +527,7 @@ def collinear_blocks(
     default enough rows for 3x the parameter count), scales each column to unit norm and
     compares ranks by SVD with relative tolerance ``rtol``: block B is reported when
     ``rank(Y) == rank(Y without B)``.  ``seed`` is an int or a ``numpy.random.Generator``.
+    regressor : the :class:`DynamicsInformedRegressor` whose blocks are checked.
     Returns block names in theta order (empty list: no block is redundant).
     """
     reg = regressor

@@ -26,8 +26,10 @@ _ORDER = ("M", "C", "D", "K", "G", "coulomb", "offset")
 class FreeCoriolisRegressor(DynamicsInformedRegressor):
     """Linear model with free M (n x n entries) and free C (n x n x n entries), each on the basis.
 
-    Same constructor as `DynamicsInformedRegressor`.  Blocks: "M" (n^2 p_phi, row-major (i, j)
-    then basis), "C" (n^3 p_phi, order (i, j, k) then basis), then D, K, G, coulomb, offset.
+    Same constructor as `DynamicsInformedRegressor`: n joints, the basis (spec or object) and its
+    keyword options as kwargs (damping, stiffness, coulomb, offset, coulomb_width, drop_collinear).
+    Blocks: "M" (n^2 p_phi, row-major (i, j) then basis), "C" (n^3 p_phi, order (i, j, k) then
+    basis), then D, K, G, coulomb, offset.
     """
 
     kind = "dynamics-informed-free-c"

@@ -245,7 +245,9 @@ class PhysicalRegressor:
 
 
 def sum_normal_equations(eqs) -> NormalEquations:
-    """Pool per-joint statistics into one :class:`NormalEquations` (A, b, c add; n = #joints)."""
+    """Pool per-joint statistics into one :class:`NormalEquations` (A, b, c add; n = #joints).
+
+    eqs : iterable of NormalEquations with the same p and N (sample count taken from the first)."""
     eqs = list(eqs)
     A = np.sum([e.A for e in eqs], axis=0)
     b = np.sum([e.b for e in eqs], axis=0)
@@ -353,7 +355,8 @@ def base_parameters(
     are set to zero (round-off; the true coefficients are kinematic lengths and signs).
 
     regressor : a :class:`PhysicalRegressor` (anything with ``robot``, ``p``, ``regressor`` and
-        ``parameter_names``).  seed : int or ``numpy.random.Generator``.
+        ``parameter_names``).  seed : int or ``numpy.random.Generator``.  name_tol : relative
+        threshold below which a coefficient of beta is set to zero.
     Returns a :class:`BaseProjection`.  Raises ModelError for a bad n_states or rtol.
     """
     if isinstance(n_states, bool) or not isinstance(n_states, (int, np.integer)) or n_states < 1:

@@ -3,8 +3,9 @@
 Pinocchio stays the ground truth: :class:`CompiledDynamics` reads the model's kinematic tree,
 joint placements, axes, inertias, armature and gravity, and evaluates with numba the same
 articulated-body algorithm (Featherstone's ABA) and end-effector kinematics.  It exists because
-for a 2-DoF arm each Python-level call (Pinocchio's or numpy's) costs about 1 us, so an RK4 step
-built from them costs 100-150 us while the arithmetic costs under 2 us.  The construction checks
+for a small arm an RK4 step built from Python-level calls (Pinocchio's or numpy's) costs far more in
+call overhead than in arithmetic (validation/closed_loop_robustness.py times both plant engines per step:
+validation/results/closed_loop_robustness.md).  The construction checks
 the kernel against ``pin.aba`` and ``pin.framesForwardKinematics`` on random states and refuses
 (:class:`KernelUnsupported`) a model it cannot reproduce to ``_CHECK_TOL``.
 
