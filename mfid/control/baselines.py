@@ -151,7 +151,7 @@ class AnalyticCTC(_ModelBased):
     kp [1/s^2], kd [1/s] : outer-loop gains (scalars or per axis).  dt : control period [s].
     space : "task" (default) or "joint".  torque_limit, saturation : as in the PID (default "clip").
     null_kp [1/s^2], null_kd [1/s] : null-space posture (n > m); q_null : (n,) posture [rad]
-    (default the first measured q).  pinv_damping : damping rho of ``J^+ = J^T (J J^T + rho^2 I)^-1``.
+    (None, and after ``reset()``: the first measured q).  pinv_damping : damping rho of ``J^+ = J^T (J J^T + rho^2 I)^-1``.
     Raises ControlError for a non-callable reference, an unknown space, dt <= 0 or negative gains.
     """
 
@@ -190,7 +190,9 @@ class SlotineLiAdaptive(_ModelBased):
     robot : true Robot (kinematics and regressor structure; the parameters are adapted).
     reference : t -> (target, velocity, acceleration), task (m,) or joint (n,) per ``space``.
     dt : control period [s] (the Euler step of the adaptation).  torque_limit, saturation : as in
-    the PID (default "clip").  pinv_damping, q_null : as in :class:`AnalyticCTC`.
+    the PID (default "clip").  pinv_damping : as in :class:`AnalyticCTC`.  q_null : accepted for the
+    common interface, but ``reset()`` (run by the constructor) clears it: the posture is the first
+    measured q.
     lam : Lambda [1/s] (scalar).  kd : K_D [N m s/rad] (scalar or (n,)).  gamma : adaptation gain,
     scalar or (p,) diagonal of Gamma (p = 11 n: 10 inertial + 1 viscous per joint).
     theta0 : initial estimate (p,): "zero" (default), "true" (URDF values, for reference) or an

@@ -265,7 +265,7 @@ def make_controller(kind: str, scenario, *, robot, reference=None, x0=None, seed
     truth : the Robot handed to the model-based kinds ("ctc", "adaptive"); default ``robot``.
     reference : override of the scenario reference (default ``scenario.make_reference(x0)``).
     x0 : start end-effector position (m,) [m] for references relative to it.  seed : seed of the
-    model-free kinds' perturbation torques.
+    model-free kinds' torque noise and perturbation phases (unused by "ctc" and "adaptive").
     gains : gain-set name or (kp, ki, kd).  torque_limit : default the scenario's, else the URDF's.
     options : extra keyword arguments for the controller class.
     Raises ControlError for an unknown kind or a bad combination (identity Jacobian with m != n).

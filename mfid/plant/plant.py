@@ -79,8 +79,8 @@ class GroundTruth:
     tau_applied: saturated torque applied during the last step; tau_dist: disturbance at its start;
     qdd: true acceleration at the start of the last step (at the state before it, under
     tau_applied + tau_dist), so that inverse_dynamics(q_prev, qd_prev, qdd) = tau_applied + tau_dist.
-    payload_added: whether the scheduled payload change has happened; history: free-form per-run
-    records of analysis harnesses (empty by default).
+    payload_added: whether the scheduled payload change has happened; history: a dict the plant never
+    writes, free for analysis harnesses (empty by default).
     """
 
     robot: Robot
