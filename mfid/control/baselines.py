@@ -50,13 +50,19 @@ __all__ = ["basic_adaptive_pid", "estimated_jacobian_pid", "AnalyticCTC", "Sloti
 
 
 def basic_adaptive_pid(reference: Callable, kp, kd, ki=0.0, **options) -> TaskSpacePID:
-    """Task-space PID with J = I (tau = F): the paper's basic adaptive PID.  Needs m == n."""
+    """Task-space PID with J = I (tau = F): the paper's basic adaptive PID.  Needs m == n.
+
+    reference, kp, kd, ki : as in :class:`~mfid.control.task_pid.TaskSpacePID`.  options : its other
+    keyword arguments (``perturbation`` defaults to None: no excitation is needed without an estimate)."""
     options.setdefault("perturbation", None)
     return TaskSpacePID(reference, kp, kd, ki, jacobian="identity", **options)
 
 
 def estimated_jacobian_pid(reference: Callable, kp, kd, ki=0.0, *, jacobian="estimate", **options) -> TaskSpacePID:
-    """Task-space PID with tau = J^T F through the online estimate (default windowed LS)."""
+    """Task-space PID with tau = J^T F through the online estimate (default windowed LS).
+
+    reference, kp, kd, ki, jacobian : as in :class:`~mfid.control.task_pid.TaskSpacePID` (``jacobian``
+    default "estimate").  options : its other keyword arguments."""
     return TaskSpacePID(reference, kp, kd, ki, jacobian=jacobian, **options)
 
 
@@ -120,6 +126,17 @@ class _ModelBased:
         u = self.null_kp * (self.q_null - q) - self.null_kd * qd
         return u - Jp.dot(J.dot(u))
 
+    def _tracking(self, meas):
+        """The reference at ``meas.t`` and the tracking error in the controller's space:
+        ``(q, qd, target, vel, acc, e, kin)`` with ``e = target - q`` (joint space, ``kin`` None) or
+        ``e = target - x`` and ``kin = (J, Jdot, J^+)`` from :meth:`_kinematics` (task space)."""
+        q, qd = meas.q, meas.qd
+        target, vel, acc = self.reference(meas.t)
+        if self.space == "joint":
+            return q, qd, target, vel, acc, target - q, None
+        x, J, dJ = self._kinematics(q, qd)
+        return q, qd, target, vel, acc, target - x, (J, dJ, self._pinv(J))
+
     def _saturate(self, tau):
         if self.torque_limit is None or self.saturation is None:
             return tau
@@ -131,8 +148,11 @@ class AnalyticCTC(_ModelBased):
 
     robot : the true :class:`~mfid.robots.Robot` (passed in explicitly by the harness).
     reference : t -> (target, velocity, acceleration), task (m,) or joint (n,) per ``space``.
-    kp [1/s^2], kd [1/s] : outer-loop gains (scalars or per axis).  torque_limit, saturation :
-    as in the PID (default "clip").  null_kp [1/s^2], null_kd [1/s] : null-space posture (n > m).
+    kp [1/s^2], kd [1/s] : outer-loop gains (scalars or per axis).  dt : control period [s].
+    space : "task" (default) or "joint".  torque_limit, saturation : as in the PID (default "clip").
+    null_kp [1/s^2], null_kd [1/s] : null-space posture (n > m); q_null : (n,) posture [rad]
+    (None, and after ``reset()``: the first measured q).  pinv_damping : damping rho of ``J^+ = J^T (J J^T + rho^2 I)^-1``.
+    Raises ControlError for a non-callable reference, an unknown space, dt <= 0 or negative gains.
     """
 
     def __init__(self, robot, reference, kp, kd, *, dt: float, space: str = "task", torque_limit=None,
@@ -151,15 +171,11 @@ class AnalyticCTC(_ModelBased):
 
     def command(self, meas: Measurement) -> np.ndarray:
         """tau = RNEA(q, qd, qdd_ref) + friction(qd), saturated: (n,) [N m]."""
-        q, qd = meas.q, meas.qd
-        target, vel, acc = self.reference(meas.t)
-        if self.space == "joint":
-            e = target - q
+        q, qd, target, vel, acc, e, kin = self._tracking(meas)
+        if kin is None:
             qdd_ref = acc + self.kd * (vel - qd) + self.kp * e
         else:
-            x, J, dJ = self._kinematics(q, qd)
-            e = target - x
-            Jp = self._pinv(J)
+            J, dJ, Jp = kin
             qdd_ref = Jp.dot(acc + self.kd * (vel - J.dot(qd)) + self.kp * e - dJ.dot(qd))
             qdd_ref = qdd_ref + self._null(J, Jp, q, qd)
             self.J = J
@@ -172,11 +188,17 @@ class SlotineLiAdaptive(_ModelBased):
     """Slotine-Li adaptive control with the true regressor structure (module docstring).
 
     robot : true Robot (kinematics and regressor structure; the parameters are adapted).
+    reference : t -> (target, velocity, acceleration), task (m,) or joint (n,) per ``space``.
+    dt : control period [s] (the Euler step of the adaptation).  torque_limit, saturation : as in
+    the PID (default "clip").  pinv_damping : as in :class:`AnalyticCTC`.  q_null : accepted for the
+    common interface, but ``reset()`` (run by the constructor) clears it: the posture is the first
+    measured q.
     lam : Lambda [1/s] (scalar).  kd : K_D [N m s/rad] (scalar or (n,)).  gamma : adaptation gain,
     scalar or (p,) diagonal of Gamma (p = 11 n: 10 inertial + 1 viscous per joint).
     theta0 : initial estimate (p,): "zero" (default), "true" (URDF values, for reference) or an
     array.  null_kp, null_kd : null-space terms of qr_d [1/s] (n > m; acceleration-free posture
     velocity ``N (null_kp (q_null - q))``).  ``theta`` holds the current estimate.
+    Raises ControlError for bad settings (Lambda <= 0, negative gains, a theta0 of the wrong shape).
     """
 
     def __init__(self, robot, reference, *, lam: float, kd, gamma=1.0, dt: float, space: str = "task",
@@ -226,16 +248,12 @@ class SlotineLiAdaptive(_ModelBased):
 
     def command(self, meas: Measurement) -> np.ndarray:
         """tau = Y theta_hat - K_D s; then theta_hat -= Gamma Y^T s dt.  (n,) [N m]."""
-        q, qd = meas.q, meas.qd
-        target, vel, acc = self.reference(meas.t)
-        if self.space == "joint":
-            e = target - q
+        q, qd, target, vel, acc, e, kin = self._tracking(meas)
+        if kin is None:
             qr_d = vel + self.lam * e
             qr_dd = acc + self.lam * (vel - qd)
         else:
-            x, J, dJ = self._kinematics(q, qd)
-            e = target - x
-            Jp = self._pinv(J)
+            J, dJ, Jp = kin
             qr_d = Jp.dot(vel + self.lam * e)
             if self.n > self.m and self.null_kp:
                 if self.q_null is None:
