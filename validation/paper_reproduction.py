@@ -502,7 +502,7 @@ def main(argv=None) -> str:
         f"{steps} closed-loop steps on the plant, no disturbance, same machine: 2 shared cores). 'PID fixed J' is the "
         "task-space PID with J frozen at the start posture (the basic PID's cost where J = I is impossible, m != n). "
         "The RLS update alone is timed on random regressors of the controller's size p "
-        f"({rls_updates} updates, `RecursiveLeastSquares(floor_every="auto")`, lam = 0.98) and the library's `RecursiveLeastSquares` "
+        f"({rls_updates} updates, `RecursiveLeastSquares(floor_every='auto')`, lam = 0.98) and the library's `RecursiveLeastSquares` "
         f"(information floor solved every step, {lib_updates} updates).",
         "",
         markdown_table(cost_header, cost_rows),

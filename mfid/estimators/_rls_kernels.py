@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from mfid._jit import njit  # first: sets numba's cache folder, keyed by the sources of all kernel modules
 
@@ -24,7 +23,7 @@ from mfid.errors import ModelError
 
 #: the two hot loops over P_s also fuse multiply-adds (FMA; no reassociation: every sum keeps its order,
 #: so the downdate stays exactly symmetric)
-njit_fma = numba.njit(cache=True, fastmath={"contract"})
+njit_fma = njit(fastmath={"contract"})
 
 __all__ = [
     "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC",
