@@ -341,28 +341,24 @@ def _json_flag(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _auto_or_count(text: str):
-    if text == "auto":
-        return text
-    try:
-        r = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 'auto' or an integer >= 1, got {text!r}") from None
-    if r < 1:
-        raise argparse.ArgumentTypeError(f"expected 'auto' or an integer >= 1, got {text!r}")
-    return r
+def _auto_or(convert, valid, expected: str):
+    """An argparse type: the text "auto", or ``convert(text)`` when ``valid`` holds (else ``expected`` is said)."""
+    def parse(text: str):
+        if text == "auto":
+            return text
+        try:
+            value = convert(text)
+        except ValueError:
+            value = None
+        if value is None or not valid(value):
+            raise argparse.ArgumentTypeError(f"expected 'auto' or {expected}, got {text!r}")
+        return value
+    return parse
 
 
-def _prior_weight_arg(text: str):
-    if text == "auto":
-        return text
-    try:
-        w = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 'auto' or a number >= 0, got {text!r}") from None
-    if not w >= 0 or w == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected 'auto' or a finite number >= 0, got {text!r}")
-    return w
+#: --decimate, --floor-every: "auto" or a count >= 1; --prior-weight: "auto" or a finite weight >= 0
+_auto_or_count = _auto_or(int, lambda r: r >= 1, "an integer >= 1")
+_prior_weight_arg = _auto_or(float, lambda w: 0 <= w < float("inf"), "a finite number >= 0")
 
 
 def _range_arg(text: str) -> tuple[float, float]:

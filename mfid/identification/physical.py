@@ -43,7 +43,8 @@ from mfid.signals import QDD_CUTOFF_HZ, check_units, prepare, raise_on_unit_issu
 
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
            "anchored_standard_parameters", "mass_bounds_for", "com_regions_for", "reference_role",
-           "COM_BOUND_KINDS", "PRIOR_VALIDATION_FRACTION", "FALLBACK_PRIOR_WEIGHT"]
+           "COM_BOUND_KINDS", "PRIOR_VALIDATION_FRACTION", "FALLBACK_PRIOR_WEIGHT", "fit_record",
+           "with_plausibility"]
 
 #: centre-of-mass bounds: the link's bounding box (h between m lower and m upper) or its ellipsoid (tr(Q J) >= 0)
 COM_BOUND_KINDS = ("box", "ellipsoid")
@@ -290,6 +291,31 @@ def identify_physical(
         "urdf_role": reference_role(ds),
         **notes,
     }
+    base_info = fit_record(info, est, base, physical=physical, prior_weight=prior_weight, prior_note=prior_note,
+                           options=options if physical else None, com_bounds=com_bounds, selection=selection)
+    model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame}, base=base_info,
+                          consistent=physical, info=info)
+    return with_plausibility(model, torque_rmse(model, q, qd, qdd, tau), regions)
+
+
+def fit_record(info: dict, est, base, *, physical: bool, prior_weight, prior_note, options: dict, com_bounds,
+               selection) -> dict:
+    """Add the fit's solver, prior and bounds to ``info`` (physically consistent fits) and return the base block.
+
+    Parameters
+    ----------
+    info : the model's info dict, updated in place.
+    est : the fitted estimator (OLS, WLS or PhysicallyConsistentLeastSquares).
+    base : the base-parameter reduction (:func:`mfid.regressors.base_parameters`).
+    physical : True for the physically consistent fit.
+    prior_weight : the log-det prior weight used (None or 0: none).
+    prior_note : a note on how the weight was chosen, or None.
+    options : the consistent fit's keyword arguments (``mass_bounds``, ``com_regions``); None otherwise.
+    com_bounds : the centre-of-mass bound kind recorded.
+    selection : the held-out weight selection (``select_prior_weight``) or None.
+
+    Returns the model file's ``base`` block: rank, names, indices, K, base parameters, covariance, std.
+    """
     if physical:
         info.update({"solver": est.solver_, "status": est.status_, "solve_time_s": est.solve_time_,
                      "prior_weight": prior_weight,
@@ -300,7 +326,7 @@ def identify_physical(
                                 "com": None if options["com_regions"] is None else com_bounds}})
         if selection is not None:
             info["prior_selection"] = selection.to_dict()
-    base_info = {
+    return {
         "rank": base.rank,
         "names": list(base.names),
         "base_indices": np.asarray(base.base_indices).tolist(),
@@ -310,10 +336,19 @@ def identify_physical(
         "std": np.asarray(est.std_).tolist(),
         "relative_std_percent": np.asarray(est.relative_std_).tolist(),
     }
-    model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame}, base=base_info,
-                          consistent=physical, info=info)
-    model.info["training_rmse"] = torque_rmse(model, q, qd, qdd, tau).tolist()
-    report = plausibility_report(model, regions=regions, reference=f"URDF {info['urdf_role']}")
+
+
+def with_plausibility(model: PhysicalModel, training_rmse, regions) -> PhysicalModel:
+    """Record the training RMSE (n,) [N m] and the plausibility report against the URDF in ``model.info``.
+
+    Parameters
+    ----------
+    model : the identified physical model (its info holds ``urdf_role``).
+    training_rmse : per-joint torque RMSE on the training rows [N m].
+    regions : the links' bounding regions (:func:`mfid.robots.geometry.link_regions`), or None.
+    """
+    model.info["training_rmse"] = np.asarray(training_rmse, dtype=float).tolist()
+    report = plausibility_report(model, regions=regions, reference=f"URDF {model.info['urdf_role']}")
     model.info["plausible"] = report.plausible
     model.info["plausibility"] = report.to_dict()
     return model

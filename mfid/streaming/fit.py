@@ -47,14 +47,15 @@ from mfid.identification.physical import (
     PRIOR_VALIDATION_FRACTION,
     anchored_standard_parameters,
     com_regions_for,
+    fit_record,
     mass_bounds_for,
     reference_role,
+    with_plausibility,
 )
-from mfid.identification.results import BatchDiagnostics, FitInfo, Preprocessing
+from mfid.identification.results import FitInfo, Preprocessing
 from mfid.models import DynamicsInformedModel
 from mfid.models.base import ValidityRegion
 from mfid.models.physical import PhysicalModel
-from mfid.plausibility import plausibility_report
 from mfid.regressors import base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.regressors.physical import sum_normal_equations
@@ -289,26 +290,11 @@ def _physical(job, method, robot, o):
         "dataset": str(job.files[0]) if len(job.files) == 1 else None, "source": meta.get("source"),
         "urdf_role": reference_role(SimpleNamespace(meta=meta)), **_notes(job, results),
     }
-    if physical:
-        info.update({"solver": est.solver_, "status": est.status_, "solve_time_s": est.solve_time_,
-                     "prior_weight": prior_weight,
-                     "prior": ("log-det divergence toward the URDF inertials (a reference)"
-                               + (f"; {prior_note}" if prior_note else "") if prior_weight else prior_note or "none"),
-                     "min_pseudo_inertia_eigenvalue": float(np.min(est.pseudo_inertia_eigenvalues_)),
-                     "bounds": {"mass": None if options["mass_bounds"] is None else options["mass_bounds"].tolist(),
-                                "com": None if options["com_regions"] is None else o["com_bounds"]}})
-        if selection is not None:
-            info["prior_selection"] = selection.to_dict()
-    base_info = {"rank": base.rank, "names": list(base.names), "base_indices": np.asarray(base.base_indices).tolist(),
-                 "K": np.asarray(base.K).tolist(), "base_parameters": np.asarray(est.base_parameters_).tolist(),
-                 "covariance": np.asarray(est.covariance_).tolist(), "std": np.asarray(est.std_).tolist(),
-                 "relative_std_percent": np.asarray(est.relative_std_).tolist()}
+    base_info = fit_record(info, est, base, physical=physical, prior_weight=prior_weight, prior_note=prior_note,
+                           options=options if physical else None, com_bounds=o["com_bounds"], selection=selection)
     model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name,
                           "end_effector": rob.end_effector_frame}, base=base_info, consistent=physical, info=info)
-    model.info["training_rmse"] = np.sqrt(full.rss(pi) / full.N).tolist()
-    report = plausibility_report(model, regions=regions, reference=f"URDF {info['urdf_role']}")
-    model.info["plausible"] = report.plausible
-    model.info["plausibility"] = report.to_dict()
+    with_plausibility(model, np.sqrt(full.rss(pi) / full.N), regions)
     model.info["streaming"] = _streaming_info(job, full.N, time.perf_counter() - t_start)
     return model
 
