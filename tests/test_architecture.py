@@ -32,16 +32,18 @@ def test_identify_is_the_function_after_validate():
 
 
 def test_every_module_imports_alone():
-    """Each module in a fresh interpreter (an import cycle shows up as an ImportError in one of them)."""
-    code = ("import importlib, sys, subprocess\n"
-            "bad = []\n"
-            "for m in sys.argv[1:]:\n"
-            "    r = subprocess.run([sys.executable, '-c', f'import {m}'], capture_output=True, text=True)\n"
-            "    if r.returncode: bad.append((m, r.stderr.strip().splitlines()[-1]))\n"
-            "print(bad); sys.exit(1 if bad else 0)\n")
+    """Each module in a fresh interpreter (an import cycle shows up as an ImportError in one of them);
+    the interpreters run a few at a time (each mostly waits on reading Pinocchio's and numba's files)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def import_alone(m):
+        r = subprocess.run([sys.executable, "-c", f"import {m}"], capture_output=True, text=True, cwd=ROOT)
+        return None if r.returncode == 0 else (m, (r.stderr.strip().splitlines() or [""])[-1])
+
     modules = [m for m in _modules() if m != "mfid.__main__"]  # runs the CLI
-    r = subprocess.run([sys.executable, "-c", code, *modules], capture_output=True, text=True, cwd=ROOT)
-    assert r.returncode == 0, r.stdout + r.stderr
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        bad = [b for b in pool.map(import_alone, modules) if b]
+    assert not bad, bad
 
 
 def _top_level_imports(path: Path, module: str) -> set[str]:

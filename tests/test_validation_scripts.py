@@ -208,7 +208,8 @@ def test_every_script_takes_the_common_arguments():
     where the shared data is read; --bogus is refused (exit 2) instead of running the benchmark."""
     for name in SCRIPTS:
         parser_text = (VALIDATION_DIR / f"{name}.py").read_text()
-        assert "add_output_arguments(parser" in parser_text and "parse_args(parser, argv)" in parser_text, name
+        shared_flags = "add_output_arguments(parser" in parser_text and "parse_args(parser, argv)" in parser_text
+        assert shared_flags or "bench_main(argv" in parser_text, name  # _bench.bench_main uses the same two
     r = _cli("delan_2link.py", "--bogus")
     assert r.returncode == 2 and "unrecognized arguments: --bogus" in r.stderr
 

@@ -201,15 +201,3 @@ def footer(script: str, quick: bool, t0: float) -> str:
     """The closing line of a result file: run time since t0 (perf_counter) and the command to reproduce it."""
     return (f"Run time {time.perf_counter() - t0:.0f} s. Reproduce: `python validation/{script}.py"
             f"{' --quick' if quick else ''}`.")
-
-
-def emit(text: str, path: Path, write: bool) -> int:
-    """Print a script's report; with ``write`` (the script's --write flag) also replace ``path`` atomically
-    (:func:`mfid.io.files.staged_write`).  Returns 0 (the script's exit status)."""
-    from mfid.io.files import staged_write
-
-    print(text)
-    if write:
-        with staged_write(path) as (tmp,):
-            Path(tmp).write_text(text)
-    return 0

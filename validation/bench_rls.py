@@ -39,7 +39,7 @@ from mfid.estimators import RecursiveLeastSquares, exponentially_weighted_lstsq
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.signals import accelerations
 
-from _bench import bench_main, data_dir  # noqa: E402  (validation/ helper, the script's folder)
+from _bench import bench_main  # noqa: E402  (validation/ helper, the script's folder)
 
 LOG = "panda_gaz2019_exciting.csv.gz"
 QDD_CUTOFF_HZ = 10.0  # identification's qdd low-pass

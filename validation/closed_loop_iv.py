@@ -19,10 +19,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
-from _common import emit, footer
+from _common import add_output_arguments, footer, output_name, parse_args, write_result
 import pinocchio as pin
 
 from mfid.estimators import OrdinaryLeastSquares
@@ -34,7 +33,6 @@ from mfid.signals import accelerations
 from mfid.simulation import NOISY_MFCTC_OPTIONS, run_scenario
 from mfid.simulation.excite import excite_task_scenario
 
-RESULTS = Path(__file__).parent / "results" / "closed_loop_iv.md"
 ITERATIONS = 2
 NOISE = Noise(q=1e-4, qd=1e-2, tau=0.0, x=1e-4)
 QDD_CUTOFF_HZ = 20.0
@@ -88,10 +86,9 @@ def one_seed(sc, reg, base, seed: int, dt: float):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="2 seeds of 6 s")
-    ap.add_argument("--write", action="store_true", help=f"rewrite {RESULTS.name}")
-    args = ap.parse_args(argv)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_output_arguments(parser)
+    args = parse_args(parser, argv)
     seeds, duration = (range(2), 6.0) if args.quick else (range(6), 10.0)
     t0 = time.perf_counter()
     rob = load_robot("planar2")
@@ -120,7 +117,10 @@ def main(argv=None) -> int:
         lines.append(f"| {name} | {e.mean():.4f} | {e.std(ddof=1) if e.size > 1 else float('nan'):.4f} | "
                      f"{np.linalg.norm(v.mean(axis=0)) / np.linalg.norm(beta_true):.4f} | {ratio:.2f} |")
     lines += ["", footer("closed_loop_iv", args.quick, t0)]
-    return emit("\n".join(lines) + "\n", RESULTS, args.write)
+    text = "\n".join(lines) + "\n"
+    print(text)
+    write_result(output_name("closed_loop_iv", args.quick), text, args.out)
+    return 0
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ from mfid.regressors import DynamicsInformedRegressor  # noqa: E402
 from mfid.robots import load_robot, planar2_urdf  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "validation"))
-from _common import markdown_table, write_result  # noqa: E402
+from _common import add_output_arguments, markdown_table, output_name, parse_args, write_result  # noqa: E402
 
 DT = 1e-3  # s, sample time of the generated logs
 CLI_TIMEOUT = 120  # s, a case taking longer is not handled
@@ -550,15 +550,17 @@ def table(rows: list[dict]) -> str:
 
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--write", action="store_true", help="write validation/results/hostile_inputs.md")
+    add_output_arguments(parser)
     parser.add_argument("--only", help="comma list of classes (first word: numba, dataset, units, model, output, "
                                        "URDF, signals)")
-    args = parser.parse_args(argv)
-    rows = run(set(args.only.split(",")) if args.only else None)
+    args = parse_args(parser, argv)
+    only = set(args.only.split(",")) if args.only else None
+    if args.quick and only is None:
+        only = {"dataset", "model"}  # the library-side classes: seconds, no CLI processes
+    rows = run(only)
     text = table(rows)
     print(text)
-    if args.write:
-        write_result("hostile_inputs", text)
+    write_result(output_name("hostile_inputs", args.quick), text, args.out)
     return text
 
 

@@ -18,10 +18,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
-from _common import emit, footer
+from _common import add_output_arguments, footer, output_name, parse_args, write_result
 
 import mfid
 from mfid.best_in_class import parameter_error
@@ -29,7 +28,6 @@ from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.signals import prepare
 from mfid.simulation import collect
 
-RESULTS = Path(__file__).parent / "results" / "mfctc_identification.md"
 NOISE = dict(noise_q=1e-5, noise_qd=1e-4, noise_tau=0.01)
 #: kinematics-free basis per robot (trig:2 represents planar2 exactly)
 BASIS = {"planar2": "trig:2", "ur5": "linear", "panda": "linear"}
@@ -60,10 +58,9 @@ def logs(name: str, duration: float):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="planar2 only, 10 s logs")
-    ap.add_argument("--write", action="store_true", help=f"rewrite {RESULTS.name}")
-    args = ap.parse_args(argv)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_output_arguments(parser)
+    args = parse_args(parser, argv)
     robots, duration = (("planar2",), 10.0) if args.quick else (("planar2", "ur5", "panda"), 30.0)
     t0 = time.perf_counter()
     out = [f"# Identification from MF-CTC excite-task logs vs joint-PID excitation logs ({duration:g} s each)", "",
@@ -106,7 +103,10 @@ def main(argv=None) -> int:
             "| robot | method | test log | ratio | within 2x |", "|---|---|---|---|---|"]
     out += [f"| {r} | {m} | {t} | {x:.3g} | {'yes' if x <= 2 else 'no'} |" for r, m, t, x in verdicts]
     out += ["", footer("mfctc_identification", args.quick, t0)]
-    return emit("\n".join(out) + "\n", RESULTS, args.write)
+    text = "\n".join(out) + "\n"
+    print(text)
+    write_result(output_name("mfctc_identification", args.quick), text, args.out)
+    return 0
 
 
 if __name__ == "__main__":

@@ -38,7 +38,8 @@ import mfid
 from mfid.io import Dataset
 from mfid.io.files import staged_write
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from _common import add_output_arguments, parse_args  # noqa: E402  (validation/ helper, the script's folder)
+
 ROOT = Path(__file__).resolve().parents[1]
 DT = 1e-3
 NOISE_TAU = 0.05  # N m
@@ -209,17 +210,16 @@ def _executors_only(args, markdown_table, lines) -> Path:
 
 
 def main(argv=None) -> Path:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="a few small files (smoke test)")
-    ap.add_argument("--files", type=int, default=100)
-    ap.add_argument("--samples", type=int, default=100_000)
-    ap.add_argument("--memory-files", type=int, default=10, help="files of the in-memory reference fit")
-    ap.add_argument("--speedup-files", type=int, default=8, help="files of the workers=1 / 2 comparison")
-    ap.add_argument("--out", type=Path, default=RESULTS)
-    ap.add_argument("--executors-only", action="store_true",
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_output_arguments(parser)  # --quick (a few small files), --write, --out
+    parser.add_argument("--files", type=int, default=100)
+    parser.add_argument("--samples", type=int, default=100_000)
+    parser.add_argument("--memory-files", type=int, default=10, help="files of the in-memory reference fit")
+    parser.add_argument("--speedup-files", type=int, default=8, help="files of the workers=1 / 2 comparison")
+    parser.add_argument("--executors-only", action="store_true",
                     help="only workers=1 against workers=2 on --speedup-files files (re-measure when the load is lower)")
-    ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
-    args = ap.parse_args(argv)
+    parser.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
+    args = parse_args(parser, argv)
     if args.child:
         print(json.dumps(_child(args.child)))
         return None
