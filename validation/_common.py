@@ -53,6 +53,12 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
+def publish(name: str, text: str, args) -> Path:
+    """Print a script's report and write it as <name>.md (or <name>_quick.md for --quick) in ``args.out``."""
+    print(text)
+    return write_result(output_name(name, args.quick), text, args.out)
+
+
 def write_result(name: str, text: str, folder=None) -> Path:
     """Write validation/results/<name>.md (or <folder>/<name>.md) and return its path."""
     folder = RESULTS if folder is None else Path(folder)

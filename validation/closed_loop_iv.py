@@ -21,7 +21,7 @@ import sys
 import time
 
 import numpy as np
-from _common import add_output_arguments, footer, output_name, parse_args, write_result
+from _common import add_output_arguments, footer, parse_args, publish
 import pinocchio as pin
 
 from mfid.estimators import OrdinaryLeastSquares
@@ -117,9 +117,7 @@ def main(argv=None) -> int:
         lines.append(f"| {name} | {e.mean():.4f} | {e.std(ddof=1) if e.size > 1 else float('nan'):.4f} | "
                      f"{np.linalg.norm(v.mean(axis=0)) / np.linalg.norm(beta_true):.4f} | {ratio:.2f} |")
     lines += ["", footer("closed_loop_iv", args.quick, t0)]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    write_result(output_name("closed_loop_iv", args.quick), text, args.out)
+    publish("closed_loop_iv", "\n".join(lines) + "\n", args)
     return 0
 
 

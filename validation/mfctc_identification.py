@@ -20,7 +20,7 @@ import sys
 import time
 
 import numpy as np
-from _common import add_output_arguments, footer, output_name, parse_args, write_result
+from _common import add_output_arguments, footer, parse_args, publish
 
 import mfid
 from mfid.best_in_class import parameter_error
@@ -103,9 +103,7 @@ def main(argv=None) -> int:
             "| robot | method | test log | ratio | within 2x |", "|---|---|---|---|---|"]
     out += [f"| {r} | {m} | {t} | {x:.3g} | {'yes' if x <= 2 else 'no'} |" for r, m, t, x in verdicts]
     out += ["", footer("mfctc_identification", args.quick, t0)]
-    text = "\n".join(out) + "\n"
-    print(text)
-    write_result(output_name("mfctc_identification", args.quick), text, args.out)
+    publish("mfctc_identification", "\n".join(out) + "\n", args)
     return 0
 
 

@@ -21,8 +21,6 @@ from mfid.identification.kinematics_free import KINEMATICS_FREE_METHODS, identif
 from mfid.identification.physical import PHYSICAL_METHODS, identify_physical
 from mfid.identification.results import FitInfo
 from mfid.io import Dataset
-from mfid.io.units_check import check_units, raise_on_unit_findings
-from mfid.robots import Robot
 
 __all__ = ["identify", "Method", "METHODS", "method_names", "FitInfo", "identify_kinematics_free",
            "identify_physical"]
@@ -83,8 +81,8 @@ def identify(ds: Dataset, method: str = "rls", **options):
         ``"physical"`` (with ``robot=``, see :func:`~mfid.identification.physical.identify_physical`).
     options : keyword arguments of that pipeline; unknown ones raise TypeError.
 
-    Units are checked first for every method (:func:`mfid.io.units_check.check_units`: degrees, deg/s,
-    wrong time or torque scales are a DatasetError).
+    Every pipeline checks units first (:func:`mfid.io.units_check.check_units`: degrees, deg/s, wrong
+    time or torque scales are a DatasetError).
 
     Raises MfidError for an unknown method, DatasetError for unusable data, ExcitationError for unexcited
     data, SolverError when a solver fails.
@@ -92,8 +90,4 @@ def identify(ds: Dataset, method: str = "rls", **options):
     entry = METHODS.get(method)
     if entry is None:
         raise MfidError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
-    if options.get("check_units_against_limits", True):
-        robot = options.get("robot")
-        raise_on_unit_findings(check_units(ds, robot if isinstance(robot, Robot) else None),
-                               str(ds.path or "dataset"))
     return entry.pipeline(ds, method, **options)

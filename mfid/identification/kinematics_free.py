@@ -24,6 +24,7 @@ from mfid.evaluation import torque_rmse
 from mfid.identification.results import BatchDiagnostics, FitInfo, Preprocessing, RLSDiagnostics
 from mfid.io import Dataset
 from mfid.models import DynamicsInformedModel, ValidityRegion
+from mfid.io.units_check import check_units, raise_on_unit_findings
 from mfid.models.budget import check_parameter_budget, parameter_count
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
@@ -143,7 +144,9 @@ def identify_kinematics_free(
     allow_large : lift the cap on the parameter count (:func:`mfid.models.budget.check_parameter_budget`:
         a p x p matrix beyond min(1 GiB, RAM / 4) is refused before anything is allocated).
 
-    Raises DatasetError for unusable data, ExcitationError for unexcited data, ModelError for a parameter
+    Units are checked first (:func:`mfid.io.units_check.check_units`).
+
+    Raises DatasetError for unusable data or wrong units, ExcitationError for unexcited data, ModelError for a parameter
     count beyond the memory cap, SolverError.
     """
     if method not in KINEMATICS_FREE_METHODS:
@@ -153,6 +156,7 @@ def identify_kinematics_free(
         parameter_count(ds.n, basis, variant="free-c" if method == "batch-free-c" else "christoffel",
                         damping=damping, stiffness=stiffness, coulomb=coulomb, offset=offset),
         what=f"{method} with basis {basis} on {ds.n} joints", allow_large=allow_large)
+    raise_on_unit_findings(check_units(ds), str(ds.path or "dataset"))
     q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     n = q.shape[1]
     reg = _regressor_for(method, n, basis, damping, stiffness, coulomb, offset)

@@ -39,7 +39,8 @@ from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.robots import Robot, load_robot
 from mfid.robots.geometry import link_regions
-from mfid.signals import QDD_CUTOFF_HZ, check_units, prepare, raise_on_unit_issues
+from mfid.io.units_check import check_units, raise_on_unit_findings
+from mfid.signals import QDD_CUTOFF_HZ, prepare
 
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
            "anchored_standard_parameters", "mass_bounds_for", "com_regions_for", "reference_role",
@@ -233,7 +234,7 @@ def identify_physical(
         prior_weight = check_prior_weight(prior_weight)
     q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
-        raise_on_unit_issues(check_units(q, qd, tau, None, rob.effort_limit), str(ds.path or "dataset"))
+        raise_on_unit_findings(check_units(ds, rob), str(ds.path or "dataset"))
     t0 = time.perf_counter()
     reg = physical_regressor_for(rob, friction)
     reference = reg.true_parameters()
