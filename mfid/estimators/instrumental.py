@@ -1,4 +1,5 @@
-"""Instrumental-variable least squares (IDIM-IV; Janot, Vandanjon, Gautier 2014).
+"""Instrumental-variable least squares (IDIM-IV; Janot, Vandanjon, Gautier 2014) and the sandwich
+covariance shared with DIDIM (:mod:`mfid.estimators.didim`).
 
 In closed loop the measurement noise enters the torques through the controller and the regressor
 through the noisy q, qd, qdd, so ordinary least squares on ``tau = W theta + e`` is biased
@@ -7,11 +8,25 @@ instrument matrix ``Z`` built from noise-free simulated states: ``Z = W(q_s, qd_
 ``(q_s, qd_s, qdd_s)`` come from simulating the previous estimate's model along the same reference
 with the same controller; the estimate and the simulation are iterated.
 
-Estimate and covariance (``Z`` and ``W`` (r, p), ``tau`` (r,), r stacked rows)::
+Estimate (``Z`` and ``W`` (r, p), ``tau`` (r,), r = N n stacked rows, time-major: row ``k n + j`` is
+joint j at sample k)::
 
-    theta_IV = (Z^T W)^-1 Z^T tau
-    sigma^2  = ||tau - W theta_IV||^2 / (r - p)
-    Cov      = sigma^2 (Z^T W)^-1 (Z^T Z) (W^T Z)^-1
+    theta_IV = (Z^T W)^-1 Z^T tau,      e = tau - W theta_IV
+
+Covariance (the sandwich ``A^-1 S A^-T`` with ``A = Z^T W`` and ``S`` the covariance of the score
+``Z^T e = sum_k g_k``, ``g_k = sum_j Z_kj^T e_kj`` (p,))::
+
+    "white":   S = sigma^2 Z^T Z,  sigma^2 = ||e||^2 / (r - p)       (the textbook formula)
+    "joint":   S = sum_j sigma_j^2 Z_j^T Z_j                       (per-joint variances)
+    "window":  S = N / (N - b + 1) / b  sum_k G_k G_k^T,  G_k = g_k + ... + g_(k+b-1)
+
+"window" (overlapping batch means, about the Bartlett-kernel long-run covariance with b lags) is the
+one that holds on filtered logs: the equation error of a log whose qdd was differentiated through a
+low-pass filter is coloured noise concentrated near the cutoff, while the instruments are smooth
+(the excitation band), so ``Z^T e`` is much smaller than the white formulas assume (they are then
+pessimistic by an order of magnitude); with b spanning the error's correlation time (a few
+1 / cutoff) the sandwich sees the actual spectrum.  With b = 1 it is the heteroscedasticity-robust
+(White) sandwich.
 
 Arrays in, parameters out: building Z (simulation, regressor) is the caller's job.
 """
@@ -22,7 +37,70 @@ import numpy as np
 
 from mfid.errors import DatasetError, ExcitationError
 
-__all__ = ["InstrumentalVariables"]
+__all__ = ["InstrumentalVariables", "COVARIANCE_KINDS", "score_covariance", "sandwich"]
+
+#: the covariance formulas of :class:`InstrumentalVariables` and DIDIM (module docstring)
+COVARIANCE_KINDS = ("white", "joint", "window")
+
+
+def score_covariance(G, window: int) -> np.ndarray:
+    """Long-run covariance ``S`` (p, p) of the sum of a score series by overlapping batch means.
+
+    Parameters
+    ----------
+    G : (N, p) per-sample scores g_k (for IV ``g_k = sum_j Z_kj^T e_kj``), time-ordered.
+    window : batch length b in samples (1 <= b <= N / 2); b = 1 gives ``sum_k g_k g_k^T``.
+
+    Returns ``N / (N - b + 1) / b * sum_k G_k G_k^T`` with ``G_k`` the sum of b consecutive scores,
+    centred on the mean score (the estimate of Var(sum_k g_k) for a stationary series whose correlation
+    dies out within b samples).  Raises DatasetError for a window outside 1..N/2.
+    """
+    G = np.asarray(G, dtype=float)
+    N = G.shape[0]
+    b = int(window)
+    if not 1 <= b <= max(N // 2, 1):
+        raise DatasetError(f"covariance window {window!r} must be an integer in 1..{N // 2} (half the {N} samples)")
+    G = G - G.mean(axis=0)
+    if b == 1:
+        return G.T @ G
+    C = np.vstack([np.zeros((1, G.shape[1])), np.cumsum(G, axis=0)])
+    B = C[b:] - C[:-b]  # (N - b + 1, p) sums over the windows
+    return (N / (N - b + 1) / b) * (B.T @ B)
+
+
+def sandwich(A, Z, e, joints: int, kind: str, window: int = 1, dof: int = 0) -> np.ndarray:
+    """Covariance ``A^-1 S A^-T`` (p, p) of an estimate solving ``Z^T (tau - ...) = 0`` (module docstring).
+
+    Parameters
+    ----------
+    A : (p, p) the linearised normal matrix (``Z^T W`` for IV, ``J^T J`` for Gauss-Newton).
+    Z : (r, p) instruments (or the Jacobian), rows time-major with ``joints`` rows per sample.
+    e : (r,) residuals [N m].
+    joints : rows per sample n.
+    kind : one of ``COVARIANCE_KINDS``.
+    window : batch length b in samples for ``"window"``.
+    dof : parameters p subtracted from the row count in the variance estimates of "white" and "joint".
+
+    Raises DatasetError for an unknown kind or rows not a multiple of ``joints``.
+    """
+    if kind not in COVARIANCE_KINDS:
+        raise DatasetError(f"unknown covariance {kind!r}: expected one of {', '.join(COVARIANCE_KINDS)}")
+    r, p = Z.shape
+    if joints < 1 or r % joints:
+        raise DatasetError(f"{r} rows are not a whole number of samples of {joints} joints")
+    N = r // joints
+    if kind == "white":
+        S = float(e @ e) / max(r - dof, 1) * (Z.T @ Z)
+    elif kind == "joint":
+        Zj, ej = Z.reshape(N, joints, p), e.reshape(N, joints)
+        s2 = np.sum(ej**2, axis=0) / max(N - dof / joints, 1)
+        S = np.einsum("j,kja,kjb->ab", s2, Zj, Zj, optimize=True)
+    else:
+        G = np.einsum("kja,kj->ka", Z.reshape(N, joints, p), e.reshape(N, joints), optimize=True)
+        S = score_covariance(G, window)
+    Ainv = np.linalg.inv(A)
+    cov = Ainv @ S @ Ainv.T
+    return 0.5 * (cov + cov.T)
 
 
 class InstrumentalVariables:
@@ -31,18 +109,31 @@ class InstrumentalVariables:
     Parameters
     ----------
     max_condition : largest accepted condition number of ``Z^T W`` (else ExcitationError).
+    covariance : one of ``COVARIANCE_KINDS`` (module docstring); default ``"white"`` (the textbook formula;
+        the pipelines use ``"window"``, the honest one on filtered logs).
+    window : batch length b [samples] of the ``"window"`` covariance (a few times the correlation time
+        of the equation error: about 4 / (cutoff [Hz] * dt [s]) on a log whose qdd was filtered).
 
-    Fitted attributes: ``theta_`` (p,), ``covariance_`` (p, p), ``sigma_`` (residual std, unit of tau),
-    ``condition_`` (cond(Z^T W)), ``residual_rms_``.
+    Fitted attributes: ``theta_`` (p,) (also ``base_parameters_``), ``covariance_`` (p, p), ``std_`` (p,),
+    ``relative_std_`` (p,) [%], ``sigma_`` (n,) per-joint residual std [N m], ``condition_`` (cond(Z^T W)),
+    ``residual_rms_`` (n,) [N m].
     """
 
-    def __init__(self, *, max_condition: float = 1e12):
+    def __init__(self, *, max_condition: float = 1e12, covariance: str = "white", window: int = 100):
         if not (np.isfinite(max_condition) and max_condition > 1):
             raise ValueError(f"max_condition must be a finite number > 1, got {max_condition!r}")
+        if covariance not in COVARIANCE_KINDS:
+            raise ValueError(f"covariance must be one of {', '.join(COVARIANCE_KINDS)}, got {covariance!r}")
+        if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
+            raise ValueError(f"window must be an integer >= 1 (samples), got {window!r}")
         self.max_condition = float(max_condition)
+        self.covariance, self.window = covariance, int(window)
 
-    def fit(self, W, tau, Z) -> "InstrumentalVariables":
-        """Fit on observation matrix W (r, p), torques tau (r,) and instruments Z (r, p).
+    def fit(self, W, tau, Z, *, joints: int = 1) -> "InstrumentalVariables":
+        """Fit on observation matrix W (r, p), torques tau (r,) [N m] and instruments Z (r, p).
+
+        joints : rows per sample n (rows time-major: row ``k n + j`` is joint j of sample k); used by the
+        per-joint and windowed covariances (with 1, every row is its own sample).
 
         Raises DatasetError for mismatched shapes or non-finite values, ExcitationError when
         ``Z^T W`` is singular or worse conditioned than ``max_condition``.
@@ -63,10 +154,27 @@ class InstrumentalVariables:
                                   "the instruments do not excite every parameter (use base parameters)")
         theta = np.linalg.solve(A, Z.T @ tau)
         res = tau - W @ theta
-        sigma2 = float(res @ res) / (r - p)
-        Ainv = np.linalg.inv(A)
-        cov = sigma2 * Ainv @ (Z.T @ Z) @ Ainv.T
-        self.theta_, self.covariance_ = theta, 0.5 * (cov + cov.T)
-        self.sigma_, self.condition_ = float(np.sqrt(sigma2)), cond
-        self.residual_rms_ = float(np.sqrt(np.mean(res**2)))
+        window = min(self.window, max(r // joints // 2, 1))
+        cov = sandwich(A, Z, res, joints, self.covariance, window, dof=p)
+        set_fit_attributes(self, theta, cov, res, joints)
+        self.condition_ = cond
         return self
+
+
+def set_fit_attributes(est, theta: np.ndarray, cov: np.ndarray, res: np.ndarray, joints: int) -> None:
+    """Set the fitted attributes shared by the IV and DIDIM estimators (their docstrings) on ``est``.
+
+    Parameters
+    ----------
+    est : the estimator.
+    theta : (p,) estimate.  cov : (p, p) its covariance.  res : (r,) residuals [N m].
+    joints : rows per sample n.
+    """
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    ej = res.reshape(-1, joints)
+    est.theta_ = est.base_parameters_ = theta
+    est.covariance_, est.std_ = cov, std
+    with np.errstate(divide="ignore"):
+        est.relative_std_ = 100.0 * std / np.abs(theta)
+    est.residual_rms_ = np.sqrt(np.mean(ej**2, axis=0))
+    est.sigma_ = np.sqrt(np.sum(ej**2, axis=0) / max(ej.shape[0] - theta.size / joints, 1))

@@ -17,13 +17,14 @@ from dataclasses import dataclass
 from typing import Callable
 
 from mfid.errors import MfidError
+from mfid.identification.closed_loop import CLOSED_LOOP_METHODS, identify_closed_loop
 from mfid.identification.kinematics_free import KINEMATICS_FREE_METHODS, identify_kinematics_free
 from mfid.identification.physical import PHYSICAL_METHODS, identify_physical
 from mfid.identification.results import FitInfo
 from mfid.io import Dataset
 
 __all__ = ["identify", "Method", "METHODS", "method_names", "FitInfo", "identify_kinematics_free",
-           "identify_physical"]
+           "identify_physical", "identify_closed_loop"]
 
 
 @dataclass(frozen=True)
@@ -51,12 +52,15 @@ _DESCRIPTIONS = {
     "ols": "base parameters by ordinary least squares on Pinocchio's regressor plus friction",
     "wls": "base parameters by Gautier's weighted least squares (covariance = Cramer-Rao bound)",
     "physical": "standard parameters under per-link pseudo-inertia LMIs, optional log-det prior to the URDF",
+    "iv": "IDIM-IV: instruments from the closed-loop replay of the log's experiment on the model (noisy positions)",
+    "didim": "DIDIM: Gauss-Newton on the torque error of the closed-loop replay of the log's experiment",
 }
 
 #: name -> Method, kinematics-free methods first
 METHODS = {
     **{m: Method(m, identify_kinematics_free, _DESCRIPTIONS[m], False) for m in KINEMATICS_FREE_METHODS},
     **{m: Method(m, identify_physical, _DESCRIPTIONS[m], True) for m in PHYSICAL_METHODS},
+    **{m: Method(m, identify_closed_loop, _DESCRIPTIONS[m], True) for m in CLOSED_LOOP_METHODS},
 }
 
 

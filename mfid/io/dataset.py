@@ -42,11 +42,18 @@ __all__ = [
     "TAU_HOLD_META",
     "SUFFIXES",
     "MIN_FILE_ROWS",
+    "DERIVE_META",
+    "DERIVE_VALUES",
     "Dataset",
     "read_dataset",
     "validate_frame",
     "sidecar_path",
 ]
+
+#: metadata key of a log whose velocities are to be derived from q (``read_dataset(path, derive="q")``)
+DERIVE_META = "derive"
+#: the derivations :func:`read_dataset` and the preprocessing (``mfid.signals.preprocess``) know
+DERIVE_VALUES = ("q",)
 
 #: fewest rows a dataset file may hold (a one-row file is not a log: no step, no derivative)
 MIN_FILE_ROWS = 2
@@ -321,11 +328,18 @@ class Dataset:
         return path
 
 
-def read_dataset(path: str | os.PathLike) -> Dataset:
+def read_dataset(path: str | os.PathLike, *, derive: str | None = None) -> Dataset:
     """Read and validate a dataset file (``.csv``, ``.csv.gz`` or ``.parquet``).
 
     Metadata comes from the Parquet key ``mfid`` or the CSV sidecar
     ``<file>.meta.json``; ``{}`` when there is none.
+
+    derive : None (default: qd_1..qd_n are required) or ``"q"``, chosen explicitly for a position-only
+    log: the file needs q and tau only; the metadata key ``derive`` is set to ``"q"``, so that
+    identification and validation derive qd and qdd from q through the zero-phase filter
+    (:func:`mfid.signals.preprocess.prepare_rows`), and a file without qd columns gets placeholder
+    columns qd_i = central differences of the raw q (per run; needs t or the metadata dt), said in the
+    metadata key ``qd``.
 
     Raises
     ------
@@ -335,7 +349,12 @@ def read_dataset(path: str | os.PathLike) -> Dataset:
         (:func:`mfid.io.schema.check_meta`); the message names the file.
     """
     path = Path(path)
+    if derive is not None and derive not in DERIVE_VALUES:
+        raise DatasetError(f"{path}: derive must be None or one of {', '.join(map(repr, DERIVE_VALUES))} "
+                           f"(qd and qdd from q), got {derive!r}")
     frame, meta = read_table(path)
+    if derive is not None:
+        frame, meta = _position_only(frame, meta, str(path))
     ds = Dataset(frame, meta, path=path)
     if ds.N < MIN_FILE_ROWS:
         raise DatasetError(
@@ -343,3 +362,38 @@ def read_dataset(path: str | os.PathLike) -> Dataset:
             f"(identification needs many more): record a longer log"
         )
     return ds
+
+
+def _position_only(frame: pd.DataFrame, meta: Mapping[str, Any] | None, source: str):
+    """(frame, meta) of a log read with ``derive="q"``: metadata ``derive = "q"``; placeholder qd columns
+    (central differences of the raw q, run by run) when the file has none.  Raises DatasetError when
+    there are no q columns, or no qd columns and neither t nor a metadata dt."""
+    meta = dict(meta or {})
+    meta[DERIVE_META] = "q"
+    columns = [str(c) for c in frame.columns]
+    q_cols = sorted(((int(m[2]), c) for c in columns if (m := BLOCK_RE.match(c)) and m[1] == "q"))
+    if any((m := BLOCK_RE.match(c)) and m[1] == "qd" for c in columns) or not q_cols:
+        return frame, meta  # qd present (kept, not used), or no q: the schema check names what is missing
+    q = np.column_stack([to_float(frame[c], c, source) for _, c in q_cols])
+    if "t" in columns:
+        t = to_float(frame["t"], "t", source)
+        steps = np.diff(t)
+        steps = steps[steps > 0]
+        step = float(np.median(steps)) if steps.size else None
+    else:
+        step = meta.get("dt")
+    if not isinstance(step, (int, float)) or isinstance(step, bool) or not step > 0:
+        raise DatasetError(f"{source}: a position-only log (derive='q') needs time stamps t or the metadata dt to "
+                           "derive qd from q: add a t column or a dt to the metadata")
+    starts = [0, len(frame)]
+    if SEGMENT_COLUMN in frame.columns:
+        label = frame[SEGMENT_COLUMN]
+        starts = sorted({0, len(frame), *np.flatnonzero(label.ne(label.shift()).to_numpy()).tolist()})
+    qd = np.zeros_like(q)
+    for a, b in zip(starts[:-1], starts[1:]):
+        if b - a >= 2:
+            qd[a:b] = np.gradient(q[a:b], float(step), axis=0)
+    frame = frame.assign(**{f"qd_{j}": qd[:, i] for i, (j, _) in enumerate(q_cols)})
+    meta["qd"] = ("placeholder: central differences of the raw q (derive='q': identification derives qd and qdd "
+                  "from the filtered q)")
+    return frame, meta

@@ -5,7 +5,10 @@ validation use out.
   ``QDD_CUTOFF_HZ`` (the one default cutoff of the toolkit), edge transients trimmed;
 - the zero-order-hold alignment of held torques with central-difference accelerations
   (:func:`align_zero_order_hold`);
-- parallel filtering and decimation (Gautier), :func:`decimation_factor`.
+- parallel filtering and decimation (Gautier), :func:`decimation_factor`;
+- position-only logs (``derive="q"``, asked for explicitly, or a dataset read with
+  ``read_dataset(path, derive="q")``): q through the same zero-phase Butterworth at the cutoff, qd and
+  qdd its central differences (:func:`derive_from_positions`).
 
 Runs labelled by a ``trajectory`` column are processed one by one (no filter or difference crosses a
 label change).
@@ -16,11 +19,12 @@ from __future__ import annotations
 import numpy as np
 
 from mfid.errors import DatasetError, MfidError
-from mfid.io.dataset import TAU_HOLD_META, Dataset
-from mfid.signals.filters import accelerations, lowpass
+from mfid.io.dataset import DERIVE_META, DERIVE_VALUES, TAU_HOLD_META, Dataset
+from mfid.signals.filters import accelerations, differentiate, lowpass
 
 __all__ = ["QDD_CUTOFF_HZ", "TRIM_TIME_CONSTANTS", "DECIMATION_BANDWIDTHS", "prepare", "prepare_rows",
-           "decimation_factor", "align_zero_order_hold", "sample_time"]
+           "decimation_factor", "align_zero_order_hold", "sample_time", "derive_from_positions", "DERIVE_VALUES",
+           "derive_setting"]
 
 #: default low-pass cutoff for accelerations of logs without qdd, and of parallel filtering [Hz]
 QDD_CUTOFF_HZ = 10.0
@@ -52,6 +56,45 @@ def sample_time(ds: Dataset, dt: float | None = None) -> tuple[np.ndarray | None
     return None, None if dt is None else float(dt)
 
 
+def derive_setting(ds: Dataset, derive=None) -> str | None:
+    """The derivation asked for: ``derive`` if given, else the dataset's metadata ``derive`` (set by
+    ``read_dataset(path, derive="q")`` for a position-only file), else None.
+
+    Parameters
+    ----------
+    ds : the dataset.
+    derive : None or one of ``DERIVE_VALUES`` (``"q"``).
+
+    Raises DatasetError for another value.
+    """
+    if derive is None:
+        derive = ds.meta.get(DERIVE_META)
+    if derive is not None and derive not in DERIVE_VALUES:
+        raise DatasetError(f"derive must be None or one of {', '.join(map(repr, DERIVE_VALUES))} (qd and qdd "
+                           f"from q), got {derive!r}")
+    return derive
+
+
+def derive_from_positions(q, spacing, cutoff_hz: float):
+    """(q_f, qd, qdd, description) from positions alone.
+
+    Parameters
+    ----------
+    q : positions (N, n) [rad] of one run.
+    spacing : time stamps (N,) [s] or the constant step [s].
+    cutoff_hz : zero-phase Butterworth cutoff [Hz] (order 4; the same filter as qdd from qd).
+
+    ``q_f = lowpass(q)``, ``qd = d q_f / dt`` and ``qdd = d qd / dt`` by central differences.  Raises
+    DatasetError for a cutoff above Nyquist or a run too short to filter.
+    """
+    step = float(np.median(np.diff(spacing))) if np.ndim(spacing) else float(spacing)
+    qf = lowpass(q, step, cutoff_hz)
+    qd = differentiate(qf, spacing)
+    return qf, qd, differentiate(qd, spacing), (
+        f"qd and qdd derived from q: zero-phase Butterworth low-pass, order 4, {cutoff_hz:g} Hz, then central "
+        "differences (the log's qd and qdd columns, if any, are not used)")
+
+
 def align_zero_order_hold(tau: np.ndarray, runs) -> np.ndarray:
     """Torques held over each step, aligned with central-difference accelerations.
 
@@ -70,7 +113,8 @@ def align_zero_order_hold(tau: np.ndarray, runs) -> np.ndarray:
     return out
 
 
-def prepare(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None, decimate=None):
+def prepare(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None, decimate=None,
+            derive=None):
     """Arrays (q, qd, qdd, tau) (N, n) [rad, rad/s, rad/s^2, N m] for identification, and notes (dict)
     saying how qdd was got.  Parameters as :func:`prepare_rows`, which also returns the dataset rows kept.
 
@@ -80,8 +124,9 @@ def prepare(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | No
     qdd_cutoff_hz : Butterworth cutoff [Hz] (default ``QDD_CUTOFF_HZ``).
     dt : sample time [s] for logs without t.
     decimate : None, ``"auto"`` or an integer r (see :func:`prepare_rows`).
+    derive : None or ``"q"``: qd and qdd derived from q (see :func:`prepare_rows`).
     """
-    return prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)[:5]
+    return prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate, derive=derive)[:5]
 
 
 def decimation_factor(decimate, step: float, cutoff_hz: float) -> int:
@@ -103,7 +148,8 @@ def decimation_factor(decimate, step: float, cutoff_hz: float) -> int:
     return int(decimate)
 
 
-def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None, decimate=None):
+def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None, decimate=None,
+                 derive=None):
     """(q, qd, qdd, tau, notes, rows): :func:`prepare`'s arrays and the indices (N,) of the dataset
     rows they come from.
 
@@ -127,16 +173,22 @@ def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float
         the filtered qd (the dataset's qdd columns are not used), and every r-th sample is kept
         ("auto": the kept rate is 2.5x the cutoff).  The filtered residuals of neighbouring samples
         are correlated, so without decimation the covariance of a fit is too optimistic.
+    derive : None (default: the dataset's metadata ``derive``, set when a position-only file was read with
+        ``read_dataset(path, derive="q")``) or ``"q"``: qd and qdd come from q alone
+        (:func:`derive_from_positions`: q through the zero-phase Butterworth at qdd_cutoff_hz, then
+        central differences; the filtered q is returned), the dataset's qd and qdd columns are not used,
+        and ``notes["qd"]`` says so.  With decimation tau passes the same filter and every r-th sample is kept.
 
-    Raises DatasetError when qdd must be differentiated and there is no sample time, or when every run
-    is too short to filter and trim.
+    Raises DatasetError when qdd must be differentiated and there is no sample time, when every run
+    is too short to filter and trim, or for an unknown ``derive``.
     """
+    derive = derive_setting(ds, derive)
     zoh = ds.meta.get(TAU_HOLD_META) == "zoh"
     q, qd, tau = ds.q, ds.qd, ds.tau
     runs = ds.segments()
     if zoh:
         tau = align_zero_order_hold(tau, runs)
-    if ds.qdd is not None and decimate is None:
+    if ds.qdd is not None and decimate is None and derive is None:
         rows = np.concatenate([np.arange(a + 1 if zoh else a, b) for a, b in runs])
         notes = {"qdd": ds.meta.get("qdd", "from the dataset's qdd columns"), "trimmed_samples": ds.N - rows.size}
         return (*(x[rows] for x in (q, qd, ds.qdd, tau)), _tau_note(notes, zoh), rows)
@@ -154,8 +206,14 @@ def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float
             dropped += 1
             continue
         spacing = t[a:b] if t is not None else step
-        acc, how = accelerations(qd[a:b], spacing, cutoff_hz=qdd_cutoff_hz)
         seg = np.arange(trim, b - a - trim, r)
+        if derive is not None:
+            qf, vel, acc, how = derive_from_positions(q[a:b], spacing, qdd_cutoff_hz)
+            taus = tau[a:b] if decimate is None else lowpass(tau[a:b], step, qdd_cutoff_hz)
+            parts.append((qf[seg], vel[seg], acc[seg], taus[seg]))
+            rows.append(a + seg)
+            continue
+        acc, how = accelerations(qd[a:b], spacing, cutoff_hz=qdd_cutoff_hz)
         if decimate is None:
             parts.append((q[a:b][seg], qd[a:b][seg], acc[seg], tau[a:b][seg]))
         else:
@@ -170,6 +228,8 @@ def prepare_rows(ds: Dataset, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float
     rows = np.concatenate(rows)
     spanned = sum(b - a - 2 * trim for a, b in runs if b - a > 2 * trim + 10)  # kept runs, before decimation
     notes = {"qdd": how, "trimmed_samples": ds.N - spanned}
+    if derive is not None:
+        notes["qd"] = how
     if decimate is not None:
         notes["decimation"] = (f"parallel filtering: q, qd and tau through the same zero-phase Butterworth at "
                                f"{qdd_cutoff_hz:g} Hz, every {r}-th sample kept")
