@@ -47,7 +47,8 @@ class DirectInverseDynamics:
     Parameters
     ----------
     max_iterations : Gauss-Newton iterations at most (each one simulation, plus p with finite differences).
-    tolerance : stop when the step's norm is below tolerance * ||theta||.
+    tolerance : stop when the step's norm is below tolerance * ||theta|| or the weighted cost fell by less than
+        this fraction.
     jacobian : one of ``JACOBIANS``.
     step : relative finite-difference step (``h_i = step * max(|theta_i|, 1e-2 * rms(theta))``).
     covariance : one of :data:`mfid.estimators.instrumental.COVARIANCE_KINDS`.
@@ -56,11 +57,12 @@ class DirectInverseDynamics:
 
     Fitted attributes: ``theta_`` (p,) (also ``base_parameters_``), ``covariance_`` (p, p), ``std_``,
     ``relative_std_`` [%], ``sigma_`` (n,) and ``residual_rms_`` (n,) [N m] of ``tau - tau_s``,
-    ``iterations_``, ``simulations_``, ``cost_history_`` (weighted cost per accepted iterate),
-    ``converged_`` (bool), ``condition_`` (cond of the weighted J).
+    ``iterations_``, ``simulations_``, ``cost_history_`` (RMS torque error [N m] per accepted iterate),
+    ``converged_`` (bool), ``condition_`` (cond of the weighted J), ``jacobian_`` (r, p), ``weights_`` (r,)
+    and ``residual_`` (r,) [N m] at the estimate (for other covariance formulas).
     """
 
-    def __init__(self, *, max_iterations: int = 8, tolerance: float = 1e-6, jacobian: str = "regressor",
+    def __init__(self, *, max_iterations: int = 8, tolerance: float = 1e-4, jacobian: str = "regressor",
                  step: float = 1e-4, covariance: str = "window", window: int = 100, max_halvings: int = 6):
         if jacobian not in JACOBIANS:
             raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got {jacobian!r}")
@@ -100,9 +102,10 @@ class DirectInverseDynamics:
             raise SolverError("DIDIM: the closed-loop simulation of the initial parameters failed (diverged): "
                               "start from a better estimate (least squares) or check the controller")
         e = tau - cur[0]
-        weights = _joint_weights(e, joints)
-        history, converged, it = [float(np.sum((weights * e) ** 2))], False, 0
+        history, converged, it = [_rms(e)], False, 0
         for it in range(1, self.max_iterations + 1):
+            weights = _joint_weights(e, joints)  # fixed within the iteration: the cost compared below
+            cost0 = float(np.sum((weights * e) ** 2))
             J = self._jacobian(simulate, theta, cur)
             Jw = J * weights[:, None]
             delta, *_ = np.linalg.lstsq(Jw, weights * e, rcond=None)
@@ -110,32 +113,33 @@ class DirectInverseDynamics:
             for _ in range(self.max_halvings + 1):
                 trial = theta + alpha * delta
                 new = self._simulate(simulate, trial, tau.size)
-                if new is not None:
-                    cost = float(np.sum((weights * (tau - new[0])) ** 2))
-                    if cost <= history[-1] * (1 + 1e-12):
-                        accepted = (trial, new, cost)
-                        break
+                cost = None if new is None else float(np.sum((weights * (tau - new[0])) ** 2))
+                if cost is not None and cost <= cost0 * (1 + 1e-12):
+                    accepted = (trial, new)
+                    break
                 alpha *= 0.5
             if accepted is None:  # no descent along the Gauss-Newton direction: at the minimum (to the noise)
                 converged = True
                 break
-            theta, cur = accepted[0], accepted[1]
+            theta, cur = accepted
             e = tau - cur[0]
-            weights = _joint_weights(e, joints)
-            history.append(float(np.sum((weights * e) ** 2)))
-            if np.linalg.norm(alpha * delta) <= self.tolerance * max(np.linalg.norm(theta), 1e-300):
+            history.append(_rms(e))
+            small_step = np.linalg.norm(alpha * delta) <= self.tolerance * max(np.linalg.norm(theta), 1e-300)
+            if small_step or cost0 - cost <= self.tolerance * cost0:
                 converged = True
                 break
+        weights = _joint_weights(e, joints)
         J = self._jacobian(simulate, theta, cur)
         Jw = J * weights[:, None]
         A = Jw.T @ Jw
-        cond = float(np.linalg.cond(Jw))
+        cond = float(np.linalg.cond(Jw / np.maximum(np.linalg.norm(Jw, axis=0), 1e-300)))  # column-scaled
         if not np.isfinite(cond) or cond > 1e12:
             raise ExcitationError(f"DIDIM: the Jacobian of the simulated torques has condition number {cond:.3g}: the "
                                   "experiment does not excite every parameter (use base parameters)")
         window = min(self.window, max(tau.size // joints // 2, 1))
         cov = sandwich(A, Jw, weights * e, joints, self.covariance, window, dof=theta.size)
         set_fit_attributes(self, theta, cov, e, joints)
+        self.jacobian_, self.weights_, self.residual_ = J, weights, e
         self.iterations_, self.cost_history_ = it, history
         self.converged_, self.condition_ = converged, cond
         return self
@@ -168,6 +172,10 @@ class DirectInverseDynamics:
                 raise SolverError(f"DIDIM: the simulation failed for a finite-difference step of parameter {i}")
             J[:, i] = (out[0] - cur[0]) / h
         return J
+
+
+def _rms(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(e**2)))
 
 
 def _joint_weights(e: np.ndarray, joints: int) -> np.ndarray:

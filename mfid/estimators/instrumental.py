@@ -37,10 +37,13 @@ import numpy as np
 
 from mfid.errors import DatasetError, ExcitationError
 
-__all__ = ["InstrumentalVariables", "COVARIANCE_KINDS", "score_covariance", "sandwich"]
+__all__ = ["InstrumentalVariables", "COVARIANCE_KINDS", "SPECTRAL_BINS", "score_covariance", "spectral_score_covariance",
+           "sandwich"]
 
 #: the covariance formulas of :class:`InstrumentalVariables` and DIDIM (module docstring)
-COVARIANCE_KINDS = ("white", "joint", "window")
+COVARIANCE_KINDS = ("white", "joint", "window", "spectral")
+#: "spectral": half-width (frequency bins of the whole log) of the Daniell smoothing of the residual periodogram
+SPECTRAL_BINS = 2
 
 
 def score_covariance(G, window: int) -> np.ndarray:
@@ -66,6 +69,39 @@ def score_covariance(G, window: int) -> np.ndarray:
     C = np.vstack([np.zeros((1, G.shape[1])), np.cumsum(G, axis=0)])
     B = C[b:] - C[:-b]  # (N - b + 1, p) sums over the windows
     return (N / (N - b + 1) / b) * (B.T @ B)
+
+
+def spectral_score_covariance(Z, e, bins: int = SPECTRAL_BINS) -> np.ndarray:
+    """Covariance (p, p) of ``sum_k sum_j Z_kj e_kj`` for a stationary residual e independent of Z, in frequency.
+
+    Parameters
+    ----------
+    Z : (N, n, p) instruments per sample and joint.
+    e : (N, n) residuals [N m].
+    bins : half-width of the Daniell (moving-average) smoothing of the residual cross-periodogram, in
+        frequency bins of the whole log (1 / (N dt)).
+
+    ``Var = (1/N) sum_f Re(conj(Z_j(f)) S_jl(f) Z_l(f)^T)`` over the DFT frequencies f, with ``Z_j(f)`` the DFT of
+    instrument rows of joint j and ``S_jl(f)`` the smoothed cross-periodogram ``E_j(f) conj(E_l(f)) / N`` of the
+    residuals: the exact variance when e is stationary with that spectrum, whatever its colour (the time-domain
+    window estimators are biased for residuals whose spectrum vanishes in the instruments' band, such as
+    differentiated noise).
+    """
+    N = Z.shape[0]
+    Zf = np.fft.rfft(Z, axis=0)  # (F, n, p)
+    Ef = np.fft.rfft(e, axis=0)  # (F, n)
+    P = Ef[:, :, None] * np.conj(Ef[:, None, :]) / N  # (F, n, n)
+    b = int(bins)
+    if b > 0:
+        pad = np.concatenate([np.conj(P[b:0:-1]), P, np.conj(P[-2:-b - 2:-1])], axis=0)  # mirrored (real signals)
+        C = np.concatenate([np.zeros((1,) + P.shape[1:]), np.cumsum(pad, axis=0)], axis=0)
+        P = (C[2 * b + 1:] - C[:-2 * b - 1]) / (2 * b + 1)
+    w = np.full(Zf.shape[0], 2.0)  # one-sided sum: interior frequencies count twice
+    w[0] = 1.0
+    if N % 2 == 0:
+        w[-1] = 1.0
+    S = np.einsum("f,fja,fjl,flb->ab", w, np.conj(Zf), P, Zf, optimize=True).real / N
+    return 0.5 * (S + S.T)
 
 
 def sandwich(A, Z, e, joints: int, kind: str, window: int = 1, dof: int = 0) -> np.ndarray:
@@ -95,9 +131,11 @@ def sandwich(A, Z, e, joints: int, kind: str, window: int = 1, dof: int = 0) -> 
         Zj, ej = Z.reshape(N, joints, p), e.reshape(N, joints)
         s2 = np.sum(ej**2, axis=0) / max(N - dof / joints, 1)
         S = np.einsum("j,kja,kjb->ab", s2, Zj, Zj, optimize=True)
-    else:
+    elif kind == "window":
         G = np.einsum("kja,kj->ka", Z.reshape(N, joints, p), e.reshape(N, joints), optimize=True)
         S = score_covariance(G, window)
+    else:
+        S = spectral_score_covariance(Z.reshape(N, joints, p), e.reshape(N, joints))
     Ainv = np.linalg.inv(A)
     cov = Ainv @ S @ Ainv.T
     return 0.5 * (cov + cov.T)
@@ -108,14 +146,15 @@ class InstrumentalVariables:
 
     Parameters
     ----------
-    max_condition : largest accepted condition number of ``Z^T W`` (else ExcitationError).
+    max_condition : largest accepted condition number of ``Z^T W`` with columns scaled to unit norm (else
+        ExcitationError).
     covariance : one of ``COVARIANCE_KINDS`` (module docstring); default ``"white"`` (the textbook formula;
         the pipelines use ``"window"``, the honest one on filtered logs).
     window : batch length b [samples] of the ``"window"`` covariance (a few times the correlation time
         of the equation error: about 4 / (cutoff [Hz] * dt [s]) on a log whose qdd was filtered).
 
     Fitted attributes: ``theta_`` (p,) (also ``base_parameters_``), ``covariance_`` (p, p), ``std_`` (p,),
-    ``relative_std_`` (p,) [%], ``sigma_`` (n,) per-joint residual std [N m], ``condition_`` (cond(Z^T W)),
+    ``relative_std_`` (p,) [%], ``sigma_`` (n,) per-joint residual std [N m], ``condition_`` (cond(Z^T W) with columns scaled to unit norm),
     ``residual_rms_`` (n,) [N m].
     """
 
@@ -148,7 +187,9 @@ class InstrumentalVariables:
         if r <= p:
             raise DatasetError(f"instrumental variables: {r} rows for {p} parameters: need more rows than parameters")
         A = Z.T @ W
-        cond = float(np.linalg.cond(A))
+        norms = np.sqrt(np.linalg.norm(W, axis=0) * np.linalg.norm(Z, axis=0))
+        scale = 1.0 / np.where(norms > 0, norms, 1.0)
+        cond = float(np.linalg.cond(A * np.outer(scale, scale)))  # column-scaled: units do not count
         if not np.isfinite(cond) or cond > self.max_condition:
             raise ExcitationError(f"instrumental variables: cond(Z^T W) = {cond:.3g} > {self.max_condition:.3g}: "
                                   "the instruments do not excite every parameter (use base parameters)")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -55,7 +56,7 @@ from mfid.signals import prepare_rows
 from mfid.signals.preprocess import QDD_CUTOFF_HZ, TRIM_TIME_CONSTANTS, derive_setting
 from mfid.simulation import run_scenario, simulate
 
-__all__ = ["CLOSED_LOOP_METHODS", "identify_closed_loop", "ExperimentReplay", "CLOSED_LOOP_FRICTION",
+__all__ = ["CLOSED_LOOP_METHODS", "identify_closed_loop", "fit_closed_loop", "ClosedLoopFit", "ExperimentReplay", "CLOSED_LOOP_FRICTION",
            "PID_INTEGRAL_LIMIT", "DEFAULT_IV_ITERATIONS"]
 
 CLOSED_LOOP_METHODS = ("iv", "didim")
@@ -79,7 +80,9 @@ class ExperimentReplay:
 
     ``model_robot(beta)`` is a copy of the robot whose standard parameters are the URDF's moved the least
     to reproduce beta (:func:`mfid.identification.physical.anchored_standard_parameters`), with the
-    estimated viscous and Coulomb friction (clipped at 0); the offset is a constant torque.  The replayed
+    estimated viscous and Coulomb friction (not clipped at 0: the simulated torque must stay differentiable in
+    beta, and a small negative estimate of a zero friction is harmless under feedback); the offset is a
+    constant torque.  The replayed
     log is processed as the data (same preprocessing, same rows); None when the simulation failed.
 
     Raises DatasetError when the metadata describes no replayable experiment, ModelError for friction
@@ -134,8 +137,8 @@ class ExperimentReplay:
         for j in range(self.reg.n_links):
             rob.model.inertias[j + 1] = pin.Inertia.FromDynamicParameters(pi[10 * j: 10 * j + 10])
         blocks = self.reg.blocks
-        rob.damping = np.maximum(pi[blocks["viscous"]], 0.0) if "viscous" in blocks else np.zeros(rob.n)
-        rob.coulomb = np.maximum(pi[blocks["coulomb"]], 0.0) if "coulomb" in blocks else np.zeros(rob.n)
+        rob.damping = pi[blocks["viscous"]].copy() if "viscous" in blocks else np.zeros(rob.n)
+        rob.coulomb = pi[blocks["coulomb"]].copy() if "coulomb" in blocks else np.zeros(rob.n)
         offset = pi[blocks["offset"]] if "offset" in blocks else np.zeros(rob.n)
         return rob, offset
 
@@ -233,44 +236,16 @@ def identify_closed_loop(
     if rob.n != ds.n:
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
     derive = derive_setting(ds, derive)
-    data = ds.with_columns(qdd=None) if ds.qdd is not None else ds  # replay and data: one preprocessing
-    options = {"qdd_cutoff_hz": qdd_cutoff_hz, "dt": dt, "derive": derive}
-    q, qd, qdd, tau, notes, _ = prepare_rows(data, **options)
     if check_units_against_limits:
         raise_on_unit_findings(check_units(ds, rob), str(ds.path or "dataset"))
     t0 = time.perf_counter()
     reg = physical_regressor_for(rob, friction)
     base = base_parameters(reg, n_states=base_states, seed=seed)
-    replay = ExperimentReplay(ds, rob, reg, base, options)
-    n, r = rob.n, base.rank
-
-    def regressor(a, b, c):
-        return base.restrict(reg.regressor(a, b, c)).reshape(-1, r)
-
-    W, y = regressor(q, qd, qdd), tau.ravel()
-    start = WeightedLeastSquares().fit(reg.joint_normal_equations(q, qd, qdd, tau), base)
-    beta0 = np.asarray(start.base_parameters_, dtype=float)
-    _, step = (ds.t, float(np.median(np.diff(ds.t)))) if ds.t is not None else (None, replay.dt)
-    window = max(1, int(np.ceil(TRIM_TIME_CONSTANTS / qdd_cutoff_hz / step)))
-    history = []
-    if method == "iv":
-        beta, est = beta0, None
-        for _ in range(int(iterations)):
-            sim = replay(beta)
-            if sim is None:
-                if est is None:
-                    raise_replay_failed(replay)
-                break
-            est = InstrumentalVariables(covariance=covariance, window=window).fit(W, y, regressor(*sim[:3]), joints=n)
-            beta = est.theta_
-            history.append(beta.tolist())
-    else:
-        def simulate_torques(theta):
-            sim = replay(theta)
-            return None if sim is None else (sim[3].ravel(), regressor(*sim[:3]))
-
-        est = DirectInverseDynamics(jacobian=jacobian, max_iterations=max_iterations, covariance=covariance,
-                                    window=window).fit(y, simulate_torques, beta0, joints=n)
+    fit = fit_closed_loop(ds, method, rob, reg, base, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, derive=derive,
+                          iterations=iterations, jacobian=jacobian, max_iterations=max_iterations,
+                          covariance=covariance)
+    est, replay, (q, qd, qdd, tau), notes, W = fit.estimator, fit.replay, fit.arrays, fit.notes, fit.W
+    beta0, window, r = fit.start, fit.window, base.rank
     est.condition_number_ = float(np.linalg.cond(W))
     est.condition_number_normalized_ = float(np.linalg.cond(W / np.maximum(np.linalg.norm(W, axis=0), 1e-300)))
     pi = anchored_standard_parameters(base.K, est.base_parameters_, replay.reference_parameters)
@@ -292,14 +267,14 @@ def identify_closed_loop(
         "closed_loop": {
             "replay": replay.kind, "simulations": replay.simulations, "start": "weighted least squares",
             "start_base_parameters": beta0.tolist(), "covariance": covariance, "covariance_window_samples": window,
-            **({"iterations": len(history)} if method == "iv" else
+            **({"iterations": fit.iterations} if method == "iv" else
                {"iterations": est.iterations_, "converged": est.converged_, "jacobian": jacobian,
                 "cost_history": est.cost_history_}),
         },
         **notes,
     }
     info["fit_time_s"] = time.perf_counter() - t0
-    if "qdd" not in notes or ds.qdd is not None:
+    if ds.qdd is not None:
         info["qdd"] = f"{notes.get('qdd')} (the log's qdd columns are not used: the replay is processed the same way)"
     base_info = fit_record(info, est, base, physical=False, prior_weight=None, prior_note=None, options=None,
                            com_bounds=None, selection=None)
@@ -318,3 +293,79 @@ def raise_replay_failed(replay: ExperimentReplay):
     """
     raise SolverError(f"the closed-loop replay ({replay.kind}) of the least-squares estimate failed (diverged): "
                       "the start is too far from the truth for this controller; use --method wls")
+
+
+@dataclass
+class ClosedLoopFit:
+    """What :func:`fit_closed_loop` returns.
+
+    Parameters
+    ----------
+    estimator : the fitted InstrumentalVariables or DirectInverseDynamics (base parameters ``theta_``).
+    start : (r,) the weighted least-squares start; start_estimator : the WLS fit itself.
+    replay : the ExperimentReplay (``replay.simulations`` counts the simulations).
+    arrays : (q, qd, qdd, tau) (N, n) of the data as fitted; notes : the preprocessing notes.
+    W : (N n, r) base regressor of the data; window : the covariance window [samples].
+    iterations : IV iterations done (DIDIM: the estimator's ``iterations_``).
+    """
+
+    estimator: object
+    start: np.ndarray
+    start_estimator: object
+    replay: ExperimentReplay
+    arrays: tuple
+    notes: dict
+    W: np.ndarray
+    window: int
+    iterations: int
+
+
+def fit_closed_loop(ds: Dataset, method: str, rob: Robot, reg, base, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ,
+                    dt: float | None = None, derive=None, iterations: int = DEFAULT_IV_ITERATIONS,
+                    jacobian: str = "regressor", max_iterations: int = 8, covariance: str = "window") -> ClosedLoopFit:
+    """The fit of :func:`identify_closed_loop` on a given regressor and base reduction (for studies fitting many
+    logs of one robot); parameters as there (``reg`` the PhysicalRegressor, ``base`` its base reduction).
+
+    Parameters
+    ----------
+    ds, method, rob, reg, base, qdd_cutoff_hz, dt, derive, iterations, jacobian, max_iterations, covariance :
+        see :func:`identify_closed_loop`.
+
+    Raises as :func:`identify_closed_loop`.
+    """
+    data = ds.with_columns(qdd=None) if ds.qdd is not None else ds  # replay and data: one preprocessing
+    options = {"qdd_cutoff_hz": qdd_cutoff_hz, "dt": dt, "derive": derive}
+    q, qd, qdd, tau, notes, _ = prepare_rows(data, **options)
+    replay = ExperimentReplay(ds, rob, reg, base, options)
+    n, r = rob.n, base.rank
+
+    def regressor(a, b, c):
+        return base.restrict(reg.regressor(a, b, c)).reshape(-1, r)
+
+    W, y = regressor(q, qd, qdd), tau.ravel()
+    start = WeightedLeastSquares().fit(reg.joint_normal_equations(q, qd, qdd, tau), base)
+    beta0 = np.asarray(start.base_parameters_, dtype=float)
+    step = float(np.median(np.diff(ds.t))) if ds.t is not None else replay.dt
+    window = max(1, int(np.ceil(TRIM_TIME_CONSTANTS / qdd_cutoff_hz / step)))
+    done = 0
+    if method == "iv":
+        beta, est = beta0, None
+        for _ in range(int(iterations)):
+            sim = replay(beta)
+            if sim is None:
+                if est is None:
+                    raise_replay_failed(replay)
+                break
+            Z = regressor(*sim[:3])
+            est = InstrumentalVariables(covariance=covariance, window=window).fit(W, y, Z, joints=n)
+            est.instruments_ = Z
+            beta, done = est.theta_, done + 1
+    else:
+        def simulate_torques(theta):
+            sim = replay(theta)
+            return None if sim is None else (sim[3].ravel(), regressor(*sim[:3]))
+
+        est = DirectInverseDynamics(jacobian=jacobian, max_iterations=max_iterations, covariance=covariance,
+                                    window=window).fit(y, simulate_torques, beta0, joints=n)
+        done = est.iterations_
+    return ClosedLoopFit(est, beta0, start, replay, (q, qd, qdd, tau), notes, W, window, done)

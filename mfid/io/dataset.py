@@ -355,7 +355,13 @@ def read_dataset(path: str | os.PathLike, *, derive: str | None = None) -> Datas
     frame, meta = read_table(path)
     if derive is not None:
         frame, meta = _position_only(frame, meta, str(path))
-    ds = Dataset(frame, meta, path=path)
+    try:
+        ds = Dataset(frame, meta, path=path)
+    except DatasetError as exc:
+        if derive is None and "missing column qd_1:" in str(exc):
+            raise DatasetError(f"{exc}; for a position-only log (q and tau) read it with derive='q' (--derive q) "
+                               "to derive qd and qdd from q") from None
+        raise
     if ds.N < MIN_FILE_ROWS:
         raise DatasetError(
             f"{path}: only {ds.N} data row; a log needs at least {MIN_FILE_ROWS} samples "
