@@ -198,7 +198,7 @@ def test_inspect_and_collect_plots(log, tmp_path, capsys):
 def test_library_warnings_become_one_mfid_line(capsys):
     import warnings
 
-    from mfid.cli import _one_line_warnings
+    from mfid.cli.output import one_line_warnings as _one_line_warnings
 
     with _one_line_warnings():
         for _ in range(3):

@@ -21,7 +21,7 @@ import pytest
 
 import mfid
 import mfid.cli as cli
-from mfid.cli_import import add_import_parser
+from mfid.cli.import_log import add_import_parser
 from mfid.io import Dataset, read_dataset
 
 TIMEOUT = 120  # s per subprocess (Python start-up and imports on a shared machine)

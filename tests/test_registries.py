@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from mfid.cli import _print_json, build_parser
+from mfid.cli import build_parser
+from mfid.cli.output import print_json as _print_json
 from mfid.errors import ModelError
 from mfid.export import FORMATS
 from mfid.identification import METHODS, FitInfo, identify, method_names

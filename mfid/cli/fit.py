@@ -1,0 +1,210 @@
+"""``mfid identify`` and ``mfid validate``: their arguments, the option checks (options that do not apply
+to the method are one-line errors) and the commands, thin layers over :func:`mfid.identification.identify`
+and :func:`mfid.evaluation.evaluate`."""
+
+from __future__ import annotations
+
+import sys
+
+from mfid.cli.options import (StoreGiven, add_preprocessing_arguments, add_split_arguments, auto_or_count,
+                              json_flag, plot_arg, prior_weight_arg, quiet_flag, range_arg, was_given)
+from mfid.cli.output import emit, one_line_warnings, print_json, progress_for, save_model
+from mfid.errors import DatasetError
+
+__all__ = ["KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS", "check_identify_options", "read_for_fit", "cmd_identify",
+           "cmd_validate", "args_identify", "args_validate"]
+
+#: identify options that only kinematics-free methods take (argument dest -> the option as typed)
+KINEMATICS_FREE_OPTIONS = {"basis": "--basis", "forgetting": "--forgetting", "memory": "--memory",
+                           "recall": "--recall", "floor_every": "--floor-every", "eps": "--eps",
+                           "coulomb": "--coulomb", "no_damping": "--no-damping", "no_stiffness": "--no-stiffness"}
+#: identify options that only methods with the robot's kinematics take
+PHYSICAL_OPTIONS = {"robot": "--robot", "friction": "--friction", "prior_weight": "--prior-weight",
+                    "mass_ratio": "--mass-ratio", "com_bounds": "--com-bounds"}
+#: options of one method only (dest -> methods)
+_ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "floor_every": ("rls",),
+             "eps": ("batch", "batch-free-c"), "prior_weight": ("physical",), "mass_ratio": ("physical",),
+             "com_bounds": ("physical",)}
+
+
+def check_identify_options(args, parser) -> None:
+    """Options that do not apply to the method are errors (one line, exit 2); fills the defaults."""
+    from mfid.identification import METHODS
+
+    if args.method is None:
+        args.method = "physical" if args.robot is not None else "rls"
+    given = lambda dest: was_given(args, dest)  # noqa: E731
+    physical = METHODS[args.method].needs_robot
+    wrong = KINEMATICS_FREE_OPTIONS if physical else PHYSICAL_OPTIONS
+    for dest, flag in wrong.items():
+        if given(dest):
+            kind = "methods with the robot's kinematics" if physical else "kinematics-free methods"
+            other = "a kinematics-free method (rls, batch, batch-free-c)" if physical else "ols, wls or physical"
+            parser.error(f"{flag} does not apply to --method {args.method} ({kind} do not take it); "
+                         f"leave it out or use {other}")
+    for dest, methods in _ONLY_FOR.items():
+        if given(dest) and args.method not in methods:
+            flag = {**KINEMATICS_FREE_OPTIONS, **PHYSICAL_OPTIONS}[dest]
+            parser.error(f"{flag} applies only to --method {' or '.join(methods)}, not {args.method}")
+    defaults = {"basis": "linear", "eps": 1e-6, "prior_weight": "auto", "com_bounds": "box"}
+    for dest, value in defaults.items():
+        if getattr(args, dest) is None:
+            setattr(args, dest, value)
+
+
+def read_for_fit(args, progress, what: str):
+    """Read the dataset, check --qdd-cutoff against it, and cut the --train-fraction / --time-window part
+    (``what``: "train" or "test"); returns (dataset, split record or None)."""
+    from mfid.io import read_dataset
+    from mfid.split import split_dataset, split_description
+
+    with progress.stage(f"read {args.dataset}"):
+        ds = read_dataset(args.dataset)
+    if was_given(args, "qdd_cutoff") and ds.has("qdd") and args.decimate is None:
+        raise DatasetError(f"--qdd-cutoff: {args.dataset} has qdd columns, which are used as they are; leave "
+                           "--qdd-cutoff out, or add --decimate to filter q, qd, tau and re-derive qdd")
+    split = None
+    if args.train_fraction is not None or args.time_window is not None:
+        train, test = split_dataset(ds, args.train_fraction, args.time_window)
+        ds = train if what == "train" else test
+        split = split_description(args.train_fraction, args.time_window)
+    return ds, split
+
+
+def cmd_identify(args) -> int:
+    from mfid.identification import METHODS, FitInfo, identify
+    from mfid.text import format_identify_summary
+
+    from mfid.models.base import check_model_target
+
+    check_identify_options(args, args._parser)
+    check_model_target(args.out)  # before the fit: a model never overwrites its input or a non-model file
+    progress = progress_for(args)
+    ds, split = read_for_fit(args, progress, "train")
+    preprocessing = dict(qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
+    if METHODS[args.method].needs_robot:
+        kwargs = dict(robot=args.robot, friction=args.friction)
+        if args.method == "physical":
+            kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
+                          com_bounds=None if args.com_bounds == "none" else args.com_bounds)
+    else:
+        kwargs = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
+                      coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
+                      floor_every=args.floor_every, eps=args.eps)
+    stage = f"fit ({args.method}" + (", prior weight chosen on a grid" if args.prior_weight == "auto"
+                                     and args.method == "physical" else "") + f", {ds.N} samples)"
+    with one_line_warnings(), progress.stage(stage):
+        model = identify(ds, args.method, **kwargs, **preprocessing)
+    if split is not None:
+        model.info["split"] = split
+    if ds.meta.get("closed_loop"):
+        changes = (ds.meta.get("scenario_description") or {}).get("payload_changes") or []
+        print(f"mfid: note: closed-loop log (controller {ds.meta.get('controller')}, scenario "
+              f"{ds.meta.get('scenario')}): least squares is biased by measurement noise fed back through the "
+              "controller; see validation/closed_loop_iv.py" + (f"; payload changes {changes}" if changes else ""),
+              file=sys.stderr)
+    path = save_model(model, args.out)
+    if args.json:
+        print_json(dict(model.info, out=str(path), kind=model.kind))
+        return 0
+    return emit(args, FitInfo.from_dict(model.info), format_identify_summary, kind=model.kind, out=path)
+
+
+def cmd_validate(args) -> int:
+    from mfid.evaluation import evaluate
+    from mfid.models import load_model
+    from mfid.robots import load_robot
+    from mfid.text import format_validation
+
+    model = load_model(args.model)
+    if args.held_out:
+        if args.train_fraction is not None or args.time_window is not None:
+            args._parser.error("--held-out takes the split from the model file: leave out --train-fraction/--time-window")
+        split = model.info.get("split")
+        if not split:
+            raise DatasetError(f"--held-out: {args.model} records no training split (identify it with "
+                               "--train-fraction or --time-window, or give them here)")
+        if "train_fraction" in split:
+            args.train_fraction = split["train_fraction"]
+        else:
+            lo, hi = split["time_window"]
+            args.time_window = (float("-inf") if lo is None else lo, float("inf") if hi is None else hi)
+    progress = progress_for(args)
+    ds, _ = read_for_fit(args, progress, "test")
+    robot = load_robot(args.robot) if args.robot else None
+    with one_line_warnings(), progress.stage(f"score on {ds.N} samples"):
+        result = evaluate(model, ds, robot, qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate,
+                          keep_series=bool(args.plot))
+    figures = []
+    if args.plot:
+        from mfid.plots import validation_figures
+
+        with one_line_warnings(), progress.stage(f"plots in {args.plot}"):
+            figures = [str(p) for p in validation_figures(args.plot, result, model)]
+    if args.json:
+        print_json(dict(result.to_dict(), **({"figures": figures} if figures else {})))
+        return 0
+    print(format_validation(result) + "".join(f"\n  wrote {p}" for p in figures))
+    return 0
+
+
+def args_identify(p) -> None:
+    from mfid.identification import METHODS
+    from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, FRICTION_TERMS
+
+    p.add_argument("dataset", metavar="DATASET", help="CSV (.csv, .csv.gz) or Parquet file")
+    p.add_argument("--method", default=None, choices=list(METHODS),
+                   help="; ".join(f"{m.name}: {m.description}" + (" (needs --robot)" if m.needs_robot else "")
+                                  for m in METHODS.values()) + " (default: physical with --robot, else rls)")
+    kf = "kinematics-free methods only: "
+    p.add_argument("--basis", default=None, help=kf + "basis linear | poly:D | trig:D (default: linear)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--forgetting", type=float, default=None, metavar="LAM",
+                   help="rls only: forgetting factor in (0, 1] (default: 1, no forgetting)")
+    g.add_argument("--memory", type=float, default=None, metavar="SECONDS",
+                   help="rls only: memory dt / (1 - lam) [s] (default: infinite)")
+    p.add_argument("--recall", type=float, default=None, metavar="THRESHOLD",
+                   help="rls only: adaptive recall, update only when e^T S^-1 e exceeds THRESHOLD [N^2 m^2] "
+                        "(default: every sample)")
+    p.add_argument("--floor-every", type=auto_or_count, default=None, metavar="K|auto",
+                   help="rls only, with forgetting: apply the information floor every K updates (an O(p^3) solve "
+                        "per K samples; 'auto': K from the parameter count) (default: whenever trace(P) would pass "
+                        "its bound)")
+    p.add_argument("--coulomb", action="store_true", help=kf + "add smoothed Coulomb friction per joint")
+    p.add_argument("--no-damping", action="store_true", help=kf + "leave out the constant damping matrix D")
+    p.add_argument("--no-stiffness", action="store_true", help=kf + "leave out the constant stiffness matrix K")
+    p.add_argument("--eps", type=float, default=None,
+                   help="batch, batch-free-c only: M(q) >= eps I at constraint states [kg m^2] (default: 1e-06)")
+    p.add_argument("--robot", default=None,
+                   help="ols, wls, physical: robot name or URDF path (default: none; with it --method defaults "
+                        "to physical)")
+    p.add_argument("--friction", default=DEFAULT_FRICTION_SPEC, action=StoreGiven,
+                   help=f"ols, wls, physical: friction columns (comma list of {', '.join(FRICTION_TERMS)}, or none)")
+    p.add_argument("--prior-weight", type=prior_weight_arg, default=None, metavar="auto|W",
+                   help="physical only: weight of the log-det prior toward the URDF inertials; 'auto' chooses it "
+                        "from held-out data (the largest weight whose held-out error is within the tolerance of "
+                        "the best); 0: no prior (default: auto)")
+    p.add_argument("--mass-ratio", type=range_arg, default=None, metavar="LO:HI",
+                   help="physical only: each link's mass within LO..HI times its URDF mass, e.g. 0.33:3 "
+                        "(default: none)")
+    p.add_argument("--com-bounds", default=None, choices=["box", "ellipsoid", "none"],
+                   help="physical only: each centre of mass inside its link's URDF-geometry box or ellipsoid "
+                        "(default: box)")
+    add_split_arguments(p, role=", the rest left for validate")
+    add_preprocessing_arguments(p)
+    p.add_argument("--out", required=True, help="model file to write (.json)")
+    quiet_flag(p)
+    json_flag(p)
+
+
+def args_validate(p) -> None:
+    p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
+    p.add_argument("dataset", metavar="DATASET", help="held-out dataset (.csv, .csv.gz, .parquet)")
+    p.add_argument("--robot", default=None, help="robot name or URDF path: compare M, C, G with Pinocchio")
+    g = add_split_arguments(p, role="; validate scores the complementary part (the same split as identify's)")
+    g.add_argument("--held-out", action="store_true",
+                   help="score the part the model was not trained on (the split recorded by identify)")
+    add_preprocessing_arguments(p)
+    plot_arg(p, "torque.png, residuals.png, mass_matrix_eigenvalues.png, plausibility.png for physical models")
+    quiet_flag(p)
+    json_flag(p)
