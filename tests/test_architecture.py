@@ -31,19 +31,54 @@ def test_identify_is_the_function_after_validate():
     assert r.returncode == 0, r.stderr
 
 
+#: a fork server: third-party libraries imported once, then each mfid module imported in a forked child that
+#: starts with no mfid module loaded (an import cycle inside mfid shows the same as in a fresh interpreter)
+_FORK_SERVER = r"""
+import os, sys, traceback
+import numpy, scipy.linalg, scipy.signal, scipy.optimize, pandas, pyarrow.parquet, numba, pinocchio, cvxpy
+import matplotlib
+matplotlib.use("Agg")
+assert not [m for m in sys.modules if m == "mfid" or m.startswith("mfid.")]
+bad = []
+for name in sys.argv[1:]:
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(read)
+        try:
+            __import__(name)
+            code = 0
+        except BaseException:
+            os.write(write, traceback.format_exc().strip().splitlines()[-1].encode()[:2000])
+            code = 1
+        os._exit(code)
+    os.close(write)
+    with os.fdopen(read, "rb") as f:
+        message = f.read().decode(errors="replace")
+    _, status = os.waitpid(pid, 0)
+    if status:
+        bad.append(f"{name}: {message or 'exit status %d' % status}")
+print("\n".join(bad))
+sys.exit(1 if bad else 0)
+"""
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
 def test_every_module_imports_alone():
-    """Each module in a fresh interpreter (an import cycle shows up as an ImportError in one of them);
-    the interpreters run a few at a time (each mostly waits on reading Pinocchio's and numba's files)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    def import_alone(m):
-        r = subprocess.run([sys.executable, "-c", f"import {m}"], capture_output=True, text=True, cwd=ROOT)
-        return None if r.returncode == 0 else (m, (r.stderr.strip().splitlines() or [""])[-1])
-
+    """Each module imported alone, in a process where no other mfid module is loaded yet (an import cycle
+    shows up as an ImportError in one of them): forked children of one interpreter that has the third-party
+    libraries loaded, which is what made one fresh interpreter per module slow."""
     modules = [m for m in _modules() if m != "mfid.__main__"]  # runs the CLI
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        bad = [b for b in pool.map(import_alone, modules) if b]
-    assert not bad, bad
+    r = subprocess.run([sys.executable, "-c", _FORK_SERVER, *modules], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr[-3000:]
+
+
+def test_the_import_check_sees_a_failing_module(tmp_path):
+    """The fork server reports a module that cannot be imported (the check can fail)."""
+    (tmp_path / "broken_mod.py").write_text("import mfid.no_such_module\n")
+    r = subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, %r)\n" % str(tmp_path) + _FORK_SERVER,
+                        "mfid.split", "broken_mod"], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 1 and "broken_mod" in r.stdout and "mfid.split" not in r.stdout
 
 
 def _top_level_imports(path: Path, module: str) -> set[str]:
