@@ -83,7 +83,7 @@ def test_exact_recovery(tmp_path):
     col = {h: i for i, h in enumerate(header)}
     methods = ["ols", "wls", "physical", "physical, Clarabel tol 1e-11"]
     assert [(r[col["robot"]], r[col["method"]]) for r in rows] == [
-        (robot, m) for robot in ("ur5", "panda", "kinova", "z1") for m in methods]
+        (robot, m) for robot in ("ur5", "kinova") for m in methods]
     for r in rows:
         assert _float(r[col["held-out torque error"]]) < 1e-6  # quick logs: 2 s, still near exact
         if r[col["method"]] == "physical":

@@ -41,6 +41,7 @@ from _common import (parse_args, Progress, add_output_arguments, bar_chart, blas
                      write_result)
 
 ROBOTS = ("ur5", "panda", "kinova", "z1")
+QUICK_ROBOTS = ("ur5", "kinova")
 METHODS = ("ols", "wls", "physical")
 ZOH_ROBOTS = ("planar2", "ur5", "z1")  # the logged-columns comparison
 TARGET = 1e-8
@@ -131,12 +132,12 @@ def _tight_physical(robot, name, friction, train, test):
             min_eig, "-", fit_s, "yes" if ok else "NO"]
 
 
-def zoh_rows(duration: float, f_base: float, seed: int, progress: Progress) -> list[list]:
+def zoh_rows(duration: float, f_base: float, seed: int, progress: Progress, robots=ZOH_ROBOTS) -> list[list]:
     """Noise-free logs identified from their *logged* columns (qd differentiated by central differences,
     tau held over [t_k, t_k + dt)): WLS base-parameter error with and without the zero-order-hold
     alignment of `prepare` ((tau_(k-1) + tau_k) / 2, selected by the metadata key tau_hold = zoh)."""
     rows = []
-    for name in ZOH_ROBOTS:
+    for name in robots:
         robot = load_robot(name)
         log, _ = collect(name, duration=duration, seed=seed, f_base=f_base, bandwidth_hz=EXCITATION_BANDWIDTH_HZ)
         plain = Dataset.from_arrays(t=log.t, q=log.q, qd=log.qd, qdd=log.qdd, tau=log.tau,
@@ -158,15 +159,17 @@ def main(argv=None) -> str:
     args = parse_args(parser, argv)
     name = output_name("exact_recovery", args.quick)
     # quick: 2 s logs with a 5x faster excitation
-    durations = ({"ur5": 2.0, "panda": 2.0, "kinova": 2.0, "z1": 2.0} if args.quick
-                 else {r: args.duration for r in ROBOTS})
+    # quick (the test suite's run): ur5 and kinova (continuous joints, the ill-conditioned log) only
+    robots = QUICK_ROBOTS if args.quick else ROBOTS
+    durations = {r: 2.0 for r in robots} if args.quick else {r: args.duration for r in robots}
     f_base = 0.5 if args.quick else 0.1
-    progress = Progress(len(ROBOTS) * (len(METHODS) + 1) + 2 * len(ZOH_ROBOTS))
+    zoh = ZOH_ROBOTS[:2] if args.quick else ZOH_ROBOTS
+    progress = Progress(len(robots) * (len(METHODS) + 1) + 2 * len(zoh))
     rows = []
     with blas_threads(1), tempfile.TemporaryDirectory() as tmp:
-        for r in ROBOTS:
+        for r in robots:
             rows += run([r], durations[r], f_base, args.seed, progress, Path(tmp))
-        zrows = zoh_rows(durations["ur5"], f_base, args.seed, progress)
+        zrows = zoh_rows(durations["ur5"], f_base, args.seed, progress, zoh)
     header = ["robot", "URDF friction", "train/test samples", "method", "rank/p", "cond (normalized)", "solver",
               "base-parameter error", "held-out torque error", "min pseudo-inertia eigenvalue",
               "exported URDF vs model", "fit [s]", f"all <= {TARGET:g}"]
@@ -181,7 +184,7 @@ def main(argv=None) -> str:
         "",
         "Excitation logs on the black-box plant (Fourier series, 5 harmonics, base frequency "
         f"{f_base:g} Hz, joint PID with a {EXCITATION_BANDWIDTH_HZ:g} Hz bandwidth, 1 kHz, seed {args.seed}), durations "
-        + ", ".join(f"{r} {durations[r]:g} s" for r in ROBOTS)
+        + ", ".join(f"{r} {durations[r]:g} s" for r in robots)
         + "; identified from the ground-truth columns (true q, qd, qdd and applied torque) of the first 70 %, "
         f"scored on the last 30 %. Friction model {FRICTION} (the true offsets are zero). Errors are relative "
         "(2-norms); base parameters against K pi_true of the URDF. The exported URDF column compares the "
