@@ -97,31 +97,15 @@ def test_import_graph_is_acyclic():
             visit(m)
 
 
-#: modules owned by other helpers this round (robot, model and dataset internals): their docstrings are
-#: checked once they settle
-DOCSTRING_EXEMPT = ("mfid.robots", "mfid.models", "mfid.io.dataset")
-#: modules whose public API is checked: every parameter is named in the docstring
-DOCUMENTED = ["mfid.identification", "mfid.identification.results", "mfid.identification.kinematics_free",
-              "mfid.identification.physical",
-              "mfid.signals", "mfid.signals.preprocess", "mfid.simulation", "mfid.evaluation", "mfid.text",
-              "mfid.io.summary", "mfid.excitation_design",
-              "mfid.estimators", "mfid.estimators.batch", "mfid.estimators.conic", "mfid.estimators.forgetting_rls",
-              "mfid.estimators.least_squares", "mfid.estimators.lmi", "mfid.estimators.monte_carlo",
-              "mfid.estimators.prior_weight", "mfid.estimators.pseudo_inertia", "mfid.estimators.rls",
-              "mfid.estimators._rls_kernels",
-              "mfid.control", "mfid.control.baselines", "mfid.control.excitation", "mfid.control.jacobian",
-              "mfid.control.joint_pid", "mfid.control.mfctc", "mfid.control.scenarios", "mfid.control.task_pid",
-              "mfid.control._kernels",
-              "mfid.plant", "mfid.plant.plant", "mfid.plant.compiled",
-              "mfid.regressors", "mfid.regressors.bases", "mfid.regressors.dynamics_informed",
-              "mfid.regressors.free_coriolis", "mfid.regressors.friction", "mfid.regressors.physical",
-              "mfid.regressors._states",
-              "mfid.export", "mfid.export.c_header", "mfid.export.document", "mfid.export.formats",
-              "mfid.export.mjcf", "mfid.export.tree", "mfid.export.urdf", "mfid.export._files"]
-
-
 def _public_callables():
-    for name in DOCUMENTED:
+    """Every module of the package (found by walking it, so a new module is checked without a list to keep
+    up to date) and every name in its ``__all__`` that is a function or class defined in mfid."""
+    import pkgutil
+
+    import mfid
+
+    names = ["mfid"] + [m.name for m in pkgutil.walk_packages(mfid.__path__, "mfid.") if m.name != "mfid.__main__"]
+    for name in sorted(names):
         module = importlib.import_module(name)
         for attr in getattr(module, "__all__", []):
             obj = getattr(module, attr)
@@ -131,12 +115,14 @@ def _public_callables():
 
 @pytest.mark.parametrize("name,obj", list(_public_callables()), ids=lambda x: x if isinstance(x, str) else "")
 def test_public_parameters_are_documented(name, obj):
-    """Every parameter of a public function or class appears by name in its docstring (python-control's
-    docstring test, simplified: the name as a word in the text)."""
-    if obj.__module__.startswith(DOCSTRING_EXEMPT):
-        pytest.skip(f"{obj.__module__} is exempt (owned by another helper this round)")
+    """Every parameter of a public function or class (a dataclass's fields) appears by name in its docstring
+    (python-control's docstring test, simplified: the name as a word in the text); no module is exempt."""
     doc = inspect.getdoc(obj) or ""
     assert doc, f"{name} has no docstring"
+    if inspect.isclass(obj):
+        owner = next(c for c in obj.__mro__ if "__init__" in vars(c) or "__new__" in vars(c))
+        if not owner.__module__.startswith("mfid"):
+            return  # the constructor is inherited from outside mfid (argparse, Exception): documented there
     target = obj.__init__ if inspect.isclass(obj) and "__init__" in vars(obj) else obj
     try:
         params = inspect.signature(target).parameters

@@ -53,6 +53,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run ``mfid`` on ``argv`` (the arguments after the program name; None: ``sys.argv[1:]``). Returns the
+    exit status: 0 done, 2 a user error (MfidError, one line on stderr; argparse usage errors exit 2 too),
+    130 interrupted, 1 an internal error (traceback with MFID_DEBUG=1)."""
     from mfid.io.files import install_signal_cleanup
 
     install_signal_cleanup()  # SIGTERM runs the finally blocks: no temporary file left behind

@@ -12,6 +12,9 @@ __all__ = ["cmd_robots", "cmd_inspect", "cmd_split", "cmd_collect", "cmd_export"
 
 
 def cmd_robots(args) -> int:
+    """``mfid robots``: the catalogue robots (name, dof, end effector, description).
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0."""
     from mfid.robots import CATALOG, load_robot
     from mfid.text import format_robots
 
@@ -24,6 +27,10 @@ def cmd_robots(args) -> int:
 
 
 def cmd_inspect(args) -> int:
+    """``mfid inspect``: a dataset's summary and unit warnings, figures with --plot.
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0; raises
+    DatasetError for an unreadable or malformed file."""
     from mfid.io import read_dataset, summarize
     from mfid.signals import check_units
     from mfid.text import format_summary
@@ -39,6 +46,10 @@ def cmd_inspect(args) -> int:
 
 
 def cmd_split(args) -> int:
+    """``mfid split``: write the training and test parts of a dataset (split in each run).
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0; raises
+    DatasetError for an unsupported --out-train / --out-test suffix or a bad split."""
     from mfid.io import SUFFIXES, read_dataset
     from mfid.split import split_dataset
 
@@ -54,6 +65,10 @@ def cmd_split(args) -> int:
 
 
 def cmd_collect(args) -> int:
+    """``mfid collect``: simulate a robot under a controller and write the log (figures with --plot).
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0; raises
+    MfidError for an unknown robot, controller or scenario, or a duration under 10 steps."""
     from mfid.simulation import collect
     from mfid.text import format_collect_summary
 
@@ -76,6 +91,10 @@ def cmd_collect(args) -> int:
 
 
 def cmd_export(args) -> int:
+    """``mfid export``: write a model file in another format (plus the URDF's friction sidecar).
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0; raises
+    ModelError when the model fails the export checks without --force."""
     from mfid.export import export_model, friction_sidecar_path
     from mfid.models import load_model
     from mfid.text import format_export
@@ -88,6 +107,9 @@ def cmd_export(args) -> int:
 
 
 def cmd_demo(args) -> int:
+    """``mfid demo``: collect, identify and validate in one folder (:func:`mfid.demo.run_demo`).
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0."""
     from mfid.demo import run_demo
 
     summary = run_demo(out_dir=args.out_dir, seed=args.seed, duration=args.duration)
@@ -95,16 +117,19 @@ def cmd_demo(args) -> int:
 
 
 def args_robots(p) -> None:
+    """The arguments of ``mfid robots`` added to ``p``, its argparse parser."""
     json_flag(p)
 
 
 def args_inspect(p) -> None:
+    """The arguments of ``mfid inspect`` added to ``p``, its argparse parser."""
     p.add_argument("dataset", metavar="DATASET", help="CSV (.csv, .csv.gz) or Parquet file")
     plot_arg(p, "signals.png: q, qd, qdd, tau over time; ranges.png: min..max per joint")
     json_flag(p)
 
 
 def args_split(p) -> None:
+    """The arguments of ``mfid split`` added to ``p``, its argparse parser."""
     p.add_argument("dataset", metavar="DATASET", help="CSV (.csv, .csv.gz) or Parquet file")
     add_split_arguments(p, required=True)
     p.add_argument("--out-train", required=True, metavar="FILE", help="training part (.csv, .csv.gz, .parquet)")
@@ -113,6 +138,8 @@ def args_split(p) -> None:
 
 
 def args_collect(p) -> None:
+    """The arguments of ``mfid collect`` added to ``p``, its argparse parser (controllers and scenarios read
+    from their registries)."""
     from mfid.control.scenarios import scenario_names
     from mfid.simulation import CONTROLLERS, DEFAULT_SCENARIO
 
@@ -141,6 +168,7 @@ def args_collect(p) -> None:
 
 
 def args_export(p) -> None:
+    """The arguments of ``mfid export`` added to ``p``, its argparse parser (formats from mfid.export.FORMATS)."""
     from mfid.export import FORMATS
 
     p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
@@ -153,6 +181,7 @@ def args_export(p) -> None:
 
 
 def args_demo(p) -> None:
+    """The arguments of ``mfid demo`` added to ``p``, its argparse parser."""
     p.add_argument("--out-dir", default="mfid-demo", help="folder for the dataset, models and figures")
     p.add_argument("--duration", type=float, default=30.0, help="seconds of data to collect [s]")
     p.add_argument("--seed", type=int, default=0, help="random seed")

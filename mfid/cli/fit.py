@@ -28,7 +28,11 @@ _ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "fl
 
 
 def check_identify_options(args, parser) -> None:
-    """Options that do not apply to the method are errors (one line, exit 2); fills the defaults."""
+    """Options that do not apply to the method are errors (one line, exit 2); fills the defaults.
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`), changed in place
+    (method, basis, eps, prior_weight, com_bounds defaults); ``parser``: the subcommand's parser, whose
+    ``error`` exits with status 2."""
     from mfid.identification import METHODS
 
     if args.method is None:
@@ -54,7 +58,11 @@ def check_identify_options(args, parser) -> None:
 
 def read_for_fit(args, progress, what: str):
     """Read the dataset, check --qdd-cutoff against it, and cut the --train-fraction / --time-window part
-    (``what``: "train" or "test"); returns (dataset, split record or None)."""
+    (``what``: "train" or "test"); returns (dataset, split record or None).
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); ``progress``: the stderr
+    progress display (:func:`mfid.cli.output.progress_for`). Raises DatasetError for an unreadable dataset,
+    a bad split, or --qdd-cutoff on a log that has qdd."""
     from mfid.io import read_dataset
     from mfid.split import split_dataset, split_description
 
@@ -72,6 +80,10 @@ def read_for_fit(args, progress, what: str):
 
 
 def cmd_identify(args) -> int:
+    """``mfid identify``: fit a model on the (training part of the) dataset and write the model file.
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0; raises
+    DatasetError / ModelError / RobotError / SolverError from the fit, and exits 2 for options that do not
+    apply to the method."""
     from mfid.identification import METHODS, FitInfo, identify
     from mfid.text import format_identify_summary
 
@@ -111,6 +123,11 @@ def cmd_identify(args) -> int:
 
 
 def cmd_validate(args) -> int:
+    """``mfid validate``: score a model file on a dataset (its held-out part with --held-out), figures with
+    --plot.
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0; raises
+    DatasetError when --held-out finds no recorded split."""
     from mfid.evaluation import evaluate
     from mfid.models import load_model
     from mfid.robots import load_robot
@@ -149,6 +166,8 @@ def cmd_validate(args) -> int:
 
 
 def args_identify(p) -> None:
+    """The arguments of ``mfid identify`` added to ``p``, its argparse parser (methods and friction terms read
+    from their registries)."""
     from mfid.identification import METHODS
     from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, FRICTION_TERMS
 
@@ -198,6 +217,7 @@ def args_identify(p) -> None:
 
 
 def args_validate(p) -> None:
+    """The arguments of ``mfid validate`` added to ``p``, its argparse parser."""
     p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
     p.add_argument("dataset", metavar="DATASET", help="held-out dataset (.csv, .csv.gz, .parquet)")
     p.add_argument("--robot", default=None, help="robot name or URDF path: compare M, C, G with Pinocchio")

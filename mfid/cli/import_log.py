@@ -86,7 +86,10 @@ def add_import_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def format_import_summary(summary: dict) -> str:
-    """The text ``mfid import`` prints: what was written and what was converted or dropped."""
+    """The text ``mfid import`` prints: what was written and what was converted or dropped.
+
+    ``summary``: the dict :func:`cmd_import` builds (out, samples, joints, runs, duration [s] or None, files,
+    format, joint_names, converted, dropped_joints)."""
     span = f", {summary['duration']:.6g} s" if summary.get("duration") is not None else ""
     lines = [f"wrote {summary['out']}: {summary['samples']} samples of {summary['joints']} joints, "
              f"{summary['runs']} run(s){span} from {len(summary['files'])} file(s) ({summary['format']})"]
@@ -99,7 +102,10 @@ def format_import_summary(summary: dict) -> str:
 
 
 def cmd_import(args) -> int:
-    """Run ``mfid import`` on parsed arguments; prints a summary (``--json``: one JSON object)."""
+    """Run ``mfid import`` on parsed arguments; prints a summary (``--json``: one JSON object).
+
+    ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0; raises
+    DatasetError for an unsupported --out suffix or an unreadable log."""
     from mfid.errors import DatasetError
     from mfid.io.column_map import parse_map
     from mfid.io.dataset import SUFFIXES

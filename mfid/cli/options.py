@@ -14,14 +14,18 @@ __all__ = ["Parser", "HelpFormatter", "StoreGiven", "was_given", "auto_or", "aut
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors: ``mfid COMMAND: error: MESSAGE (see --help)`` on stderr, exit 2."""
+    """argparse with one-line errors: ``mfid COMMAND: error: MESSAGE (see --help)`` on stderr, exit 2.
+
+    Constructor parameters: those of argparse.ArgumentParser, unchanged."""
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """Descriptions kept as written; every option's help ends with its default (flags: off)."""
+    """Descriptions kept as written; every option's help ends with its default (flags: off).
+
+    Constructor parameters: those of argparse.RawDescriptionHelpFormatter, unchanged (argparse passes them)."""
 
     def _get_help_string(self, action):
         text = action.help or ""
@@ -37,7 +41,10 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
 class StoreGiven(argparse._StoreAction):
     """Store action that also records, in ``namespace._given``, that the user typed the option (for options whose
-    default must stay visible as the registry's value, e.g. --friction)."""
+    default must stay visible as the registry's value, e.g. --friction).
+
+    Constructor parameters: those of argparse's store action, unchanged (``p.add_argument(..., action=StoreGiven)``
+    passes them); the options it tracks are listed in ``TRACKED``."""
 
     def __call__(self, parser, namespace, values, option_string=None):
         super().__call__(parser, namespace, values, option_string)
@@ -45,7 +52,10 @@ class StoreGiven(argparse._StoreAction):
 
 
 def was_given(args, dest: str) -> bool:
-    """True when the user gave option ``dest`` (a None / False sentinel default, or recorded by StoreGiven)."""
+    """True when the user gave option ``dest`` (a None / False sentinel default, or recorded by StoreGiven).
+
+    ``args``: the parsed command line (argparse.Namespace); ``dest``: the option's destination name, e.g.
+    ``"qdd_cutoff"`` for --qdd-cutoff. Raises AttributeError when ``args`` has no such option."""
     if dest in TRACKED:
         return dest in getattr(args, "_given", ())
     value = getattr(args, dest)
@@ -57,12 +67,18 @@ TRACKED = {"friction", "qdd_cutoff"}
 
 
 def json_flag(p) -> None:
+    """Add --json (print one JSON object instead of text) to ``p``, a subcommand's argparse parser."""
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def auto_or(convert, valid, expected: str):
-    """An argparse type: the text "auto", or ``convert(text)`` when ``valid`` holds (else ``expected`` is said)."""
+    """An argparse type: the text "auto", or ``convert(text)`` when ``valid`` holds (else ``expected`` is said).
+
+    ``convert``: text -> value (e.g. ``int``; a ValueError it raises counts as invalid); ``valid``: value -> bool;
+    ``expected``: what a valid value is, for the error message. Returns the type function ``parse(text)``."""
     def parse(text: str):
+        """``text``: the option's value as typed; returns "auto" or the converted value; raises
+        argparse.ArgumentTypeError (a one-line usage error, exit 2) naming what was expected."""
         if text == "auto":
             return text
         try:
@@ -81,6 +97,8 @@ prior_weight_arg = auto_or(float, lambda w: 0 <= w < float("inf"), "a finite num
 
 
 def range_arg(text: str) -> tuple[float, float]:
+    """argparse type for LO:HI: ``text`` such as ``"0.33:3"`` -> (lo, hi) as floats; raises
+    argparse.ArgumentTypeError unless it is two numbers joined by a colon."""
     try:
         lo, hi = (float(v) for v in text.split(":"))
     except ValueError:
@@ -89,6 +107,8 @@ def range_arg(text: str) -> tuple[float, float]:
 
 
 def time_window_arg(text: str):
+    """argparse type for --time-window A:B [s]: ``text`` -> (a, b) through :func:`mfid.split.parse_time_window`
+    (an open end is -inf / inf); its DatasetError becomes argparse.ArgumentTypeError."""
     from mfid.split import parse_time_window
 
     try:
@@ -98,6 +118,8 @@ def time_window_arg(text: str):
 
 
 def fraction_arg(text: str) -> float:
+    """argparse type for --train-fraction: ``text`` -> a float in the open interval (0, 1); raises
+    argparse.ArgumentTypeError otherwise (including nan and non-numbers)."""
     try:
         f = float(text)
     except ValueError:
@@ -108,7 +130,10 @@ def fraction_arg(text: str) -> float:
 
 
 def add_split_arguments(p, required: bool = False, role: str = "") -> None:
-    """--train-fraction F | --time-window A:B (mfid.split.split_dataset); ``role`` says which part is used."""
+    """--train-fraction F | --time-window A:B (mfid.split.split_dataset); ``role`` says which part is used.
+
+    ``p``: the subcommand's argparse parser; ``required``: one of the two must be given (``mfid split``);
+    ``role``: text appended to both helps. Returns the mutually exclusive group (more options can join it)."""
     g = p.add_mutually_exclusive_group(required=required)
     g.add_argument("--train-fraction", type=fraction_arg, default=None, metavar="F",
                    help=f"training part: the first F of each run's samples (runs: the trajectory column){role} "
@@ -120,16 +145,20 @@ def add_split_arguments(p, required: bool = False, role: str = "") -> None:
 
 
 def quiet_flag(p) -> None:
+    """Add --quiet (no progress on stderr) to ``p``, a subcommand's argparse parser."""
     p.add_argument("--quiet", action="store_true", help="no progress on stderr (progress is shown on a terminal "
                    "only; MFID_PROGRESS=1 forces it on, 0 off)")
 
 
 def plot_arg(p, what: str) -> None:
+    """Add --plot DIR to ``p``, a subcommand's argparse parser; ``what``: the figures written, for the help."""
     p.add_argument("--plot", default=None, metavar="DIR", help=f"write PNG figures ({what}) to DIR (default: none)")
 
 
 def add_preprocessing_arguments(p) -> None:
-    """--qdd-cutoff, --dt and --decimate: how a log becomes (q, qd, qdd, tau) (identify and validate)."""
+    """--qdd-cutoff, --dt and --decimate: how a log becomes (q, qd, qdd, tau) (identify and validate).
+
+    ``p``: the subcommand's argparse parser; --qdd-cutoff is recorded by StoreGiven (see ``was_given``)."""
     from mfid.signals import QDD_CUTOFF_HZ
 
     p.add_argument("--qdd-cutoff", type=float, default=QDD_CUTOFF_HZ, metavar="HZ", action=StoreGiven,

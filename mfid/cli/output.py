@@ -38,7 +38,10 @@ def progress_for(args):
 
 
 def save_model(model, path):
-    """Write the model file through staged_write (umask, atomic), the same JSON as ``model.save``."""
+    """Write the model file through staged_write (umask, atomic), the same JSON as ``model.save``.
+
+    ``model``: a fitted :class:`mfid.models.Model` (or PhysicalModel); ``path``: the file to write (.json).
+    Returns the path; raises DatasetError naming --out when the file cannot be written."""
     from pathlib import Path
 
     from mfid.io.files import json_text, staged_write
@@ -53,7 +56,9 @@ def save_model(model, path):
 
 
 def print_json(obj) -> None:
-    """One standard JSON object on stdout (non-finite numbers as null)."""
+    """One standard JSON object on stdout (non-finite numbers as null).
+
+    ``obj``: dicts, lists, numbers, strings, numpy arrays and scalars (through :func:`mfid.io.files.json_text`)."""
     from mfid.io.files import json_text
 
     print(json_text(obj))
@@ -61,7 +66,10 @@ def print_json(obj) -> None:
 
 def emit(args, result, formatter, **text_options) -> int:
     """Print ``result`` as one JSON object (``--json``; dataclasses through their ``to_dict()``) or as
-    ``formatter(result, **text_options)``; exit status 0."""
+    ``formatter(result, **text_options)``; exit status 0.
+
+    ``args``: the parsed command line (its ``json`` flag is read); ``result``: a dict or a result dataclass;
+    ``formatter``: result -> text; ``text_options``: keyword arguments passed on to ``formatter`` only."""
     if args.json:
         print_json(result.to_dict() if hasattr(result, "to_dict") else result)
     else:
