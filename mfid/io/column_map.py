@@ -66,6 +66,9 @@ class ResolvedMap:
 def parse_map(text: str | Sequence[str] | None) -> dict[str, str]:
     """``"a=b,c=d"`` (or a list of such strings) -> ``{"a": "b", "c": "d"}``, in order.
 
+    ``text``: ``SRC=OURS`` items separated by commas, a sequence of such strings (one per --map), or None
+    (-> ``{}``); a source may carry ``{i}`` patterns, e.g. ``position_{i}=q_{i}``.
+
     Raises DatasetError for an item without ``=`` or with an empty side, or a source given twice.
     """
     if text is None:
@@ -88,6 +91,8 @@ def parse_map(text: str | Sequence[str] | None) -> dict[str, str]:
 
 def parse_layout(text: str) -> list[str | None]:
     """Layout ``"t,q:7,qd:7,tau:7"`` -> one mfid name per column (``None`` for ``_``, skipped).
+
+    ``text``: comma-separated entries, ``NAME`` for one column or ``BLOCK:K`` for ``BLOCK_1..BLOCK_K``.
 
     Raises DatasetError for an empty entry, a count that is not a positive integer, or a name given twice.
     """
@@ -112,7 +117,9 @@ def parse_layout(text: str) -> list[str | None]:
 
 def layout_map(layout: str, n_columns: int, source: str) -> dict[str, str]:
     """Map from 0-based column index (as text) to mfid name for a headerless table of
-    ``n_columns`` columns.  Raises DatasetError when the layout does not cover exactly that many."""
+    ``n_columns`` columns.  Raises DatasetError when the layout does not cover exactly that many.
+
+    ``layout``: the --layout text (:func:`parse_layout`); ``source``: the file's name, for messages."""
     names = parse_layout(layout)
     if len(names) != n_columns:
         raise DatasetError(f"{source}: layout {layout!r} describes {len(names)} column(s) but the file "

@@ -72,6 +72,22 @@ class Dataset:
     ``t`` ``(N,)`` [s]; ``q``, ``q_des`` ``(N, n)`` [rad]; ``qd`` [rad/s]; ``qdd``
     [rad/s^2]; ``tau`` [N m]; ``x``, ``x_des`` ``(N, m)`` [m].  Optional ones are
     ``None`` when absent.  Column ``q_1`` is array column ``q[:, 0]``.
+
+    Parameters
+    ----------
+    frame : pandas DataFrame, one row per sample, columns ``t``, ``q_1..q_n``, ``qd_1..qd_n``,
+        ``tau_1..tau_n`` and the optional blocks (checked by :func:`mfid.io.schema.validate_frame`).
+    meta : JSON-like mapping of metadata (``dt`` [s], ``tau_hold``, ``n``, ``joint_names``, ...),
+        or None for ``{}``; deep-copied as plain JSON types.
+    path : keyword-only; the file the table was read from (``Dataset.path``), or None.
+    source : keyword-only; how error messages name the table (default: the path, else "dataset").
+    _resampled : keyword-only, internal: set by :meth:`select` for rows picked apart, which skips the
+        check of metadata ``dt`` against the median step of ``t`` (checked again at write).
+
+    Raises
+    ------
+    DatasetError : the table breaks the contract (see :func:`mfid.io.schema.validate_frame`) or the
+        metadata is not JSON or contradicts the table (:func:`mfid.io.schema.check_meta`).
     """
 
     def __init__(
@@ -323,6 +339,8 @@ class Dataset:
 
 def read_dataset(path: str | os.PathLike) -> Dataset:
     """Read and validate a dataset file (``.csv``, ``.csv.gz`` or ``.parquet``).
+
+    ``path``: the file (str or path-like); its suffix picks the format.
 
     Metadata comes from the Parquet key ``mfid`` or the CSV sidecar
     ``<file>.meta.json``; ``{}`` when there is none.

@@ -71,7 +71,10 @@ def jsonable(obj: Any) -> Any:
 
 
 def json_text(obj: Any, *, indent: int | None = None) -> str:
-    """Standard JSON text of ``obj`` after :func:`jsonable` (never ``NaN`` or ``Infinity``)."""
+    """Standard JSON text of ``obj`` after :func:`jsonable` (never ``NaN`` or ``Infinity``).
+
+    ``indent``: keyword-only, spaces per nesting level (None: one line). Raises TypeError for a value
+    :func:`jsonable` cannot convert."""
     return json.dumps(jsonable(obj), indent=indent, allow_nan=False)
 
 
@@ -81,7 +84,9 @@ def temporary_name(target: Path) -> Path:
 
 
 def is_temporary(path: str | os.PathLike) -> bool:
-    """True for a name made by :func:`temporary_name` (a write in progress, or left by a kill -9)."""
+    """True for a name made by :func:`temporary_name` (a write in progress, or left by a kill -9).
+
+    ``path``: a file name or path (only its last component is looked at; the file need not exist)."""
     return bool(_TEMPORARY_RE.match(Path(path).name))
 
 

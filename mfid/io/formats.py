@@ -49,13 +49,17 @@ MISSING_CELLS = ("", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-NaN", "
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:
-    """Metadata sidecar of a CSV file: ``<file>.meta.json`` in the same directory."""
+    """Metadata sidecar of a CSV file: ``<file>.meta.json`` in the same directory.
+
+    ``path``: the CSV file (str or path-like; the file need not exist). Returns a Path."""
     path = Path(path)
     return path.with_name(path.name + ".meta.json")
 
 
 def file_format(path: Path) -> str:
-    """``"csv"`` or ``"parquet"`` from the suffix; DatasetError for anything else."""
+    """``"csv"`` or ``"parquet"`` from the suffix; DatasetError for anything else.
+
+    ``path``: the dataset file (a Path; ``.csv`` and ``.csv.gz`` are csv, case-insensitive)."""
     name = path.name.lower()
     for suffix, kind in ((".csv.gz", "csv"), (".csv", "csv"), (".parquet", "parquet")):
         if name.endswith(suffix):
@@ -74,6 +78,10 @@ def _write_sidecar(tmp: Path, text: str) -> None:
 
 def write_table(frame: pd.DataFrame, meta_text: str, path: Path) -> None:
     """Write ``frame`` and its metadata JSON text to ``path`` (format from the suffix).
+
+    ``meta_text``: the metadata as JSON text, written to the CSV sidecar (:func:`sidecar_path`) or to the
+    Parquet schema key ``mfid``; both files of a CSV are replaced together (staged_write).
+    Raises DatasetError when Parquet cannot hold a column (mixed value types in it).
 
     Raises OSError from the file system (the caller names the file in its own error).
     """
@@ -213,6 +221,8 @@ def _read_parquet(path: Path) -> tuple[pd.DataFrame, Any]:
 
 def read_table(path: Path) -> tuple[pd.DataFrame, dict[str, Any]]:
     """``(frame, meta)`` of a dataset file, unchecked beyond the file format.
+
+    ``path``: the file (a Path; ``.csv``, ``.csv.gz`` or ``.parquet``); ``meta`` is ``{}`` without metadata.
 
     Raises DatasetError (not found, not a file, unsupported suffix, permission denied, damaged
     gzip or Parquet page, not a table, metadata not a JSON object), naming the file.

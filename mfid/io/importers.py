@@ -62,6 +62,9 @@ def read_table(path: str | os.PathLike, *, header: bool = True, text: Sequence[s
     Parquet file as a DataFrame; with ``header=False`` the columns are named ``"0", "1", ...``.
     Text columns named in ``text`` are read as strings (run labels such as ``001`` stay ``"001"``).
 
+    ``path``: the file (str or path-like); ``header``: keyword-only, the first row names the columns
+    (False is refused for Parquet, whose columns are always named); ``text``: keyword-only column names.
+
     Raises DatasetError when the file is missing or cannot be read as a table.
     """
     path = Path(path)

@@ -48,6 +48,10 @@ def parse_cells(values: Sequence[Any], column: str, source: str, *, names: bool 
                 what: str = "row") -> list[Any]:
     """List-valued cells -> one list per row: float64 arrays, or tuples of str when ``names``.
 
+    ``values``: the cells, one per row: sequences, or text such as ``"[0.1, 0.2]"`` or ``"0.1 0.2"``;
+    ``column``, ``source``: the column's and the log's names, for messages; ``what``: keyword-only, what a
+    row is called in messages ("row", "message").
+
     Raises DatasetError naming the column and the 0-based row of an empty cell or a value that is
     not a number (or not a list).
     """
@@ -76,6 +80,10 @@ def _ragged(field: str, row: int, got: int, want: int, source: str, what: str, w
 def stack_unnamed(fields: Mapping[str, Sequence[np.ndarray]], source: str, *, what: str = "row") -> Stacked:
     """Rows without joint names: every list of every field must have the first row's length ``n``.
 
+    ``fields``: per field (``"q"``, ``"qd"``, ``"tau"``, ...), one ``(n,)`` array per row; ``source``: the log's
+    name and ``what`` (keyword-only) what a row is called, for messages. Returns a :class:`Stacked` with
+    ``(N, n)`` blocks, no joint names and every row kept.
+
     Raises DatasetError (ragged lists) naming the field and the first row of another length.
     """
     n = None
@@ -100,7 +108,9 @@ def stack_by_name(names: Sequence[tuple[str, ...]], fields: Mapping[str, Sequenc
     ----------
     names : per row, the joint names in the order of that row's values.
     fields : per field, one ``(len(names[r]),)`` array per row.
+    source : the log's name, for messages.
     joints : the joints wanted, in order; default: the names of the first row with the most names.
+    what : keyword-only; what a row is called in messages ("row", "message").
 
     Rows that carry none of ``joints`` are left out (``keep``); a row carrying some but not all,
     a row naming a joint twice, a value list whose length differs from its row's names (ragged),

@@ -181,7 +181,9 @@ def _read_mcap(path: Path, topic: str, stamp: str) -> JointStateMessages:
 def read_joint_states(path: str | Path, topic: str = "/joint_states", *, stamp: str = "header") -> JointStateMessages:
     """Every ``sensor_msgs/JointState`` message on ``topic`` in one bag or MCAP file.
 
-    ``stamp="header"`` takes each message's ``header.stamp``; ``"log"`` the time it was recorded.
+    ``path``: a ROS 1 ``.bag`` file, a ROS 2 bag folder (with ``metadata.yaml``) or a ``.mcap`` file;
+    ``topic``: the JointState topic. ``stamp`` (keyword-only) = ``"header"`` takes each message's
+    ``header.stamp``; ``"log"`` the time it was recorded; anything else raises DatasetError.
 
     Raises
     ------

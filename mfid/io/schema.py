@@ -86,7 +86,11 @@ EXPECTED = "expected q_1..q_n, qd_1..qd_n, tau_1..tau_n"
 
 
 def layout(columns: list[str], source: str) -> dict[str, list[str]]:
-    """Map ``"t"`` and each present block to its column names, ordered by joint."""
+    """Map ``"t"`` and each present block to its column names, ordered by joint.
+
+    ``columns``: the table's column names, in file order; ``source``: how messages name the table.
+    Raises DatasetError for no q_/qd_/tau_ columns, a duplicated joint column, joints numbered from 0,
+    gaps in a block, a missing required block (q, qd, tau) or a block with fewer joints than q."""
     found: dict[str, dict[int, str]] = {}
     for col in columns:
         match = BLOCK_RE.match(col)
@@ -147,7 +151,11 @@ def layout(columns: list[str], source: str) -> dict[str, list[str]]:
 
 def to_float(col: pd.Series, name: str, source: str, finite: bool = True) -> np.ndarray:
     """Column as float64 ``(N,)``; raise naming the first non-numeric, non-finite or (with
-    ``finite``) out-of-range row (``|value| > MAX_MAGNITUDE``)."""
+    ``finite``) out-of-range row (``|value| > MAX_MAGNITUDE``).
+
+    ``col``: the column, any dtype (text is parsed as numbers); ``name``: the column name and ``source``
+    the table's name, both for messages. Raises DatasetError for bool or complex dtypes, a non-numeric
+    cell, and (``finite=True``) NaN, an empty cell, inf or a magnitude above MAX_MAGNITUDE."""
     if pd.api.types.is_bool_dtype(col) or pd.api.types.is_complex_dtype(col):
         raise DatasetError(f"{source}: column {name} has dtype {col.dtype}; expected real numbers")
     if not pd.api.types.is_numeric_dtype(col):
@@ -210,7 +218,11 @@ def _check_labels(frame: pd.DataFrame, source: str) -> None:
 
 
 def validate(frame: Any, source: str) -> tuple[pd.DataFrame, dict[str, list[str]]]:
-    """``(checked copy, layout)`` of a table; see :func:`validate_frame`."""
+    """``(checked copy, layout)`` of a table; see :func:`validate_frame`.
+
+    ``frame``: a pandas DataFrame (anything else raises DatasetError); ``source``: how messages name it.
+    The layout maps ``"t"`` and each block to its columns (:func:`layout`). Raises DatasetError as
+    listed in :func:`validate_frame`."""
     if not isinstance(frame, pd.DataFrame):
         raise DatasetError(f"{source}: expected a pandas DataFrame, got {type(frame).__name__}")
     columns = [str(c) for c in frame.columns]
@@ -263,7 +275,8 @@ def validate_frame(frame: pd.DataFrame, source: str = "frame") -> pd.DataFrame:
 def clean_meta(meta: Mapping[str, Any] | None, source: str) -> dict[str, Any]:
     """Deep copy of ``meta`` as plain JSON types (numpy values, paths and sets converted by
     :func:`mfid.io.files.jsonable`).  Raises DatasetError for a non-mapping, a NaN or infinite
-    float, or a value JSON cannot hold."""
+    float, or a value JSON cannot hold.  ``meta``: a mapping or None (-> ``{}``); ``source``: how
+    messages name the table."""
     if meta is None:
         return {}
     if not isinstance(meta, Mapping):
@@ -286,6 +299,7 @@ def _median_step(t: np.ndarray) -> float | None:
 def check_meta(meta: Mapping[str, Any], source: str, *, n: int | None = None, t: np.ndarray | None = None) -> None:
     """Check the metadata keys mfid reads (``dt``, ``tau_hold``, ``n``) against the table.
 
+    ``meta``: the cleaned metadata (:func:`clean_meta`); ``source``: how messages name the table;
     ``n`` is the column joint count and ``t`` ``(N,)`` [s] the time stamps, when known.
     Raises DatasetError naming the key: ``dt`` not a number, not finite, <= 0, or more than
     :data:`DT_TOLERANCE` (relative) away from the median step of ``t``; ``tau_hold`` not one of

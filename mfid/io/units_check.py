@@ -152,7 +152,10 @@ def check_units(ds, robot=None) -> list[UnitFinding]:
 
 
 def raise_on_unit_findings(findings: list[UnitFinding], source: str = "dataset") -> None:
-    """Raise one DatasetError listing every finding (nothing when the list is empty)."""
+    """Raise one DatasetError listing every finding (nothing when the list is empty).
+
+    ``findings``: the :class:`UnitFinding` list of a unit check (column and reason each); ``source``: the
+    dataset's name, the message's first word."""
     if findings:
         raise DatasetError(f"{source}: units look wrong (expected rad, rad/s, s, N m): "
                            + "; ".join(str(f) for f in findings))
