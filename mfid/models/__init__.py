@@ -21,13 +21,19 @@ _KINDS = {cls.kind: cls for cls in (DynamicsInformedModel, PhysicalModel)}
 
 def model_from_dict(d: dict, *, allow_large: bool = False) -> Model:
     """Rebuild a model from its JSON dictionary, after :func:`check_model_dict` (nothing is built
-    from a malformed or oversized description).  Raises ModelError naming the bad key."""
+    from a malformed or oversized description).  Raises ModelError naming the bad key.
+
+    ``d``: the dictionary of ``Model.to_dict`` (its ``kind`` picks the class); ``allow_large``: keyword-only,
+    lift the memory cap on the parameter count (:func:`mfid.models.budget.check_parameter_budget`)."""
     check_model_dict(d, allow_large=allow_large)
     return _KINDS[d["kind"]].from_dict(d)
 
 
 def load_model(path, *, allow_large: bool = False) -> Model:
     """Load a model written by `Model.save` (raises ModelError naming the file on any problem).
+
+    ``path``: the model file (.json; str or path-like): missing, unreadable, not JSON or not a valid model
+    description all raise ModelError.
 
     ``allow_large`` lifts the memory cap on the parameter count (:mod:`mfid.models.budget`).
     """

@@ -134,7 +134,16 @@ def check_model_target(path) -> Path:
 
 class Model:
     """Base of identified models.  Subclasses implement `_mass`, `_coriolis`, `_gravity`,
-    `_rest(q, qd)` (damping, stiffness, friction torques) and `to_dict`, each on batches (N, n)."""
+    `_rest(q, qd)` (damping, stiffness, friction torques) and `to_dict`, each on batches (N, n).
+
+    Parameters
+    ----------
+    n : number of joints; every state argument is (n,) or (N, n).
+    joint_names : n names (default ``joint1..jointn``).
+    validity : the training states' :class:`ValidityRegion` (evaluations outside it warn with
+        ExtrapolationWarning), or None for no check.
+    info : JSON-able dict of training provenance and metrics (copied), or None for ``{}``.
+    """
 
     kind = ""
 

@@ -66,7 +66,12 @@ def basis_size(spec: str, n: int) -> int:
 
 def block_sizes(n: int, basis: str, *, variant: str = "christoffel", damping: bool = True, stiffness: bool = True,
                 coulomb: bool = False, offset: bool = False, drop_collinear: bool = True) -> dict[str, int]:
-    """Sizes of the parameter blocks that a regressor with these settings keeps (module docstring)."""
+    """Sizes of the parameter blocks that a regressor with these settings keeps (module docstring).
+
+    ``n``: joints (1..MAX_JOINTS); ``basis``: ``"linear"``, ``"poly:D"`` or ``"trig:D"``; keyword-only:
+    ``variant`` ``"christoffel"`` (M, G blocks) or ``"free-c"`` (M, C, G), ``damping`` (D), ``stiffness``
+    (K), ``coulomb`` (F_c), ``offset`` (b), and ``drop_collinear`` (leave out K and b when the basis already
+    spans them). Returns block name -> parameter count; raises ModelError for a bad n, basis or variant."""
     if variant not in ("christoffel", "free-c"):
         raise ModelError(f"unknown model variant {variant!r}: expected 'christoffel' or 'free-c'")
     pb = basis_size(basis, n)
@@ -87,7 +92,9 @@ def block_sizes(n: int, basis: str, *, variant: str = "christoffel", damping: bo
 
 
 def parameter_count(n: int, basis: str = "linear", **settings) -> int:
-    """Number of parameters p of a kinematics-free model (see :func:`block_sizes` for ``settings``)."""
+    """Number of parameters p of a kinematics-free model (see :func:`block_sizes` for ``settings``).
+
+    ``n``: joints; ``basis``: ``"linear"``, ``"poly:D"`` or ``"trig:D"``. Raises ModelError as block_sizes."""
     return sum(block_sizes(n, basis, **settings).values())
 
 
@@ -105,6 +112,9 @@ def check_parameter_budget(p: int, *, what: str = "model", allow_large: bool = F
 
     Call it before building a regressor or allocating P.  Raises ModelError naming p, the bytes
     needed, the cap and the ways out (fewer joints, a smaller basis, ``allow_large=True``).
+
+    ``p``: the parameter count; keyword-only: ``what`` names the model in the message, ``allow_large``
+    skips the refusal, ``cap`` [bytes] replaces :func:`memory_cap`.
     """
     need = 8 * int(p) ** 2
     cap = memory_cap() if cap is None else int(cap)

@@ -42,6 +42,21 @@ class PhysicalModel(Model):
 
     robot_spec: {"name": ..., "lock": [...] | None, "end_effector": ...} to rebuild the robot.
     base: dict with "K" (r, p), "names", "base_parameters", "covariance" (r, r), or None.
+
+    Parameters
+    ----------
+    robot : the :class:`mfid.robots.Robot` whose kinematics the model keeps (n joints, n_links links).
+    parameters : (p,) standard parameters: 10 per link [kg, kg m, kg m^2] in Pinocchio order, then friction
+        (fv [N m s/rad], fc [N m], offset [N m], armature [kg m^2]).
+    parameter_names : p names: the inertial ones, then ``<block>[j]`` for the friction blocks
+        (``fv``, ``fc``, ``offset``, ``armature``; j from 1 to n).
+    robot_spec, base : keyword-only, as above (robot_spec default: the robot's name or URDF path).
+    consistent : keyword-only; True when every link is a physical body (the fit enforced it).
+    coulomb_width : keyword-only; w [rad/s] of ``fc tanh(qd / w)`` (default: the robot's).
+    validity, info : keyword-only; as in :class:`mfid.models.base.Model`.
+
+    Raises ModelError when ``parameters`` and ``parameter_names`` differ in length or a name is not an
+    inertial or friction parameter of ``robot``.
     """
 
     kind = "physical"
