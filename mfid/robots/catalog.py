@@ -21,11 +21,13 @@ __all__ = ["RobotSpec", "CATALOG", "example_robot_data_dir", "planar2_urdf", "PL
 class RobotSpec:
     """How to build one named arm.
 
+    name: the short catalogue name (``load_robot(name)``); description: one line shown by ``mfid robots``.
     urdf: path relative to the example-robot-data robots folder (or None for built-ins).
     end_effector: frame name; ee_offset: (3,) point in that frame [m] used as the end effector.
     lock: joint names locked at `lock_at` (default 0 rad / 0 m).
     task_axes: indices of the world axes that make the task space (planar2: x, y).
     gravity: (3,) world gravity [m/s^2]; None keeps Pinocchio's (0, 0, -9.81).
+    extra: free-form settings kept with the spec (empty by default; no built-in entry sets it).
     """
 
     name: str
@@ -61,7 +63,11 @@ def planar2_urdf(
     effort: float = PLANAR2["effort"],
     velocity: float = PLANAR2["velocity"],
 ) -> str:
-    """URDF text of the paper's planar 2-link arm (links along x, joints about z)."""
+    """URDF text of the paper's planar 2-link arm (links along x, joints about z).
+
+    Each link is a uniform rod: ``length`` [m], ``mass`` [kg], ``radius`` [m] (so every inertia is positive
+    definite); each joint has viscous ``damping`` [N m s/rad], torque limit ``effort`` [N m], speed limit
+    ``velocity`` [rad/s] and position limits +-pi rad. Defaults: the paper's Table I (:data:`PLANAR2`)."""
     izz = mass * (3 * radius**2 + length**2) / 12.0  # about the CoM
     ixx = mass * radius**2 / 2.0
     link = (

@@ -315,6 +315,9 @@ def _spatial_inertia(inertia: pin.Inertia) -> np.ndarray:
 class CompiledDynamics:
     """Kernel arrays of a :class:`~mfid.robots.Robot` (or its Pinocchio model) and checked calls.
 
+    ``robot``: the :class:`~mfid.robots.Robot` (one degree of freedom per joint); ``check``: keyword-only,
+    compare the kernels with Pinocchio once at construction.
+
     ``aba(q, qd, tau)`` (n,) and ``end_effector(q)`` (m,) take joint coordinates q (n,) (angles
     for continuous joints, as :class:`~mfid.robots.Robot` does).  ``args`` = (body_f, body_i,
     gravity, ws): the model arrays :func:`aba` takes after (q, qd, tau); ``ee`` = (ee_f, ee_i) of

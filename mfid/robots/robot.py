@@ -36,6 +36,17 @@ class Robot:
     Attributes: name, n (DoF), nq (Pinocchio configuration size), joint_names, model (pin.Model),
     lower/upper (n,) position limits [rad] (+-inf when absent), velocity_limit, effort_limit (n,),
     damping (n,) viscous [N m s/rad], coulomb (n,) [N m], task_axes, m (task-space dimension).
+
+    Parameters
+    ----------
+    model : the Pinocchio model (copied; an end-effector frame is added to the copy).
+    name : keyword-only; the robot's name in messages.
+    end_effector : keyword-only; the frame the end effector is attached to (RobotError if unknown).
+    ee_offset : keyword-only; (3,) end-effector point in that frame [m].
+    task_axes : keyword-only; world axes of the task space, e.g. (0, 1) for a planar arm.
+    source : keyword-only; the URDF path the model came from, or None for built-ins.
+    coulomb_width : keyword-only; w [rad/s] of the smoothed Coulomb friction ``coulomb tanh(qd / w)``.
+    catalog_name : keyword-only; the short name when loaded from the catalogue, else None.
     """
 
     def __init__(

@@ -120,7 +120,10 @@ def _check_joint(joint: ET.Element, where: str) -> None:
 
 
 def check_urdf_text(data: bytes | str, source: str = "URDF") -> None:
-    """Check URDF text (module docstring); raises RobotError naming ``source`` and the element."""
+    """Check URDF text (module docstring); raises RobotError naming ``source`` and the element.
+
+    ``data``: the URDF as bytes or str (at most MAX_URDF_BYTES; no DOCTYPE or entities); ``source``: how
+    messages name it (a file path)."""
     raw = data.encode() if isinstance(data, str) else data
     if len(raw) > MAX_URDF_BYTES:
         raise RobotError(f"{source}: {len(raw)} bytes; expected a URDF below {MAX_URDF_BYTES // 2**20} MB")
@@ -148,7 +151,9 @@ def check_urdf_text(data: bytes | str, source: str = "URDF") -> None:
 
 
 def check_urdf(path: str | os.PathLike) -> None:
-    """Check a URDF file (see :func:`check_urdf_text`); RobotError when unreadable."""
+    """Check a URDF file (see :func:`check_urdf_text`); RobotError when unreadable.
+
+    ``path``: the URDF file (str or path-like)."""
     path = Path(path)
     try:
         with open(path, "rb") as f:
