@@ -71,6 +71,7 @@ def _safe_parent(folder: Path, uid: int) -> bool:
 def trusted_folder(base: str | os.PathLike, parts: tuple[str, ...], uid: int | None = None) -> Path | None:
     """``base/parts[0]/.../parts[-1]``, created 0700 as needed, if every part is safe; else None.
 
+    ``parts``: the folder names below ``base``, outermost first, e.g. ``("mfid", "numba")``.
     ``base`` must exist, be owned by ``uid`` (default: the current user) or root, and be
     writable by nobody else unless sticky.  Each part is created with ``mkdir(mode=0o700)``
     and then checked with ``lstat`` (a symlink, a file, another owner or a group/other write
@@ -147,7 +148,10 @@ if _CACHE is not None:
 
 def njit(fn=None, **options):
     """``numba.njit`` with the private, self-repairing on-disk cache (plain ``numba.njit`` when
-    no safe cache folder exists).  Use as ``@njit`` or ``@njit(fastmath=...)``."""
+    no safe cache folder exists).  Use as ``@njit`` or ``@njit(fastmath=...)``.
+
+    ``fn``: the Python function to compile (None when called with options only: returns the decorator);
+    ``options``: keyword arguments for ``numba.njit`` (``cache`` is set here: do not pass it)."""
     if fn is None:
         return functools.partial(njit, **options)
     if _CACHE is None:

@@ -86,6 +86,11 @@ def best_in_class(model, dataset, robot, *, max_states: int = MAX_STATES, rcond:
 
     Returns (theta* (p,), projector P (p, p), rank, fit residual, states).  Raises DatasetError without
     true_ columns, ModelError when the model has no regressor or the joint counts differ.
+
+    ``dataset``: a simulated log with ``true_q/qd/qdd`` columns; ``robot``: the :class:`mfid.robots.Robot` whose
+    ``inverse_dynamics`` gives tau_true [N m]; keyword-only: ``max_states`` caps the states used (evenly
+    spaced), ``rcond`` is the SVD's relative rank tolerance. The fit residual is
+    ``||Y theta* - tau_true|| / ||tau_true||`` and states the number of states used.
     """
     reg = getattr(model, "regressor", None)
     if reg is None or not hasattr(model, "theta"):

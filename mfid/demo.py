@@ -109,7 +109,10 @@ def _parameter_lines(perr: dict, control: dict, collection) -> str:
 
 def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict:
     """Run the pipeline; write the dataset, models and a figure to out_dir; return a summary dict
-    (key "text" holds the printable report)."""
+    (key "text" holds the printable report).
+
+    ``out_dir``: the folder (created if needed); ``seed``: the random seed of the controller runs and of the
+    measurement noise; ``duration``: seconds of identification log to collect [s] (70 % train, 30 % test)."""
     t_start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

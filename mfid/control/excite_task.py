@@ -125,7 +125,23 @@ class MultiSine:
 class ExciteTaskScenario(Scenario):
     """A :class:`~mfid.control.scenarios.Scenario` whose ``reference`` is a :class:`MultiSine` and whose
     ``posture`` (a :class:`MultiSine` in joint space, or None) drives the null-space posture target;
-    ``check`` is the workspace check's report (:func:`check_reference`)."""
+    ``check`` is the workspace check's report (:func:`check_reference`).
+
+    Fields (built by :func:`mfid.simulation.excite.excite_task_scenario`; the inherited ones mean what they
+    mean in :class:`~mfid.control.scenarios.Scenario`):
+
+    name : ``"<robot>-excite-task"``.  robot : the robot's reload name.  description : one line
+    (harmonics, radius, ramp, posture, disturbance, payload).  space : "task".  duration, dt : [s].
+    reference : the task-space :class:`MultiSine` [m]; reference_factory : None.
+    kp, kd, ki : task PID gains (scalars or per axis).  alpha, eps : eq. 5 gain scheduling.
+    gain_sets : named alternative (kp, ki, kd).  q0 : (n,) start posture at rest [rad]; q_guess : None.
+    disturbance : t -> (n,) [N m] or None.  payload : (t_change [s], mass [kg]) or None.
+    torque_limit : [N m] (None: the URDF effort limits).  warmup : [s] left out of the after-warm-up RMSE.
+    null_kp, null_kd : posture gains [N m/rad, N m s/rad] (redundant arms; 0 otherwise).
+    ctc_gains, ctc_null, slotine, mfctc, pid : the baselines' settings, as in Scenario.
+    posture : the joint-space :class:`MultiSine` q_null(t) (n,) [rad], or None.
+    check : the workspace check's dict ("ok", "reason", "q_min", "q_max", "min_singular", "samples").
+    """
 
     posture: Callable | None = None
     check: dict = field(default_factory=dict)

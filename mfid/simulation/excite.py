@@ -25,7 +25,8 @@ __all__ = ["check_reference", "excite_task_scenario", "register_excite_task", "r
 def check_reference(robot, reference: MultiSine, q0, duration: float, *, check_dt: float = 0.02,
                     margin: float = 0.05, min_singular: float = 0.02) -> dict:
     """Inverse kinematics along ``reference`` every ``check_dt`` [s] over ``duration``, warm-started from
-    ``q0`` (n,) [rad].  Returns {"ok", "reason", "q_min", "q_max" (n,), "min_singular", "samples"}:
+    ``q0`` (n,) [rad] on ``robot`` (a :class:`~mfid.robots.Robot`; its limits and position Jacobian are
+    used).  Returns {"ok", "reason", "q_min", "q_max" (n,), "min_singular", "samples"}:
     ok when every solution is inside the joint limits shrunk by ``margin`` x range and the smallest
     singular value of the position Jacobian stays above ``min_singular`` [m/rad]."""
     lo, hi = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
@@ -58,6 +59,7 @@ def excite_task_scenario(robot, *, duration: float = 30.0, seed: int = 0, radius
                          shrink_tries: int = 8) -> ExciteTaskScenario:
     """The ``excite-task`` scenario for ``robot`` (a :class:`~mfid.robots.Robot`; module docstring).
 
+    harmonics : K, the number of harmonics; f_base : f_0 [Hz], the base frequency.
     duration [s]; seed : phases of the reference and posture; radius [m] / null_radius [rad] : the
     excursion bounds (default per robot, else 0.1 m and 0.3 rad); q0 (n,) [rad] : start posture at rest
     (default per robot, else mid-range); gains (kp, kd, ki) and null_gains (kp, kd): default per robot,
@@ -109,7 +111,10 @@ def excite_task_scenario(robot, *, duration: float = 30.0, seed: int = 0, radius
 
 def register_excite_task(robots=("planar2", "ur5", "panda"), **options) -> list[str]:
     """Add ``<robot>-excite-task`` to :data:`~mfid.control.scenarios.SCENARIOS` for each robot name
-    (keyword arguments of :func:`excite_task_scenario`); returns the names added."""
+    (keyword arguments of :func:`excite_task_scenario`); returns the names added.
+
+    ``robots``: catalogue names or URDF paths; ``options``: passed to :func:`excite_task_scenario` for each
+    (e.g. ``duration``, ``seed``). Raises ControlError when a robot's reference fails the workspace check."""
     names = []
     for name in robots:
         sc = excite_task_scenario(load_robot(name), **options)
