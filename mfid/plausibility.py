@@ -42,7 +42,17 @@ TRIANGLE_RTOL = 1e-6
 
 @dataclasses.dataclass
 class LinkPlausibility:
-    """One link's figures (units: kg, m, kg m^2) and flags ({code: sentence})."""
+    """One link's figures (units: kg, m, kg m^2) and flags ({code: sentence}).
+
+    link : 1-based link index (the body carried by joint ``link``).  name : its joint's name.
+    mass, reference_mass : identified and URDF mass [kg].  mass_ratio : mass / reference_mass (inf when the
+    URDF mass is 0).  com, reference_com : (3,) centres of mass in the joint frame [m] (NaN when the mass
+    is <= 0).  com_distance : |com - reference_com| [m].  com_inside : whether com lies in the link's
+    bounding region (None without a region or a finite com).  region_source : "<kind> from <source>" of
+    that region, or None.  principal_moments, reference_moments : (3,) principal moments about the centre
+    of mass, ascending [kg m^2].  moment_ratios : (3,) their ratios (inf where the URDF's is <= 0).
+    flags : {code: sentence} for mass_ratio, near_zero_mass, com_outside, triangle_inequality, moment_ratio.
+    """
 
     link: int
     name: str
@@ -171,7 +181,9 @@ def is_plausible(report: PlausibilityReport) -> bool:
 
 
 def format_plausibility(report: PlausibilityReport) -> str:
-    """Text table (one line per link) and the flags, for the CLI."""
+    """Text table (one line per link) and the flags, for the CLI.
+
+    ``report``: a :class:`PlausibilityReport` (:func:`plausibility_report`)."""
     lines = [f"plausibility against the {report.reference}: "
              + ("plausible" if report.plausible else f"{len(report.flags)} flag(s)"),
              "  link  mass [kg]  URDF [kg]  ratio   CoM shift [mm]  CoM in region   moment ratios"]

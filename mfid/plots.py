@@ -78,7 +78,11 @@ def _time(t, N: int):
 def validation_figures(out_dir, validation, model) -> list[Path]:
     """Figures of a validation (:func:`mfid.evaluation.evaluate` with ``keep_series=True``) in ``out_dir``:
     ``torque.png``, ``residuals.png``, ``mass_matrix_eigenvalues.png`` and, for physical models,
-    ``plausibility.png``.  Returns the paths."""
+    ``plausibility.png``.  Returns the paths.
+
+    ``out_dir``: the folder (created if needed); ``validation``: the ValidationResult, whose ``series`` hold
+    t (N,) [s], tau and predicted (N, n) [N m] and q_states (K, n) [rad], and whose verdict's plausibility
+    report gives plausibility.png; ``model``: the validated model (its M(q) [kg m^2] at q_states)."""
     s = validation.series
     folder = _folder(out_dir)
     tau, pred = s["tau"], s["predicted"]
@@ -186,6 +190,9 @@ def dataset_figures(out_dir, ds) -> list[Path]:
 
 def tracking_figure(out_dir, ds) -> list[Path]:
     """``tracking.png``: x vs x_des (task-space logs) or q vs q_des, and the error, over time.  Returns [path].
+
+    ``out_dir``: the folder (created if needed); ``ds``: the :class:`mfid.io.Dataset` of a closed-loop or
+    excitation run (x, x_des (N, m) [m] or q, q_des (N, n) [rad]).
 
     Raises DatasetError when the log has neither target.
     """

@@ -30,7 +30,10 @@ BAR_WIDTH = 24
 
 
 def progress_enabled(stream=None, enabled: bool | None = None) -> bool:
-    """Whether progress is shown: ``enabled`` when given, else $MFID_PROGRESS (1/0), else stream.isatty()."""
+    """Whether progress is shown: ``enabled`` when given, else $MFID_PROGRESS (1/0), else stream.isatty().
+
+    ``stream``: where progress would be written (default: sys.stderr; an object without isatty counts as
+    not a terminal)."""
     if enabled is not None:
         return bool(enabled)
     env = os.environ.get(ENV)
