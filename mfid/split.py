@@ -30,7 +30,8 @@ __all__ = ["split_dataset", "split_description", "parse_time_window"]
 def parse_time_window(text: str) -> tuple[float, float]:
     """``"A:B"`` -> (A, B) [s]; an empty side means the start or the end of the log (``":5"``, ``"10:"``).
 
-    Raises DatasetError unless A < B.
+    ``text``: the --time-window value, two numbers of seconds around one colon (either may be empty).
+    Raises DatasetError unless it has that form and A < B.
     """
     parts = str(text).split(":")
     try:
@@ -46,7 +47,11 @@ def parse_time_window(text: str) -> tuple[float, float]:
 
 
 def split_description(train_fraction=None, time_window=None) -> dict:
-    """The split as a JSON-able record (stored in a model's info under ``"split"``)."""
+    """The split as a JSON-able record (stored in a model's info under ``"split"``).
+
+    ``train_fraction``: the training fraction of each run, in (0, 1); else ``time_window``: (A, B) [s], an
+    infinite end stored as None. One of the two must be given. Returns ``{"train_fraction": f, "per": "run"}``
+    or ``{"time_window": [A, B], "per": "run"}``."""
     if train_fraction is not None:
         return {"train_fraction": float(train_fraction), "per": "run"}
     lo, hi = time_window

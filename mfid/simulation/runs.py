@@ -166,7 +166,10 @@ class ScenarioRun:
 def scenario_description(sc: Scenario) -> dict:
     """What a log's reader needs about its scenario: {"name", "robot", "text" (the description),
     "space", "duration" [s], "disturbance" (the callable's name or None), "payload_changes"
-    ([{"t" [s], "mass" [kg]}]), "posture_excitation" (bool), "reference" (its ``to_dict()`` when it has one)}."""
+    ([{"t" [s], "mass" [kg]}]), "posture_excitation" (bool), "reference" (its ``to_dict()`` when it has one)}.
+
+    ``sc``: the :class:`~mfid.control.scenarios.Scenario` the log was run under (an ExciteTaskScenario's
+    posture sets "posture_excitation")."""
     ref = sc.reference if sc.reference is not None else sc.reference_factory
     return {
         "name": sc.name, "robot": sc.robot, "text": sc.description, "space": sc.space, "duration": sc.duration,

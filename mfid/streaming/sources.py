@@ -78,7 +78,11 @@ def expand_inputs(inputs) -> list[Path]:
 @dataclass
 class PreparedRun:
     """One file prepared whole: arrays (N, n) [rad, rad/s, rad/s^2, N m], the preprocessing notes,
-    the raw row count, the metadata and the number of runs (trajectories) in the file."""
+    the raw row count, the metadata and the number of runs (trajectories) in the file.
+
+    path : the dataset file.  q, qd, qdd, tau : (N, n) prepared arrays [rad, rad/s, rad/s^2, N m].
+    notes : preprocessing notes (dict).  raw_samples : rows in the file before preprocessing.
+    meta : the file's metadata.  runs : number of runs (trajectories)."""
 
     path: Path
     q: np.ndarray

@@ -42,7 +42,10 @@ def parse_seeds(text: str) -> list[int]:
 
 @dataclass(frozen=True)
 class SweepTask:
-    """One collect run: its seed, the output file and the options of :func:`mfid.simulation.collect`."""
+    """One collect run: its seed, the output file and the options of :func:`mfid.simulation.collect`.
+
+    seed : the run's random seed.  path : the file to write (.parquet, .csv or .csv.gz).
+    options : sorted (name, value) pairs of collect's keyword arguments (hashable, picklable)."""
 
     seed: int
     path: Path
@@ -50,7 +53,10 @@ class SweepTask:
 
 
 def run_sweep_task(task: SweepTask) -> Path:
-    """Collect one seed and write its file atomically; returns the path."""
+    """Collect one seed and write its file atomically; returns the path.
+
+    ``task``: the run's :class:`SweepTask`. Raises collect's errors and DatasetError when the file cannot be
+    written."""
     ds, _ = collect(seed=task.seed, **dict(task.options))
     return ds.write(task.path)
 

@@ -66,7 +66,9 @@ def regressor_rows(reg, q, qd, qdd) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FileTask:
-    """One file's work.  prep : preprocessing options of :func:`mfid.signals.prepare`; reference :
+    """One file's work.  path : the dataset file.  spec : the :class:`RegressorSpec` rebuilt in the worker.
+    chunk_rows : prepared rows per chunk of statistics.  prep : preprocessing options of
+    :func:`mfid.signals.prepare`; reference :
     (metadata, n) of the first file; scale : column scales (p,); offset : global index of the file's
     first prepared row (None when unknown); split_at : global row where the held-out part starts (or
     None); gather : sorted global rows whose (q, qd) are returned; units : check units against the
@@ -86,7 +88,10 @@ class FileTask:
 
 @dataclass
 class FileCount:
-    """Prepared rows of one file (``samples``), its notes and number of runs."""
+    """Prepared rows of one file (``samples``), its notes and number of runs.
+
+    path : the dataset file.  samples : prepared row count.  notes : the preprocessing notes (dict).
+    runs : number of runs (trajectories) in the file."""
 
     path: Path
     samples: int
@@ -98,7 +103,12 @@ class FileCount:
 class FileResult:
     """Statistics of one file: ``train`` (rows before split_at, or all), ``held`` (rows from split_at, or
     None), q moments, notes, runs, gathered rows {global index: (q, qd)} and per-joint extremes
-    (value, global index) of q for the constraint states."""
+    (value, global index) of q for the constraint states.
+
+    path : the dataset file.  samples : prepared row count.  train, held : SquareRootStatistics (or None
+    for an empty part).  moments : StateMoments of q.  notes : preprocessing notes.  runs : number of runs.
+    gathered : {global row: (q (n,) [rad], qd (n,) [rad/s])}.  q_min, q_max : per joint j, the tuple
+    (q_j [rad], global row, q (n,) [rad], qd (n,) [rad/s]) at that joint's smallest / largest position."""
 
     path: Path
     samples: int
@@ -122,14 +132,19 @@ def _prepared(task: FileTask):
 
 
 def count_file(task: FileTask) -> FileCount:
-    """First pass: prepare the file and count its rows (checks agreement and units)."""
+    """First pass: prepare the file and count its rows (checks agreement and units).
+
+    ``task``: the file's :class:`FileTask`. Raises DatasetError for an unreadable file, metadata or joint
+    count that disagrees with the first file's, or (``task.units``) implausible units."""
     run = _prepared(task)
     return FileCount(task.path, run.N, run.notes, run.runs)
 
 
 @single_threaded_blas
 def file_statistics(task: FileTask) -> FileResult:
-    """Second pass: statistics of the file's prepared rows, chunk by chunk (module docstring)."""
+    """Second pass: statistics of the file's prepared rows, chunk by chunk (module docstring).
+
+    ``task``: the file's :class:`FileTask` (run with single-threaded BLAS). Raises as :func:`count_file`."""
     run = _prepared(task)
     reg = regressor_of(task.spec)
     N = run.N

@@ -26,7 +26,11 @@ __all__ = ["validate_streamed", "ValidationTask", "ErrorSums", "file_errors"]
 
 @dataclass(frozen=True)
 class ValidationTask:
-    """One held-out file: the model file, the preprocessing options, the first file's (meta, n), chunk rows."""
+    """One held-out file: the model file, the preprocessing options, the first file's (meta, n), chunk rows.
+
+    model_path : the model file (.json).  path : the dataset file.  prep : keyword options of
+    :func:`mfid.streaming.sources.prepare_run`.  reference : (metadata, n) of the first file, which every
+    file must agree with.  chunk_rows : prepared rows per chunk."""
 
     model_path: Path
     path: Path
@@ -53,7 +57,10 @@ _MODELS: dict = {}
 
 
 def file_errors(task: ValidationTask) -> ErrorSums:
-    """Error sums of one file (the model loaded once per process)."""
+    """Error sums of one file (the model loaded once per process).
+
+    ``task``: the file's :class:`ValidationTask`. Raises ModelError for a bad model file, DatasetError for
+    an unreadable file or one that disagrees with the first file."""
     key = str(task.model_path)
     if key not in _MODELS:
         _MODELS[key] = load_model(task.model_path)
