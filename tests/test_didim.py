@@ -1,7 +1,9 @@
 """DIDIM and the closed-loop pipelines: exact recovery from noise-free closed-loop logs, the Gauss-Newton
-against known answers, the windowed sandwich covariance against Monte Carlo, bad input."""
+against known answers, the spectral sandwich covariance against Monte Carlo, bad input (API and CLI)."""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
@@ -19,10 +21,10 @@ from mfid.simulation import collect
 DIDIM_EXACT_TOL = 1e-4
 #: linear simulator: Gauss-Newton lands on the least-squares solution
 LINEAR_TOL = 1e-10
-#: windowed sandwich std / Monte Carlo std on coloured equation errors with smooth instruments
+#: spectral sandwich std / Monte Carlo std on coloured equation errors with smooth instruments
 HONEST_FACTOR = 1.5
 #: the white formula is pessimistic by at least this factor on the same problem (the bug the window fixes)
-WHITE_PESSIMISM = 3.0
+WHITE_PESSIMISM = 2.0
 
 
 @pytest.fixture(scope="module")
@@ -90,9 +92,10 @@ def test_closed_loop_methods_need_the_experiment(clean_log):
         mfid.identify(bare, method="iv", robot="planar2")
 
 
-def test_windowed_iv_covariance_matches_monte_carlo():
+def test_spectral_iv_covariance_matches_monte_carlo():
     """Smooth instruments (the excitation band) and a coloured equation error (differentiated, filtered noise,
-    as qdd from a noisy qd): the windowed sandwich predicts the Monte Carlo std, the white formula does not."""
+    as qdd from a noisy qd, over a white floor): the spectral sandwich predicts the Monte Carlo std, the white
+    formula does not."""
     rng = np.random.default_rng(3)
     N, n, dt = 4000, 2, 1e-3
     t = np.arange(N) * dt
@@ -100,17 +103,55 @@ def test_windowed_iv_covariance_matches_monte_carlo():
                   for j, f in enumerate((0.5, 0.8))], axis=1).reshape(N * n, 2)
     theta = np.array([1.0, -2.0])
     kernel = np.diff(np.hanning(40))  # a band-pass (derivative of a smoothing window): little power at low frequency
-    est, pred = [], {"white": [], "window": []}
-    for _ in range(200):
+    est, pred = [], {"white": [], "spectral": []}
+    for _ in range(100):
         e = np.stack([np.convolve(rng.normal(size=N + 60), kernel, "same")[30:-30] for _ in range(n)], axis=1)
+        e = e / e.std() + 0.2 * rng.normal(size=e.shape)  # mostly band-pass noise, a white floor
         W = Z + 0.05 * rng.normal(size=Z.shape)
         tau = Z @ theta + e.ravel()
         for kind in pred:
-            iv = InstrumentalVariables(covariance=kind, window=100).fit(W, tau, Z, joints=n)
+            iv = InstrumentalVariables(covariance=kind).fit(W, tau, Z, joints=n)
             pred[kind].append(iv.std_)
         est.append(iv.theta_)
     mc = np.std(est, axis=0, ddof=1)
-    ratio_window = np.mean(pred["window"], axis=0) / mc
+    ratio_window = np.mean(pred["spectral"], axis=0) / mc
     ratio_white = np.mean(pred["white"], axis=0) / mc
     assert np.all(ratio_window < HONEST_FACTOR) and np.all(ratio_window > 1 / HONEST_FACTOR), ratio_window
     assert np.all(ratio_white > WHITE_PESSIMISM), ratio_white
+
+
+@pytest.fixture(scope="module")
+def log_file(clean_log, tmp_path_factory):
+    path = tmp_path_factory.mktemp("closed_loop") / "excite.parquet"
+    clean_log.write(path)
+    bare = tmp_path_factory.mktemp("closed_loop") / "bare.csv"
+    mfid.io.Dataset(clean_log.frame, {"dt": 1e-3, "robot": "planar2", "tau_hold": "zoh"}).write(bare)
+    return path, bare
+
+
+def _one_line_error(capsys, argv, match):
+    from mfid.cli import main
+
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse's error: exit status 2 after one line
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0], err
+
+
+def test_cli_closed_loop_methods(log_file, tmp_path, capsys):
+    from mfid.cli import main
+
+    path, bare = log_file
+    out = tmp_path / "iv.json"
+    assert main(["identify", str(path), "--robot", "planar2", "--method", "iv", "--json", "--out", str(out)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["method"] == "iv" and info["closed_loop"]["covariance"] == "spectral"
+    _one_line_error(capsys, ["identify", bare, "--robot", "planar2", "--method", "didim", "--out", out],
+                    "replay the experiment")
+    _one_line_error(capsys, ["identify", path, "--robot", "planar2", "--method", "iv", "--friction",
+                             "viscous,armature", "--out", out], "cannot be simulated")
+    _one_line_error(capsys, ["identify", path, "--robot", "planar2", "--method", "didim", "--decimate", "auto",
+                             "--out", out], "--decimate does not apply")

@@ -8,7 +8,10 @@ from the noise-free states of the previous estimate's model (a copy of the arm c
 base parameters and friction) simulated along the same reference by the same controller, iterated
 ``ITERATIONS`` times from the OLS estimate.  Printed per estimator over the seeds: the relative
 base-parameter error's mean (bias) and std, the norm of the mean error vector relative to
-||beta_true|| (the bias proper) and the mean predicted std (covariance) against the empirical one.
+||beta_true|| (the bias proper) and the mean predicted std (covariance) against the empirical one: the IV's
+spectral sandwich (:mod:`mfid.estimators.instrumental`, the default of ``mfid identify --method iv``) and,
+beside it, the textbook ``sigma^2 (Z^T W)^-1 Z^T Z (W^T Z)^-1``, pessimistic here because the equation
+error (qdd differentiated from the noisy qd) is coloured while the instruments are smooth.
 
 Run: ``python3 validation/closed_loop_iv.py [--quick] [--write]`` (``--write`` rewrites
 validation/results/closed_loop_iv.md).
@@ -68,7 +71,7 @@ def one_seed(sc, reg, base, seed: int, dt: float):
     y = tau.ravel()
     ols = OrdinaryLeastSquares().fit(reg.joint_normal_equations(q, qd, qdd, tau), base)
     beta = np.asarray(ols.base_parameters_, dtype=float)
-    out = {"OLS": (beta, np.sqrt(np.diag(ols.covariance_)))}
+    out = {"OLS": (beta, (np.sqrt(np.diag(ols.covariance_)),) * 2)}
     for it in range(ITERATIONS):
         sim = run_scenario(sc, "mfctc", seed=seed, noise=None, jacobian_error=False,
                            controller_options=NOISY_MFCTC_OPTIONS,
@@ -78,9 +81,10 @@ def one_seed(sc, reg, base, seed: int, dt: float):
             continue
         qdd_s, _ = accelerations(sim["qd"], sim["t"], cutoff_hz=QDD_CUTOFF_HZ)  # processed as the data are
         Z = observation(reg, base, sim["q"][keep], sim["qd"][keep], qdd_s[keep])
-        iv = InstrumentalVariables().fit(W, y, Z)
+        iv = InstrumentalVariables(covariance="spectral").fit(W, y, Z, joints=reg.n)
         beta = iv.theta_
-        out[f"IV (iteration {it + 1})"] = (beta, np.sqrt(np.diag(iv.covariance_)))
+        white = InstrumentalVariables(covariance="white").fit(W, y, Z, joints=reg.n)
+        out[f"IV (iteration {it + 1})"] = (beta, (iv.std_, white.std_))
     out["tracking_rmse"] = run.summary["tracking_rmse_total_after_warmup"]
     return out
 
@@ -109,13 +113,13 @@ def main(argv=None) -> int:
              f"{QDD_CUTOFF_HZ:g} Hz zero-phase filter; {base.rank} base parameters; IV iterations: {ITERATIONS}; "
              f"MF-CTC with NOISY_MFCTC_OPTIONS, tracking RMSE after warm-up median {np.median(track):.3g} m.", "",
              "| estimator | mean rel. error | std rel. error | ||mean error|| / ||beta_true|| (bias) | "
-             "median predicted std / empirical std |", "|---|---|---|---|---|"]
+             "median predicted std / empirical std | same, textbook IV covariance |", "|---|---|---|---|---|---|"]
     for name in errs:
         e, v, s = np.array(errs[name]), np.array(vecs[name]), np.array(stds[name])
         emp = v.std(axis=0, ddof=1) if len(v) > 1 else np.full(v.shape[1], np.nan)
-        ratio = float(np.median(s.mean(axis=0) / emp))
+        ratio, white = (float(np.median(s[:, i].mean(axis=0) / emp)) for i in (0, 1))
         lines.append(f"| {name} | {e.mean():.4f} | {e.std(ddof=1) if e.size > 1 else float('nan'):.4f} | "
-                     f"{np.linalg.norm(v.mean(axis=0)) / np.linalg.norm(beta_true):.4f} | {ratio:.2f} |")
+                     f"{np.linalg.norm(v.mean(axis=0)) / np.linalg.norm(beta_true):.4f} | {ratio:.2f} | {white:.2f} |")
     lines += ["", footer("closed_loop_iv", args.quick, t0)]
     publish("closed_loop_iv", "\n".join(lines) + "\n", args)
     return 0

@@ -50,7 +50,7 @@ NOISE_Q, NOISE_QD = 2e-4, 2e-2
 NOISE_TAU = {"planar2": 0.05, "ur5": 0.2}
 QDD_CUTOFF = 10.0
 #: (duration [s], runs) per robot for the default and --quick runs
-SETTINGS = {"planar2": (8.0, 12), "ur5": (6.0, 4)}
+SETTINGS = {"planar2": (8.0, 12), "ur5": (6.0, 5)}
 QUICK = (5.0, 3)
 #: the windowed covariance is also shown with this many times the default window (sensitivity to the window)
 LONG_WINDOW = 4
@@ -140,6 +140,15 @@ def summarize(s: dict) -> list[str]:
             honesty_rows.append([k, kind, float(np.median(ratio)), float(ratio.min()), float(ratio.max())])
     rob = s["robot"]
     names = list(s["base"].names)
+    by = {r[0]: r for r in rows}
+    honest = {(r[0], r[1]): r[2] for r in honesty_rows}
+    verdict = (f"Bias ||mean error|| / ||beta||: WLS {by['WLS'][2]:.2g}, IDIM-IV {by['IDIM-IV'][2]:.2g}, DIDIM "
+               f"{by['DIDIM'][2]:.2g}; median efficiency WLS {by['WLS'][4]:.2g}, IDIM-IV {by['IDIM-IV'][4]:.2g}, DIDIM "
+               f"{by['DIDIM'][4]:.2g}. Predicted / Monte Carlo std (median): IDIM-IV textbook (white) "
+               f"{honest[('IDIM-IV', 'white')]:.2f}, spectral (the default) {honest[('IDIM-IV', 'spectral')]:.2f}; DIDIM "
+               f"white {honest[('DIDIM', 'white')]:.2f}, spectral {honest[('DIDIM', 'spectral')]:.2f}. With R = "
+               f"{s['runs']} runs a Monte Carlo std has a relative standard error of about 1/sqrt(2(R-1)) = "
+               f"{1 / np.sqrt(2 * (s['runs'] - 1)):.2f}.")
     per = []
     for i in range(truth.size):
         cells = [names[i], float(truth[i]), float(crb_std[i])]
@@ -158,7 +167,7 @@ def summarize(s: dict) -> list[str]:
                             "trace ratio tr(CRB)/sum MSE", "fit time [s]"], rows), "",
             "Covariance honesty: predicted std / Monte Carlo std (median, min, max over the base parameters; 1 is honest; "
             "'formula' is the estimator's own covariance):", "",
-            markdown_table(["estimator", "covariance", "median ratio", "min", "max"], honesty_rows), ""]
+            markdown_table(["estimator", "covariance", "median ratio", "min", "max"], honesty_rows), "", verdict, ""]
     if truth.size <= 16:
         head = ["base parameter", "truth", "CRB std"] + [f"{k} {w}" for k in ("WLS", "IV", "DIDIM") for w in ("bias", "std")]
         text += ["Per base parameter (bias = mean error over the runs):", "", markdown_table(head, per), ""]

@@ -43,7 +43,8 @@ def check_identify_options(args, parser) -> None:
     for dest, flag in wrong.items():
         if given(dest):
             kind = "methods with the robot's kinematics" if physical else "kinematics-free methods"
-            other = "a kinematics-free method (rls, batch, batch-free-c)" if physical else "ols, wls or physical"
+            other = ("a kinematics-free method (rls, batch, batch-free-c)" if physical
+                     else "ols, wls, physical, iv or didim")
             parser.error(f"{flag} does not apply to --method {args.method} ({kind} do not take it); "
                          f"leave it out or use {other}")
     for dest, methods in _ONLY_FOR.items():
@@ -67,8 +68,10 @@ def read_for_fit(args, progress, what: str):
     from mfid.split import split_dataset, split_description
 
     with progress.stage(f"read {args.dataset}"):
-        ds = read_dataset(args.dataset)
-    if was_given(args, "qdd_cutoff") and ds.has("qdd") and args.decimate is None:
+        ds = read_dataset(args.dataset, derive=args.derive)
+    closed_loop = getattr(args, "method", None) in ("iv", "didim")  # these re-derive qdd: the cutoff applies
+    if was_given(args, "qdd_cutoff") and ds.has("qdd") and args.decimate is None and args.derive is None \
+            and not closed_loop:
         raise DatasetError(f"--qdd-cutoff: {args.dataset} has qdd columns, which are used as they are; leave "
                            "--qdd-cutoff out, or add --decimate to filter q, qd, tau and re-derive qdd")
     split = None
@@ -85,6 +88,7 @@ def cmd_identify(args) -> int:
     DatasetError / ModelError / RobotError / SolverError from the fit, and exits 2 for options that do not
     apply to the method."""
     from mfid.identification import METHODS, FitInfo, identify
+    from mfid.identification.closed_loop import CLOSED_LOOP_METHODS
     from mfid.text import format_identify_summary
 
     from mfid.models.base import check_model_target
@@ -94,6 +98,11 @@ def cmd_identify(args) -> int:
     progress = progress_for(args)
     ds, split = read_for_fit(args, progress, "train")
     preprocessing = dict(qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
+    if args.method in CLOSED_LOOP_METHODS:  # the replay and the data pass one filter: no decimation
+        if args.decimate is not None:
+            args._parser.error(f"--decimate does not apply to --method {args.method} (the closed-loop replay is "
+                               "processed as the data, without decimation); leave it out")
+        del preprocessing["decimate"]
     if METHODS[args.method].needs_robot:
         kwargs = dict(robot=args.robot, friction=args.friction)
         if args.method == "physical":
@@ -109,11 +118,11 @@ def cmd_identify(args) -> int:
         model = identify(ds, args.method, **kwargs, **preprocessing)
     if split is not None:
         model.info["split"] = split
-    if ds.meta.get("closed_loop"):
+    if ds.meta.get("closed_loop") and args.method not in CLOSED_LOOP_METHODS:
         changes = (ds.meta.get("scenario_description") or {}).get("payload_changes") or []
         print(f"mfid: note: closed-loop log (controller {ds.meta.get('controller')}, scenario "
               f"{ds.meta.get('scenario')}): least squares is biased by measurement noise fed back through the "
-              "controller; see validation/closed_loop_iv.py" + (f"; payload changes {changes}" if changes else ""),
+              "controller; --method iv or didim removes it (validation/errors_in_variables.py)" + (f"; payload changes {changes}" if changes else ""),
               file=sys.stderr)
     path = save_model(model, args.out)
     if args.json:
@@ -195,10 +204,10 @@ def args_identify(p) -> None:
     p.add_argument("--eps", type=float, default=None,
                    help="batch, batch-free-c only: M(q) >= eps I at constraint states [kg m^2] (default: 1e-06)")
     p.add_argument("--robot", default=None,
-                   help="ols, wls, physical: robot name or URDF path (default: none; with it --method defaults "
+                   help="ols, wls, physical, iv, didim: robot name or URDF path (default: none; with it --method defaults "
                         "to physical)")
     p.add_argument("--friction", default=DEFAULT_FRICTION_SPEC, action=StoreGiven,
-                   help=f"ols, wls, physical: friction columns (comma list of {', '.join(FRICTION_TERMS)}, or none)")
+                   help=f"ols, wls, physical, iv, didim: friction columns (comma list of {', '.join(FRICTION_TERMS)}, or none)")
     p.add_argument("--prior-weight", type=prior_weight_arg, default=None, metavar="auto|W",
                    help="physical only: weight of the log-det prior toward the URDF inertials; 'auto' chooses it "
                         "from held-out data (the largest weight whose held-out error is within the tolerance of "

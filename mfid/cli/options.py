@@ -156,7 +156,7 @@ def plot_arg(p, what: str) -> None:
 
 
 def add_preprocessing_arguments(p) -> None:
-    """--qdd-cutoff, --dt and --decimate: how a log becomes (q, qd, qdd, tau) (identify and validate).
+    """--qdd-cutoff, --dt, --decimate and --derive: how a log becomes (q, qd, qdd, tau) (identify and validate).
 
     ``p``: the subcommand's argparse parser; --qdd-cutoff is recorded by StoreGiven (see ``was_given``)."""
     from mfid.signals import QDD_CUTOFF_HZ
@@ -169,3 +169,7 @@ def add_preprocessing_arguments(p) -> None:
                    help="parallel filtering: q, qd, tau through the --qdd-cutoff filter, qdd from the filtered qd, "
                         "every R-th sample kept ('auto': 2.5x the cutoff); makes the covariance honest "
                         "(default: none)")
+    p.add_argument("--derive", default=None, choices=["q"],
+                   help="position-only logs: 'q' derives qd and qdd from q through the --qdd-cutoff zero-phase "
+                        "filter (the log's qd and qdd columns, if any, are not used; the output says so) "
+                        "(default: none, qd columns required)")

@@ -23,7 +23,7 @@ errors-in-variables bias of least squares on noisy data) nor by the noise the co
 the torques (it is uncorrelated with the simulated states).  Covariance: the sandwich
 ``A^-1 S A^-T`` of :func:`mfid.estimators.instrumental.sandwich` with ``A = J^T L^2 J`` and the score
 ``J^T L^2 e`` (``"white"`` gives the paper's ``(J^T L^2 J)^-1`` with sigma_j from the residuals;
-``"window"`` is honest when the residual is coloured, as the controller's response to noise is).
+``"spectral"``, the default, is honest when the residual is coloured, as the controller's response to noise is).
 
 Arrays in, parameters out: the simulation is the caller's ``simulate(theta)``.
 """
@@ -63,7 +63,7 @@ class DirectInverseDynamics:
     """
 
     def __init__(self, *, max_iterations: int = 8, tolerance: float = 1e-4, jacobian: str = "regressor",
-                 step: float = 1e-4, covariance: str = "window", window: int = 100, max_halvings: int = 6):
+                 step: float = 1e-4, covariance: str = "spectral", window: int = 100, max_halvings: int = 6):
         if jacobian not in JACOBIANS:
             raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got {jacobian!r}")
         if covariance not in COVARIANCE_KINDS:

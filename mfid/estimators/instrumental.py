@@ -19,14 +19,17 @@ Covariance (the sandwich ``A^-1 S A^-T`` with ``A = Z^T W`` and ``S`` the covari
     "white":   S = sigma^2 Z^T Z,  sigma^2 = ||e||^2 / (r - p)       (the textbook formula)
     "joint":   S = sum_j sigma_j^2 Z_j^T Z_j                       (per-joint variances)
     "window":  S = N / (N - b + 1) / b  sum_k G_k G_k^T,  G_k = g_k + ... + g_(k+b-1)
+    "spectral": S = (1/N) sum_f Re(conj(Z_j(f)) S_jl(f) Z_l(f)^T)   (frequency domain, below)
 
-"window" (overlapping batch means, about the Bartlett-kernel long-run covariance with b lags) is the
-one that holds on filtered logs: the equation error of a log whose qdd was differentiated through a
-low-pass filter is coloured noise concentrated near the cutoff, while the instruments are smooth
-(the excitation band), so ``Z^T e`` is much smaller than the white formulas assume (they are then
-pessimistic by an order of magnitude); with b spanning the error's correlation time (a few
-1 / cutoff) the sandwich sees the actual spectrum.  With b = 1 it is the heteroscedasticity-robust
-(White) sandwich.
+"spectral" is the one that holds on filtered logs: the equation error of a log whose qdd was
+differentiated through a low-pass filter is coloured noise concentrated near the cutoff, while the
+instruments are smooth (the excitation band), so ``Z^T e`` is much smaller than the white formulas
+assume (they are pessimistic; see validation/results/errors_in_variables.md).  It weighs the residuals' (cross-)periodogram, lightly smoothed, by the
+instruments' spectrum: the exact variance for stationary residuals independent of the instruments.
+"window" (overlapping batch means, about a Bartlett-kernel long-run covariance with b lags) is its
+time-domain counterpart; it is biased upward for residuals whose spectrum vanishes at low frequency
+(differentiated noise) unless b is long, and with b = 1 it is the heteroscedasticity-robust (White)
+sandwich.
 
 Arrays in, parameters out: building Z (simulation, regressor) is the caller's job.
 """

@@ -11,8 +11,8 @@ simulated regressor ``W_s``:
 - ``"didim"`` (Gautier, Janot, Vandanjon 2013): Gauss-Newton on the torque error ``tau - tau_s(beta)``
   (:class:`mfid.estimators.didim.DirectInverseDynamics`).
 
-Both covariances are the windowed sandwich (honest on filtered logs; see
-:mod:`mfid.estimators.instrumental`).  Data and simulation pass the same preprocessing: qdd from qd
+Both covariances are the spectral sandwich by default (honest on filtered logs, where the textbook
+formula is pessimistic; see :mod:`mfid.estimators.instrumental`).  Data and simulation pass the same preprocessing: qdd from qd
 through the zero-phase filter at ``qdd_cutoff_hz`` (the log's qdd columns are not used: the simulated
 log must be processed as the data are), or qd and qdd from q with ``derive="q"``.
 
@@ -191,7 +191,7 @@ def identify_closed_loop(
     iterations: int = DEFAULT_IV_ITERATIONS,
     jacobian: str = "regressor",
     max_iterations: int = 8,
-    covariance: str = "window",
+    covariance: str = "spectral",
     base_states: int = 500,
     seed: int = 0,
     check_units_against_limits: bool = True,
@@ -210,8 +210,8 @@ def identify_closed_loop(
     iterations : IDIM-IV iterations after the weighted least-squares start.
     jacobian : DIDIM's Jacobian, one of ``mfid.estimators.didim.JACOBIANS``.
     max_iterations : DIDIM's Gauss-Newton iterations at most.
-    covariance : ``"window"`` (default, honest on filtered logs), ``"joint"`` or ``"white"``
-        (:mod:`mfid.estimators.instrumental`); the window spans TRIM_TIME_CONSTANTS / qdd_cutoff_hz seconds.
+    covariance : ``"spectral"`` (default, honest on filtered logs), ``"window"`` (spanning
+        TRIM_TIME_CONSTANTS / qdd_cutoff_hz seconds), ``"joint"`` or ``"white"`` (:mod:`mfid.estimators.instrumental`).
     base_states, seed : the base-parameter QR's random states.
     check_units_against_limits : refuse logs whose units look wrong against the URDF (False skips).
 
