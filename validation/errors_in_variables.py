@@ -52,6 +52,8 @@ QDD_CUTOFF = 10.0
 #: (duration [s], runs) per robot for the default and --quick runs
 SETTINGS = {"planar2": (8.0, 12), "ur5": (6.0, 5)}
 QUICK = (5.0, 3)
+ESTIMATOR_TEXT = ("OLS, WLS (also on parallel-filtered, decimated rows: decimate='auto'), IDIM-IV and DIDIM (the "
+                  "log's experiment replayed on the current model, from the WLS estimate; default spectral covariance).")
 #: the windowed covariance is also shown with this many times the default window (sensitivity to the window)
 LONG_WINDOW = 4
 ESTIMATORS = ("OLS", "WLS", "WLS, parallel filtering + decimation", "IDIM-IV", "DIDIM")
@@ -184,7 +186,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     robots = ["planar2"] + ([] if args.arm == "none" else [args.arm])
     lines = ["# Errors in variables: OLS, WLS, IDIM-IV and DIDIM on closed-loop logs with position noise", "",
-             __doc__.split("\n\n")[1].replace("\n", " "), "",
+             __doc__.split("\n\n")[1].replace("\n", " ") + " " + ESTIMATOR_TEXT, "",
              "CRB: the Cramer-Rao bound of the torque-noise model with exact states (a lower bound of the "
              "errors-in-variables bound: efficiency <= 1 is expected, near 1 means the position noise costs "
              "nothing).", ""]
@@ -192,7 +194,10 @@ def main(argv=None) -> int:
         for name in robots:
             duration, runs = QUICK if args.quick else SETTINGS[name]
             lines += summarize(study(name, duration, args.runs or runs))
-    lines += [footer("errors_in_variables", args.quick, t0)]
+    end = footer("errors_in_variables", args.quick, t0)
+    if args.arm != "none":
+        end = end.replace(".py", f".py --arm {args.arm}", 1)
+    lines += [end]
     publish("errors_in_variables", "\n".join(lines) + "\n", args)
     return 0
 
