@@ -18,7 +18,8 @@ log must be processed as the data are), or qd and qdd from q with ``derive="q"``
 
 The experiment is read from the log's metadata (as ``mfid collect`` writes it): a joint PID (``gains``
 kp, kd, ki) tracking a Fourier ``trajectory`` (``controller = "excite"``), or a closed-loop
-``scenario`` run by ``controller`` (``mfid.simulation.run_scenario`` with the log's ``seed``).
+``scenario`` run by ``controller`` (``mfid.simulation.run_scenario`` with the log's ``seed``, the
+scenario's own disturbance and payload change: known in simulation, not on a real robot).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import pinocchio as pin
 
 from mfid.control import JointPID
 from mfid.control.excitation import FourierTrajectory
+from mfid.control.scenarios import get_scenario
 from mfid.errors import DatasetError, MfidError, ModelError, SolverError
 from mfid.estimators import WeightedLeastSquares
 from mfid.estimators.didim import JACOBIANS, DirectInverseDynamics
@@ -56,7 +58,7 @@ from mfid.signals import prepare_rows
 from mfid.signals.preprocess import QDD_CUTOFF_HZ, TRIM_TIME_CONSTANTS, derive_setting
 from mfid.simulation import run_scenario, simulate
 
-__all__ = ["CLOSED_LOOP_METHODS", "identify_closed_loop", "fit_closed_loop", "ClosedLoopFit", "ExperimentReplay", "CLOSED_LOOP_FRICTION",
+__all__ = ["IV_RESIDUAL_GROWTH", "CLOSED_LOOP_METHODS", "identify_closed_loop", "fit_closed_loop", "ClosedLoopFit", "ExperimentReplay", "CLOSED_LOOP_FRICTION",
            "PID_INTEGRAL_LIMIT", "DEFAULT_IV_ITERATIONS"]
 
 CLOSED_LOOP_METHODS = ("iv", "didim")
@@ -64,6 +66,8 @@ CLOSED_LOOP_METHODS = ("iv", "didim")
 CLOSED_LOOP_FRICTION = ("viscous", "coulomb", "offset")
 #: the integral clamp [rad s] of the excitation's joint PID (as :func:`mfid.simulation.run_excitation` sets it)
 PID_INTEGRAL_LIMIT = 0.5
+#: an IDIM-IV iteration whose torque residual RMS grows by more than this factor is discarded (and the iterations stop)
+IV_RESIDUAL_GROWTH = 2.0
 #: IDIM-IV iterations (simulation, instruments, IV fit) after the least-squares start
 DEFAULT_IV_ITERATIONS = 3
 
@@ -153,7 +157,10 @@ class ExperimentReplay:
             run = simulate(plant, ctrl, self.steps, target=("q_des", rob.n), clock="wall")
             return None if run.error is not None or run.steps < self.steps else run.log
         meta = self.ds.meta
-        run = run_scenario(meta["scenario"], meta["controller"], seed=int(meta.get("seed", 0)),
+        sc = get_scenario(meta["scenario"])
+        if dist is not None and sc.disturbance is not None:  # the scenario's known disturbance, plus the offset
+            dist = (lambda t, d=sc.disturbance: np.asarray(d(t), dtype=float) - offset)
+        run = run_scenario(sc, meta["controller"], seed=int(meta.get("seed", 0)),
                            duration=self.steps * self.dt, noise=None, jacobian_error=False, plant_robot=rob,
                            disturbance=dist if dist is not None else "scenario")
         return None if run.summary["diverged"] or run.log["t"].size < self.steps else run.log
@@ -273,6 +280,12 @@ def identify_closed_loop(
         },
         **notes,
     }
+    if method == "iv" and fit.iterations < iterations:
+        info["closed_loop"]["stopped"] = (f"iteration {fit.iterations + 1} failed (its replay diverged or its torque "
+                                          f"residual grew more than {IV_RESIDUAL_GROWTH:g}x): the estimate of "
+                                          f"iteration {fit.iterations} is kept")
+    elif method == "didim" and not est.converged_:
+        info["closed_loop"]["stopped"] = f"not converged within {max_iterations} Gauss-Newton iterations"
     info["fit_time_s"] = time.perf_counter() - t0
     if ds.qdd is not None:
         info["qdd"] = f"{notes.get('qdd')} (the log's qdd columns are not used: the replay is processed the same way)"
@@ -357,8 +370,16 @@ def fit_closed_loop(ds: Dataset, method: str, rob: Robot, reg, base, *, qdd_cuto
                     raise_replay_failed(replay)
                 break
             Z = regressor(*sim[:3])
-            est = InstrumentalVariables(covariance=covariance, window=window).fit(W, y, Z, joints=n)
-            est.instruments_ = Z
+            new = InstrumentalVariables(covariance=covariance, window=window).fit(W, y, Z, joints=n)
+            rms = float(np.sqrt(np.mean(new.residual_rms_**2)))
+            previous = start if est is None else est
+            if rms > IV_RESIDUAL_GROWTH * float(np.sqrt(np.mean(np.square(previous.residual_rms_)))):
+                if est is None:
+                    raise SolverError(f"IDIM-IV ran away from the least-squares start (torque residual RMS {rms:.3g} N m, "
+                                      f"more than {IV_RESIDUAL_GROWTH:g}x the start's): the log does not excite the "
+                                      "parameters enough for the closed-loop replay; use --method wls")
+                break  # the iteration runs away (a poor start on a weakly exciting log): keep the last estimate
+            est, est.instruments_ = new, Z
             beta, done = est.theta_, done + 1
     else:
         def simulate_torques(theta):
