@@ -59,8 +59,8 @@ def observation(reg, base, q, qd, qdd):
     return base.restrict(reg.regressor(q, qd, qdd)).reshape(-1, base.rank)
 
 
-def one_seed(sc, reg, base, seed: int, dt: float):
-    run = run_scenario(sc, "mfctc", seed=seed, noise=NOISE, jacobian_error=False,
+def one_seed(sc, reg, base, seed: int, dt: float, noise=NOISE):
+    run = run_scenario(sc, "mfctc", seed=seed, noise=noise, jacobian_error=False,
                        controller_options=NOISY_MFCTC_OPTIONS)
     log = run.log
     qdd, _ = accelerations(log["qd"], log["t"], cutoff_hz=QDD_CUTOFF_HZ)
@@ -108,6 +108,9 @@ def main(argv=None) -> int:
             errs.setdefault(name, []).append(np.linalg.norm(beta - beta_true) / np.linalg.norm(beta_true))
             vecs.setdefault(name, []).append(beta - beta_true)
             stds.setdefault(name, []).append(std)
+    clean = one_seed(sc, reg, base, 0, sc.dt, noise=None)  # the deterministic part of the error (no noise)
+    clean_err = {k: np.linalg.norm(v[0] - beta_true) / np.linalg.norm(beta_true) for k, v in clean.items()
+                 if k != "tracking_rmse"}
     lines = [f"# Closed-loop IV vs OLS (planar2, MF-CTC excite-task, {duration:g} s, {len(seeds)} seeds)", "",
              f"Noise: q {NOISE.q} rad, qd {NOISE.qd} rad/s (fed back by the controller); qdd from qd through a "
              f"{QDD_CUTOFF_HZ:g} Hz zero-phase filter; {base.rank} base parameters; IV iterations: {ITERATIONS}; "
@@ -120,7 +123,11 @@ def main(argv=None) -> int:
         ratio, white = (float(np.median(s[:, i].mean(axis=0) / emp)) for i in (0, 1))
         lines.append(f"| {name} | {e.mean():.4f} | {e.std(ddof=1) if e.size > 1 else float('nan'):.4f} | "
                      f"{np.linalg.norm(v.mean(axis=0)) / np.linalg.norm(beta_true):.4f} | {ratio:.2f} | {white:.2f} |")
-    lines += ["", footer("closed_loop_iv", args.quick, t0)]
+    lines += ["", "Noise-free log (seed 0), relative error: " + ", ".join(f"{k} {v:.4f}" for k, v in clean_err.items())
+              + ". This deterministic error (preprocessing and zero-order-hold model error of the MF-CTC log, the same "
+              "in every seed) is in the residuals the covariance is estimated from but not in the Monte Carlo spread: "
+              "it is the likely cause of what remains of the predicted / empirical std ratio above 1 (not separated here).",
+              "", footer("closed_loop_iv", args.quick, t0)]
     publish("closed_loop_iv", "\n".join(lines) + "\n", args)
     return 0
 

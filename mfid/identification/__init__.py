@@ -8,6 +8,8 @@ kinematics).
   dynamics-informed regressor; no robot model);
 - :mod:`mfid.identification.physical`: ``ols``, ``wls``, ``physical`` (Pinocchio's regressor plus
   friction, with the robot's kinematics);
+- :mod:`mfid.identification.closed_loop`: ``iv``, ``didim`` (errors-in-variables estimators for closed-loop
+  logs with noisy positions: the log's experiment replayed on the model);
 - :mod:`mfid.identification.results`: the typed view of a model's ``info``.
 """
 
@@ -82,7 +84,8 @@ def identify(ds: Dataset, method: str = "rls", **options):
     ds : the dataset (:func:`mfid.read_dataset`).
     method : a name of ``METHODS``: ``"rls"``, ``"batch"``, ``"batch-free-c"`` (kinematics-free, see
         :func:`~mfid.identification.kinematics_free.identify_kinematics_free`) or ``"ols"``, ``"wls"``,
-        ``"physical"`` (with ``robot=``, see :func:`~mfid.identification.physical.identify_physical`).
+        ``"physical"`` (with ``robot=``, see :func:`~mfid.identification.physical.identify_physical`) or
+        ``"iv"``, ``"didim"`` (with ``robot=``, see :func:`~mfid.identification.closed_loop.identify_closed_loop`).
     options : keyword arguments of that pipeline; unknown ones raise TypeError.
 
     Every pipeline checks units first (:func:`mfid.io.units_check.check_units`: degrees, deg/s, wrong

@@ -89,8 +89,8 @@ class ExperimentReplay:
     constant torque.  The replayed
     log is processed as the data (same preprocessing, same rows); None when the simulation failed.
 
-    Raises DatasetError when the metadata describes no replayable experiment, ModelError for friction
-    terms outside ``CLOSED_LOOP_FRICTION``.
+    Raises DatasetError when the metadata describes no replayable experiment or the log holds several runs,
+    ModelError for friction terms outside ``CLOSED_LOOP_FRICTION``.
     """
 
     def __init__(self, ds: Dataset, robot: Robot, reg, base, prepare_options: dict):
@@ -118,6 +118,9 @@ class ExperimentReplay:
                                "controller: record the log with mfid collect, or use --method wls")
         if self.dt is None:
             raise DatasetError(f"{ds.path or 'dataset'}: no sample time (t or metadata dt) to replay the experiment")
+        if len(ds.segments()) > 1:
+            raise DatasetError(f"{ds.path or 'dataset'}: {len(ds.segments())} runs (trajectory column): methods iv and "
+                               "didim replay one experiment; identify each run on its own, or use --method wls")
         self.simulations = 0
 
     def _reference(self, t):
