@@ -6,7 +6,8 @@ The logs are fitted with the physical base regressor (viscous, Coulomb, offset f
 through the zero-phase filter at QDD_CUTOFF_HZ for every estimator:
 
 - OLS and WLS (:class:`mfid.estimators.OrdinaryLeastSquares`, :class:`~mfid.estimators.WeightedLeastSquares`),
-  and WLS on parallel-filtered, decimated rows (``decimate="auto"``, the toolkit's honest-covariance option);
+  WLS on parallel-filtered, decimated rows (``decimate="auto"``, the toolkit's honest-covariance option), and
+  WLS with qd and qdd derived from q alone (``derive="q"``, the position-only path: the noisy logged qd unused);
 - IDIM-IV and DIDIM (:func:`mfid.identification.closed_loop.fit_closed_loop`: the log's experiment replayed
   on the current model, from the WLS estimate).
 
@@ -52,11 +53,13 @@ QDD_CUTOFF = 10.0
 #: (duration [s], runs) per robot for the default and --quick runs
 SETTINGS = {"planar2": (8.0, 12), "ur5": (6.0, 5)}
 QUICK = (5.0, 3)
-ESTIMATOR_TEXT = ("OLS, WLS (also on parallel-filtered, decimated rows: decimate='auto'), IDIM-IV and DIDIM (the "
+ESTIMATOR_TEXT = ("OLS, WLS (also on parallel-filtered, decimated rows: decimate='auto'; and from q alone, "
+                  "derive='q': the position-only path, the logged qd unused), IDIM-IV and DIDIM (the "
                   "log's experiment replayed on the current model, from the WLS estimate; default spectral covariance).")
 #: the windowed covariance is also shown with this many times the default window (sensitivity to the window)
 LONG_WINDOW = 4
-ESTIMATORS = ("OLS", "WLS", "WLS, parallel filtering + decimation", "IDIM-IV", "DIDIM")
+ESTIMATORS = ("OLS", "WLS", "WLS, parallel filtering + decimation", "WLS, qd and qdd derived from q", "IDIM-IV",
+              "DIDIM")
 
 
 def one_run(rob, reg, base, traj, duration: float, seed: int) -> dict:
@@ -75,6 +78,10 @@ def one_run(rob, reg, base, traj, duration: float, seed: int) -> dict:
     dq = prepare_rows(data, qdd_cutoff_hz=QDD_CUTOFF, decimate="auto")
     est = WeightedLeastSquares().fit(reg.joint_normal_equations(*dq[:4]), base)
     out[ESTIMATORS[2]] = (np.asarray(est.base_parameters_), {"formula": np.asarray(est.std_)}, time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    dq = prepare_rows(data, qdd_cutoff_hz=QDD_CUTOFF, derive="q")  # position-only: the logged qd not used
+    est = WeightedLeastSquares().fit(reg.joint_normal_equations(*dq[:4]), base)
+    out[ESTIMATORS[3]] = (np.asarray(est.base_parameters_), {"formula": np.asarray(est.std_)}, time.perf_counter() - t0)
     for name, method in (("IDIM-IV", "iv"), ("DIDIM", "didim")):
         t0 = time.perf_counter()
         fit = fit_closed_loop(ds, method, rob, reg, base, qdd_cutoff_hz=QDD_CUTOFF)
