@@ -30,7 +30,7 @@ def test_cli_choices_are_the_registries():
     assert _option(parser, "export", "format").choices == list(FORMATS)
     assert _option(parser, "identify", "friction").default == DEFAULT_FRICTION_SPEC
     assert _option(parser, "validate", "qdd_cutoff").default == QDD_CUTOFF_HZ
-    assert set(method_names(needs_robot=True)) == {"ols", "wls", "physical"}
+    assert set(method_names(needs_robot=True)) == {"ols", "wls", "physical", "iv", "didim"}
 
 
 def test_parser_for_one_command_builds_only_its_arguments():

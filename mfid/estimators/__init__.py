@@ -1,6 +1,7 @@
 """Estimators: arrays in, parameters out (no Pinocchio, no files)."""
 
 from .batch import LMI, ConstrainedLeastSquares, least_squares
+from .didim import DirectInverseDynamics
 from .forgetting_rls import ForgettingRLS
 from .rls import (
     RecursiveLeastSquares,
@@ -10,6 +11,7 @@ from .rls import (
     lam_to_memory,
     memory_to_lam,
 )
+from .instrumental import InstrumentalVariables
 from .least_squares import OrdinaryLeastSquares, WeightedLeastSquares
 from .lmi import PhysicallyConsistentLeastSquares
 from .monte_carlo import MonteCarloResult, monte_carlo_efficiency
@@ -34,6 +36,8 @@ __all__ = [
     "lam_to_memory",
     "memory_to_lam",
     "OrdinaryLeastSquares",
+    "InstrumentalVariables",
+    "DirectInverseDynamics",
     "WeightedLeastSquares",
     "PhysicallyConsistentLeastSquares",
     "monte_carlo_efficiency",

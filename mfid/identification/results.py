@@ -150,7 +150,7 @@ _COMMON = ("method", "samples", "parameters", "rank", "condition_number", "train
            "dropped_blocks", "dataset", "dataset_meta")
 _BLOCKS = {"rls": RLSDiagnostics, "batch": BatchDiagnostics, "physical": PhysicalDiagnostics}
 _BLOCK_OF_METHOD = {"rls": "rls", "batch": "batch", "batch-free-c": "batch", "ols": "physical", "wls": "physical",
-                    "physical": "physical"}
+                    "physical": "physical", "iv": "physical", "didim": "physical"}
 
 
 @dataclass
