@@ -32,6 +32,7 @@ from mfid.estimators import (
 from mfid.estimators.lmi import check_prior_weight
 from mfid.estimators.prior_weight import DEFAULT_PRIOR_GRID, DEFAULT_PRIOR_TOLERANCE
 from mfid.evaluation import torque_rmse
+from mfid.identification.drives import drive_setup
 from mfid.io import Dataset
 from mfid.models.physical import PhysicalModel
 from mfid.plausibility import plausibility_report
@@ -59,12 +60,13 @@ FALLBACK_PRIOR_WEIGHT = 1e-3
 PHYSICAL_METHODS = ("ols", "wls", "physical")
 
 
-def physical_regressor_for(robot: Robot, friction) -> PhysicalRegressor:
+def physical_regressor_for(robot: Robot, friction, **drive) -> PhysicalRegressor:
     """The :class:`PhysicalRegressor` of ``robot`` with the friction columns of ``friction`` (any spelling
-    :func:`mfid.regressors.friction.parse_friction` accepts, e.g. ``"viscous,coulomb,offset,armature"``).
+    :func:`mfid.regressors.friction.parse_friction` accepts, e.g. ``"viscous,coulomb,offset,armature"``);
+    drive : its ``transmission``, ``estimate_gains``, ``fixed_gain`` (:meth:`DriveSetup.regressor_options`).
     Raises ModelError for an unknown friction term."""
     terms, armature = parse_friction(friction)
-    return PhysicalRegressor(robot, friction=terms, armature=armature)
+    return PhysicalRegressor(robot, friction=terms, armature=armature, **drive)
 
 
 def anchored_standard_parameters(K, beta, reference) -> np.ndarray:
@@ -185,6 +187,9 @@ def identify_physical(
     eps: float = 1e-8,
     solver_options: dict | None = None,
     check_units_against_limits: bool = True,
+    transmission=None,
+    estimate_gains="auto",
+    fixed_gain: int = 1,
 ) -> PhysicalModel:
     """Identify inertial and friction parameters of ``robot`` from the Dataset ``ds``.
 
@@ -216,6 +221,12 @@ def identify_physical(
     "tol_gap_rel": 1e-11, "tol_feas": 1e-11}} (Clarabel's defaults cap the accuracy near 1e-9 relative).
     decimate: None, "auto" or r: parallel filtering and decimation (:func:`mfid.signals.prepare_rows`);
     "auto" makes the covariance (and %sigma, NEES) honest on filtered logs.
+    transmission: None, or a transmission (:func:`mfid.robots.transmission.load_transmission`: a Transmission,
+    dict, JSON or URDF path, "urdf"): friction and armature then act on the motor side and the model is a
+    :class:`mfid.models.driven.TransmissionPhysicalModel`.  A log with motor currents (``current_k`` [A]) and no
+    torques is fitted through the transmission's drive gains; estimate_gains ("auto": when currents are used,
+    True, False) makes them parameters, with motor ``fixed_gain``'s gain held nominal to fix the scale
+    (:mod:`mfid.identification.drives`; stated in ``info["drive_gains"]``).
 
     Raises DatasetError (bad data, implausible units), ExcitationError (unexcited base parameters,
     naming them), SolverError (the LMI fit failed), ModelError (malformed bounds, bounds that exclude
@@ -232,11 +243,18 @@ def identify_physical(
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
     if not (isinstance(prior_weight, str) and prior_weight == "auto"):
         prior_weight = check_prior_weight(prior_weight)
-    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
+    drive = drive_setup(ds, rob, transmission, estimate_gains, fixed_gain)
+    q, qd, qdd, tau, notes = prepare(drive.dataset, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
-        raise_on_unit_findings(check_units(ds, rob), str(ds.path or "dataset"))
+        raise_on_unit_findings(check_units(drive.dataset, rob), str(ds.path or "dataset"))
     t0 = time.perf_counter()
-    reg = physical_regressor_for(rob, friction)
+    reg = physical_regressor_for(rob, friction, **drive.regressor_options())
+    tau, cur = drive.targets(tau)
+
+    def equations(rows):  # per-joint statistics of torques, or of currents when the gains are estimated
+        return reg.joint_normal_equations(q[rows], qd[rows], qdd[rows], None if tau is None else tau[rows],
+                                          currents=None if cur is None else cur[rows])
+
     reference = reg.true_parameters()
     base = base_parameters(reg, n_states=base_states, seed=seed)
     physical = method == "physical"
@@ -248,11 +266,10 @@ def identify_physical(
         prior_note = "no prior: a URDF link has no physical inertia (pseudo-inertia not positive definite)"
     if auto:
         k = int(round(q.shape[0] * (1.0 - PRIOR_VALIDATION_FRACTION)))
-        train = reg.joint_normal_equations(q[:k], qd[:k], qdd[:k], tau[:k])
-        held = reg.joint_normal_equations(q[k:], qd[k:], qdd[k:], tau[k:])
+        train, held = equations(slice(None, k)), equations(slice(k, None))
         eqs = [a + b for a, b in zip(train, held)]
     else:
-        eqs = reg.joint_normal_equations(q, qd, qdd, tau)
+        eqs = equations(slice(None))
     if not physical:
         est = (OrdinaryLeastSquares() if method == "ols" else WeightedLeastSquares()).fit(eqs, base)
         pi = anchored_standard_parameters(base.K, est.base_parameters_, reference)
@@ -294,8 +311,9 @@ def identify_physical(
     }
     base_info = fit_record(info, est, base, physical=physical, prior_weight=prior_weight, prior_note=prior_note,
                            options=options if physical else None, com_bounds=com_bounds, selection=selection)
-    model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame}, base=base_info,
-                          consistent=physical, info=info)
+    model = drive.model(rob, pi, reg, base_info, info, consistent=physical,
+                        robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame})
+    tau = drive.joint_torques(tau, cur, getattr(model, "drive_gains", None))
     return with_plausibility(model, torque_rmse(model, q, qd, qdd, tau), regions)
 
 

@@ -9,7 +9,8 @@ column         shape     unit       notes
 ``q_1..q_n``   (N, n)    rad        required (m for prismatic joints)
 ``qd_i``       (N, n)    rad/s      required
 ``qdd_i``      (N, n)    rad/s^2    optional (derive it from ``q``/``qd``)
-``tau_i``      (N, n)    N m        required
+``tau_i``      (N, n)    N m        required, unless ``current_i`` is given
+``current_k``  (N, n)    A          optional motor currents (motor k), for drive-gain fits
 ``x_1..x_m``   (N, m)    m          optional task-space position
 ``x_des_i``    (N, m)    m          optional task-space target
 ``q_des_i``    (N, n)    rad        optional joint target
@@ -51,6 +52,7 @@ __all__ = [
     "JOINT_BLOCKS",
     "TASK_BLOCKS",
     "SEGMENT_COLUMN",
+    "CURRENT_BLOCK",
     "TAU_HOLD_META",
     "TAU_HOLD_VALUES",
     "MAX_MAGNITUDE",
@@ -65,10 +67,12 @@ __all__ = [
     "check_meta",
 ]
 
-BLOCKS = ("q", "qd", "qdd", "tau", "x", "x_des", "q_des")
+BLOCKS = ("q", "qd", "qdd", "tau", "current", "x", "x_des", "q_des")
 """Column blocks in canonical order; each is ``<block>_1..<block>_k``."""
 REQUIRED_BLOCKS = ("q", "qd", "tau")
-JOINT_BLOCKS = ("q", "qd", "qdd", "tau", "q_des")  # n columns each
+#: motor currents [A], one column per motor (as many motors as joints); a log may give them instead of tau
+CURRENT_BLOCK = "current"
+JOINT_BLOCKS = ("q", "qd", "qdd", "tau", "current", "q_des")  # n columns each
 TASK_BLOCKS = ("x", "x_des")  # m columns each
 SEGMENT_COLUMN = "trajectory"
 """Optional run label: ``t`` may restart only where this column changes value."""
@@ -81,7 +85,7 @@ MAX_MAGNITUDE = 1e12
 #: relative disagreement allowed between metadata dt and the median step of t
 DT_TOLERANCE = 0.01
 
-BLOCK_RE = re.compile(r"^(q_des|x_des|qdd|qd|q|tau|x)_(\d+)$")
+BLOCK_RE = re.compile(r"^(q_des|x_des|qdd|qd|q|tau|current|x)_(\d+)$")
 EXPECTED = "expected q_1..q_n, qd_1..qd_n, tau_1..tau_n"
 
 
@@ -118,7 +122,7 @@ def layout(columns: list[str], source: str) -> dict[str, list[str]]:
                 f"expected {block}_1..{block}_{max(cols)} without gaps"
             )
     for block in REQUIRED_BLOCKS:
-        if block not in found:
+        if block not in found and not (block == "tau" and CURRENT_BLOCK in found):
             raise DatasetError(f"{source}: missing column {block}_1: {EXPECTED}")
     n = len(found["q"])
     for block in JOINT_BLOCKS:

@@ -5,7 +5,16 @@ controller applies it):
 
     M(q) qdd + C(q, qd) qd + G(q) + D qd + F_c tanh(qd / w) + K (q - q_rest) = sat(tau) + tau_dist(t)
 
-sat() clips to the torque limit.  Integration: classical RK4.  When joint friction is stiff
+sat() clips to the torque limit.  With a transmission (:class:`mfid.robots.transmission.Transmission`,
+qm = N q) the motors' rotor inertia and friction act through it::
+
+    (M(q) + N^T I_a N) qdd + C qd + G + D qd + F_c tanh(qd / w) + N^T (f_v qm_d + f_c tanh(qm_d / w_m)) + ...
+        = sat(tau) + tau_dist(t),        qm_d = N qd
+
+(solved as qdd = (M + N^T I_a N)^-1 M a0 with a0 = ABA(tau - friction): M a0 = tau - friction - C qd - G).
+The motor friction stays explicit in the RK4 stages; a step too coarse for it (h lambda > 0.5) is refused.
+
+Integration: classical RK4.  When joint friction is stiff
 (friction slope over the smallest inertia, h * lam > 0.5: small wrist inertias with URDF damping
 and Coulomb friction, as on z1 and xarm7), Strang splitting instead: a backward-Euler half step
 of the friction flow M qdd = -f(qd) (L-stable, solved by Newton), an RK4 step of the rest, and
@@ -29,6 +38,7 @@ from typing import Callable
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
 
 from mfid.errors import MfidError
 from mfid.plant.compiled import NEWTON_ITER as _NEWTON_ITER
@@ -91,6 +101,13 @@ class GroundTruth:
     tau_dist: np.ndarray
     payload_added: bool = False
     history: dict = field(default_factory=dict)
+    transmission: object = None
+
+    def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        """The true torque (n,) or (N, n) [N m] that gives qdd at (q, qd): the robot's own dynamics (joint
+        friction included) plus the transmission's rotor inertia and motor friction (none without one)."""
+        tau = self.robot.inverse_dynamics(q, qd, qdd)
+        return tau if self.transmission is None else tau + self.transmission.motor_terms(qd, qdd)
 
 
 class Plant:
@@ -109,6 +126,10 @@ class Plant:
     payload : (t_change [s], mass [kg]) extra point mass on the last link from t_change on.
     engine : "auto" (default), "compiled" or "pinocchio" (module docstring); ``plant.engine``
     tells which one runs.
+    transmission : None or a :class:`~mfid.robots.transmission.Transmission` of the robot's motors: its
+    rotor inertia and motor-side viscous and Coulomb friction act through it (module docstring).
+    Raises MfidError for bad settings, a transmission that does not fit the robot, or motor friction too
+    stiff for the step.
     """
 
     def __init__(
@@ -129,6 +150,7 @@ class Plant:
         tau_dist: Callable[[float], np.ndarray] | None = None,
         payload: tuple[float, float] | None = None,
         engine: str = "auto",
+        transmission=None,
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise MfidError(f"plant step dt must be > 0 s, got {dt}")
@@ -167,10 +189,12 @@ class Plant:
         qd = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=float).copy()
         if q.shape != (n,) or qd.shape != (n,):
             raise MfidError(f"initial state must have shape ({n},), got q0 {q.shape}, qd0 {qd.shape}")
+        self._set_transmission(transmission, robot)
         self.ground_truth = GroundTruth(robot=robot, q=q, qd=qd, qdd=np.zeros(n), tau_applied=np.zeros(n),
-                                        tau_dist=np.zeros(n))
+                                        tau_dist=np.zeros(n), transmission=transmission)
         self.substeps = int(substeps)
         self.split_friction = self._friction_is_stiff(q)
+        self._check_motor_friction(q)
         self._engine_setting = engine
         self._friction2 = np.vstack([self._damping, self._coulomb])
         self._Kk = np.zeros((n, n)) if self._K is None else self._K
@@ -178,6 +202,34 @@ class Plant:
         self._dist = np.zeros((2 * self.substeps + 1, n))
         self._dist_end = None  # time of dist[-1], the disturbance at the last step's end
         self._bind(robot)
+
+    def _set_transmission(self, transmission, robot):
+        n = robot.n
+        self._has_motor = transmission is not None and bool(np.any(transmission.viscous) or np.any(transmission.coulomb))
+        self._has_rotor = transmission is not None and bool(np.any(transmission.rotor_inertia))
+        if transmission is None:
+            self._Nm, self._fm, self._wm, self._A = np.eye(n), np.zeros((2, n)), 1.0, np.zeros((n, n))
+            return
+        if not hasattr(transmission, "motor_from_joint") or transmission.n != n:
+            raise MfidError(f"plant: transmission must be a Transmission of the robot's {n} motors, got {transmission!r}")
+        transmission.check_robot(robot)
+        self._Nm = transmission.N
+        self._fm = np.vstack([transmission.viscous, transmission.coulomb])
+        self._wm = transmission.coulomb_width
+        self._A = transmission.reflected_inertia()
+
+    def _check_motor_friction(self, q):
+        """Motor friction is explicit in RK4: refuse h * lambda > 0.5, lambda the largest generalised eigenvalue
+        of (N^T diag(f_v + f_c / w_m) N, M(q0) + N^T I_a N) (the friction's fastest linearised rate)."""
+        if not self._has_motor:
+            return
+        S = self._Nm.T @ ((self._fm[0] + self._fm[1] / self._wm)[:, None] * self._Nm)
+        lam = float(np.max(scipy.linalg.eigh(S, self._robot.mass_matrix(q) + self._A, eigvals_only=True)))
+        h = self.dt / self.substeps
+        if h * lam > 0.5:
+            need = int(np.ceil(self.dt * lam / 0.5))
+            raise MfidError(f"plant: the motor friction through the transmission is stiff for the step (h lambda = "
+                            f"{h * lam:.3g} > 0.5): use substeps >= {need}, a smaller dt or a wider coulomb_width")
 
     def _friction_is_stiff(self, q) -> bool:
         """h * max friction slope / smallest eigenvalue of M(q0) > 0.5 (RK4 is stable to 2.78)."""
@@ -213,8 +265,17 @@ class Plant:
         f = self._friction(qd) if friction else np.zeros(self.n)
         if self._K is not None:
             f += self._K @ (q - self._q_rest)
+        if self._has_motor:  # N^T (f_v qm_d + f_c tanh(qm_d / w_m)), explicit also with split friction
+            vm = self._Nm @ qd
+            f = f + (self._fm[0] * vm + self._fm[1] * np.tanh(vm / self._wm)) @ self._Nm
+        cfg = q if self._plain else self._config(q)
         # pin.aba returns a view of data.ddq, which the next call overwrites: copy it
-        return pin.aba(self._model, self._data, q if self._plain else self._config(q), qd, tau - f).copy()
+        a = pin.aba(self._model, self._data, cfg, qd, tau - f).copy()
+        if not self._has_rotor:
+            return a
+        M = pin.crba(self._model, self._data, cfg)
+        M = np.triu(M) + np.triu(M, 1).T
+        return np.linalg.solve(M + self._A, M @ a)  # (M + N^T I_a N) qdd = M a0
 
     def _friction_flow(self, q, qd, h):
         """Backward Euler on M(q) qdd = -f(qd) over h: v minimizes the strictly convex
@@ -222,7 +283,7 @@ class Plant:
         found by Newton's method with backtracking on Phi (global convergence)."""
         cfg = q if self._plain else self._config(q)
         M = pin.crba(self._model, self._data, cfg)
-        M = np.triu(M) + np.triu(M, 1).T
+        M = np.triu(M) + np.triu(M, 1).T + self._A
         D, F, w = self._damping, self._coulomb if self._has_coulomb else np.zeros(self.n), self._width
 
         def phi(v):
@@ -356,7 +417,8 @@ class Plant:
         out, x = np.empty((8, n)), np.empty(self.m)
         status = rk4_steps(gt.q, gt.qd, tau, self.torque_limit, dist, h, self.substeps, self._friction2, self._width,
                            self._has_coulomb, self._Kk, self._q_rest, self._K is not None, self._kernel.args,
-                           self._kernel.ee, self.split_friction, out, x)
+                           self._kernel.ee, self.split_friction, out, x, self._Nm, self._fm, self._wm, self._A,
+                           self._has_motor, self._has_rotor)
         if status:
             if status == 2:
                 raise MfidError(f"plant diverged at t = {t:.4f} s (state not finite): reduce gains or dt")

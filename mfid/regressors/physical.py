@@ -17,6 +17,18 @@ one block per friction kind in the order viscous, coulomb, offset, armature (``b
 name to its slice).  Names: ``"link3.m"``, ``"link3.mc_x"``, ``"link3.Ixx"``, ``"fv[3]"``,
 ``"fc[3]"``, ``"offset[3]"``, ``"armature[3]"`` (links and joints numbered from 1).
 
+With a transmission (:class:`mfid.robots.transmission.Transmission`, ``qm = N q``, ``tau = N^T tau_motor``)
+the friction and armature blocks are on the motor side, index k = motor k, mapped through N^T::
+
+    tau = Y_rb pi_rb + N^T [diag(qm_d) f_v + diag(tanh(qm_d / w_m)) f_c + f_0 + diag(qm_dd) I_a]
+
+(``qm_d = N qd``, ``qm_dd = N qdd``, ``w_m`` the transmission's ``coulomb_width``), so motor 6 of a
+coupled wrist puts its friction and rotor inertia into joint 5's row.  With ``estimate_gains`` the drive
+gains ``K_k`` [N m/A] of every motor but the fixed one (``fixed_gain``, which removes the scale
+ambiguity of ``Y pi = N^T diag(K) i``) are parameters too, block ``"gain"`` (names ``"gain[k]"``)::
+
+    Y pi - N^T diag(i) K_free = N^T e_f K_f i_f        (the right-hand side is the regression target)
+
 :func:`base_parameters` finds the base (identifiable) parameters numerically (Gautier): pivoted
 QR of regressors stacked from random states, ``W P = Q [R11 R12]``, base columns the first
 ``rank`` pivots, ``beta = R11^-1 R12``, so that ``Y pi = Y_b (pi_b + beta pi_d) = Y_b K pi``.
@@ -33,7 +45,7 @@ import numpy as np
 import scipy.linalg
 
 from mfid.regressors._states import check_states, check_weights
-from mfid.errors import DatasetError, ModelError
+from mfid.errors import DatasetError, ModelError, RobotError
 from mfid.regressors.dynamics_informed import NormalEquations
 from mfid.regressors.friction import DEFAULT_FRICTION, parse_friction
 from mfid._blas import single_threaded_blas
@@ -69,19 +81,26 @@ class PhysicalRegressor:
         (default ``DEFAULT_FRICTION``: all three), a comma-separated string, or ``None``/``()``/``"none"``
         for none (parsed by :func:`mfid.regressors.friction.parse_friction`; ``"armature"`` in the list
         is the same as ``armature=True``).
-    armature : add one rotor-inertia column ``qdd_j`` per joint.
+    armature : add one rotor-inertia column ``qdd_j`` per joint (per motor with a transmission).
+    transmission : None (joint-side friction) or a :class:`~mfid.robots.transmission.Transmission` of the
+        robot's n motors: friction and armature then act on the motor side (module docstring).
+    estimate_gains : with a transmission, add the drive gains of all motors but ``fixed_gain`` as
+        parameters (block ``"gain"``); the regressor and normal equations then need motor currents [A].
+    fixed_gain : the motor (1-based) whose gain stays at the transmission's ``drive_gains`` value.
 
     Attributes: ``robot``, ``n`` (joints), ``n_links`` (= n: one body per 1-DoF joint), ``p``,
     ``friction`` (tuple), ``armature``, ``coulomb_width`` (rad/s), ``blocks`` (name -> slice:
     ``"inertial"`` then the friction blocks), ``parameter_names`` (p strings),
     ``link_names`` (the Pinocchio body names, for information), ``nonnegative_indices``
     (viscous, Coulomb and armature coefficients: physically >= 0).
-    Raises :class:`ModelError` for an unknown friction block.
+    Raises :class:`ModelError` for an unknown friction block, RobotError for a transmission that does not
+    fit the robot, for gains to estimate without nominal ``drive_gains`` or a ``fixed_gain`` out of range.
     """
 
     kind = "physical"
 
-    def __init__(self, robot, friction=DEFAULT_FRICTION, armature: bool = False):
+    def __init__(self, robot, friction=DEFAULT_FRICTION, armature: bool = False, *, transmission=None,
+                 estimate_gains: bool = False, fixed_gain: int = 1):
         self.robot = robot
         self.n = int(robot.n)
         model = robot.model
@@ -93,7 +112,9 @@ class PhysicalRegressor:
         self.n_links = self.n
         self.friction, listed_armature = parse_friction(friction)
         self.armature = bool(armature) or listed_armature
-        self.coulomb_width = float(robot.coulomb_width)
+        self.transmission = None if transmission is None else _check_transmission(transmission, robot)
+        self.coulomb_width = float(robot.coulomb_width if transmission is None else self.transmission.coulomb_width)
+        self.estimate_gains, self.fixed_gain = _check_gains(self.transmission, estimate_gains, fixed_gain)
         n = self.n
         self.blocks = {"inertial": slice(0, 10 * n)}
         start = 10 * n
@@ -101,24 +122,37 @@ class PhysicalRegressor:
         for kind in kinds:
             self.blocks[kind] = slice(start, start + n)
             start += n
+        self.gain_motors = [k for k in range(n) if k != self.fixed_gain] if self.estimate_gains else []
+        if self.estimate_gains:
+            self.blocks["gain"] = slice(start, start + n - 1)
+            start += n - 1
         self.p = start
         names = [f"link{i + 1}.{k}" for i in range(n) for k in INERTIAL_NAMES]
         for kind in kinds:
             names += [f"{_SHORT[kind]}[{j + 1}]" for j in range(n)]
+        names += [f"gain[{k + 1}]" for k in self.gain_motors]
         self.parameter_names = names
         self.link_names = [_body_name(model, j) for j in range(1, model.njoints)]
         nonneg = [
             np.arange(self.blocks[k].start, self.blocks[k].stop)
-            for k in ("viscous", "coulomb", "armature")
+            for k in ("viscous", "coulomb", "armature", "gain")
             if k in self.blocks
         ]
         self.nonnegative_indices = np.concatenate(nonneg) if nonneg else np.zeros(0, dtype=int)
 
     def __repr__(self):
+        drive = "" if self.transmission is None else (
+            f", transmission=coupled" if self.transmission.is_coupled else ", transmission=diagonal")
+        gains = f", estimate_gains (motor {self.fixed_gain + 1} fixed)" if self.estimate_gains else ""
         return (
             f"PhysicalRegressor({self.robot.name!r}, friction={self.friction}, "
-            f"armature={self.armature}, p={self.p})"
+            f"armature={self.armature}{drive}{gains}, p={self.p})"
         )
+
+    @property
+    def needs_currents(self) -> bool:
+        """True when the regressor has drive-gain columns (they are built from motor currents)."""
+        return self.estimate_gains
 
     # --- parameters ------------------------------------------------------------------
     def true_parameters(self) -> np.ndarray:
@@ -128,27 +162,35 @@ class PhysicalRegressor:
         ``regressor(q, qd, qdd) @ true_parameters() == robot.inverse_dynamics(q, qd, qdd)`` when
         every nonzero friction/armature term of the robot has its block in this regressor (a
         robot with damping but no ``"viscous"`` block, say, is not represented exactly).
+
+        With a transmission the friction and armature blocks take the transmission's motor-side values
+        (viscous, coulomb, rotor_inertia) and the gain block its nominal ``drive_gains``; then
+        ``Y pi = robot.rigid_body_torque + transmission.motor_terms`` (the joint-side URDF damping and
+        friction are :meth:`unmodelled_terms`).
         """
-        r = self.robot
+        r, tr = self.robot, self.transmission
         parts = [np.asarray(r.inertial_parameters(), dtype=float)]
-        values = {
-            "viscous": r.damping,
-            "coulomb": r.coulomb,
-            "offset": np.zeros(self.n),
-            "armature": r.armature,
-        }
+        values = _side_values(r, tr, self.n)
+        if self.estimate_gains:
+            values["gain"] = tr.drive_gains[self.gain_motors]
         for kind in self.blocks:
             if kind != "inertial":
                 parts.append(np.asarray(values[kind], dtype=float))
         return np.concatenate(parts)
 
     def unmodelled_terms(self) -> list[str]:
-        """Nonzero friction/armature terms of the robot that this regressor has no block for."""
-        r = self.robot
+        """Nonzero friction/armature terms of the robot (and of its transmission) that this regressor has
+        no block for; with a transmission, every joint-side term of the robot is listed (``"joint viscous"``...)."""
+        r, tr = self.robot, self.transmission
         out = []
-        for kind, vals in (("viscous", r.damping), ("coulomb", r.coulomb), ("armature", r.armature)):
-            if kind not in self.blocks and np.any(np.asarray(vals) != 0):
-                out.append(kind)
+        if tr is not None:
+            for kind, vals in (("viscous", r.damping), ("coulomb", r.coulomb), ("armature", r.armature)):
+                if np.any(np.asarray(vals) != 0):
+                    out.append(f"joint {kind}")
+        values = _side_values(r, tr, self.n)
+        for kind in ("viscous", "coulomb", "armature"):
+            if kind not in self.blocks and np.any(np.asarray(values[kind]) != 0):
+                out.append(kind if tr is None else f"motor {kind}")
         return out
 
     # --- input checks ------------------------------------------------------------------
@@ -157,17 +199,47 @@ class PhysicalRegressor:
         return check_states(self.n, **arrays)
 
     # --- regressor -----------------------------------------------------------------------
-    def regressor(self, q, qd, qdd) -> np.ndarray:
+    def regressor(self, q, qd, qdd, currents=None) -> np.ndarray:
         """Y with ``tau = Y pi``: (n, p) for one state (n,), (N, n, p) for (N, n).
 
-        q in rad (joint angles, also for continuous joints), qd in rad/s, qdd in rad/s^2.
-        Raises ModelError on wrong shapes, DatasetError on NaN/inf.
+        q in rad (joint angles, also for continuous joints), qd in rad/s, qdd in rad/s^2; currents
+        (n,) or (N, n) [A], motor k in column k: needed (only) for the drive-gain columns.
+        Raises ModelError on wrong shapes, DatasetError on NaN/inf or missing currents.
         """
         (q, qd, qdd), single = self._check_states(q=q, qd=qd, qdd=qdd)
-        Y = self._regressor_batch(q, qd, qdd)
+        cur = self._currents(currents, q.shape[0])
+        Y = self._regressor_batch(q, qd, qdd, cur)
         return Y[0] if single else Y
 
-    def _regressor_batch(self, q, qd, qdd) -> np.ndarray:
+    def target(self, tau=None, currents=None) -> np.ndarray:
+        """The regression target (N, n) [N m] of ``Y pi = target``: ``tau`` itself, or with gains to estimate
+        the fixed motor's torque ``N^T e_f K_f i_f`` from the currents (N, n) [A] (tau must then be None).
+        Raises DatasetError for missing currents, or for both a torque and gains to estimate."""
+        if not self.estimate_gains:
+            if tau is None:
+                raise DatasetError("no joint torques: give tau, or motor currents with a transmission that has "
+                                   "drive_gains")
+            return np.atleast_2d(np.asarray(tau, dtype=float))
+        if tau is not None:
+            raise DatasetError("estimate_gains fits the drive gains from currents: give currents, not tau")
+        (cur,), _ = self._check_states(currents=self._currents(currents, None))
+        tr, f = self.transmission, self.fixed_gain
+        return np.outer(cur[:, f] * tr.drive_gains[f], tr.motor_from_joint[f])
+
+    def _currents(self, currents, N):
+        if not self.estimate_gains:
+            return None
+        if currents is None:
+            raise DatasetError("the drive-gain columns need motor currents [A] (dataset columns current_1..current_n); "
+                               "without currents, fit torques with estimate_gains=False")
+        if N is None:
+            return currents
+        (cur,), _ = self._check_states(currents=currents)
+        if cur.shape[0] != N:
+            raise ModelError(f"currents have {cur.shape[0]} samples, the states {N}")
+        return cur
+
+    def _regressor_batch(self, q, qd, qdd, currents=None) -> np.ndarray:
         pin = _pin()
         robot, model, data = self.robot, self.robot.model, self.robot.data
         N, n = q.shape
@@ -176,23 +248,33 @@ class PhysicalRegressor:
         for k in range(N):
             Y[k, :, :nr] = pin.computeJointTorqueRegressor(model, data, robot.configuration(q[k]), qd[k], qdd[k])
         idx = np.arange(n)
+        tr = self.transmission
+        vel, acc = (qd, qdd) if tr is None else (tr.motor_velocity(qd), tr.motor_velocity(qdd))
         columns = {
-            "viscous": lambda: qd,
-            "coulomb": lambda: np.tanh(qd / self.coulomb_width),
-            "offset": lambda: np.ones_like(qd),
-            "armature": lambda: qdd,
+            "viscous": lambda: vel,
+            "coulomb": lambda: np.tanh(vel / self.coulomb_width),
+            "offset": lambda: np.ones_like(vel),
+            "armature": lambda: acc,
         }
         for kind, sl in self.blocks.items():
-            if kind != "inertial":
+            if kind in ("inertial", "gain"):
+                continue
+            if tr is None:
                 Y[:, idx, sl.start + idx] = columns[kind]()
+            else:  # row i (joint), column k (motor): N[k, i] c_k
+                Y[:, :, sl] = columns[kind]()[:, None, :] * tr.motor_from_joint.T[None, :, :]
+        if self.estimate_gains:
+            k = self.gain_motors
+            Y[:, :, self.blocks["gain"]] = -currents[:, None, k] * tr.motor_from_joint.T[None, :, k]
         return Y
 
-    def torque(self, parameters, q, qd, qdd) -> np.ndarray:
-        """``tau = Y(q, qd, qdd) pi`` (N m): (n,) or (N, n) for parameters pi (p,)."""
+    def torque(self, parameters, q, qd, qdd, currents=None) -> np.ndarray:
+        """``tau = Y(q, qd, qdd) pi`` (N m): (n,) or (N, n) for parameters pi (p,) (with gains to estimate:
+        the joint torque minus the free motors' share, ``Y pi = target``)."""
         pi = np.asarray(parameters, dtype=float)
         if pi.shape != (self.p,):
             raise ModelError(f"parameters have shape {pi.shape}, expected ({self.p},)")
-        return self.regressor(q, qd, qdd) @ pi
+        return self.regressor(q, qd, qdd, currents) @ pi
 
     # --- normal equations ----------------------------------------------------------------
     def default_chunk_size(self) -> int:
@@ -201,7 +283,7 @@ class PhysicalRegressor:
 
     @single_threaded_blas
     def joint_normal_equations(
-        self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None
+        self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None, currents=None
     ) -> list[NormalEquations]:
         """Per-joint least-squares statistics, one :class:`NormalEquations` per joint j::
 
@@ -212,8 +294,11 @@ class PhysicalRegressor:
         them separately.  q, qd, qdd, tau: (N, n) (rad, rad/s, rad/s^2, N m); weights: None,
         per joint (n,) or per sample and joint (N, n), finite and >= 0.  Accumulated over chunks
         of ``chunk_size`` samples (default :meth:`default_chunk_size`) so memory stays bounded.
+        With gains to estimate, tau is None and currents (N, n) [A] give the target (:meth:`target`).
         """
+        tau = self.target(tau, currents)
         (q, qd, qdd, tau), _ = self._check_states(q=q, qd=qd, qdd=qdd, tau=tau)
+        cur = self._currents(currents, q.shape[0])
         N, n = q.shape
         W = check_weights(weights, N, n)
         chunk = self.default_chunk_size() if chunk_size is None else _check_chunk(chunk_size)
@@ -223,7 +308,7 @@ class PhysicalRegressor:
         c = np.zeros(n)
         for s0 in range(0, N, chunk):
             sl = slice(s0, min(N, s0 + chunk))
-            Y = self._regressor_batch(q[sl], qd[sl], qdd[sl])  # (Nc, n, p)
+            Y = self._regressor_batch(q[sl], qd[sl], qdd[sl], None if cur is None else cur[sl])  # (Nc, n, p)
             t = tau[sl]
             if W is not None:
                 r = np.sqrt(W[sl])
@@ -236,11 +321,11 @@ class PhysicalRegressor:
         return [NormalEquations(A[j], b[j], float(c[j]), N, 1) for j in range(n)]
 
     def normal_equations(
-        self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None
+        self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None, currents=None
     ) -> NormalEquations:
         """Total statistics ``A = Y^T W Y``, ``b = Y^T W tau``, ``c = tau^T W tau`` over all joints
         (the sum of :meth:`joint_normal_equations`; same arguments)."""
-        eqs = self.joint_normal_equations(q, qd, qdd, tau, weights, chunk_size=chunk_size)
+        eqs = self.joint_normal_equations(q, qd, qdd, tau, weights, chunk_size=chunk_size, currents=currents)
         return sum_normal_equations(eqs)
 
 
@@ -367,7 +452,9 @@ def base_parameters(
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     q, qd, qdd = regressor.robot.random_states(int(n_states), rng)
     p = regressor.p
-    W = np.asarray(regressor.regressor(q, qd, qdd)).reshape(-1, p)
+    # drive-gain columns (built from currents): random currents make them generic, as real currents are
+    extra = {"currents": rng.uniform(-1, 1, q.shape)} if getattr(regressor, "needs_currents", False) else {}
+    W = np.asarray(regressor.regressor(q, qd, qdd, **extra)).reshape(-1, p)
     _, R, piv = scipy.linalg.qr(W, pivoting=True, mode="economic")
     d = np.abs(np.diag(R))
     rank = int(np.sum(d > rtol * d[0])) if d.size and d[0] > 0 else 0
@@ -406,6 +493,35 @@ def _combination_name(pnames, i, dep, coeffs) -> str:
 # ---------------------------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------------------------
+
+
+def _check_transmission(transmission, robot):
+    if not hasattr(transmission, "motor_from_joint"):  # duck-typed: importing mfid.robots loads Pinocchio
+        raise RobotError(f"transmission must be a Transmission (mfid.robots.transmission.load_transmission reads "
+                         f"files), got {type(transmission).__name__}")
+    return transmission.check_robot(robot)
+
+
+def _check_gains(transmission, estimate_gains, fixed_gain) -> tuple[bool, int]:
+    """(estimate_gains, 0-based fixed motor); RobotError when gains cannot be estimated."""
+    if not estimate_gains:
+        return False, 0
+    if transmission is None or transmission.drive_gains is None:
+        raise RobotError("estimate_gains needs a transmission with nominal drive_gains [N m/A] (the fixed motor's "
+                         "gain sets the torque scale, the others are starting values)")
+    n = transmission.n
+    if isinstance(fixed_gain, bool) or not isinstance(fixed_gain, (int, np.integer)) or not 1 <= fixed_gain <= n:
+        raise RobotError(f"fixed_gain = {fixed_gain!r}: expected the motor number 1..{n} whose gain is held fixed")
+    return True, int(fixed_gain) - 1
+
+
+def _side_values(robot, transmission, n) -> dict:
+    """The friction/armature values of the regressor's blocks: the robot's joint-side ones, or the
+    transmission's motor-side ones."""
+    if transmission is None:
+        return {"viscous": robot.damping, "coulomb": robot.coulomb, "offset": np.zeros(n), "armature": robot.armature}
+    return {"viscous": transmission.viscous, "coulomb": transmission.coulomb, "offset": np.zeros(n),
+            "armature": transmission.rotor_inertia}
 
 
 def _check_chunk(chunk_size) -> int:
