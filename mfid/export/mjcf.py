@@ -20,6 +20,14 @@ What MuJoCo can represent of ``tau = M qdd + C qd + G + fv qd + fc tanh(qd / w) 
   as ``<custom><numeric name="mfid_offset">`` (with ``mfid_coulomb_width``) for the user to add through
   ``data.qfrc_applied``.
 
+With a transmission (a :class:`mfid.models.driven.TransmissionPhysicalModel`: friction and rotor inertia on
+the motor side, ``qm = N q``) each motor becomes a fixed tendon ``<tendon><fixed name=motor>`` whose length is
+``qm_k = sum_j N[k, j] q_j`` (``<joint coef=N[k, j]>``), carrying the motor's rotor inertia as tendon
+``armature`` (MuJoCo adds ``N_k^T I_a N_k`` to M: the coupled wrist's off-diagonal inertia, exactly), its
+viscous friction as tendon ``damping`` (``N_k^T f_v qm_d``, exactly) and its Coulomb friction as tendon
+``frictionloss``; the joints then carry none.  Identified drive gains become ``<motor tendon=... gear=K>``
+actuators, so ``ctrl`` is the motor current [A].  The offset is written per joint (``N^T f_0``).
+
 Joint limits become ``range`` (``limited`` by MuJoCo's autolimits); continuous joints get none.  The
 integrator is ``implicitfast`` (stable with damping); it does not change ``mj_inverse``.
 """
@@ -56,6 +64,7 @@ def _principal(inertia_com: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _body_element(parent: ET.Element, b: Body, friction: dict, k: int) -> ET.Element:
+    """The body of ``b`` with its inertial and joint (friction: the joint-side blocks, index k)."""
     el = ET.SubElement(parent, "body", name=b.link, pos=_vec(b.translation), quat=_vec(quaternion_wxyz(b.rotation)))
     moments, axes = _principal(b.inertia_com)
     ET.SubElement(el, "inertial", pos=_vec(b.com), mass=format_float(b.mass), diaginertia=_vec(moments),
@@ -77,6 +86,24 @@ def _check_masses(bodies: list[Body]) -> None:
                          "prior toward the URDF (prior_weight / --prior-weight), or export to urdf, c or json")
 
 
+def _motor_elements(root: ET.Element, model, friction: dict) -> None:
+    """One fixed tendon per motor (rotor inertia, viscous and Coulomb friction) and, with identified drive
+    gains, one motor actuator per tendon (module docstring)."""
+    tr = model.transmission
+    tendons = ET.SubElement(root, "tendon")
+    for k, name in enumerate(tr.motors):
+        el = ET.SubElement(tendons, "fixed", name=name, armature=format_float(friction["armature"][k]),
+                           damping=format_float(friction["fv"][k]), frictionloss=format_float(friction["fc"][k]))
+        for j, joint in enumerate(model.joint_names):
+            if tr.motor_from_joint[k, j] != 0:
+                ET.SubElement(el, "joint", joint=joint, coef=format_float(tr.motor_from_joint[k, j]))
+    gains = getattr(model, "drive_gains", None)
+    if gains is not None:
+        actuators = ET.SubElement(root, "actuator")
+        for k, name in enumerate(tr.motors):
+            ET.SubElement(actuators, "motor", name=f"{name}_current", tendon=name, gear=format_float(gains[k]))
+
+
 def mjcf_text(model: PhysicalModel) -> str:
     """The MJCF document of a physical model (see the module docstring).
 
@@ -84,19 +111,28 @@ def mjcf_text(model: PhysicalModel) -> str:
     bodies = body_tree(model)
     _check_masses(bodies)
     friction = model.friction
+    motor_side = getattr(model, "transmission", None) is not None
+    joint_friction = friction
+    if motor_side:  # friction and armature live on the tendons; the offset is written per joint
+        zero = np.zeros(model.n)
+        joint_friction = {"armature": zero, "fv": zero, "fc": zero,
+                          "offset": model.transmission.joint_torque(friction["offset"])}
     root = ET.Element("mujoco", model=f"{model.robot.name}_identified")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="false")
     ET.SubElement(root, "option", gravity=_vec(model.robot.gravity_vector), integrator="implicitfast")
     custom = ET.SubElement(root, "custom")
-    ET.SubElement(custom, "numeric", name="mfid_offset", data=_vec(friction["offset"]))
+    ET.SubElement(custom, "numeric", name="mfid_offset", data=_vec(joint_friction["offset"]))
     ET.SubElement(custom, "numeric", name="mfid_coulomb_width", data=format_float(model.coulomb_width))
     ET.SubElement(custom, "text", name="mfid_note", data=(
         "identified by mfid; add mfid_offset [N m] per joint through qfrc_applied; frictionloss is MuJoCo's "
-        "dry friction, the model's Coulomb term is fc tanh(qd / mfid_coulomb_width)"))
+        "dry friction, the model's Coulomb term is fc tanh(qd / mfid_coulomb_width)"
+        + ("; friction and rotor inertia are on the motor tendons (qm = N q)" if motor_side else "")))
     elements: list[ET.Element] = []
     world = ET.SubElement(root, "worldbody")
     for k, b in enumerate(bodies):
-        elements.append(_body_element(world if b.parent < 0 else elements[b.parent], b, friction, k))
+        elements.append(_body_element(world if b.parent < 0 else elements[b.parent], b, joint_friction, k))
+    if motor_side:
+        _motor_elements(root, model, friction)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
 

@@ -69,13 +69,13 @@ def _vector(value, key: str, n: int, source: str, *, positive=False, nonnegative
     bad = np.flatnonzero(a <= 0 if positive else a < 0) if (positive or nonnegative) else []
     if len(bad):
         k = int(bad[0])
-        hint = (" (put a reversed direction in the coupling / motor_from_joint matrix)" if positive else "")
+        hint = " (put a reversed direction in the coupling / motor_from_joint matrix)" if key == "gear_ratios" else ""
         raise RobotError(f"{source}: {key}[{k + 1}] = {a[k]:g}; expected values {'> 0' if positive else '>= 0'}{hint}")
     return a
 
 
 def _matrix(value, key: str, n: int, source: str) -> np.ndarray:
-    return _floats(value, key, (n, n), source, f"an ({n}, {n}) matrix of finite numbers: one row per motor, one "
+    return _floats(value, key, (n, n), source, f"a ({n}, {n}) matrix of finite numbers: one row per motor, one "
                    "column per joint")
 
 
@@ -319,7 +319,7 @@ def urdf_transmission(path, joint_names) -> Transmission | None:
     convention, actuator reductions a1, a2, joint reductions j1, j2):
     ``qm1 = a1 (j1 q1 + j2 q2)``, ``qm2 = a2 (j1 q1 - j2 q2)``.  The old format (``<joint name=...>`` and
     ``<mechanicalReduction>`` directly under ``<transmission>``) is read as a simple one.  Joints without a
-    transmission get a direct drive (ratio 1).  Motors are ordered like the joints they drive.
+    transmission get a direct drive (ratio 1); transmissions of joints the robot locked are skipped.  Motors are ordered like the joints they drive.
 
     path : the URDF file; joint_names : the robot's joint order.  Raises RobotError for an unreadable file,
     another transmission type, an unknown joint or a joint driven twice.
@@ -333,12 +333,15 @@ def urdf_transmission(path, joint_names) -> Transmission | None:
     if not elements:
         return None
     names = list(joint_names)
+    urdf_joints = {j.get("name") for j in root.findall("joint")}
     n = len(names)
     N = np.zeros((n, n))
     motors: list = [None] * n
     filled = np.zeros(n, dtype=bool)
 
-    def index(joint: str, tname: str) -> int:
+    def index(joint: str, tname: str) -> int | None:
+        if joint in urdf_joints and joint not in names:
+            return None  # a locked or fixed joint: not a degree of freedom of the robot
         if joint not in names:
             raise RobotError(f"{source}: transmission {tname!r} drives joint {joint!r}, which the robot does not "
                              f"have (joints: {', '.join(names)})")
@@ -355,6 +358,8 @@ def urdf_transmission(path, joint_names) -> Transmission | None:
             if len(joints) != 1:
                 raise RobotError(f"{source}: SimpleTransmission {tname!r} has {len(joints)} joints; expected 1")
             j = index(joints[0].get("name", ""), tname)
+            if j is None:
+                continue
             r = _reduction(joints[0], source, f"transmission {tname!r} joint")
             if actuators:
                 r *= _reduction(actuators[0], source, f"transmission {tname!r} actuator")
@@ -369,6 +374,9 @@ def urdf_transmission(path, joint_names) -> Transmission | None:
                 raise RobotError(f"{source}: DifferentialTransmission {tname!r} needs 2 joints and 2 actuators, "
                                  f"found {len(joints)} and {len(actuators)}")
             j1, j2 = (index(jt.get("name", ""), tname) for jt in joints)
+            if j1 is None or j2 is None:
+                raise RobotError(f"{source}: DifferentialTransmission {tname!r} couples a locked joint; expected "
+                                 "both of its joints to move (unlock them)")
             rj = [_reduction(jt, source, f"transmission {tname!r} joint") for jt in joints]
             ra = [_reduction(a, source, f"transmission {tname!r} actuator") for a in actuators]
             N[j1, j1], N[j1, j2] = ra[0] * rj[0], ra[0] * rj[1]
