@@ -20,7 +20,8 @@ KINEMATICS_FREE_OPTIONS = {"basis": "--basis", "forgetting": "--forgetting", "me
                            "coulomb": "--coulomb", "no_damping": "--no-damping", "no_stiffness": "--no-stiffness"}
 #: identify options that only methods with the robot's kinematics take
 PHYSICAL_OPTIONS = {"robot": "--robot", "friction": "--friction", "prior_weight": "--prior-weight",
-                    "mass_ratio": "--mass-ratio", "com_bounds": "--com-bounds"}
+                    "mass_ratio": "--mass-ratio", "com_bounds": "--com-bounds", "transmission": "--transmission",
+                    "fixed_gain": "--fixed-gain", "nominal_gains": "--nominal-gains"}
 #: options of one method only (dest -> methods)
 _ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "floor_every": ("rls",),
              "eps": ("batch", "batch-free-c"), "prior_weight": ("physical",), "mass_ratio": ("physical",),
@@ -93,9 +94,13 @@ def cmd_identify(args) -> int:
     check_model_target(args.out)  # before the fit: a model never overwrites its input or a non-model file
     progress = progress_for(args)
     ds, split = read_for_fit(args, progress, "train")
+    if not ds.has("tau") and not (METHODS[args.method].needs_robot and args.transmission):
+        raise DatasetError(f"{args.dataset}: no torque columns tau_1..tau_n (the log has motor currents): give "
+                           "--robot and --transmission FILE with drive gains to fit currents (ols, wls, physical)")
     preprocessing = dict(qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
     if METHODS[args.method].needs_robot:
-        kwargs = dict(robot=args.robot, friction=args.friction)
+        kwargs = dict(robot=args.robot, friction=args.friction, transmission=args.transmission,
+                      fixed_gain=1 if args.fixed_gain is None else args.fixed_gain, estimate_gains=False if args.nominal_gains else "auto")
         if args.method == "physical":
             kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
                           com_bounds=None if args.com_bounds == "none" else args.com_bounds)
@@ -119,7 +124,12 @@ def cmd_identify(args) -> int:
     if args.json:
         print_json(dict(model.info, out=str(path), kind=model.kind))
         return 0
-    return emit(args, FitInfo.from_dict(model.info), format_identify_summary, kind=model.kind, out=path)
+    code = emit(args, FitInfo.from_dict(model.info), format_identify_summary, kind=model.kind, out=path)
+    if "drive_gains" in model.info:
+        gains = model.info["drive_gains"]
+        print(f"  drive gains [N m/A]: {', '.join(f'{g:.6g}' for g in gains['values'])} (nominal "
+              f"{', '.join(f'{g:.6g}' for g in gains['nominal'])}); scale: {gains['scale']}")
+    return code
 
 
 def cmd_validate(args) -> int:
@@ -209,6 +219,16 @@ def args_identify(p) -> None:
     p.add_argument("--com-bounds", default=None, choices=["box", "ellipsoid", "none"],
                    help="physical only: each centre of mass inside its link's URDF-geometry box or ellipsoid "
                         "(default: box)")
+    p.add_argument("--transmission", default=None, metavar="FILE|urdf",
+                   help="ols, wls, physical: motors behind the joints (JSON: gear_ratios + coupling or "
+                        "motor_from_joint, drive_gains, rotor_inertia, ...; or a URDF / 'urdf' for its <transmission> "
+                        "elements): friction and armature on the motor side; a log with current_1..current_n "
+                        "columns and no tau is fitted through the drive gains, estimated (default: none)")
+    p.add_argument("--fixed-gain", type=int, default=None, metavar="K",
+                   help="ols, wls, physical, currents: motor K's drive gain stays nominal and sets the torque scale; "
+                        "the others are estimated (default: 1)")
+    p.add_argument("--nominal-gains", action="store_true",
+                   help="ols, wls, physical, currents: take the transmission's drive gains as known (no estimate)")
     add_split_arguments(p, role=", the rest left for validate")
     add_preprocessing_arguments(p)
     p.add_argument("--out", required=True, help="model file to write (.json)")
