@@ -218,3 +218,18 @@ def test_mjcf_motor_tendons_carry_the_coupled_rotor_inertia(ur5, log, tmp_path):
     d.ctrl[:] = np.arange(1.0, 7.0)  # currents [A] -> joint torques N^T K i
     mujoco.mj_forward(m, d)
     assert _rel(d.qfrc_actuator, tr.joint_torque(tr.drive_gains * d.ctrl)) < IDENTITY_TOL
+
+
+def test_model_file_round_trip_and_old_readers_refuse(ur5, log, tmp_path):
+    from mfid.models.driven import TransmissionPhysicalModel
+
+    model = mfid.identify(log, method="ols", robot=ur5, transmission=coupled_wrist(), friction=FRICTION)
+    path = model.save(tmp_path / "m.json")
+    d = json.loads(path.read_text())
+    assert d["friction_side"] == "motor" and "motor_armature[6]" in d["parameter_names"]
+    back = TransmissionPhysicalModel.from_dict(d)
+    q, qd, qdd = ur5.random_states(4, np.random.default_rng(7))
+    assert np.array_equal(back.inverse_dynamics(q, qd, qdd), model.inverse_dynamics(q, qd, qdd))
+    # a reader of joint-side models refuses the file rather than misreading motor friction as joint friction
+    with pytest.raises(mfid.errors.ModelError, match="motor_fv"):
+        mfid.load_model(path)

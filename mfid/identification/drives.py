@@ -39,10 +39,8 @@ def dataset_currents(ds: Dataset) -> np.ndarray | None:
     """Motor currents (N, n) [A] of the log (columns ``current_1..current_n``), or None.
 
     ds : the Dataset."""
-    if not ds.has(CURRENT_BLOCK):
-        return None
-    cols = layout(ds.columns, str(ds.path or "dataset"))[CURRENT_BLOCK]
-    return ds.frame[cols].to_numpy(dtype=np.float64)
+    cols = layout(ds.columns, str(ds.path or "dataset")).get(CURRENT_BLOCK)
+    return None if cols is None else ds.frame[cols].to_numpy(dtype=np.float64)
 
 
 @dataclasses.dataclass

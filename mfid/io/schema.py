@@ -67,10 +67,12 @@ __all__ = [
     "check_meta",
 ]
 
-BLOCKS = ("q", "qd", "qdd", "tau", "current", "x", "x_des", "q_des")
-"""Column blocks in canonical order; each is ``<block>_1..<block>_k``."""
+BLOCKS = ("q", "qd", "qdd", "tau", "x", "x_des", "q_des")
+"""Column blocks in canonical order; each is ``<block>_1..<block>_k`` (Dataset has one property per block)."""
 REQUIRED_BLOCKS = ("q", "qd", "tau")
-#: motor currents [A], one column per motor (as many motors as joints); a log may give them instead of tau
+#: motor currents [A], one column per motor (as many motors as joints); a log may give them instead of tau.
+#: Checked and laid out like a block (``layout(...)["current"]``), but not in BLOCKS (no Dataset property):
+#: read them with :func:`mfid.identification.drives.dataset_currents`
 CURRENT_BLOCK = "current"
 JOINT_BLOCKS = ("q", "qd", "qdd", "tau", "current", "q_des")  # n columns each
 TASK_BLOCKS = ("x", "x_des")  # m columns each
@@ -147,7 +149,7 @@ def layout(columns: list[str], source: str) -> dict[str, list[str]]:
             f"x_des has {len(found['x_des'])}; expected x_des_1..x_des_{len(found['x'])}"
         )
     out = {"t": ["t"]} if "t" in columns else {}
-    for block in BLOCKS:
+    for block in BLOCKS + (CURRENT_BLOCK,):
         if block in found:
             out[block] = [found[block][i] for i in sorted(found[block])]
     return out

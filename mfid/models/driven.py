@@ -6,16 +6,24 @@ with N the transmission's motor-from-joint matrix (:class:`mfid.robots.transmiss
 parameter names are those of :class:`mfid.models.PhysicalModel` (``fv[k]``, ``fc[k]``, ``offset[k]``,
 ``armature[k]``), index k now being motor k; the mass matrix holds ``N^T diag(I_a) N`` (not diagonal for a
 coupled wrist).  ``drive_gains`` [N m/A], when identified from currents, convert currents to motor torques.
+
+Model files: the physical model's JSON plus ``transmission`` (:meth:`Transmission.to_dict`), ``drive_gains`` and
+``friction_side = "motor"``; the motor-side parameters are written as ``motor_fv[k]``, ``motor_fc[k]``,
+``motor_offset[k]``, ``motor_armature[k]``, so that a reader that knows only joint-side friction refuses the
+file instead of misreading it.  :meth:`TransmissionPhysicalModel.from_dict` reads it back.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from mfid.errors import ModelError
+from mfid.errors import ModelError, RobotError
 from mfid.models.physical import PhysicalModel
+from mfid.robots.transmission import load_transmission
 
 __all__ = ["TransmissionPhysicalModel"]
+
+_MOTOR = "motor_"  # prefix of the motor-side parameter names in model files
 
 
 class TransmissionPhysicalModel(PhysicalModel):
@@ -73,7 +81,22 @@ class TransmissionPhysicalModel(PhysicalModel):
 
     def to_dict(self) -> dict:
         d = super().to_dict()
+        links = 10 * self.n_links
+        d["parameter_names"] = d["parameter_names"][:links] + [_MOTOR + s for s in d["parameter_names"][links:]]
         d["transmission"] = self.transmission.to_dict()
         d["drive_gains"] = None if self.drive_gains is None else self.drive_gains.tolist()
         d["friction_side"] = "motor"
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TransmissionPhysicalModel":
+        """The model of a dict written by :meth:`to_dict`.  Raises ModelError for a missing or bad transmission."""
+        try:
+            tr = load_transmission(d["transmission"])
+        except (KeyError, TypeError, RobotError) as exc:
+            raise ModelError(f"malformed transmission model: {exc}") from None
+        names = [s[len(_MOTOR):] if str(s).startswith(_MOTOR) else s for s in d.get("parameter_names", [])]
+        plain = PhysicalModel.from_dict(dict(d, parameter_names=names))
+        return cls(plain.robot, plain.parameters, plain.parameter_names, transmission=tr,
+                   drive_gains=d.get("drive_gains"), robot_spec=plain.robot_spec, base=plain.base,
+                   consistent=plain.consistent, validity=plain.validity, info=plain.info)

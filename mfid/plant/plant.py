@@ -90,7 +90,7 @@ class GroundTruth:
     qdd: true acceleration at the start of the last step (at the state before it, under
     tau_applied + tau_dist), so that inverse_dynamics(q_prev, qd_prev, qdd) = tau_applied + tau_dist.
     payload_added: whether the scheduled payload change has happened; history: a dict the plant never
-    writes, free for analysis harnesses (empty by default).
+    writes, free for analysis harnesses (empty by default); transmission: the plant's Transmission or None.
     """
 
     robot: Robot

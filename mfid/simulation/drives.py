@@ -23,7 +23,8 @@ __all__ = ["simulate_drive_log", "currents_from_torques"]
 
 
 def currents_from_torques(transmission, tau, gains) -> np.ndarray:
-    """Motor currents (N, n) [A] that give the joint torques tau (N, n) [N m]: i = (tau N^-1) / K (gains (n,) [N m/A])."""
+    """Motor currents (N, n) [A] that give the joint torques tau (N, n) [N m] through ``transmission`` (its N) and
+    drive ``gains`` (n,) [N m/A]: i = (tau N^-1) / K, the inverse of tau = N^T diag(K) i."""
     motor = np.linalg.solve(transmission.motor_from_joint.T, np.asarray(tau, dtype=float).T).T
     return motor / np.asarray(gains, dtype=float)
 
