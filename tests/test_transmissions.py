@@ -2,6 +2,7 @@
 drive gains from currents, the plant with a transmission (both engines), export, and bad input."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -233,3 +234,26 @@ def test_model_file_round_trip_and_old_readers_refuse(ur5, log, tmp_path):
     # a reader of joint-side models refuses the file rather than misreading motor friction as joint friction
     with pytest.raises(mfid.errors.ModelError, match="motor_fv"):
         mfid.load_model(path)
+
+
+@pytest.mark.parametrize("case, extra, match", [
+    ("singular", ["--transmission", "tr.json"], "motor_from_joint is singular"),
+    ("shape", ["--transmission", "tr.json"], r"a 2 x 2 motor_from_joint matrix for robot ur5"),
+    ("no transmission", [], "no torque columns .* --transmission FILE"),
+    ("fixed gain", ["--transmission", "tr.json", "--fixed-gain", "9"], "fixed_gain = 9"),
+    ("kinematics-free", ["--method", "rls"], "no torque columns tau_1..tau_n"),
+])
+def test_cli_bad_drive_inputs_exit_2_with_one_line(case, extra, match, log, tmp_path, capsys, monkeypatch):
+    from mfid.cli import main
+
+    tr = coupled_wrist()
+    currents = log.slice(0, 60).with_columns(current=currents_from_torques(tr, log.tau[:60], tr.drive_gains), tau=None)
+    currents.write(tmp_path / "currents.csv")
+    spec = {"singular": dict(tr.to_dict(), motor_from_joint=np.ones((6, 6)).tolist()),
+            "shape": {"gear_ratios": [100, 100], "drive_gains": [0.1, 0.1]}}.get(case, tr.to_dict())
+    (tmp_path / "tr.json").write_text(json.dumps(spec))
+    monkeypatch.chdir(tmp_path)
+    robot = [] if case == "kinematics-free" else ["--robot", "ur5", "--method", "ols"]
+    assert main(["identify", "currents.csv", "--out", "m.json", *robot, *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(match, err[0]), err

@@ -6,7 +6,8 @@ column k; :data:`mfid.io.schema.CURRENT_BLOCK`).  With a transmission (``qm = N 
     tau_joint = N^T diag(K) i
 
 Currents with known gains are turned into joint torques and fitted as usual.  With ``estimate_gains`` the
-gains are parameters too: ``Y pi - N^T diag(i) K_free = N^T e_f K_f i_f`` (:class:`mfid.regressors.
+gains are parameters too, as ratios s = K / K0 to the nominal gains: ``Y pi - N^T diag(K0 i) s_free =
+N^T e_f K_f i_f`` (:class:`mfid.regressors.
 PhysicalRegressor`).  ``Y pi = N^T diag(K) i`` is homogeneous in (pi, K): scaling both fits equally well, so
 one gain, motor ``fixed_gain``, is held at its nominal value and sets the torque scale; the model info says
 which (``info["drive_gains"]["scale"]``).
@@ -91,8 +92,8 @@ class DriveSetup:
         gains = None if tr.drive_gains is None else tr.drive_gains.copy()
         p_dyn = reg.p if not self.estimate_gains else reg.blocks["gain"].start
         if self.estimate_gains:
-            gains[reg.gain_motors] = pi[reg.blocks["gain"]]
-            std = _strip_gains(base_info, reg, p_dyn)
+            gains[reg.gain_motors] *= pi[reg.blocks["gain"]]  # the parameters are ratios to the nominal gains
+            std = _strip_gains(base_info, reg, p_dyn) * tr.drive_gains
             f = reg.fixed_gain
             info["drive_gains"] = {
                 "values": gains.tolist(), "nominal": tr.drive_gains.tolist(), "std": std.tolist(),
@@ -108,7 +109,8 @@ class DriveSetup:
 
 
 def _strip_gains(base: dict, reg, p_dyn: int) -> np.ndarray:
-    """Remove the gain parameters from the base block (in place); returns the gains' std (n,) (0 for the fixed).
+    """Remove the gain parameters from the base block (in place); returns the std (n,) of the gain ratios (0 for
+    the fixed motor).
 
     Each free gain must be a base parameter of its own (true for currents that vary): else ExcitationError."""
     K = np.asarray(base["K"], dtype=float)

@@ -25,9 +25,11 @@ the friction and armature blocks are on the motor side, index k = motor k, mappe
 (``qm_d = N qd``, ``qm_dd = N qdd``, ``w_m`` the transmission's ``coulomb_width``), so motor 6 of a
 coupled wrist puts its friction and rotor inertia into joint 5's row.  With ``estimate_gains`` the drive
 gains ``K_k`` [N m/A] of every motor but the fixed one (``fixed_gain``, which removes the scale
-ambiguity of ``Y pi = N^T diag(K) i``) are parameters too, block ``"gain"`` (names ``"gain[k]"``)::
+ambiguity of ``Y pi = N^T diag(K) i``) are parameters too, block ``"gain"``, as ratios to the nominal gains
+``s_k = K_k / K0_k`` (names ``"gain_ratio[k]"``, nominal 1: the columns are then nominal motor torques, scaled
+like the rest of the regressor)::
 
-    Y pi - N^T diag(i) K_free = N^T e_f K_f i_f        (the right-hand side is the regression target)
+    Y pi - N^T diag(K0 i) s_free = N^T e_f K_f i_f        (the right-hand side is the regression target)
 
 :func:`base_parameters` finds the base (identifiable) parameters numerically (Gautier): pivoted
 QR of regressors stacked from random states, ``W P = Q [R11 R12]``, base columns the first
@@ -130,7 +132,7 @@ class PhysicalRegressor:
         names = [f"link{i + 1}.{k}" for i in range(n) for k in INERTIAL_NAMES]
         for kind in kinds:
             names += [f"{_SHORT[kind]}[{j + 1}]" for j in range(n)]
-        names += [f"gain[{k + 1}]" for k in self.gain_motors]
+        names += [f"gain_ratio[{k + 1}]" for k in self.gain_motors]
         self.parameter_names = names
         self.link_names = [_body_name(model, j) for j in range(1, model.njoints)]
         nonneg = [
@@ -164,7 +166,7 @@ class PhysicalRegressor:
         robot with damping but no ``"viscous"`` block, say, is not represented exactly).
 
         With a transmission the friction and armature blocks take the transmission's motor-side values
-        (viscous, coulomb, rotor_inertia) and the gain block its nominal ``drive_gains``; then
+        (viscous, coulomb, rotor_inertia) and the gain block ones (gains at their nominal ``drive_gains``); then
         ``Y pi = robot.rigid_body_torque + transmission.motor_terms`` (the joint-side URDF damping and
         friction are :meth:`unmodelled_terms`).
         """
@@ -172,7 +174,7 @@ class PhysicalRegressor:
         parts = [np.asarray(r.inertial_parameters(), dtype=float)]
         values = _side_values(r, tr, self.n)
         if self.estimate_gains:
-            values["gain"] = tr.drive_gains[self.gain_motors]
+            values["gain"] = np.ones(len(self.gain_motors))
         for kind in self.blocks:
             if kind != "inertial":
                 parts.append(np.asarray(values[kind], dtype=float))
@@ -265,7 +267,7 @@ class PhysicalRegressor:
                 Y[:, :, sl] = columns[kind]()[:, None, :] * tr.motor_from_joint.T[None, :, :]
         if self.estimate_gains:
             k = self.gain_motors
-            Y[:, :, self.blocks["gain"]] = -currents[:, None, k] * tr.motor_from_joint.T[None, :, k]
+            Y[:, :, self.blocks["gain"]] = -(currents[:, k] * tr.drive_gains[k])[:, None, :] * tr.motor_from_joint.T[None, :, k]
         return Y
 
     def torque(self, parameters, q, qd, qdd, currents=None) -> np.ndarray:
