@@ -9,7 +9,7 @@ matrix.  The plant (``mfid.plant.Plant(..., transmission=...)``) simulates exact
 a random Fourier trajectory), one for training and one (another trajectory) held out.
 
 1. Coupled wrist: OLS with the transmission (friction viscous + Coulomb and rotor inertia on the motor side)
-   against the joint-side-only model (the same terms per joint): base-parameter error (max relative, grouped
+   and the physically consistent fit, against the joint-side-only model (the same terms per joint): base-parameter error (max relative, grouped
    by what the base parameter contains), mass-matrix error at random states, held-out torque RMSE per joint
    beside predicting zero.
 2. Drive gains: the log holds motor currents i = diag(K_true)^-1 N^-T tau, with nominal gains off the true ones
@@ -28,6 +28,7 @@ import sys
 import numpy as np
 
 import mfid
+from mfid.errors import SolverError
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.robots.transmission import Transmission
 from mfid.simulation.drives import currents_from_torques, simulate_drive_log
@@ -39,6 +40,7 @@ TARGET = 1e-6  # the issue's noise-free recovery figure
 FRICTION = "viscous,coulomb,armature"
 GAIN_FACTORS = np.array([1.0, 1.2, 0.8, 1.1, 0.9, 1.15])  # true / nominal (motor 1 fixed, hence exact)
 STATES = 100  # random states of the mass-matrix comparison
+FALLBACK_WEIGHT = 1e-3  # prior weight of the physical fit when the automatic choice fails
 
 
 def coupled_ur5() -> Transmission:
@@ -84,29 +86,40 @@ def main(argv=None) -> str:
 
     # 1. coupled wrist: transmission model vs joint-side model
     motor = mfid.identify(train, method="ols", robot=robot, transmission=tr, friction=FRICTION)
+    lmi = mfid.identify(train, method="physical", robot=robot, transmission=tr, friction=FRICTION)
     joint = mfid.identify(train, method="ols", robot=robot, friction=FRICTION)
-    groups = grouped_base_errors(motor, robot, tr)
+    models = {"transmission (motor side), OLS": motor,
+              f"transmission (motor side), physical LMI fit (prior weight {lmi.info['prior_weight']:.3g}, auto)": lmi,
+              "joint side only, OLS": joint}
     qs, _, _ = robot.random_states(STATES, np.random.default_rng(0))
     M_true = robot.mass_matrix(qs) + tr.reflected_inertia()
-    m_err = {k: float(np.max(np.linalg.norm(m.mass_matrix(qs) - M_true, axis=(1, 2)) / np.linalg.norm(M_true, axis=(1, 2))))
-             for k, m in (("motor", motor), ("joint", joint))}
-    held = {k: rmse(m.inverse_dynamics(q, qd, qdd), tau) for k, m in (("motor", motor), ("joint", joint))}
-    g = groups
-    rows1 = [
-        ["transmission (motor side)", motor.info["rank"], f"{g['inertial'][1]:.2g} ({g['inertial'][0]})",
-         f"{g['motor friction'][1]:.2g} ({g['motor friction'][0]})",
-         f"{g['rotor inertia'][1]:.2g} ({g['rotor inertia'][0]})", m_err["motor"]],
-        ["joint side only", joint.info["rank"], "cannot express N^T I_a N, N^T f(N qd)", "-", "-", m_err["joint"]],
-    ]
-    held_rows = [[f"{j + 1}", float(held["motor"][j]), float(held["joint"][j]), float(zero[j]),
-                  "yes" if held["joint"][j] > zero[j] else "no"] for j in range(robot.n)]
+    rows1, held = [], {}
+    for label, m in models.items():
+        m_err = float(np.max(np.linalg.norm(m.mass_matrix(qs) - M_true, axis=(1, 2)) / np.linalg.norm(M_true, axis=(1, 2))))
+        held[label] = rmse(m.inverse_dynamics(q, qd, qdd), tau)
+        if m is joint:
+            rows1.append([label, m.info["rank"], "cannot express N^T I_a N, N^T f(N qd)", "-", "-", m_err])
+            continue
+        g = grouped_base_errors(m, robot, tr)
+        rows1.append([label, m.info["rank"], *(f"{g[k][1]:.2g} ({g[k][0]})" for k in ("inertial", "motor friction",
+                                                                                 "rotor inertia")), m_err])
+    labels = list(models)
+    held_rows = [[f"{j + 1}", *(float(held[k][j]) for k in labels), float(zero[j]),
+                  "yes" if held[labels[2]][j] > zero[j] else "no"] for j in range(robot.n)]
+    worst = max(grouped_base_errors(motor, robot, tr)["all"], float(rows1[0][-1]))
 
     # 2. drive gains from currents
     true_gains = tr.drive_gains * GAIN_FACTORS
     currents = train.with_columns(current=currents_from_torques(tr, train.tau, true_gains), tau=None)
     gains_rows, fits = [], {}
-    for method in ("ols", "physical"):
-        fits[method] = mfid.identify(currents, method=method, robot=robot, transmission=tr, friction=FRICTION)
+    fits["ols"] = mfid.identify(currents, method="ols", robot=robot, transmission=tr, friction=FRICTION)
+    physical_label = "physical LMI fit, prior weight auto"
+    try:
+        fits["physical"] = mfid.identify(currents, method="physical", robot=robot, transmission=tr, friction=FRICTION)
+    except SolverError as exc:  # said in the table: the automatic weight choice needs every grid weight to solve
+        physical_label = f"physical LMI fit, prior weight {FALLBACK_WEIGHT:g} (auto failed: {str(exc)[:60]}...)"
+        fits["physical"] = mfid.identify(currents, method="physical", robot=robot, transmission=tr, friction=FRICTION,
+                                         prior_weight=FALLBACK_WEIGHT)
     nominal_tau = tr.joint_torque(tr.motor_torque(currents_from_torques(tr, train.tau, true_gains)))
     naive = mfid.identify(train.with_columns(tau=nominal_tau), method="ols", robot=robot, friction=FRICTION)
     est = {k: np.asarray(m.info["drive_gains"]["values"]) for k, m in fits.items()}
@@ -120,14 +133,14 @@ def main(argv=None) -> str:
     summary_rows = [
         ["currents, gains estimated, transmission (OLS)", gain_err["ols"],
          grouped_base_errors(fits["ols"], robot, tr)["all"], float(held_g["ols"].max()), float(held_g["ols"][4])],
-        ["currents, gains estimated, transmission (physical LMI fit)", gain_err["physical"],
+        [f"currents, gains estimated, transmission ({physical_label})", gain_err["physical"],
          grouped_base_errors(fits["physical"], robot, tr)["all"], float(held_g["physical"].max()),
          float(held_g["physical"][4])],
         ["currents x nominal gains, joint side only (OLS)", float(np.max(np.abs(1 / GAIN_FACTORS - 1))), "-",
          float(held_naive.max()), float(held_naive[4])],
     ]
-    ok = max(g["all"], m_err["motor"], gain_err["ols"]) < TARGET
-    masses = np.asarray(motor.link_parameters[:, 0])
+    ok = max(worst, gain_err["ols"]) < TARGET
+    masses = np.asarray(lmi.link_parameters[:, 0])
     urdf_masses = robot.inertial_parameters()[0::10]
     text = "\n".join([
         "# Transmissions and drives: coupled wrist and drive gains",
@@ -147,12 +160,12 @@ def main(argv=None) -> str:
         "",
         "Held-out torque RMSE per joint [N m] (the other trajectory):",
         "",
-        markdown_table(["joint", "transmission model", "joint-side model", "predicting zero",
+        markdown_table(["joint", "transmission, OLS", "transmission, physical", "joint side only", "predicting zero",
                         "joint side worse than zero"], held_rows),
         "",
-        f"Plausibility: identified link masses {np.array2string(masses, precision=4)} kg, URDF "
-        f"{np.array2string(urdf_masses, precision=4)} kg (OLS: the standard vector closest to the URDF that "
-        "reproduces the base parameters; the base parameters are the identified quantities).",
+        f"Plausibility (physical fit): link masses {np.array2string(masses, precision=4)} kg, URDF "
+        f"{np.array2string(urdf_masses, precision=4)} kg; plausibility report: "
+        f"{'plausible' if lmi.info['plausible'] else 'implausible'} (the URDF is this simulation's truth).",
         "",
         "## 2. Drive gains from motor currents (nominal gains off by -20 % .. +20 %)",
         "",

@@ -267,7 +267,8 @@ class PhysicalRegressor:
                 Y[:, :, sl] = columns[kind]()[:, None, :] * tr.motor_from_joint.T[None, :, :]
         if self.estimate_gains:
             k = self.gain_motors
-            Y[:, :, self.blocks["gain"]] = -(currents[:, k] * tr.drive_gains[k])[:, None, :] * tr.motor_from_joint.T[None, :, k]
+            nominal_motor_torque = currents[:, k] * tr.drive_gains[k]  # (N, n - 1) [N m]
+            Y[:, :, self.blocks["gain"]] = -nominal_motor_torque[:, None, :] * tr.motor_from_joint.T[None, :, k]
         return Y
 
     def torque(self, parameters, q, qd, qdd, currents=None) -> np.ndarray:

@@ -319,7 +319,8 @@ def urdf_transmission(path, joint_names) -> Transmission | None:
     convention, actuator reductions a1, a2, joint reductions j1, j2):
     ``qm1 = a1 (j1 q1 + j2 q2)``, ``qm2 = a2 (j1 q1 - j2 q2)``.  The old format (``<joint name=...>`` and
     ``<mechanicalReduction>`` directly under ``<transmission>``) is read as a simple one.  Joints without a
-    transmission get a direct drive (ratio 1); transmissions of joints the robot locked are skipped.  Motors are ordered like the joints they drive.
+    transmission get a direct drive (ratio 1); transmissions of joints the robot locked are skipped.  Motors are
+    ordered like the joints they drive.
 
     path : the URDF file; joint_names : the robot's joint order.  Raises RobotError for an unreadable file,
     another transmission type, an unknown joint or a joint driven twice.
