@@ -257,3 +257,15 @@ def test_cli_bad_drive_inputs_exit_2_with_one_line(case, extra, match, log, tmp_
     assert main(["identify", "currents.csv", "--out", "m.json", *robot, *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.search(match, err[0]), err
+
+
+@pytest.mark.parametrize("fmt, suffix", [("urdf", ".urdf"), ("c", ".h"), ("json", ".json")])
+def test_joint_side_exports_refuse_a_motor_side_model(fmt, suffix, ur5, log, tmp_path):
+    """URDF, C and JSON carry joint-side friction only: a transmission model is refused (even with force),
+    nothing is written; MJCF (tendons) takes it."""
+    from mfid.export import export_model
+
+    model = mfid.identify(log, method="ols", robot=ur5, transmission=coupled_wrist(), friction=FRICTION)
+    with pytest.raises(mfid.errors.ModelError, match="motor side.*--format mjcf"):
+        export_model(model, tmp_path / f"m{suffix}", fmt, force=True)
+    assert not list(tmp_path.iterdir())

@@ -68,10 +68,15 @@ def export_model(model: Model, path, fmt: str = "json", *, force: bool = False) 
     """Write ``model`` in format ``fmt`` (a key of FORMATS) to ``path``; returns the path written.
 
     Unless ``force``, refuses models that fail :func:`_check_exportable`.  Raises ModelError for an unknown
-    format, a refused model, a format the model kind does not support, or a bad output path.
+    format, a refused model, a format the model kind does not support (a model with a transmission: MJCF
+    only, even with ``force``), or a bad output path.
     """
     if fmt not in FORMATS:
         raise ModelError(f"unknown export format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    if getattr(model, "transmission", None) is not None and fmt != "mjcf":
+        raise ModelError(f"the model's friction and rotor inertia act on the motor side, through its transmission "
+                         f"(tau_joint = N^T tau_motor); the {fmt} export has joint-side friction only and would "
+                         "misstate them: export --format mjcf (tendons carry the transmission)")
     if not force:
         _check_exportable(model)
     return _WRITERS[fmt](model, path)
