@@ -14,7 +14,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.optimize import minimize
 
 from mfid.control.excitation import FourierTrajectory, random_fourier_trajectory
 from mfid.errors import MfidError
@@ -147,6 +146,8 @@ def optimize_excitation(
     wf = 2 * np.pi * f_base
     prob = _Problem(robot, reg, base, harmonics, wf, samples, grid, lo_m, hi_m, vel, acc, criterion)
     cons = [{"type": "ineq", "fun": lambda x: prob.G @ x + prob.h, "jac": lambda x: prob.G}]
+    from scipy.optimize import minimize  # lazy: start-up of the commands that do not design excitation
+
     t0 = time.perf_counter()
     runs, best = [], None
     for k in range(starts):

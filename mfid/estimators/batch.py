@@ -25,7 +25,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import null_space
 
 from mfid.errors import ModelError, SolverError
 from mfid.estimators.conic import solve_conic
@@ -149,6 +148,8 @@ class ConstrainedLeastSquares:
         t0 = time.perf_counter()
         Z = None
         if E is not None:
+            from scipy.linalg import null_space  # lazy: scipy.linalg is slow to import (CLI start-up)
+
             Z = null_space(E / np.maximum(np.linalg.norm(E, axis=1, keepdims=True), 1e-300), rcond=1e-10)
             if Z.shape[1] == 0:
                 raise SolverError("the equality constraints leave no free parameter (E theta = 0 forces theta = 0)")

@@ -33,7 +33,6 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-import scipy.linalg
 
 from mfid.errors import ExcitationError, ModelError
 from mfid.regressors.dynamics_informed import NormalEquations
@@ -170,6 +169,8 @@ def factor_normal_matrix(A: np.ndarray, names, max_condition: float, raw: bool =
             "or remove those parameters from the model",
             parameters=flagged,
         )
+    import scipy.linalg  # lazy: scipy.linalg is slow to import (CLI start-up)
+
     try:
         L = scipy.linalg.cholesky(An, lower=True)
     except np.linalg.LinAlgError as exc:  # pragma: no cover - guarded by the eigenvalue check
@@ -194,6 +195,8 @@ def _excitation_error(message: str, parameters) -> ExcitationError:
 
 def solve_factored(D, L, b):
     """x = A^-1 b with A = D^-1 L L^T D^-1."""
+    import scipy.linalg  # lazy: scipy.linalg is slow to import (CLI start-up)
+
     return D * scipy.linalg.cho_solve((L, True), D * b)
 
 

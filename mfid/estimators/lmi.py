@@ -25,7 +25,6 @@ import warnings
 from collections.abc import Mapping
 
 import numpy as np
-import scipy.linalg
 
 from mfid.errors import ModelError, SolverError
 from mfid.estimators.conic import solve_conic
@@ -202,6 +201,8 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         Dw, Lw, _, _ = factor_normal_matrix(Aw, prob.names, self.max_condition, raw=False)
         # A_w = R^T R with R = L^T D^-1 ;  R^T d = b_w  ->  d = L^-1 D b_w
         R = Lw.T / Dw[None, :]
+        import scipy.linalg  # lazy: scipy.linalg is slow to import (CLI start-up)
+
         d = scipy.linalg.solve_triangular(Lw, Dw * bw, lower=True)
         M = R @ prob.K  # (r, p)
         N = max(prob.N, 1)

@@ -35,7 +35,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import chi2
 
 from mfid.errors import ModelError
 from mfid.export._files import write_texts
@@ -456,6 +455,8 @@ def _validity_text(model: Model) -> str:
         pad = RANGE_PADDING * np.maximum(v.q_max - v.q_min, 1e-3)
         lower, upper, mean = v.q_min - pad, v.q_max + pad, v.mean
         precision = np.linalg.inv(v.cov + np.eye(n) * (1e-6 + 1e-3 * np.trace(v.cov) / n))
+        from scipy.stats import chi2  # lazy: scipy.stats is slow to import (CLI start-up)
+
         limit = chi2.isf(MAHALANOBIS_TAIL, n)
     out = f"\n/* training region ({'none' if v is None else f'{v.samples} training states'}) */\n"
     out += f"static const int mfid_k_has_validity = {int(v is not None)};\n"

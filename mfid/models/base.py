@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import chi2
 
 from mfid._version import __version__
 from mfid.errors import ModelError
@@ -62,6 +61,8 @@ class ValidityRegion:
         cov = self.cov + np.eye(n) * (1e-6 + 1e-3 * np.trace(self.cov) / n)
         dq = q - self.mean
         d2 = np.einsum("ni,ij,nj->n", dq, np.linalg.inv(cov), dq)
+        from scipy.stats import chi2  # lazy: scipy.stats is slow to import (CLI start-up)
+
         return box | (d2 > chi2.isf(MAHALANOBIS_TAIL, n))
 
     def check(self, q, what: str) -> None:

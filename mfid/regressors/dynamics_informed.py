@@ -28,7 +28,6 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.linalg.blas import dsyrk as _dsyrk
 
 from mfid.regressors._states import check_states, check_weights
 from mfid.errors import DatasetError, ModelError
@@ -508,6 +507,8 @@ class DynamicsInformedRegressor:
 
 def _syrk_upper_acc(Y: np.ndarray, A: np.ndarray) -> np.ndarray:
     """``A += Y^T Y`` on the upper triangle (A Fortran-ordered, updated in place), Y (m, p)."""
+    from scipy.linalg.blas import dsyrk as _dsyrk  # lazy: scipy.linalg is slow to import
+
     Yt = Y.T  # Fortran view of a C-ordered Y: no copy
     if Y.dtype != np.float64 or not Yt.flags.f_contiguous:
         Yt = np.asfortranarray(Yt, dtype=np.float64)

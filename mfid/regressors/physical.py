@@ -30,7 +30,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.linalg
 
 from mfid.regressors._states import check_states, check_weights
 from mfid.errors import DatasetError, ModelError
@@ -368,6 +367,8 @@ def base_parameters(
     q, qd, qdd = regressor.robot.random_states(int(n_states), rng)
     p = regressor.p
     W = np.asarray(regressor.regressor(q, qd, qdd)).reshape(-1, p)
+    import scipy.linalg  # lazy: scipy.linalg is slow to import (CLI start-up)
+
     _, R, piv = scipy.linalg.qr(W, pivoting=True, mode="economic")
     d = np.abs(np.diag(R))
     rank = int(np.sum(d > rtol * d[0])) if d.size and d[0] > 0 else 0

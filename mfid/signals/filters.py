@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 
 from mfid.errors import DatasetError
 
@@ -33,6 +32,8 @@ def lowpass(x, dt: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
     nyquist = 0.5 / dt
     if not 0 < cutoff_hz < nyquist:
         raise DatasetError(f"filter cutoff must be in (0, {nyquist:g}) Hz (the Nyquist rate), got {cutoff_hz} Hz")
+    from scipy import signal  # lazy: importing scipy.signal costs more than a collect run
+
     sos = signal.butter(order, cutoff_hz / nyquist, output="sos")
     padlen = 3 * (2 * len(sos) + 1)
     if x.shape[0] <= padlen:
@@ -95,4 +96,6 @@ def decimate(x, factor: int) -> np.ndarray:
         return x.copy()
     if x.shape[0] < 27 * factor:
         raise DatasetError(f"cannot decimate {x.shape[0]} samples by {factor}: need at least {27 * factor}")
+    from scipy import signal  # lazy, as in lowpass
+
     return signal.decimate(x, int(factor), axis=0, zero_phase=True)
