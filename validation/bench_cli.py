@@ -1,0 +1,167 @@
+"""CLI wall time beside the work it does: `mfid collect` and `mfid identify` against `mfid robots`, one run.
+
+Each command runs as its own interpreter (``python3 -m mfid ...``, the installed entry point's code path), so
+the times include start-up: the interpreter, imports and loading the cached compiled kernels.  Printed side
+by side, with ``os.getloadavg()`` beside every timing (the machine is shared), repeated with the commands
+interleaved, median and minimum:
+
+* ``mfid robots`` -- the lightest command (start-up and the catalogue): the start-up reference;
+* ``mfid collect --robot planar2 --controller mfctc --scenario paper-b --duration 10`` -- wall time and its
+  control loop (controller + plant per step, as collect reports it, times the 10,000 steps);
+* ``mfid identify <shared Panda log> --robot panda`` (physical, the default with ``--robot``) -- wall time
+  and the fit time the model records (``fit_time_s``).
+
+Wall is ``time.perf_counter`` around the child; CPU is the child's user + system time (``RUSAGE_CHILDREN``),
+which is what the wall time would be on an idle machine for these single-threaded commands.  One
+``-X importtime`` run of collect lists where its start-up goes (cumulative import time of the heaviest
+top-level packages).  Targets (issue 15): collect wall <= 2 s including start-up; identify wall <= 1.5x its
+fit time.
+
+Run: ``python3 validation/bench_cli.py [--quick] [--write] [--data-dir DIR]``; ``--write`` rewrites
+``validation/results/bench_cli.md``.  ``--quick`` runs each command once and identifies on the first 30 % of
+the log (``--time-window``), a smoke test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _bench import bench_main  # noqa: E402  (validation/ helper, the script's folder)
+
+LOG = "panda_gaz2019_exciting.csv.gz"
+COLLECT = ["collect", "--robot", "planar2", "--controller", "mfctc", "--scenario", "paper-b", "--duration", "10"]
+TARGET_COLLECT_S = 2.0
+TARGET_IDENTIFY_RATIO = 1.5
+HEAVY = ("pandas", "pyarrow", "pinocchio", "numba", "scipy", "scipy.linalg", "scipy.signal", "scipy.stats",
+         "scipy.optimize", "cvxpy", "matplotlib", "mfid.io", "mfid.robots", "mfid.control", "mfid.simulation")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.pop("MFID_PROGRESS", None)
+    return env
+
+
+def run_command(args: list[str], cwd: Path, extra: tuple = ()) -> dict:
+    """Run ``python3 [extra] -m mfid args`` in cwd: wall [s], CPU (user + sys) [s], load before, stdout, stderr."""
+    load = os.getloadavg()[0]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, *extra, "-m", "mfid", *args], cwd=cwd, env=_env(), capture_output=True,
+                          text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise SystemExit(f"bench_cli.py: `mfid {' '.join(args)}` failed (exit {proc.returncode}): "
+                         f"{proc.stderr.strip()[-500:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return dict(wall=wall, cpu=cpu, load=load, out=proc.stdout, err=proc.stderr)
+
+
+def collect_loop_s(text: str, steps: int) -> float:
+    """The control loop time [s] that collect reports: 'compute: controller X us + plant Y us per step'."""
+    m = re.search(r"controller ([\d.]+) us \+ plant ([\d.]+) us per step", text)
+    if m is None:
+        raise SystemExit("bench_cli.py: collect did not report its per-step compute time")
+    return steps * (float(m.group(1)) + float(m.group(2))) * 1e-6
+
+
+def import_breakdown(cwd: Path) -> list[tuple[str, float]]:
+    """Cumulative import time [ms] of the HEAVY packages in one ``-X importtime`` run of collect (first import)."""
+    r = run_command([*COLLECT, "--out", "importtime.csv"], cwd, extra=("-X", "importtime"))
+    seen = {}
+    for line in r["err"].splitlines():
+        m = re.match(r"import time:\s+\d+ \|\s+(\d+) \|\s*(\S+)$", line)
+        if m and m.group(2) in HEAVY and m.group(2) not in seen:
+            seen[m.group(2)] = int(m.group(1)) * 1e-3
+    return sorted(seen.items(), key=lambda kv: -kv[1])
+
+
+def _stats(values: list[float]) -> str:
+    return f"{statistics.median(values):.2f} / {min(values):.2f}"
+
+
+def run(quick: bool, folder: Path) -> str:
+    repeats = 1 if quick else 3
+    log = folder / LOG
+    identify = ["identify", str(log), "--robot", "panda", "--out", "panda.json"] + (
+        ["--time-window", "0:6"] if quick else [])
+    rec = {k: [] for k in ("robots", "collect", "identify")}
+    with tempfile.TemporaryDirectory(prefix="mfid-bench-cli-") as tmp:
+        cwd = Path(tmp)
+        run_command([*COLLECT, "--out", "warm.csv"], cwd)  # load (or compile) the numba cache once, untimed
+        for _ in range(repeats):
+            rec["robots"].append(run_command(["robots"], cwd))
+            r = run_command([*COLLECT, "--out", "c.csv"], cwd)
+            r["loop"] = collect_loop_s(r["out"] + r["err"], 10_000)
+            rec["collect"].append(r)
+            r = run_command(identify, cwd)
+            r["fit"] = float(json.loads((cwd / "panda.json").read_text())["training"]["fit_time_s"])
+            rec["identify"].append(r)
+        imports = import_breakdown(cwd)
+    rows = []
+    for name, rs in rec.items():
+        extra = ""
+        if name == "collect":
+            extra = f"loop {_stats([r['loop'] for r in rs])}"
+        elif name == "identify":
+            extra = f"fit {_stats([r['fit'] for r in rs])}"
+        loads = ", ".join(f"{r['load']:.1f}" for r in rs)
+        rows.append(f"| mfid {name} | {_stats([r['wall'] for r in rs])} | {_stats([r['cpu'] for r in rs])} | "
+                    f"{extra} | {loads} |")
+    c_wall = [r["wall"] for r in rec["collect"]]
+    c_cpu = [r["cpu"] for r in rec["collect"]]
+    robots_wall = [r["wall"] for r in rec["robots"]]
+    ratio_i = [r["wall"] / r["fit"] for r in rec["identify"]]
+    startup = [r["wall"] - r["loop"] for r in rec["collect"]]
+    ok_c = min(c_wall) <= TARGET_COLLECT_S
+    ok_i = statistics.median(ratio_i) <= TARGET_IDENTIFY_RATIO
+    load = os.getloadavg()
+    lines = [
+        "# CLI wall time beside the work",
+        "",
+        f"`python3 validation/bench_cli.py{' --quick' if quick else ''}`: each command a fresh `python3 -m mfid` "
+        f"process, {repeats} interleaved repeats after one untimed collect (numba cache loaded), median / minimum.  "
+        f"Load average (1 min) before each run in the last column; {os.cpu_count()} cores shared with other jobs.",
+        "",
+        "| command | wall [s] median / min | CPU user+sys [s] median / min | work [s] median / min | load |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+        f"- collect: wall {statistics.median(c_wall):.2f} s median, {min(c_wall):.2f} s minimum (target <= "
+        f"{TARGET_COLLECT_S:g} s: {'met' if ok_c else 'NOT met'}); CPU {statistics.median(c_cpu):.2f} s; "
+        f"`mfid robots` (start-up reference) {statistics.median(robots_wall):.2f} s wall in the same run; "
+        f"wall outside the control loop {statistics.median(startup):.2f} s median.",
+        f"- identify (physical, {'the first 6 s of ' if quick else ''}the shared Panda log): wall / fit time "
+        f"{statistics.median(ratio_i):.2f} median, {min(ratio_i):.2f} minimum (target <= {TARGET_IDENTIFY_RATIO:g}: "
+        f"{'met' if ok_i else 'NOT met'}).",
+        f"- load average at the end: {load[0]:.1f}, {load[1]:.1f}, {load[2]:.1f} (1, 5, 15 min).",
+        "",
+        "Where collect's start-up goes (`python3 -X importtime -m mfid collect ...`, cumulative import time of the "
+        "heaviest packages, first import, one run, load "
+        f"{load[0]:.1f}):",
+        "",
+        "| package | import [ms] |",
+        "|---|---|",
+        *[f"| {name} | {ms:.0f} |" for name, ms in imports],
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> str:
+    return bench_main(argv, __doc__, "bench_cli", run, needs=LOG)
+
+
+if __name__ == "__main__":
+    main()
