@@ -206,7 +206,7 @@ def test_fused_learning_step_equals_its_three_parts():
     ref = lambda t: (np.sin([t, 2 * t]), np.cos([t, 2 * t]), -np.sin([t, 2 * t]))  # noqa: E731
     ctrl = ModelFreeCTC(ref, 50.0, 10.0, dt=dt, n=n, space="joint")
     reg = ctrl.regressor
-    fast, rls = FastRegressor(reg), RecursiveLeastSquares(0.98, floor_every="auto")
+    fast, rls = FastRegressor(reg), RecursiveLeastSquares(0.98, floor_every="spread")  # the controller's default
     prev = None
     for k in range(300):
         q, qd, tau = rng.standard_normal((3, n))

@@ -41,7 +41,7 @@ def _rel(a, b):
 
 
 def periodic(lam=None, **kwargs):
-    """The periodic-floor estimator (the model-free controller's default policy)."""
+    """The periodic-floor estimator."""
     kwargs.setdefault("floor_every", "auto")
     return RecursiveLeastSquares(lam, **kwargs)
 
@@ -184,7 +184,7 @@ def test_cli_identify_floor_every(tmp_path):
         (dict(p_max=0.0), "p_max must be > 0"),
         (dict(theta0=[np.nan, 1.0]), "NaN"),
         (dict(recall_max_interval=0), "recall_max_interval must be"),
-        *[(dict(floor_every=k), "floor_every must be None, 'auto' or an integer") for k in (0, 2.5, True, "often")],
+        *[(dict(floor_every=k), "floor_every must be None, 'auto', 'spread' or an integer") for k in (0, 2.5, True, "often")],
     ],
 )
 def test_bad_settings_raise(kwargs, match):
@@ -252,16 +252,21 @@ def test_first_sample_and_unfitted_state():
     json.dumps(periodic(0.98).fit(*_problem(20, 2, 3, seed=7)).summary())  # JSON-serialisable
 
 
-@pytest.mark.parametrize("cls", [periodic, RecursiveLeastSquares])
+def spread(lam=None, **kwargs):
+    """The spread-floor estimator (the model-free controller's default policy)."""
+    return RecursiveLeastSquares(lam, floor_every="spread", **kwargs)
+
+
+@pytest.mark.parametrize("cls", [periodic, spread, RecursiveLeastSquares])
 def test_library_estimators_plug_into_the_controller(cls):
-    """ModelFreeCTC(estimator=...) takes the library RLS with either floor policy before its first
-    sample (whose theta_ raises then); an explicit periodic(0.98) is the default controller's
+    """ModelFreeCTC(estimator=...) takes the library RLS with any floor policy before its first
+    sample (whose theta_ raises then); an explicit spread(0.98) is the default controller's
     estimator, bitwise."""
     default = run_scenario("paper-b", "mfctc", duration=0.2, jacobian_error=False).log["tau"]
     run = run_scenario("paper-b", "mfctc", duration=0.2, jacobian_error=False,
                        controller_options={"estimator": cls(0.98)})
     assert np.isfinite(run.log["tau"]).all()
-    if cls is periodic:
+    if cls is spread:
         assert np.array_equal(run.log["tau"], default)
 
 

@@ -17,6 +17,7 @@ from mfid.errors import DatasetError, ExcitationError, ModelError, SolverError
 from mfid.estimators import (
     RecursiveLeastSquares,
     exponentially_weighted_lstsq,
+    floor_period,
     lam_to_memory,
     memory_to_lam,
 )
@@ -282,7 +283,7 @@ UNEXCITED = 100_000
 FLOOR_GROWTH = 0.98 ** -100  # eigenvalues of P stay below this times p_max between periodic floors
 
 
-@pytest.mark.parametrize("floor_every", [None, 10, "auto"])
+@pytest.mark.parametrize("floor_every", [None, 10, "auto", "spread"])
 @pytest.mark.parametrize("gap_regressor", ["constant", "zero"])
 def test_symmetric_positive_definite_after_1e5_unexcited_samples(floor_every, gap_regressor):
     """lam = 0.98, p = 18: 1e5 samples that excite 2 of 18 directions (or none) after 200 exciting
@@ -300,10 +301,50 @@ def test_symmetric_positive_definite_after_1e5_unexcited_samples(floor_every, ga
     bound = p * 1.0 * (1.0 if floor_every is None else FLOOR_GROWTH)  # default p_max = p alpha
     assert eig.min() > 0 and eig.max() <= bound * (1 + 1e-9)
     assert rls.n_bounded_ > 0 and rls.n_samples_ == 200 + UNEXCITED
-    if floor_every is not None:
+    if floor_every == "spread":  # floor_period(18) = 50: m = 1 direction per update, cycles of C = 18 updates
+        assert rls.floor_every_ == 50 and rls.n_bounded_ == rls.n_updates_ // 18
+    elif floor_every is not None:
         K = 50 if floor_every == "auto" else floor_every  # floor_period(18) = 50
         assert rls.floor_every_ == K and rls.n_bounded_ == rls.n_updates_ // K
     np.testing.assert_allclose(Y0 @ rls.theta_, Y0 @ theta, atol=1e-6)
+
+
+SPREAD_RTOL = 1e-10  # engine vs the information-form reference of the spread floor (well conditioned)
+
+
+def information_form_spread(Y, tau, lam, alpha):
+    """Reference of floor_every="spread": H <- lam H + Y^T Y + w^2 sum_(i in slot) e_i e_i^T, theta <- theta +
+    H^-1 Y^T (tau - Y theta), the m = ceil(p / K) directions of slot s = cycle position taken in turn
+    (cycle of C = ceil(p / m) updates), w^2 = (1 - lam^C) / p_max, p_max = p alpha.  Returns (theta, P)."""
+    N, n, p = Y.shape
+    m = -(-p // floor_period(p))
+    C = -(-p // m)
+    H, theta, slot = np.eye(p) / alpha, np.zeros(p), 0
+    for Yk, tk in zip(Y, tau):
+        H = lam * H + Yk.T @ Yk
+        idx = np.arange(slot * m, min(slot * m + m, p))
+        H[idx, idx] += (1 - lam**C) / (p * alpha)
+        theta = theta + np.linalg.solve(H, Yk.T @ (tk - Yk @ theta))
+        slot = (slot + 1) % C
+    return theta, np.linalg.inv(H)
+
+
+@pytest.mark.parametrize("p", [12, 160])  # m = 1 and m = 2 floor directions per update (floor_period 50, 100)
+def test_spread_floor_equals_the_information_form(p):
+    """floor_every="spread" (the floor as extra rows of each update) equals the information-form recursion with
+    the floor added to its directions in turn, across a stretch of zero regressors where only the floor acts;
+    P exactly symmetric and below lam^-C p_max."""
+    rng = np.random.default_rng(40 + p)
+    Y = rng.normal(size=(500, 3, p))
+    Y[150:400] = 0.0
+    tau = rng.normal(size=(500, 3))
+    rls = RecursiveLeastSquares(0.95, alpha=1.0, floor_every="spread").fit(Y, tau)
+    theta, P = information_form_spread(Y, tau, 0.95, 1.0)
+    assert _rel(rls.theta_, theta) < SPREAD_RTOL and _rel(rls.P_, P) < SPREAD_RTOL
+    m = -(-p // floor_period(p))
+    C = -(-p // m)
+    assert rls.kernel_state(3, p).pending.shape == (3 + m, p) and rls.n_bounded_ == 500 // C
+    assert np.array_equal(rls.P_, rls.P_.T) and np.linalg.eigvalsh(rls.P_).max() <= 0.95**-C * p
 
 
 def test_kernel_state_is_the_live_state_of_update():
@@ -494,10 +535,10 @@ def test_memory_lam_conversion():
         (dict(recall_max_interval=2.5), "recall_max_interval must be"),
         (dict(recall_max_interval=True), "recall_max_interval must be"),
         (dict(recall_uncertainty=0.0), "recall_uncertainty must be"),
-        (dict(floor_every=0), "floor_every must be None, 'auto' or an integer"),
-        (dict(floor_every=2.5), "floor_every must be None, 'auto' or an integer"),
-        (dict(floor_every=True), "floor_every must be None, 'auto' or an integer"),
-        (dict(floor_every="often"), "floor_every must be None, 'auto' or an integer"),
+        (dict(floor_every=0), "floor_every must be None, 'auto', 'spread' or an integer"),
+        (dict(floor_every=2.5), "floor_every must be None, 'auto', 'spread' or an integer"),
+        (dict(floor_every=True), "floor_every must be None, 'auto', 'spread' or an integer"),
+        (dict(floor_every="often"), "floor_every must be None, 'auto', 'spread' or an integer"),
     ],
 )
 def test_bad_settings_raise(kwargs, match):

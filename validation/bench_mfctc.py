@@ -6,14 +6,16 @@ exactly as ``mfid collect`` builds them and close the loop on :class:`mfid.plant
 side in one run, per ``command()`` call, after a 100-step warm-up (compilation and cache loading are
 reported apart, as the first call's time):
 
-* ``mfctc`` -- the model-free CTC (linear basis, p = 308, RLS with lam = 0.98; ``floor_every="auto"``, the
-  default, and ``floor_every=None``),
+* ``mfctc`` -- the model-free CTC (linear basis, p = 308, RLS with lam = 0.98; ``floor_every="spread"``, the
+  default: the information floor carried by every update; ``"auto"``: the same floor as one O(p^3) step every
+  100 updates; ``None``: the floor step on every step once reached),
 * ``pid-jac`` -- the same task-space PID with the estimated Jacobian, without the learned model,
 * ``JointPID`` -- a joint-space PID holding the start posture (the cheapest per-step reference),
 * the bare RLS sample of the controller and a dgemm of the same flop count (2 n p^2), for scale,
 
-as median and 99th percentile of this thread's CPU time per step (robust against other processes on a
-shared machine), and the closed loop (controller + plant) as real-time factor = simulated time / CPU time.
+as median, 99th percentile and maximum of this thread's CPU time per step (robust against other processes on
+a shared machine), the share of steps over 1 ms, and the closed loop (controller + plant) as real-time factor =
+simulated time / CPU time, with ``os.getloadavg()`` (1 min) beside each row.
 Targets (issue 15): MF-CTC median and p99 <= 100 us, closed loop >= 5x real time.
 
 Run: ``python3 validation/bench_mfctc.py [--quick] [--write] [--data-dir DIR]``; ``--write`` rewrites
@@ -82,7 +84,8 @@ def time_controller(kind: str, steps: int, **options) -> dict:
         ctrl_t[k], plant_t[k] = b - a, c - b
     ctrl_t, plant_t = ctrl_t[WARMUP:] * 1e-9, plant_t[WARMUP:] * 1e-9
     return dict(kind=kind, dt=sc.dt, first=first, median=float(np.median(ctrl_t)),
-                p99=float(np.percentile(ctrl_t, 99)), mean=float(ctrl_t.mean()),
+                p99=float(np.percentile(ctrl_t, 99)), mean=float(ctrl_t.mean()), max=float(ctrl_t.max()),
+                over_1ms=float(np.mean(ctrl_t > 1e-3)), load=os.getloadavg()[0],
                 loop=float((ctrl_t + plant_t).mean()), plant=float(plant_t.mean()),
                 p=getattr(getattr(ctrl, "regressor", None), "p", None))
 
@@ -96,7 +99,7 @@ def time_references(steps: int, n: int = 7) -> dict:
     Ys = []
     for _ in range(64):
         Ys.append(ctrl.fast(rng.uniform(-1, 1, n), rng.normal(size=n), rng.normal(size=n)).copy())
-    st = RecursiveLeastSquares(0.98, floor_every="auto").kernel_state(n, p)
+    st = RecursiveLeastSquares(0.98, floor_every="spread").kernel_state(n, p)
     tau = np.zeros(n)
     clock = time.thread_time_ns
     rls_t = np.empty(steps)
@@ -119,7 +122,8 @@ def time_references(steps: int, n: int = 7) -> dict:
 
 def run(quick: bool, folder=None) -> str:
     steps = 1000 if quick else 6000
-    cases = [("mfctc", {}, 'MF-CTC, floor_every="auto" (default)'),
+    cases = [("mfctc", {}, 'MF-CTC, floor_every="spread" (default)'),
+             ("mfctc", {"floor_every": "auto"}, 'MF-CTC, floor_every="auto" (periodic O(p^3) floor)'),
              ("mfctc", {"floor_every": None}, "MF-CTC, floor_every=None"),
              ("pid-jac", {}, "PID with estimated Jacobian"),
              ("JointPID", {}, "JointPID (joint space)")]
@@ -129,14 +133,16 @@ def run(quick: bool, folder=None) -> str:
             r = time_controller(kind, steps, **opts)
             res[label] = r
             rtf = r["dt"] / r["loop"]
-            rows.append(f"| {label} | {1e6 * r['median']:.1f} | {1e6 * r['p99']:.1f} | {1e6 * r['mean']:.1f} | "
-                        f"{1e6 * r['plant']:.1f} | {rtf:.1f} | {1e3 * r['first']:.0f} |")
+            rows.append(f"| {label} | {1e6 * r['median']:.1f} | {1e6 * r['p99']:.1f} | {1e6 * r['max']:.0f} | "
+                        f"{100 * r['over_1ms']:.2f} | {1e6 * r['mean']:.1f} | {1e6 * r['plant']:.1f} | {rtf:.1f} | "
+                        f"{1e3 * r['first']:.0f} | {r['load']:.1f} |")
         ref = time_references(steps)
-    rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, periodic floor) | "
-                f"{1e6 * ref['rls_median']:.1f} | {1e6 * ref['rls_p99']:.1f} | | | | |")
+    load = os.getloadavg()[0]
+    rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, spread floor) | "
+                f"{1e6 * ref['rls_median']:.1f} | {1e6 * ref['rls_p99']:.1f} | | | | | | | {load:.1f} |")
     rows.append(f"| dgemm of 2 n p^2 flops (reference) | {1e6 * ref['gemm_median']:.1f} | {1e6 * ref['gemm_p99']:.1f} "
-                "| | | | |")
-    mf = res['MF-CTC, floor_every="auto" (default)']
+                f"| | | | | | | {load:.1f} |")
+    mf = res['MF-CTC, floor_every="spread" (default)']
     ok = mf["median"] <= TARGET_US * 1e-6 and mf["p99"] <= TARGET_US * 1e-6 and mf["dt"] / mf["loop"] >= TARGET_RTF
     lines = [
         "# Panda MF-CTC step time",
@@ -145,9 +151,9 @@ def run(quick: bool, folder=None) -> str:
         f"1 kHz, p = {mf['p']} learned parameters), {steps} closed-loop steps after {WARMUP} warm-up steps, "
         f"CPU time of this thread per step, one BLAS thread.  {platform.machine()}, {os.cpu_count()} cores.",
         "",
-        "| controller | median [us] | p99 [us] | mean [us] | plant step [us] | closed loop x real time | "
-        "first call [ms] |",
-        "|---|---|---|---|---|---|---|",
+        "| controller | median [us] | p99 [us] | max [us] | steps > 1 ms [%] | mean [us] | plant step [us] | "
+        "closed loop x real time | first call [ms] | load |",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         f"Default MF-CTC: median {1e6 * mf['median']:.1f} us, p99 {1e6 * mf['p99']:.1f} us (target <= "

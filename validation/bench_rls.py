@@ -7,15 +7,22 @@ built from q, qd of ``panda_gaz2019_exciting.csv.gz`` and qdd from central diffe
 this thread (robust against other processes on a shared machine), median over interleaved repeats:
 
 * ``RecursiveLeastSquares.partial_fit`` (lam = 1, the identify default; and lam = 0.98 with each floor
-  policy: ``floor_every="auto"`` and ``floor_every=None``, where the floor acts on every step once
+  policy: ``floor_every="spread"``, ``"auto"`` and ``None``, where the floor acts on every step once
   reached),
 * a plain numpy implementation of the paper's pseudocode (Kalman form, written below),
 * one ``dgemm`` of the same flop count as a rank-n covariance update, ``2 n p^2``
   ((p, n) x (n, p), accumulated into a (p, p) matrix),
 
-and the largest relative differences of theta and P from the numpy reference (theta: max |d theta_i|
-/ max |theta_ref,i|; P: max |d P_ij| / max |P_ref,ij|).  Targets (issue 15): <= 0.3x the numpy
-pseudocode, within 3x of the dgemm, estimates equal to 1e-10.
+and the accuracy of the estimates against the exact answer.  At lam = 1 from ``P0 = alpha I`` the RLS estimate
+is, by definition, the minimiser of ``||b - A theta||`` with A the stacked regressor rows above the prior rows
+``I / sqrt(alpha)`` (:func:`mfid.estimators.exponentially_weighted_lstsq`).  Two implementations in double
+precision can differ from each other by their rounding alone, so the reference is that minimiser computed
+beyond double precision: the QR solution refined with residuals ``A^T (b - A theta)`` summed in
+``numpy.longdouble`` (iterative refinement; it converges to the long-double solution, here to about 5e-15).
+Each estimate's error is printed beside the forward-error bound of a backward-stable least-squares solver,
+``eps (kappa + kappa^2 rho)`` (kappa = cond(A) = sqrt(cond(P)), rho = ||r|| / (||A|| ||theta||), Higham,
+*Accuracy and Stability*, thm. 20.1), and beside ``cond(P) eps``, the bound of the Kalman-form covariance
+update.  Targets (issue 15): <= 0.3x the numpy pseudocode, within 3x of the dgemm, estimates equal to 1e-10.
 
 Run: ``python3 validation/bench_rls.py [--quick] [--write] [--data-dir DIR]``; ``--write`` rewrites
 ``validation/results/bench_rls.md``.  The data folder defaults to ``$MFID_DATA_DIR`` or
@@ -24,6 +31,7 @@ Run: ``python3 validation/bench_rls.py [--quick] [--write] [--data-dir DIR]``; `
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import statistics
@@ -31,6 +39,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.linalg.blas import dgemm
 from threadpoolctl import threadpool_limits
 
@@ -76,6 +85,33 @@ def numpy_pseudocode(Y, tau, lam=1.0, alpha=ALPHA, symmetrize=True):
     return theta, P
 
 
+def exact_minimiser(Y, tau, alpha=ALPHA, iterations=3):
+    """The lam = 1 RLS target, argmin ||tau - Y theta||^2 + ||theta||^2 / alpha, beyond double precision.
+
+    QR of A = [Y rows; I / sqrt(alpha)] (b = [tau; 0]), then ``iterations`` refinement steps theta += R^-1 R^-T
+    A^T (b - A theta) with the residual and A^T r summed in numpy.longdouble (theta kept in long double).
+    Returns (theta (p,), H = A^T A (p, p), kappa = cond(A), rho = ||r|| / (||A|| ||theta||), last step size
+    max |d theta| / max |theta|)."""
+    N, n, p = Y.shape
+    A = np.concatenate([Y.reshape(N * n, p), np.eye(p) / math.sqrt(alpha)])
+    b = np.concatenate([tau.reshape(N * n), np.zeros(p)])
+    Q, R = np.linalg.qr(A)
+    x = solve_triangular(R, Q.T @ b)
+    A_l, b_l, x_l = A.astype(np.longdouble), b.astype(np.longdouble), x.astype(np.longdouble)
+    step = math.inf
+    for _ in range(iterations):
+        g = (A_l.T @ (b_l - A_l @ x_l)).astype(float)
+        dx = solve_triangular(R, solve_triangular(R, g, trans="T"))
+        x_l = x_l + dx.astype(np.longdouble)
+        step = float(np.abs(dx).max() / np.abs(x).max())
+    theta = x_l.astype(float)
+    H = A.T @ A
+    ev = np.linalg.eigvalsh(H)
+    kappa = math.sqrt(ev[-1] / ev[0])
+    rho = float(np.linalg.norm(b - A @ theta) / (math.sqrt(ev[-1]) * np.linalg.norm(theta)))
+    return theta, H, kappa, rho, step
+
+
 def _cpu(fn):
     a = time.thread_time()
     out = fn()
@@ -95,13 +131,15 @@ def run(quick: bool, folder: Path) -> str:
     RecursiveLeastSquares().fit(Y[:3], tau[:3])  # compile / load the cached kernels outside the timing
     variants = {
         "RecursiveLeastSquares, lam = 1": dict(lam=1.0),
+        'RecursiveLeastSquares, lam = 0.98, floor_every="spread"': dict(lam=0.98, floor_every="spread"),
         'RecursiveLeastSquares, lam = 0.98, floor_every="auto"': dict(lam=0.98, floor_every="auto"),
         "RecursiveLeastSquares, lam = 0.98, floor_every=None": dict(lam=0.98, floor_every=None),
     }
     times = {k: [] for k in (*variants, "numpy pseudocode (Kalman form), lam = 1", "dgemm 2 n p^2")}
-    est = {}
+    est, loads = {}, []
     with threadpool_limits(limits=1, user_api="blas"):
         for _ in range(repeats):
+            loads.append(os.getloadavg()[0])
             for name, kw in variants.items():
                 sec, r = _cpu(lambda: RecursiveLeastSquares(kw["lam"], alpha=ALPHA,
                                                             floor_every=kw.get("floor_every")).fit(Y, tau))
@@ -115,19 +153,25 @@ def run(quick: bool, folder: Path) -> str:
     t_np, t_gemm = med["numpy pseudocode (Kalman form), lam = 1"], med["dgemm 2 n p^2"]
     ours = est["RecursiveLeastSquares, lam = 1"]
     theta_np, P_np = ref
-    theta_qr, P_qr = exponentially_weighted_lstsq(Y, tau, 1.0, P0=ALPHA * np.eye(p))  # the exact minimiser
-    H = np.einsum("kij,kil->jl", Y, Y) + np.eye(p) / ALPHA  # weighted information matrix (lam = 1)
-    pairs = {"library vs numpy pseudocode": (ours.theta_, ours.P_, theta_np, P_np),
-             "library vs QR minimiser": (ours.theta_, ours.P_, theta_qr, P_qr),
-             "numpy pseudocode vs QR minimiser": (theta_np, P_np, theta_qr, P_qr)}
-    acc_rows, diffs = [], {}
-    for name, (th, P, th_ref, P_ref) in pairs.items():
-        d = th - th_ref
-        diffs[name] = (float(np.max(np.abs(d)) / np.max(np.abs(th_ref))),
-                       float(np.max(np.abs(P - P_ref)) / np.max(np.abs(P_ref))),
-                       float(np.sqrt(d @ H @ d / (th_ref @ H @ th_ref))))
-        acc_rows.append(f"| {name} | {diffs[name][0]:.1e} | {diffs[name][1]:.1e} | {diffs[name][2]:.1e} |")
-    d_theta, d_P, d_H = diffs["library vs numpy pseudocode"]
+    theta_qr, P_qr = exponentially_weighted_lstsq(Y, tau, 1.0, P0=ALPHA * np.eye(p))  # QR in double precision
+    theta_x, H, kappa, rho, step = exact_minimiser(Y, tau)
+    eps = float(np.finfo(float).eps)
+    bound_stable = eps * (kappa + kappa**2 * rho)
+    bound_kalman = eps * kappa**2
+    cases = {"RecursiveLeastSquares (Kalman form, compiled)": ours.theta_,
+             "numpy pseudocode (Kalman form)": theta_np,
+             "QR minimiser in double (exponentially_weighted_lstsq)": theta_qr}
+    acc_rows, errs = [], {}
+    for name, th in cases.items():
+        d = th - theta_x
+        errs[name] = (float(np.abs(d).max() / np.abs(theta_x).max()),
+                      float(np.sqrt(d @ H @ d / (theta_x @ H @ theta_x))))
+        acc_rows.append(f"| {name} | {errs[name][0]:.1e} | {errs[name][1]:.1e} | {errs[name][0] / bound_stable:.2g} | "
+                        f"{errs[name][0] / bound_kalman:.1e} |")
+    d_lib = errs["RecursiveLeastSquares (Kalman form, compiled)"][0]
+    d_np = errs["numpy pseudocode (Kalman form)"][0]
+    d_qr = errs["QR minimiser in double (exponentially_weighted_lstsq)"][0]
+    d_P = float(np.max(np.abs(ours.P_ - P_np)) / np.max(np.abs(P_np)))
     P = ours.P_
     spd = bool(np.array_equal(P, P.T) and np.linalg.eigvalsh(P)[0] > 0)
     rows = [f"| {k} | {1e6 * v:.1f} | {v / t_np:.3f} | {v / t_gemm:.2f} |" for k, v in med.items()]
@@ -140,7 +184,8 @@ def run(quick: bool, folder: Path) -> str:
         "",
         f"`python3 validation/bench_rls.py{' --quick' if quick else ''}`: {N} samples of `{LOG}`, n = {n}, "
         f"p = {p} (linear basis, identification's regressor; {100 * nnz:.0f} % of Y non-zero), one BLAS thread, "
-        f"CPU time of the thread per sample, median of {repeats} interleaved repeats.  "
+        f"CPU time of the thread per sample, median of {repeats} interleaved repeats (load average, 1 min, before each: "
+        f"{', '.join(f'{x:.1f}' for x in loads)}).  "
         f"{platform.machine()}, {os.cpu_count()} cores, numpy {np.__version__}.",
         "",
         "| implementation | us / sample | / numpy pseudocode | / dgemm |",
@@ -152,19 +197,23 @@ def run(quick: bool, folder: Path) -> str:
         "",
         f"Speed: {verdict}.",
         "",
-        f"Estimates after {N} samples (lam = 1, P0 = {ALPHA:g} I), max relative differences: theta "
-        "max|d theta_i| / max|theta_i|, P max|d P_ij| / max|P_ij|, and theta in the information norm "
-        "sqrt(d^T H d / theta^T H theta), H the weighted information matrix (the directions the data determine):",
+        f"Estimates after {N} samples (lam = 1, P0 = {ALPHA:g} I) against the exact minimiser (QR refined with "
+        f"long-double residuals; last refinement step {step:.0e}): theta error max|d theta_i| / max|theta_i|, and in "
+        "the information norm sqrt(d^T H d / theta^T H theta) (the torque predictions over the log and prior, H = A^T A), "
+        f"each divided by the backward-stable bound eps (kappa + kappa^2 rho) = {bound_stable:.1e} (kappa = {kappa:.3g}, "
+        f"rho = {rho:.1e}) and by cond(P) eps = {bound_kalman:.1e}:",
         "",
-        "| pair | theta | P | theta, H-norm |",
-        "|---|---|---|---|",
+        "| estimate | theta error | H-norm error | / stable bound | / cond(P) eps |",
+        "|---|---|---|---|---|",
         *acc_rows,
         "",
-        f"Against the numpy pseudocode: theta {d_theta:.1e}, P {d_P:.1e}, H-norm {d_H:.1e} (target <= {TOL:g}: "
-        f"{'met' if max(d_theta, d_P) <= TOL else 'NOT met'}).  The condition number of P is "
-        f"{np.linalg.cond(P_qr):.1e}: the numpy pseudocode and the exact QR minimiser differ by as much as the "
-        f"library and either of them, so differences of this size are the rounding floor of the problem, not of "
-        f"one implementation.  Library P exactly symmetric and positive definite: {spd}.",
+        f"Accuracy: the exact minimiser is reachable to 1e-10 in double precision (the QR minimiser's error {d_qr:.1e}, "
+        f"{d_qr / bound_stable:.2g}x the stable bound).  The library's estimate is off by {d_lib:.1e} (target <= {TOL:g}: "
+        f"{'met' if d_lib <= TOL else 'NOT met'}), as is the numpy pseudocode ({d_np:.1e}): that is the Kalman-form "
+        f"covariance update, which is not backward stable ({d_lib / bound_stable:.0f}x the stable bound, "
+        f"{d_lib / bound_kalman:.0e}x its own bound cond(P) eps).  The library's P equals the pseudocode's to {d_P:.1e} "
+        f"(max |d P_ij| / max |P_ij|); library P exactly symmetric and positive definite: {spd}.  Meeting 1e-10 in theta "
+        "needs a square-root (QR, information-form) update, whose error is bounded like the QR minimiser's.",
     ]
     return "\n".join(lines) + "\n"
 

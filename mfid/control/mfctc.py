@@ -10,9 +10,10 @@ optional adaptive recall), and J^T F the task-space PID of :mod:`mfid.control.ta
 same gains as the PID baselines.
 
 The RLS is :class:`~mfid.estimators.rls.RecursiveLeastSquares` (exponential forgetting with the
-information floor of Salgado, Goodwin and Middleton); the controller's default ``floor_every="auto"``
-applies the floor every K updates, ``floor_every=None`` on every step once reached (an O(p^3) solve
-per step at lam = 0.98; why the periodic floor is the default: :mod:`mfid.estimators.rls`).
+information floor of Salgado, Goodwin and Middleton); the controller's default ``floor_every="spread"``
+carries the floor of K updates in a few coordinate directions of every update (the same cost every step,
+no O(p^3) step), ``"auto"`` applies it as one O(p^3) step every K updates, ``floor_every=None`` on every
+step once reached (an O(p^3) solve per step at lam = 0.98; :mod:`mfid.estimators.rls`).
 
 Regression data (what a real robot has): at step k the plant reports q_k, qd_k and the torque
 tau_(k-1) applied (zero-order hold) over [t_(k-1), t_k).  The RLS gets
@@ -205,10 +206,11 @@ class ModelFreeCTC(TaskSpacePID):
     lam : RLS forgetting factor in (0, 1] (default 0.98: memory dt / (1 - lam) = 50 ms at 1 kHz).
     basis, damping, stiffness, coulomb : the dynamics-informed regressor (default "linear" with the
         damping and stiffness blocks, no Coulomb block).
-    floor_every : the RLS floor policy (:class:`~mfid.estimators.rls.RecursiveLeastSquares`): "auto"
-        (default: every K updates, K from the size), an integer K, or None (the floor step on every
-        step once unexcited directions reach p_max: an O(p^3) solve per step at lam = 0.98;
-        validation/bench_mfctc.py measures both).
+    floor_every : the RLS floor policy (:class:`~mfid.estimators.rls.RecursiveLeastSquares`): "spread"
+        (default: the floor of K updates, K from the size, carried in a few coordinate directions by every
+        update, so every step costs the same), "auto" (the same floor as one O(p^3) step every K updates),
+        an integer K, or None (the floor step on every step once unexcited directions reach p_max: an
+        O(p^3) solve per step at lam = 0.98); validation/bench_mfctc.py measures them.
     alpha_rls : initial covariance P0 = alpha_rls I.  p_max : floor level (default trace(P0)).
     recall_threshold, recall_max_interval : adaptive recall (event-triggered updates); None
         updates every step.
@@ -247,7 +249,7 @@ class ModelFreeCTC(TaskSpacePID):
         kd_acc: float = 0.0,
         jdot_cutoff_hz: float | None = 20.0,
         regression_cutoff_hz: float | None = None,
-        floor_every="auto",
+        floor_every="spread",
         estimator=None,
         saturation: str | None = "soft",
         **pid_options,

@@ -26,19 +26,20 @@ from mfid.errors import ModelError
 njit_fma = njit(fastmath={"contract"})
 
 __all__ = [
-    "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC",
+    "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC", "FLOOR_SPREAD",
     "STEP_SKIPPED", "STEP_UPDATED", "STEP_NON_FINITE", "STEP_NOT_PD",
-    "matvec", "matmul_nt", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "rls_step", "rls_flush",
+    "matvec", "matmul_nt", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "spread_rows", "rls_step", "rls_flush",
     "rls_fit",
 ]
 
 #: rls_step: the entries of ``settings`` (max_interval inf: none; uncertainty < 0: none)
 RLS_SETTINGS = ("lam", "recall", "threshold", "max_interval", "uncertainty", "floor", "period", "p_max")
 #: rls_step: the entries of ``counters`` (written in place)
-RLS_COUNTERS = ("sigma", "since", "n_seen", "n_updates", "n_bounded", "pending")
+RLS_COUNTERS = ("sigma", "since", "n_seen", "n_updates", "n_bounded", "pending", "cycle")
 #: floor policies (settings entry "floor"): none, the floor step whenever trace(P / lam) would pass
-#: p_max, the catch-up floor every ``period`` updates
-FLOOR_OFF, FLOOR_WHEN_REACHED, FLOOR_PERIODIC = 0, 1, 2
+#: p_max, the catch-up floor every ``period`` updates, the same floor spread over the updates (``period``
+#: = K: each update carries it in m = ceil(p / K) coordinate directions, :func:`floor_rows`)
+FLOOR_OFF, FLOOR_WHEN_REACHED, FLOOR_PERIODIC, FLOOR_SPREAD = 0, 1, 2, 3
 #: rls_step return codes
 STEP_SKIPPED, STEP_UPDATED, STEP_NON_FINITE, STEP_NOT_PD = 0, 1, -1, -2
 _FOLD = 1e8  # fold the scalar factor sigma (grows by 1/lam per update) into P_s above this
@@ -81,10 +82,10 @@ def recall_gate(stat, trace_s, n, lam, threshold, max_interval, uncertainty, sin
 
 
 @njit
-def rls_innovation(S_s, e, lam, sig, Linv, z):
-    """With S = lam I + sig S_s = L L^T (Cholesky; S_s (n, n) read from its lower triangle):
-    Linv = L^-1 (n, n), z = L^-1 e (n,); returns the statistic z^T z = e^T S^-1 e (NaN if S is not
-    positive definite)."""
+def rls_innovation(S_s, e, lam, sig, Linv, z, m):
+    """With S = lam I + sig S_s = L L^T (Cholesky; S_s (r, r) read from its lower triangle):
+    Linv = L^-1 (r, r), z = L^-1 e (r,); returns the statistic z[:m]^T z[:m], i.e. e[:m]^T S11^-1 e[:m]
+    with S11 the leading (m, m) block (NaN if S is not positive definite)."""
     n = e.shape[0]
     L = np.zeros((n, n))
     for i in range(n):
@@ -109,7 +110,7 @@ def rls_innovation(S_s, e, lam, sig, Linv, z):
             Linv[i, j] = 0.0
     matvec(Linv, e, z, False)
     stat = 0.0
-    for i in range(n):
+    for i in range(m):
         stat += z[i] * z[i]
     return stat
 
@@ -123,38 +124,33 @@ def sym_downdate(Ps, B, Yn, An):
     (bitwise), while the row is in cache; An must be zero on entry.  B is not changed."""
     n, p = B.shape
     for i in range(p):
-        row = Ps[i]
         k = 0
         while k + 4 <= n:
             c0, c1, c2, c3 = B[k, i], B[k + 1, i], B[k + 2, i], B[k + 3, i]
-            b0, b1, b2, b3 = B[k], B[k + 1], B[k + 2], B[k + 3]
             for j in range(p):
-                row[j] -= c0 * b0[j] + c1 * b1[j] + c2 * b2[j] + c3 * b3[j]
+                Ps[i, j] -= c0 * B[k, j] + c1 * B[k + 1, j] + c2 * B[k + 2, j] + c3 * B[k + 3, j]
             k += 4
         if k + 2 <= n:
             c0, c1 = B[k, i], B[k + 1, i]
-            b0, b1 = B[k], B[k + 1]
             for j in range(p):
-                row[j] -= c0 * b0[j] + c1 * b1[j]
+                Ps[i, j] -= c0 * B[k, j] + c1 * B[k + 1, j]
             k += 2
         if k < n:
             c0 = B[k, i]
-            b0 = B[k]
             for j in range(p):
-                row[j] -= c0 * b0[j]
-        _add_column_times_row(An, Yn, i, row)
+                Ps[i, j] -= c0 * B[k, j]
+        _add_column_times_row(An, Yn, i, Ps)
 
 
 @njit_fma
-def _add_column_times_row(A, Y, j, row):
-    """A (m, p) += Y[:, j] (m,) x row (p,), skipping the zero entries of Y[:, j]: the one accumulation
+def _add_column_times_row(A, Y, j, Ps):
+    """A (m, p) += Y[:, j] (m,) x Ps[j] (p,), skipping the zero entries of Y[:, j]: the one accumulation
     of ``Y P_s`` that :func:`sym_downdate` and :func:`_y_times_p` share (same order, so bitwise equal)."""
     for k in range(Y.shape[0]):
         y = Y[k, j]
         if y != 0.0:
-            Ak = A[k]
-            for i in range(row.shape[0]):
-                Ak[i] += y * row[i]
+            for i in range(Ps.shape[1]):
+                A[k, i] += y * Ps[j, i]
 
 
 @njit_fma
@@ -163,7 +159,7 @@ def _y_times_p(Ps, Y, At):
     (rows of P_s in order, as :func:`sym_downdate` accumulates them)."""
     At[:, :] = 0.0
     for j in range(Y.shape[1]):
-        _add_column_times_row(At, Y, j, Ps[j])
+        _add_column_times_row(At, Y, j, Ps)
 
 
 @njit
@@ -189,6 +185,16 @@ def floor_step(Ps, sig, a, c):
 
 
 @njit
+def spread_rows(p, m, cycle, out):
+    """The coordinate directions of the spread floor at position ``cycle`` of its cycle: out (m,) int64 =
+    cycle m + r for r < m (-1 past p).  The cycle has C = ceil(p / m) updates; every direction is visited
+    once per cycle."""
+    for r in range(m):
+        i = cycle * m + r
+        out[r] = i if i < p else -1
+
+
+@njit
 def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     """One exponentially weighted RLS sample, Kalman form, on the state P = sigma (P_s - B_p^T B_p)::
 
@@ -202,6 +208,13 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
         sigma /= lam, or the floor step (:func:`floor_step`) per the floor policy; sigma > 1e8 is folded
         into P_s
 
+    FLOOR_SPREAD (pending has n + m rows): the sample carries m floor rows ``w e_i^T`` with zero innovation
+    (information ``w^2 e_i e_i^T`` added at the current estimate, Salgado, Goodwin and Middleton), the
+    directions i of :func:`spread_rows` at the position counters "cycle" of a cycle of C = ceil(p / m)
+    updates, ``w^2 = (1 - lam^C) / p_max``: per cycle every direction receives the catch-up floor of C
+    updates, at the cost of m more rows in the same update (no O(p^3) step).  S, L, B and the theta update
+    run over all n + m rows; the recall statistic uses the n rows of the sample only.
+
     Deferring the downdate lets one pass over P_s both finish the last update and start this one (the
     cost is bound by reading P_s).  Ps (p, p) symmetric, theta (p,), Y (n, p), tau (n,), e (n,),
     pending (n, p) = B_p; settings = RLS_SETTINGS, counters = RLS_COUNTERS (written; "pending" is 1 while
@@ -211,8 +224,9 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     tau holds NaN or inf: nothing changes) or STEP_NOT_PD (S is not positive definite: only the pending
     downdate is applied).  Sizes that do not match the state raise ModelError."""
     n, p = Y.shape
+    nr = pending.shape[0]  # n, plus the m floor rows of FLOOR_SPREAD
     if (Ps.shape[0] != p or Ps.shape[1] != p or theta.shape[0] != p or tau.shape[0] != n or e.shape[0] != n
-            or pending.shape[0] != n or pending.shape[1] != p):
+            or nr < n or pending.shape[1] != p or (nr > n and settings[5] != FLOOR_SPREAD)):
         raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
     for a in range(n):
         if not math.isfinite(tau[a]):
@@ -221,13 +235,13 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
             if not math.isfinite(Y[a, j]):
                 return STEP_NON_FINITE
     lam, sig = settings[0], counters[0]
-    At = np.zeros((n, p))
+    At = np.zeros((nr, p))  # rows: Y P_s, then the floor rows w e_i^T P_s
     if counters[5] != 0:
-        sym_downdate(Ps, pending, Y, At)
+        sym_downdate(Ps, pending, Y, At[:n])
         counters[5] = 0
     else:
-        _y_times_p(Ps, Y, At)
-    S_s = np.zeros((n, n))  # lower triangle of Y P_s Y^T, and e, over the non-zero entries of Y
+        _y_times_p(Ps, Y, At[:n])
+    S_s = np.zeros((nr, nr))  # lower triangle of Y P_s Y^T, and e, over the non-zero entries of Y
     yt = np.zeros(n)
     for j in range(p):
         t = theta[j]
@@ -239,9 +253,28 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
                     S_s[k, m] += y * At[m, j]
     for k in range(n):
         e[k] = tau[k] - yt[k]
-    Linv = np.empty((n, n))
-    z = np.empty(n)
-    stat = rls_innovation(S_s, e, lam, sig, Linv, z)
+    ea = np.zeros(nr)  # the floor rows' innovation is zero: they add information at the current estimate
+    ea[:n] = e
+    if nr > n:  # floor rows w e_i^T, w^2 = (1 - lam^C) / p_max: their rows of A are w P_s[i]
+        m = nr - n
+        rows = np.empty(m, dtype=np.int64)
+        spread_rows(p, m, int(counters[6]), rows)
+        C = (p + m - 1) // m
+        w = math.sqrt((1.0 - lam ** C) / settings[7])
+        for r in range(m):
+            i = rows[r]
+            if i < 0:
+                continue
+            for j in range(p):
+                At[n + r, j] = w * Ps[i, j]
+            for k in range(n):
+                S_s[n + r, k] = w * At[k, i]
+            for r2 in range(r + 1):
+                if rows[r2] >= 0:
+                    S_s[n + r, n + r2] = w * At[n + r2, i]
+    Linv = np.empty((nr, nr))
+    z = np.empty(nr)
+    stat = rls_innovation(S_s, ea, lam, sig, Linv, z, n)
     if not math.isfinite(stat):
         return STEP_NOT_PD
     counters[2] += 1
@@ -253,9 +286,9 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
         counters[1] = since
         if skip:
             return STEP_SKIPPED
-    v = np.empty(n)  # L^-T z
+    v = np.empty(nr)  # L^-T z
     matvec(Linv, z, v, True)
-    for k in range(n):
+    for k in range(nr):
         c = sig * v[k]
         Ak = At[k]
         for i in range(p):
@@ -263,7 +296,7 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     B = pending
     B[:, :] = 0.0
     sq = math.sqrt(sig)
-    for k in range(n):
+    for k in range(nr):
         Bk = B[k]
         for m in range(k + 1):
             c = sq * Linv[k, m]
@@ -272,6 +305,12 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
                 Bk[i] += c * Am[i]
     counters[3] += 1
     floor = settings[5]
+    if nr > n:
+        cyc = int(counters[6]) + 1
+        if cyc * (nr - n) >= p:  # a whole cycle: every direction received the floor once
+            cyc = 0
+            counters[4] += 1
+        counters[6] = cyc
     none = np.empty((0, p))
     if floor == FLOOR_WHEN_REACHED:
         tr = 0.0  # trace(P_s - B^T B)

@@ -35,6 +35,12 @@ ones keep forgetting at lam), default ``p_max = trace(P_0)``.  ``floor_every`` c
   (``P <- P (I + (1 - lam^K) P / p_max)^-1``), O(p^3) / K per update; eigenvalues stay below about
   ``lam^-K p_max``.
 * ``"auto"``: K = :func:`floor_period` (50 below 150 parameters, else 100).
+* ``"spread"``: the catch-up floor of K = :func:`floor_period` updates spread over every update, without an
+  O(p^3) step: each update also carries ``m = ceil(p / K)`` floor rows ``w e_i^T`` with zero innovation
+  (``H <- lam H + Y^T Y + w^2 sum_i e_i e_i^T``), the coordinate directions i taken in turn, so that every
+  direction receives ``w^2 = (1 - lam^C) / p_max`` once per cycle of ``C = ceil(p / m) <= K`` updates:
+  the same bound as the periodic floor of period C, at the cost of ``m`` more rows in each update
+  (cost per update even, for a control loop).
 
 Both need ``lam < 1`` and a finite ``p_max``; ``n_bounded_`` counts the floor steps.
 
@@ -231,7 +237,8 @@ class RecursiveLeastSquares:
     p_max : floor level (information floor ``I / p_max``); default ``trace(P_0)`` (= ``p alpha``);
         ``numpy.inf`` disables the floor.
     floor_every : when the floor acts: None (default: whenever the bound would be passed), an
-        integer K >= 1 (every K updates) or "auto" (:func:`floor_period`); module docstring.
+        integer K >= 1 (every K updates), "auto" (:func:`floor_period`) or "spread" (the floor of "auto"
+        spread over the updates); module docstring.
     recall_threshold : None (update on every sample) or ``r >= 0``: update only if
         ``e^T S^-1 e > r`` (units of tau squared) or at the forced refresh.
     recall_max_interval : with a threshold, force an update when this many samples have passed
@@ -330,9 +337,12 @@ class RecursiveLeastSquares:
             floor, period = _k.FLOOR_OFF, 0
         elif self.floor_every is None:
             floor, period = _k.FLOOR_WHEN_REACHED, 0
+        elif self.floor_every == "spread":
+            floor, period = _k.FLOOR_SPREAD, floor_period(p)
         else:
             floor = _k.FLOOR_PERIODIC
             period = floor_period(p) if self.floor_every == "auto" else self.floor_every
+        rows = n + (-(-p // period) if floor == _k.FLOOR_SPREAD else 0)  # m = ceil(p / K) floor rows
         settings = np.array([
             self.lam, self.recall_threshold is not None,
             0.0 if self.recall_threshold is None else self.recall_threshold,
@@ -342,7 +352,8 @@ class RecursiveLeastSquares:
         ], dtype=float)
         theta = np.zeros(p) if self.theta0 is None else self.theta0.copy()
         self._state = RLSKernelState(np.array(P, dtype=float), theta, settings,
-                                     np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]), np.empty(n), np.zeros((n, p)))
+                                     np.zeros(len(_k.RLS_COUNTERS)), np.empty(n), np.zeros((rows, p)))
+        self._state.counters[0] = 1.0  # sigma
         return self._state
 
     # ---------------------------------------------------------------- online API
@@ -469,7 +480,7 @@ class RecursiveLeastSquares:
     def floor_every_(self) -> int | None:
         """The floor period K in use; None for the floor when reached, or without a floor."""
         s = self._fitted("floor_every_").settings
-        return int(s[6]) if s[5] == _k.FLOOR_PERIODIC else None
+        return int(s[6]) if s[5] in (_k.FLOOR_PERIODIC, _k.FLOOR_SPREAD) else None
 
     @property
     def theta(self) -> np.ndarray:
@@ -534,12 +545,12 @@ class RecursiveLeastSquares:
 
 
 def _check_floor_every(floor_every: Any) -> int | str | None:
-    if floor_every is None or (isinstance(floor_every, str) and floor_every == "auto"):
+    if floor_every is None or (isinstance(floor_every, str) and floor_every in ("auto", "spread")):
         return floor_every
     if (isinstance(floor_every, (bool, np.bool_)) or not isinstance(floor_every, (int, np.integer))
             or floor_every < 1):
         raise ModelError(
-            f"floor_every must be None, 'auto' or an integer number of updates >= 1, got {floor_every!r}"
+            f"floor_every must be None, 'auto', 'spread' or an integer number of updates >= 1, got {floor_every!r}"
         )
     return int(floor_every)
 
