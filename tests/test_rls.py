@@ -602,3 +602,52 @@ def test_exponentially_weighted_lstsq_reference():
     assert np.isfinite(th_prior).all()
     with pytest.raises(ModelError, match=r"\(0, 1\]"):
         exponentially_weighted_lstsq(Y, tau, lam=0.0)
+
+
+# ------------------------------------------------------------------ square-root information form
+
+SQRT_RTOL = 1e-12  # square-root form vs the batch QR minimiser, cond(P) ~ 1e7 (measured ~5e-14)
+
+
+def test_square_root_form_equals_the_batch_minimiser_on_an_ill_conditioned_problem():
+    """lam = 1 without recall runs in square-root form (form="auto"); its theta equals the QR minimiser and
+    its P the Kalman form's; update() and fit() run the same kernel (bitwise)."""
+    rng = np.random.default_rng(50)
+    Y = rng.normal(size=(400, 2, 20)) * np.logspace(0, -4, 20)  # columns over four decades
+    tau = Y @ rng.normal(size=20) + 1e-3 * rng.normal(size=(400, 2))
+    ref, P_ref = exponentially_weighted_lstsq(Y, tau, 1.0, P0=1e4 * np.eye(20))
+    rls = RecursiveLeastSquares().fit(Y, tau)
+    assert type(rls._state).__name__ == "RLSSqrtState" and rls.summary()["cond_P"] > 1e6
+    assert _rel(rls.theta_, ref) < SQRT_RTOL and _rel(rls.P_, P_ref) < P_RTOL
+    assert np.array_equal(rls.P_, rls.P_.T)
+    kalman = RecursiveLeastSquares(form="kalman").fit(Y, tau)
+    np.testing.assert_allclose(rls.apriori_error_, kalman.apriori_error_, rtol=0, atol=1e-9)
+    online = RecursiveLeastSquares()
+    for Yk, tk in zip(Y, tau):
+        assert online.update(Yk, tk)
+    assert np.array_equal(online.theta_, rls.theta_) and online.n_updates_ == 400
+
+
+def test_square_root_form_with_forgetting_and_a_warm_start():
+    """form="sqrt" with lam < 1 (p_max = inf: no floor) and theta0, P0 equals the weighted batch minimiser."""
+    Y, tau, _ = _problem(N=300, n=3, p=8, noise=0.1, seed=51)
+    P0 = np.diag(np.linspace(1.0, 100.0, 8))
+    theta0 = np.linspace(-1, 1, 8)
+    rls = RecursiveLeastSquares(0.97, P0=P0, theta0=theta0, p_max=np.inf, form="sqrt").fit(Y, tau)
+    ref, P_ref = exponentially_weighted_lstsq(Y, tau, 0.97, P0=P0, theta0=theta0)
+    assert _rel(rls.theta_, ref) < SQRT_RTOL and _rel(rls.P_, P_ref) < P_RTOL
+
+
+def test_square_root_form_settings():
+    """The floor and recall need the Kalman form; kernel_state() is the Kalman state."""
+    with pytest.raises(ModelError, match="form must be 'auto', 'kalman' or 'sqrt'"):
+        RecursiveLeastSquares(form="qr")
+    with pytest.raises(ModelError, match="no information floor and no adaptive recall"):
+        RecursiveLeastSquares(0.98, form="sqrt")
+    with pytest.raises(ModelError, match="no information floor and no adaptive recall"):
+        RecursiveLeastSquares(recall_threshold=1.0, form="sqrt")
+    Y, tau, _ = _problem(N=20, n=2, p=4, noise=0.1, seed=52)
+    assert type(RecursiveLeastSquares(0.98).fit(Y, tau)._state).__name__ == "RLSKernelState"
+    with pytest.raises(ModelError, match="runs in square-root form"):
+        RecursiveLeastSquares().fit(Y, tau).kernel_state(2, 4)
+    assert RecursiveLeastSquares().kernel_state(2, 4).P_s.shape == (4, 4)  # a compiled caller fixes the Kalman form

@@ -82,12 +82,18 @@ def time_controller(kind: str, steps: int, **options) -> dict:
         meas = plant.step(tau)
         c = clock()
         ctrl_t[k], plant_t[k] = b - a, c - b
-    ctrl_t, plant_t = ctrl_t[WARMUP:] * 1e-9, plant_t[WARMUP:] * 1e-9
-    return dict(kind=kind, dt=sc.dt, first=first, median=float(np.median(ctrl_t)),
+    return dict(dt=sc.dt, first=first, ctrl=ctrl_t[WARMUP:] * 1e-9, plant=plant_t[WARMUP:] * 1e-9,
+                load=os.getloadavg()[0], p=getattr(getattr(ctrl, "regressor", None), "p", None))
+
+
+def _summary(runs: list[dict]) -> dict:
+    """Statistics over the steps of interleaved runs of one controller (times in s)."""
+    ctrl_t = np.concatenate([r["ctrl"] for r in runs])
+    plant_t = np.concatenate([r["plant"] for r in runs])
+    return dict(dt=runs[0]["dt"], first=runs[0]["first"], median=float(np.median(ctrl_t)),
                 p99=float(np.percentile(ctrl_t, 99)), mean=float(ctrl_t.mean()), max=float(ctrl_t.max()),
-                over_1ms=float(np.mean(ctrl_t > 1e-3)), load=os.getloadavg()[0],
-                loop=float((ctrl_t + plant_t).mean()), plant=float(plant_t.mean()),
-                p=getattr(getattr(ctrl, "regressor", None), "p", None))
+                over_1ms=float(np.mean(ctrl_t > 1e-3)), loads=[r["load"] for r in runs],
+                loop=float((ctrl_t + plant_t).mean()), plant=float(plant_t.mean()), p=runs[0]["p"])
 
 
 def time_references(steps: int, n: int = 7) -> dict:
@@ -122,33 +128,39 @@ def time_references(steps: int, n: int = 7) -> dict:
 
 def run(quick: bool, folder=None) -> str:
     steps = 1000 if quick else 6000
+    rounds = 1 if quick else 3
     cases = [("mfctc", {}, 'MF-CTC, floor_every="spread" (default)'),
              ("mfctc", {"floor_every": "auto"}, 'MF-CTC, floor_every="auto" (periodic O(p^3) floor)'),
-             ("mfctc", {"floor_every": None}, "MF-CTC, floor_every=None"),
              ("pid-jac", {}, "PID with estimated Jacobian"),
              ("JointPID", {}, "JointPID (joint space)")]
-    rows, res = [], {}
+    slow = ("mfctc", {"floor_every": None}, "MF-CTC, floor_every=None (one run of 1000 steps)")
+    rows, runs = [], {label: [] for _, _, label in (*cases, slow)}
     with threadpool_limits(limits=1, user_api="blas"):
-        for kind, opts, label in cases:
-            r = time_controller(kind, steps, **opts)
-            res[label] = r
-            rtf = r["dt"] / r["loop"]
-            rows.append(f"| {label} | {1e6 * r['median']:.1f} | {1e6 * r['p99']:.1f} | {1e6 * r['max']:.0f} | "
-                        f"{100 * r['over_1ms']:.2f} | {1e6 * r['mean']:.1f} | {1e6 * r['plant']:.1f} | {rtf:.1f} | "
-                        f"{1e3 * r['first']:.0f} | {r['load']:.1f} |")
+        for _ in range(rounds):  # interleaved, so that a burst of load on the shared machine hits every case
+            for kind, opts, label in cases:
+                runs[label].append(time_controller(kind, steps, **opts))
+        runs[slow[2]].append(time_controller(slow[0], 1000, **slow[1]))
         ref = time_references(steps)
+    res = {label: _summary(rs) for label, rs in runs.items()}
+    for label, r in res.items():
+        rtf = r["dt"] / r["loop"]
+        rows.append(f"| {label} | {1e6 * r['median']:.1f} | {1e6 * r['p99']:.1f} | {1e6 * r['max']:.0f} | "
+                    f"{100 * r['over_1ms']:.2f} | {1e6 * r['mean']:.1f} | {1e6 * r['plant']:.1f} | {rtf:.1f} | "
+                    f"{1e3 * r['first']:.0f} | {', '.join(f'{x:.1f}' for x in r['loads'])} |")
     load = os.getloadavg()[0]
     rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, spread floor) | "
                 f"{1e6 * ref['rls_median']:.1f} | {1e6 * ref['rls_p99']:.1f} | | | | | | | {load:.1f} |")
     rows.append(f"| dgemm of 2 n p^2 flops (reference) | {1e6 * ref['gemm_median']:.1f} | {1e6 * ref['gemm_p99']:.1f} "
                 f"| | | | | | | {load:.1f} |")
     mf = res['MF-CTC, floor_every="spread" (default)']
+    per = res['MF-CTC, floor_every="auto" (periodic O(p^3) floor)']
     ok = mf["median"] <= TARGET_US * 1e-6 and mf["p99"] <= TARGET_US * 1e-6 and mf["dt"] / mf["loop"] >= TARGET_RTF
     lines = [
         "# Panda MF-CTC step time",
         "",
         f"`python3 validation/bench_mfctc.py{' --quick' if quick else ''}`: scenario `{SCENARIO}` (7 joints, m = 3, "
-        f"1 kHz, p = {mf['p']} learned parameters), {steps} closed-loop steps after {WARMUP} warm-up steps, "
+        f"1 kHz, p = {mf['p']} learned parameters), {rounds} interleaved runs of {steps} closed-loop steps after {WARMUP} "
+        "warm-up steps each, "
         f"CPU time of this thread per step, one BLAS thread.  {platform.machine()}, {os.cpu_count()} cores.",
         "",
         "| controller | median [us] | p99 [us] | max [us] | steps > 1 ms [%] | mean [us] | plant step [us] | "
@@ -159,6 +171,10 @@ def run(quick: bool, folder=None) -> str:
         f"Default MF-CTC: median {1e6 * mf['median']:.1f} us, p99 {1e6 * mf['p99']:.1f} us (target <= "
         f"{TARGET_US:g} us), closed loop {mf['dt'] / mf['loop']:.1f}x real time (target >= {TARGET_RTF:g}x): "
         f"{'met' if ok else 'NOT met'}.  'first call' includes loading (or compiling) the cached kernels.",
+        "",
+        f"Information floor: spread over the updates, {100 * mf['over_1ms']:.2f} % of the steps take over 1 ms "
+        f"(max {1e6 * mf['max']:.0f} us); as one O(p^3) step every 100 updates, {100 * per['over_1ms']:.2f} % "
+        f"(max {1e6 * per['max']:.0f} us).  Mean step {1e6 * mf['mean']:.1f} us against {1e6 * per['mean']:.1f} us.",
     ]
     return "\n".join(lines) + "\n"
 

@@ -29,7 +29,7 @@ __all__ = [
     "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC", "FLOOR_SPREAD",
     "STEP_SKIPPED", "STEP_UPDATED", "STEP_NON_FINITE", "STEP_NOT_PD",
     "matvec", "matmul_nt", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "spread_rows", "rls_step", "rls_flush",
-    "rls_fit",
+    "rls_fit", "sqrt_info_step", "sqrt_info_fit",
 ]
 
 #: rls_step: the entries of ``settings`` (max_interval inf: none; uncertainty < 0: none)
@@ -366,4 +366,135 @@ def rls_fit(Ps, theta, Y, tau, settings, counters, err, flags, pending):
         if code < 0:
             return code, k
         flags[k] = code == STEP_UPDATED
+    return STEP_UPDATED, Y.shape[0]
+
+
+# ----------------------------------------------------------------------------- square-root information form
+@njit_fma
+def sqrt_info_step(R, z, theta, Y, tau, settings, counters, e, W):
+    """One exponentially weighted RLS sample in square-root information form (QR-RLS)::
+
+        e = tau - Y theta                                    (the a-priori error, written to e)
+        sigma <- sigma / lam;   [R; 0] <- Q^T [R; sqrt(sigma) Y],   [z; .] <- Q^T [z; sqrt(sigma) tau]
+        theta = R^-1 z
+
+    The information matrix is H = R^T R / sigma (P = sigma R^-1 R^-T, never formed here) and R theta = z, so
+    theta minimises the weighted cost exactly as the Kalman form does; Q is a product of one Householder
+    reflection per column (the n + 1 entries R[j, j], sqrt(sigma) Y[:, j]), which makes the update
+    backward stable (the QR factorization of the weighted stacked rows, one sample at a time: its error is
+    bounded like a batch QR solve, not by cond(P) eps as the Kalman covariance update).  sigma > 1e8 is
+    folded into R and z.  R (p, p) upper triangular (the strict lower triangle stays zero), z, theta (p,),
+    Y (n, p), tau, e (n,), W (n + 2, p) scratch; settings, counters as :func:`rls_step` (lam only; no floor, no
+    recall).  (n + 1) p^2 multiply-adds, on the upper triangle of R.  Returns STEP_UPDATED or
+    STEP_NON_FINITE (nothing changes)."""
+    n, p = Y.shape
+    if (R.shape[0] != p or R.shape[1] != p or z.shape[0] != p or theta.shape[0] != p or tau.shape[0] != n
+            or e.shape[0] != n or W.shape[0] != n + 2 or W.shape[1] != p):
+        raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
+    for a in range(n):
+        if not math.isfinite(tau[a]):
+            return STEP_NON_FINITE
+        for j in range(p):
+            if not math.isfinite(Y[a, j]):
+                return STEP_NON_FINITE
+    for k in range(n):
+        s = 0.0
+        for j in range(p):
+            s += Y[k, j] * theta[j]
+        e[k] = tau[k] - s
+    sig = counters[0] / settings[0]
+    g = math.sqrt(sig)
+    w = W[:n]  # the weighted rows sqrt(sigma) Y, eliminated column by column
+    sv = W[n]  # the reflection's row products
+    wt = W[n + 1]  # the weighted right-hand side (first n entries)
+    for k in range(n):
+        for j in range(p):
+            w[k, j] = g * Y[k, j]
+        wt[k] = g * tau[k]
+    v = np.empty(n)
+    for j in range(p):
+        sq = 0.0
+        for k in range(n):
+            sq += w[k, j] * w[k, j]
+        if sq == 0.0:
+            continue
+        a = R[j, j]
+        beta = -math.copysign(math.sqrt(a * a + sq), a)
+        d = a - beta
+        th = (beta - a) / beta  # H = I - th u u^T, u = [1, w[:, j] / d]
+        for k in range(n):
+            v[k] = w[k, j] / d
+        m = p - j - 1
+        c = j + 1
+        for t in range(m):
+            sv[t] = R[j, c + t]
+        k = 0  # sv += w[:, c:]^T v, rows four (then two, one) at a time
+        while k + 4 <= n:
+            v0, v1, v2, v3 = v[k], v[k + 1], v[k + 2], v[k + 3]
+            for t in range(m):
+                sv[t] += v0 * w[k, c + t] + v1 * w[k + 1, c + t] + v2 * w[k + 2, c + t] + v3 * w[k + 3, c + t]
+            k += 4
+        if k + 2 <= n:
+            v0, v1 = v[k], v[k + 1]
+            for t in range(m):
+                sv[t] += v0 * w[k, c + t] + v1 * w[k + 1, c + t]
+            k += 2
+        if k < n:
+            v0 = v[k]
+            for t in range(m):
+                sv[t] += v0 * w[k, c + t]
+        for t in range(m):
+            sv[t] *= th
+            R[j, c + t] -= sv[t]
+        for k in range(n):
+            vk = v[k]
+            if vk != 0.0:
+                for t in range(m):
+                    w[k, c + t] -= vk * sv[t]
+            w[k, j] = 0.0
+        s = z[j]
+        for k in range(n):
+            s += v[k] * wt[k]
+        z[j] -= th * s
+        for k in range(n):
+            wt[k] -= th * v[k] * s
+        R[j, j] = beta
+    if sig > _FOLD:
+        f = 1.0 / math.sqrt(sig)
+        for i in range(p):
+            z[i] *= f
+            for t in range(p - i):
+                R[i, i + t] *= f
+        sig = 1.0
+    counters[0] = sig
+    for i in range(p - 1, -1, -1):  # theta = R^-1 z, four partial sums per row
+        s0 = s1 = s2 = s3 = 0.0
+        m = p - i - 1
+        t = 0
+        while t + 4 <= m:
+            c = i + 1 + t
+            s0 += R[i, c] * theta[c]
+            s1 += R[i, c + 1] * theta[c + 1]
+            s2 += R[i, c + 2] * theta[c + 2]
+            s3 += R[i, c + 3] * theta[c + 3]
+            t += 4
+        while t < m:
+            c = i + 1 + t
+            s0 += R[i, c] * theta[c]
+            t += 1
+        theta[i] = (z[i] - ((s0 + s1) + (s2 + s3))) / R[i, i]
+    counters[2] += 1
+    counters[3] += 1
+    return STEP_UPDATED
+
+
+@njit
+def sqrt_info_fit(R, z, theta, Y, tau, settings, counters, err, flags, W):
+    """:func:`sqrt_info_step` over a log: Y (N, n, p), tau (N, n); err (N, n) a-priori errors, flags (N,) True.
+    Returns (code, k) as :func:`rls_fit`."""
+    for k in range(Y.shape[0]):
+        code = sqrt_info_step(R, z, theta, Y[k], tau[k], settings, counters, err[k], W)
+        if code < 0:
+            return code, k
+        flags[k] = True
     return STEP_UPDATED, Y.shape[0]

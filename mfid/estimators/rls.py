@@ -44,6 +44,15 @@ ones keep forgetting at lam), default ``p_max = trace(P_0)``.  ``floor_every`` c
 
 Both need ``lam < 1`` and a finite ``p_max``; ``n_bounded_`` counts the floor steps.
 
+Square-root information form (``form``).  The same estimate propagated as ``R theta = z`` with ``R^T R``
+the weighted information matrix (times sigma): each sample is one QR update of ``[R; sqrt(sigma) Y]`` by
+Householder reflections (:func:`mfid.estimators._rls_kernels.sqrt_info_step`, (n + 1) p^2 multiply-adds)
+and a back-substitution for theta.  It is backward stable: on an ill-conditioned problem its estimate keeps
+the accuracy of a batch QR solve, where the Kalman covariance update loses up to cond(P) eps
+(validation/bench_rls.py measures both against the exact minimiser).  It carries neither the information
+floor nor adaptive recall (both need P), so ``form="auto"`` uses it only without them (lam = 1, the
+identification default, or ``p_max=inf``); ``P_`` is then formed on demand, ``R^-1 R^-T`` (O(p^3)).
+
 Adaptive recall (event-triggered RLS): with ``recall_threshold = r`` a sample updates only if
 the normalized innovation ``e^T S^-1 e`` exceeds ``r`` (a chi-square test: ``e^T S^-1 e`` is in
 (units of tau)^2 and about ``sigma^2 chi2(n)`` for noise std ``sigma``, so
@@ -74,6 +83,7 @@ from . import _rls_kernels as _k
 __all__ = [
     "RecursiveLeastSquares",
     "RLSKernelState",
+    "RLSSqrtState",
     "exponentially_weighted_lstsq",
     "floor_period",
     "memory_to_lam",
@@ -219,6 +229,30 @@ class RLSKernelState(NamedTuple):
     pending: np.ndarray
 
 
+class RLSSqrtState(NamedTuple):
+    """The state of the square-root information form (:func:`mfid.estimators._rls_kernels.sqrt_info_step`):
+    R (p, p) upper triangular with ``R^T R = sigma H`` (H the weighted information matrix, P = sigma R^-1 R^-T),
+    z (p,) = R theta, theta (p,), settings and counters as :class:`RLSKernelState`, error (n,), work (n + 2, p)."""
+
+    R: np.ndarray
+    z: np.ndarray
+    theta: np.ndarray
+    settings: np.ndarray
+    counters: np.ndarray
+    error: np.ndarray
+    work: np.ndarray
+
+
+def _covariance(st) -> np.ndarray:
+    """P (p, p), exactly symmetric, of either state (pending Kalman downdate applied; R^-1 R^-T for the root)."""
+    if isinstance(st, RLSSqrtState):
+        Rinv = np.linalg.solve(st.R, np.eye(st.R.shape[0]))  # solve_triangular would need scipy.linalg
+        P = st.counters[0] * (Rinv @ Rinv.T)
+        return 0.5 * (P + P.T)
+    _k.rls_flush(st.P_s, st.counters, st.pending)
+    return st.counters[0] * st.P_s
+
+
 class RecursiveLeastSquares:
     """Exponentially weighted recursive least squares, online (``update``) or replayed (``fit``).
 
@@ -246,6 +280,9 @@ class RecursiveLeastSquares:
     recall_uncertainty : with a threshold, also update while the parameter uncertainty
         dominates the predicted innovation, ``tr(Y P Y^T) > recall_uncertainty * n * lam``
         (default 1).  None gives the paper's pure innovation gate.
+    form : "auto" (default: "sqrt" when there is neither a floor nor recall, e.g. lam = 1; else "kalman"),
+        "kalman" (the covariance form above, the state of :meth:`kernel_state`) or "sqrt" (the square-root
+        information form; module docstring).
 
     Fitted attributes (after the first sample; AttributeError before): ``theta_`` (p,), ``P_`` (p, p)
     (copies), ``n_samples_``, ``n_updates_``, ``update_fraction_``, ``n_bounded_`` (floor steps),
@@ -271,6 +308,7 @@ class RecursiveLeastSquares:
         recall_threshold: float | None = None,
         recall_max_interval: int | None = 100,
         recall_uncertainty: float | None = 1.0,
+        form: str = "auto",
     ) -> None:
         self.lam, self.dt = _check_lam_memory(lam, memory, dt)
         self.memory = memory
@@ -291,7 +329,19 @@ class RecursiveLeastSquares:
         self.recall_threshold, self.recall_max_interval, self.recall_uncertainty = _check_recall(
             recall_threshold, recall_max_interval, recall_uncertainty
         )
+        if form not in ("auto", "kalman", "sqrt"):
+            raise ModelError(f"form must be 'auto', 'kalman' or 'sqrt', got {form!r}")
+        self.form = form
+        if form == "sqrt" and not self._sqrt_form_possible():
+            raise ModelError(
+                "form='sqrt' (square-root information form) has no information floor and no adaptive recall: use "
+                "lam = 1 or p_max=numpy.inf, recall_threshold=None, or form='kalman'"
+            )
         self.reset()
+
+    def _sqrt_form_possible(self) -> bool:
+        floor = self.lam < 1.0 and (self.p_max is None or math.isfinite(self.p_max))
+        return self.recall_threshold is None and not floor
 
     # ---------------------------------------------------------------- state management
 
@@ -315,8 +365,18 @@ class RecursiveLeastSquares:
         A compiled caller runs one sample as ``rls_step(P_s, theta, Y, tau, settings, counters, error,
         pending)`` (:func:`mfid.estimators._rls_kernels.rls_step`, the fields of :class:`RLSKernelState`
         in order), exactly what :meth:`update` does; the arrays stay valid until :meth:`reset` or
-        :meth:`fit`.  Raises :class:`ModelError` if (n, p) differ from the prior or
-        from earlier samples."""
+        :meth:`fit`.  This is the Kalman-form state: called first, it fixes that form.  Raises
+        :class:`ModelError` if (n, p) differ from the prior or from earlier samples, or if the estimator
+        runs in square-root form (``form="sqrt"``, or "auto" after samples that chose it)."""
+        if isinstance(self._state, RLSSqrtState) or (self._state is None and self.form == "sqrt"):
+            raise ModelError(
+                "kernel_state() is the Kalman-form state, but this estimator runs in square-root form: build it "
+                "with form='kalman' for a compiled caller"
+            )
+        return self._get_state(n, p, sqrt=False)
+
+    def _get_state(self, n: int, p: int, sqrt: bool):
+        """The state for (n, p), created from the prior (square-root form if ``sqrt``) on the first call."""
         st = self._state
         if st is not None:
             if (st.error.shape[0], st.theta.shape[0]) != (n, p):
@@ -351,10 +411,21 @@ class RecursiveLeastSquares:
             floor, period, p_max,
         ], dtype=float)
         theta = np.zeros(p) if self.theta0 is None else self.theta0.copy()
-        self._state = RLSKernelState(np.array(P, dtype=float), theta, settings,
-                                     np.zeros(len(_k.RLS_COUNTERS)), np.empty(n), np.zeros((rows, p)))
-        self._state.counters[0] = 1.0  # sigma
+        counters = np.zeros(len(_k.RLS_COUNTERS))
+        counters[0] = 1.0  # sigma
+        if sqrt:
+            # R^T R = P0^-1 (upper Cholesky factor of the prior information), z = R theta0
+            R = np.linalg.cholesky(np.linalg.inv(P)).T if self.P0 is not None else np.eye(p) / math.sqrt(self.alpha)
+            R = np.ascontiguousarray(np.triu(R))
+            self._state = RLSSqrtState(R, R @ theta, theta, settings, counters, np.empty(n), np.zeros((n + 2, p)))
+        else:
+            self._state = RLSKernelState(np.array(P, dtype=float), theta, settings, counters, np.empty(n),
+                                         np.zeros((rows, p)))
         return self._state
+
+    def _sqrt_form(self) -> bool:
+        """Whether a new state is created in square-root form (``form``; "auto": no floor, no recall)."""
+        return self.form == "sqrt" or (self.form == "auto" and self._sqrt_form_possible())
 
     # ---------------------------------------------------------------- online API
 
@@ -373,8 +444,11 @@ class RecursiveLeastSquares:
             )
         st = self._state
         if st is None or Y.shape != (st.error.shape[0], st.theta.shape[0]):
-            st = self.kernel_state(*Y.shape)  # creates the state, or raises with the sizes
-        code = _k.rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error, st.pending)
+            st = self._get_state(*Y.shape, sqrt=self._sqrt_form())  # creates the state, or raises with the sizes
+        if isinstance(st, RLSSqrtState):
+            code = _k.sqrt_info_step(st.R, st.z, st.theta, Y, tau, st.settings, st.counters, st.error, st.work)
+        else:
+            code = _k.rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error, st.pending)
         if code < 0:
             self._raise(code, int(st.counters[2]), Y.shape)
         return code == _k.STEP_UPDATED
@@ -405,10 +479,13 @@ class RecursiveLeastSquares:
         :class:`~mfid.errors.DatasetError` for NaN/inf (checked before any state changes)."""
         Y, tau = _check_batch(Y, tau)
         N, n, p = Y.shape
-        st = self.kernel_state(n, p)
+        st = self._get_state(n, p, sqrt=self._sqrt_form())
         err = np.empty((N, n))
         flags = np.zeros(N, dtype=np.bool_)
-        code, k = _k.rls_fit(st.P_s, st.theta, Y, tau, st.settings, st.counters, err, flags, st.pending)
+        if isinstance(st, RLSSqrtState):
+            code, k = _k.sqrt_info_fit(st.R, st.z, st.theta, Y, tau, st.settings, st.counters, err, flags, st.work)
+        else:
+            code, k = _k.rls_fit(st.P_s, st.theta, Y, tau, st.settings, st.counters, err, flags, st.pending)
         if code < 0:
             self._raise(code, k, Y.shape[1:])
         self.apriori_error_ = err
@@ -451,9 +528,7 @@ class RecursiveLeastSquares:
     def P_(self) -> np.ndarray:
         """Covariance factor after the last sample, (p, p) (``sigma_v^2 P_`` is the parameter
         covariance for noise std sigma_v when lam = 1)."""
-        st = self._fitted("P_")
-        _k.rls_flush(st.P_s, st.counters, st.pending)
-        return st.counters[0] * st.P_s
+        return _covariance(self._fitted("P_"))
 
     @property
     def n_samples_(self) -> int:
@@ -524,8 +599,7 @@ class RecursiveLeastSquares:
             "apriori_rmse": None,
         }
         if st is not None:
-            _k.rls_flush(st.P_s, st.counters, st.pending)
-            P = st.counters[0] * st.P_s
+            P = _covariance(st)
             out["trace_P"] = float(np.trace(P))
             out["cond_P"] = float(np.linalg.cond(P)) if np.isfinite(P).all() else math.inf
         if self._n_replayed:
