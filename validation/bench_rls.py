@@ -130,7 +130,8 @@ def run(quick: bool, folder: Path) -> str:
     C = np.asfortranarray(np.zeros((p, p)))
     RecursiveLeastSquares().fit(Y[:3], tau[:3])  # compile / load the cached kernels outside the timing
     variants = {
-        "RecursiveLeastSquares, lam = 1": dict(lam=1.0),
+        "RecursiveLeastSquares, lam = 1 (square-root form, the default)": dict(lam=1.0),
+        'RecursiveLeastSquares, lam = 1, form="kalman"': dict(lam=1.0, form="kalman"),
         'RecursiveLeastSquares, lam = 0.98, floor_every="spread"': dict(lam=0.98, floor_every="spread"),
         'RecursiveLeastSquares, lam = 0.98, floor_every="auto"': dict(lam=0.98, floor_every="auto"),
         "RecursiveLeastSquares, lam = 0.98, floor_every=None": dict(lam=0.98, floor_every=None),
@@ -141,8 +142,8 @@ def run(quick: bool, folder: Path) -> str:
         for _ in range(repeats):
             loads.append(os.getloadavg()[0])
             for name, kw in variants.items():
-                sec, r = _cpu(lambda: RecursiveLeastSquares(kw["lam"], alpha=ALPHA,
-                                                            floor_every=kw.get("floor_every")).fit(Y, tau))
+                sec, r = _cpu(lambda: RecursiveLeastSquares(kw["lam"], alpha=ALPHA, floor_every=kw.get("floor_every"),
+                                                            form=kw.get("form", "auto")).fit(Y, tau))
                 times[name].append(sec / N)
                 est[name] = r
             sec, ref = _cpu(lambda: numpy_pseudocode(Y, tau))
@@ -151,14 +152,16 @@ def run(quick: bool, folder: Path) -> str:
             times["dgemm 2 n p^2"].append(sec / N)
     med = {k: statistics.median(v) for k, v in times.items()}
     t_np, t_gemm = med["numpy pseudocode (Kalman form), lam = 1"], med["dgemm 2 n p^2"]
-    ours = est["RecursiveLeastSquares, lam = 1"]
+    ours = est["RecursiveLeastSquares, lam = 1 (square-root form, the default)"]
+    kalman = est['RecursiveLeastSquares, lam = 1, form="kalman"']
     theta_np, P_np = ref
     theta_qr, P_qr = exponentially_weighted_lstsq(Y, tau, 1.0, P0=ALPHA * np.eye(p))  # QR in double precision
     theta_x, H, kappa, rho, step = exact_minimiser(Y, tau)
     eps = float(np.finfo(float).eps)
     bound_stable = eps * (kappa + kappa**2 * rho)
     bound_kalman = eps * kappa**2
-    cases = {"RecursiveLeastSquares (Kalman form, compiled)": ours.theta_,
+    cases = {"RecursiveLeastSquares (square-root form, the lam = 1 default)": ours.theta_,
+             "RecursiveLeastSquares, form=\"kalman\" (compiled)": kalman.theta_,
              "numpy pseudocode (Kalman form)": theta_np,
              "QR minimiser in double (exponentially_weighted_lstsq)": theta_qr}
     acc_rows, errs = [], {}
@@ -168,14 +171,15 @@ def run(quick: bool, folder: Path) -> str:
                       float(np.sqrt(d @ H @ d / (theta_x @ H @ theta_x))))
         acc_rows.append(f"| {name} | {errs[name][0]:.1e} | {errs[name][1]:.1e} | {errs[name][0] / bound_stable:.2g} | "
                         f"{errs[name][0] / bound_kalman:.1e} |")
-    d_lib = errs["RecursiveLeastSquares (Kalman form, compiled)"][0]
+    d_lib = errs["RecursiveLeastSquares (square-root form, the lam = 1 default)"][0]
+    d_kal = errs["RecursiveLeastSquares, form=\"kalman\" (compiled)"][0]
     d_np = errs["numpy pseudocode (Kalman form)"][0]
     d_qr = errs["QR minimiser in double (exponentially_weighted_lstsq)"][0]
-    d_P = float(np.max(np.abs(ours.P_ - P_np)) / np.max(np.abs(P_np)))
+    d_P = float(np.max(np.abs(ours.P_ - P_qr)) / np.max(np.abs(P_qr)))
     P = ours.P_
     spd = bool(np.array_equal(P, P.T) and np.linalg.eigvalsh(P)[0] > 0)
     rows = [f"| {k} | {1e6 * v:.1f} | {v / t_np:.3f} | {v / t_gemm:.2f} |" for k, v in med.items()]
-    t_lib = med["RecursiveLeastSquares, lam = 1"]
+    t_lib = med["RecursiveLeastSquares, lam = 1 (square-root form, the default)"]
     speed_ok = t_lib <= 0.3 * t_np and t_lib <= 3 * t_gemm
     verdict = (f"lam = 1: {t_lib / t_np:.3f}x the numpy pseudocode (target <= 0.3), {t_lib / t_gemm:.2f}x the "
                f"dgemm (target <= 3): {'met' if speed_ok else 'NOT met'}")
@@ -195,7 +199,7 @@ def run(quick: bool, folder: Path) -> str:
         f"dgemm: one ({p}, {n}) x ({n}, {p}) product accumulated into ({p}, {p}), {flops / 1e6:.2f} Mflop "
         f"= 2 n p^2, the flops of one dense rank-n covariance update.",
         "",
-        f"Speed: {verdict}.",
+        f"Speed (the default square-root form): {verdict}.",
         "",
         f"Estimates after {N} samples (lam = 1, P0 = {ALPHA:g} I) against the exact minimiser (QR refined with "
         f"long-double residuals; last refinement step {step:.0e}): theta error max|d theta_i| / max|theta_i|, and in "
@@ -207,13 +211,12 @@ def run(quick: bool, folder: Path) -> str:
         "|---|---|---|---|---|",
         *acc_rows,
         "",
-        f"Accuracy: the exact minimiser is reachable to 1e-10 in double precision (the QR minimiser's error {d_qr:.1e}, "
-        f"{d_qr / bound_stable:.2g}x the stable bound).  The library's estimate is off by {d_lib:.1e} (target <= {TOL:g}: "
-        f"{'met' if d_lib <= TOL else 'NOT met'}), as is the numpy pseudocode ({d_np:.1e}): that is the Kalman-form "
-        f"covariance update, which is not backward stable ({d_lib / bound_stable:.0f}x the stable bound, "
-        f"{d_lib / bound_kalman:.0e}x its own bound cond(P) eps).  The library's P equals the pseudocode's to {d_P:.1e} "
-        f"(max |d P_ij| / max |P_ij|); library P exactly symmetric and positive definite: {spd}.  Meeting 1e-10 in theta "
-        "needs a square-root (QR, information-form) update, whose error is bounded like the QR minimiser's.",
+        f"Accuracy: the library's estimate (square-root information form) is {d_lib:.1e} from the exact minimiser "
+        f"(target <= {TOL:g}: {'met' if d_lib <= TOL else 'NOT met'}; {d_lib / bound_stable:.2g}x the backward-stable "
+        f"bound), like the batch QR minimiser ({d_qr:.1e}).  The Kalman-form covariance update, compiled ({d_kal:.1e}) "
+        f"or as the numpy pseudocode ({d_np:.1e}), is not backward stable: {d_kal / bound_stable:.0f}x the stable bound "
+        f"(within its own bound cond(P) eps, {d_kal / bound_kalman:.0e}x).  The library's P equals the QR minimiser's "
+        f"to {d_P:.1e} (max |d P_ij| / max |P_ij|); exactly symmetric and positive definite: {spd}.",
     ]
     return "\n".join(lines) + "\n"
 
