@@ -18,7 +18,6 @@ import time
 import numpy as np
 
 from mfid.errors import DatasetError, ExcitationError, MfidError
-from mfid.estimators import RecursiveLeastSquares
 from mfid.estimators.batch import LMI, ConstrainedLeastSquares, compress
 from mfid.evaluation import torque_rmse
 from mfid.identification.results import BatchDiagnostics, FitInfo, Preprocessing, RLSDiagnostics
@@ -234,6 +233,8 @@ def rls_estimator(forgetting, memory, step, alpha, recall, recall_max_interval, 
     floor_every : the information-floor policy: None (floor whenever trace(P) would pass its bound),
         K (every K updates) or "auto" (K from the parameter count).
     """
+    from mfid.estimators.rls import RecursiveLeastSquares  # lazy: numba loads only for method="rls"
+
     return RecursiveLeastSquares(
         forgetting if memory is None else None, memory=memory, dt=step, alpha=alpha, recall_threshold=recall,
         recall_max_interval=recall_max_interval, floor_every=floor_every)
