@@ -17,6 +17,7 @@ from mfid.errors import DatasetError, ExcitationError, ModelError, SolverError
 from mfid.estimators import (
     RecursiveLeastSquares,
     exponentially_weighted_lstsq,
+    floor_period,
     lam_to_memory,
     memory_to_lam,
 )
@@ -282,7 +283,7 @@ UNEXCITED = 100_000
 FLOOR_GROWTH = 0.98 ** -100  # eigenvalues of P stay below this times p_max between periodic floors
 
 
-@pytest.mark.parametrize("floor_every", [None, 10, "auto"])
+@pytest.mark.parametrize("floor_every", [None, 10, "auto", "spread"])
 @pytest.mark.parametrize("gap_regressor", ["constant", "zero"])
 def test_symmetric_positive_definite_after_1e5_unexcited_samples(floor_every, gap_regressor):
     """lam = 0.98, p = 18: 1e5 samples that excite 2 of 18 directions (or none) after 200 exciting
@@ -300,10 +301,50 @@ def test_symmetric_positive_definite_after_1e5_unexcited_samples(floor_every, ga
     bound = p * 1.0 * (1.0 if floor_every is None else FLOOR_GROWTH)  # default p_max = p alpha
     assert eig.min() > 0 and eig.max() <= bound * (1 + 1e-9)
     assert rls.n_bounded_ > 0 and rls.n_samples_ == 200 + UNEXCITED
-    if floor_every is not None:
+    if floor_every == "spread":  # floor_period(18) = 50: m = 1 direction per update, cycles of C = 18 updates
+        assert rls.floor_every_ == 50 and rls.n_bounded_ == rls.n_updates_ // 18
+    elif floor_every is not None:
         K = 50 if floor_every == "auto" else floor_every  # floor_period(18) = 50
         assert rls.floor_every_ == K and rls.n_bounded_ == rls.n_updates_ // K
     np.testing.assert_allclose(Y0 @ rls.theta_, Y0 @ theta, atol=1e-6)
+
+
+SPREAD_RTOL = 1e-10  # engine vs the information-form reference of the spread floor (well conditioned)
+
+
+def information_form_spread(Y, tau, lam, alpha):
+    """Reference of floor_every="spread": H <- lam H + Y^T Y + w^2 sum_(i in slot) e_i e_i^T, theta <- theta +
+    H^-1 Y^T (tau - Y theta), the m = ceil(p / K) directions of slot s = cycle position taken in turn
+    (cycle of C = ceil(p / m) updates), w^2 = (1 - lam^C) / p_max, p_max = p alpha.  Returns (theta, P)."""
+    N, n, p = Y.shape
+    m = -(-p // floor_period(p))
+    C = -(-p // m)
+    H, theta, slot = np.eye(p) / alpha, np.zeros(p), 0
+    for Yk, tk in zip(Y, tau):
+        H = lam * H + Yk.T @ Yk
+        idx = np.arange(slot * m, min(slot * m + m, p))
+        H[idx, idx] += (1 - lam**C) / (p * alpha)
+        theta = theta + np.linalg.solve(H, Yk.T @ (tk - Yk @ theta))
+        slot = (slot + 1) % C
+    return theta, np.linalg.inv(H)
+
+
+@pytest.mark.parametrize("p", [12, 160])  # m = 1 and m = 2 floor directions per update (floor_period 50, 100)
+def test_spread_floor_equals_the_information_form(p):
+    """floor_every="spread" (the floor as extra rows of each update) equals the information-form recursion with
+    the floor added to its directions in turn, across a stretch of zero regressors where only the floor acts;
+    P exactly symmetric and below lam^-C p_max."""
+    rng = np.random.default_rng(40 + p)
+    Y = rng.normal(size=(500, 3, p))
+    Y[150:400] = 0.0
+    tau = rng.normal(size=(500, 3))
+    rls = RecursiveLeastSquares(0.95, alpha=1.0, floor_every="spread").fit(Y, tau)
+    theta, P = information_form_spread(Y, tau, 0.95, 1.0)
+    assert _rel(rls.theta_, theta) < SPREAD_RTOL and _rel(rls.P_, P) < SPREAD_RTOL
+    m = -(-p // floor_period(p))
+    C = -(-p // m)
+    assert rls.kernel_state(3, p).pending.shape == (3 + m, p) and rls.n_bounded_ == 500 // C
+    assert np.array_equal(rls.P_, rls.P_.T) and np.linalg.eigvalsh(rls.P_).max() <= 0.95**-C * p
 
 
 def test_kernel_state_is_the_live_state_of_update():
@@ -494,10 +535,10 @@ def test_memory_lam_conversion():
         (dict(recall_max_interval=2.5), "recall_max_interval must be"),
         (dict(recall_max_interval=True), "recall_max_interval must be"),
         (dict(recall_uncertainty=0.0), "recall_uncertainty must be"),
-        (dict(floor_every=0), "floor_every must be None, 'auto' or an integer"),
-        (dict(floor_every=2.5), "floor_every must be None, 'auto' or an integer"),
-        (dict(floor_every=True), "floor_every must be None, 'auto' or an integer"),
-        (dict(floor_every="often"), "floor_every must be None, 'auto' or an integer"),
+        (dict(floor_every=0), "floor_every must be None, 'auto', 'spread' or an integer"),
+        (dict(floor_every=2.5), "floor_every must be None, 'auto', 'spread' or an integer"),
+        (dict(floor_every=True), "floor_every must be None, 'auto', 'spread' or an integer"),
+        (dict(floor_every="often"), "floor_every must be None, 'auto', 'spread' or an integer"),
     ],
 )
 def test_bad_settings_raise(kwargs, match):
@@ -561,3 +602,52 @@ def test_exponentially_weighted_lstsq_reference():
     assert np.isfinite(th_prior).all()
     with pytest.raises(ModelError, match=r"\(0, 1\]"):
         exponentially_weighted_lstsq(Y, tau, lam=0.0)
+
+
+# ------------------------------------------------------------------ square-root information form
+
+SQRT_RTOL = 1e-12  # square-root form vs the batch QR minimiser, cond(P) ~ 1e7 (measured ~5e-14)
+
+
+def test_square_root_form_equals_the_batch_minimiser_on_an_ill_conditioned_problem():
+    """lam = 1 without recall runs in square-root form (form="auto"); its theta equals the QR minimiser and
+    its P the Kalman form's; update() and fit() run the same kernel (bitwise)."""
+    rng = np.random.default_rng(50)
+    Y = rng.normal(size=(400, 2, 20)) * np.logspace(0, -4, 20)  # columns over four decades
+    tau = Y @ rng.normal(size=20) + 1e-3 * rng.normal(size=(400, 2))
+    ref, P_ref = exponentially_weighted_lstsq(Y, tau, 1.0, P0=1e4 * np.eye(20))
+    rls = RecursiveLeastSquares().fit(Y, tau)
+    assert type(rls._state).__name__ == "RLSSqrtState" and rls.summary()["cond_P"] > 1e6
+    assert _rel(rls.theta_, ref) < SQRT_RTOL and _rel(rls.P_, P_ref) < P_RTOL
+    assert np.array_equal(rls.P_, rls.P_.T)
+    kalman = RecursiveLeastSquares(form="kalman").fit(Y, tau)
+    np.testing.assert_allclose(rls.apriori_error_, kalman.apriori_error_, rtol=0, atol=1e-9)
+    online = RecursiveLeastSquares()
+    for Yk, tk in zip(Y, tau):
+        assert online.update(Yk, tk)
+    assert np.array_equal(online.theta_, rls.theta_) and online.n_updates_ == 400
+
+
+def test_square_root_form_with_forgetting_and_a_warm_start():
+    """form="sqrt" with lam < 1 (p_max = inf: no floor) and theta0, P0 equals the weighted batch minimiser."""
+    Y, tau, _ = _problem(N=300, n=3, p=8, noise=0.1, seed=51)
+    P0 = np.diag(np.linspace(1.0, 100.0, 8))
+    theta0 = np.linspace(-1, 1, 8)
+    rls = RecursiveLeastSquares(0.97, P0=P0, theta0=theta0, p_max=np.inf, form="sqrt").fit(Y, tau)
+    ref, P_ref = exponentially_weighted_lstsq(Y, tau, 0.97, P0=P0, theta0=theta0)
+    assert _rel(rls.theta_, ref) < SQRT_RTOL and _rel(rls.P_, P_ref) < P_RTOL
+
+
+def test_square_root_form_settings():
+    """The floor and recall need the Kalman form; kernel_state() is the Kalman state."""
+    with pytest.raises(ModelError, match="form must be 'auto', 'kalman' or 'sqrt'"):
+        RecursiveLeastSquares(form="qr")
+    with pytest.raises(ModelError, match="no information floor and no adaptive recall"):
+        RecursiveLeastSquares(0.98, form="sqrt")
+    with pytest.raises(ModelError, match="no information floor and no adaptive recall"):
+        RecursiveLeastSquares(recall_threshold=1.0, form="sqrt")
+    Y, tau, _ = _problem(N=20, n=2, p=4, noise=0.1, seed=52)
+    assert type(RecursiveLeastSquares(0.98).fit(Y, tau)._state).__name__ == "RLSKernelState"
+    with pytest.raises(ModelError, match="runs in square-root form"):
+        RecursiveLeastSquares().fit(Y, tau).kernel_state(2, 4)
+    assert RecursiveLeastSquares().kernel_state(2, 4).P_s.shape == (4, 4)  # a compiled caller fixes the Kalman form

@@ -44,7 +44,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.linalg
 
 from mfid.regressors._states import check_states, check_weights
 from mfid.errors import DatasetError, ModelError, RobotError
@@ -458,6 +457,8 @@ def base_parameters(
     # drive-gain columns (built from currents): random currents make them generic, as real currents are
     extra = {"currents": rng.uniform(-1, 1, q.shape)} if getattr(regressor, "needs_currents", False) else {}
     W = np.asarray(regressor.regressor(q, qd, qdd, **extra)).reshape(-1, p)
+    import scipy.linalg  # lazy: scipy.linalg is slow to import (CLI start-up)
+
     _, R, piv = scipy.linalg.qr(W, pivoting=True, mode="economic")
     d = np.abs(np.diag(R))
     rank = int(np.sum(d > rtol * d[0])) if d.size and d[0] > 0 else 0
