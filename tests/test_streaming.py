@@ -4,6 +4,7 @@ and merge order do not matter; bad input fails the whole fit naming the file; ex
 from __future__ import annotations
 
 import importlib.util
+import sys
 import os
 from pathlib import Path
 
@@ -30,6 +31,8 @@ from mfid.streaming import (
 )
 
 BENCH = Path(__file__).resolve().parents[1] / "validation" / "streaming_benchmark.py"
+if str(BENCH.parent) not in sys.path:  # the script imports validation/_common.py
+    sys.path.insert(0, str(BENCH.parent))
 _spec = importlib.util.spec_from_file_location("_validation_streaming_benchmark", BENCH)
 bench = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(bench)
