@@ -26,7 +26,8 @@ from mfid.models.base import RANGE_PADDING
 from mfid.regressors import PhysicalRegressor
 from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.plausibility import plausibility_report
-from mfid.signals import QDD_CUTOFF_HZ, check_units, prepare_rows
+from mfid.io.units_check import require_units
+from mfid.signals import QDD_CUTOFF_HZ, prepare_rows
 
 __all__ = ["validate", "evaluate", "Validation", "Consistency", "GroundTruthErrors", "PhysicalChecks", "Verdict",
            "consistency", "ground_truth_errors", "physical_checks", "torque_rmse", "extrapolation_share", "verdict",
@@ -159,7 +160,8 @@ class Verdict:
     extrapolation_share : per joint, fraction of samples outside the training range (or None).
     M_positive_definite_fraction, M_min_eigenvalue : from :class:`Consistency` [1, kg m^2].
     solver, solver_status : the fit's solver and its status (from the model's info), or None.
-    unit_warnings : :func:`mfid.signals.check_units` findings on the scored data.
+    unit_warnings : :func:`mfid.io.units_check.check_units` findings on the scored data (empty from
+        :func:`evaluate`, which refuses data with findings).
     plausibility : :meth:`mfid.plausibility.PlausibilityReport.to_dict` (physical models), or None.
     reference : how the URDF relates to the log ("reference" for real logs), or None.
     """
@@ -359,14 +361,16 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
         q, qd, qdd, tau, predicted (N, n), the matrix-check states q_states (S, n)) for plots.
 
     The result's ``verdict`` (:class:`Verdict`) gathers joints worse than zero prediction, the
-    extrapolation share per joint, M's positive definiteness, the fit's solver status, unit warnings
-    (:func:`mfid.signals.check_units`) and, for physical models, the plausibility report against the URDF
+    extrapolation share per joint, M's positive definiteness, the fit's solver status, the unit check
+    (passed: wrong units raise first) and, for physical models, the plausibility report against the URDF
     (named a reference, not ground truth, for logs with ``source = real``).
 
-    Raises ModelError if the joint counts differ.
+    Raises ModelError if the joint counts differ, DatasetError when the units look wrong
+    (:func:`mfid.io.units_check.require_units`, with the robot's or the model's limits).
     """
     if model.n != ds.n:
         raise ModelError(f"the model has {model.n} joints but the dataset has {ds.n}")
+    require_units(ds, robot if robot is not None else getattr(model, "robot", None))
     q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ExtrapolationWarning)
@@ -399,15 +403,13 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
             out.urdf_torque_rmse = np.sqrt(np.mean((tau - ref) ** 2, axis=0)).tolist()
         out.extrapolation_share = extrapolation_share(model, q)
     t = None if ds.t is None else ds.t[rows]
-    limit = getattr(robot if robot is not None else getattr(model, "robot", None), "effort_limit", None)
-    units = check_units(q, qd, tau, t, limit)
     report, reference = None, None
     if isinstance(model, PhysicalModel):
         reference = {"real": "URDF (reference: CAD values, not ground truth for a real robot)",
                      "simulated": "URDF (reference; ground truth only if the log was simulated from it)"}.get(
             ds.meta.get("source"), "URDF (reference; the log does not say whether it is real or simulated)")
         report = plausibility_report(model, reference=reference).to_dict()
-    out.verdict = verdict(model, out, units, report, reference)
+    out.verdict = verdict(model, out, (), report, reference)
     if keep_series:
         out.series = {"t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau, "predicted": pred, "q_states": qs}
     return out

@@ -1,4 +1,5 @@
-"""Signal processing and import: filters, derivatives, decimation, unit checks, external tables."""
+"""Signal processing and import: filters, derivatives, decimation, external tables (unit checks:
+tests/test_units_check.py)."""
 
 import numpy as np
 import pandas as pd
@@ -6,7 +7,7 @@ import pytest
 
 import mfid
 from mfid.io import import_table
-from mfid.signals import accelerations, check_units, decimate, differentiate, lowpass
+from mfid.signals import accelerations, decimate, differentiate, lowpass
 
 DERIV_TOL = 1e-5  # relative, central differences of a smooth signal at 1 kHz
 FILTER_TOL = 1e-3  # relative, zero-phase low-pass of a signal far below the cutoff
@@ -53,17 +54,6 @@ def test_bad_filter_settings():
         lowpass(x, 1e-3, 600.0)
     with pytest.raises(mfid.DatasetError, match="need more than"):
         lowpass(x[:10], 1e-3, 10.0)
-
-
-def test_unit_checks():
-    t, q = _signal()
-    qd = differentiate(q, t)
-    assert check_units(q, qd, qd, t, [10, 10]) == []
-    issues = check_units(np.degrees(q) * 10, qd, qd, t)
-    assert any("degrees" in str(i) for i in issues)
-    assert any("180" in str(i) or "57.3" in str(i) for i in check_units(q, np.degrees(qd), qd, t))
-    assert any("ms vs s" in str(i) for i in check_units(q, qd, qd, t * 1000))
-    assert any("wrong scale" in str(i) for i in check_units(q, qd, qd * 1e4, t, [10, 10]))
 
 
 def test_import_table_with_mapping_and_scale(tmp_path):

@@ -1,4 +1,5 @@
-"""mfid.io.units_check: degrees and deg/s are found with and without time stamps."""
+"""mfid.io.units_check (the one unit check): degrees, deg/s, milliseconds and torque scales are found with
+and without time stamps; the pipelines and evaluate refuse them, inspect warns."""
 
 import numpy as np
 import pytest
@@ -66,7 +67,41 @@ def test_torque_scale_against_the_effort_limit():
     assert check_units(_log(tau_scale=1000.0)) == []  # no limit known without the robot
 
 
+def test_large_positions_in_degrees_with_t():
+    # was tests/test_signals.py::test_unit_checks (the array API): 10 rad amplitude in degrees is 573 "rad"
+    found = check_units(_log(amplitude=10.0, q_scale=DEG, qd_scale=DEG))
+    assert _columns(found) == ["q_1", "q_2"] and "degrees" in found[0].message
+
+
 def test_raise_lists_every_finding():
     with pytest.raises(DatasetError, match=r"log\.csv: units look wrong .*qd_1: .*deg/s.*; qd_2: "):
         raise_on_unit_findings(check_units(_log(qd_scale=DEG)), "log.csv")
     raise_on_unit_findings([], "log.csv")
+
+
+@pytest.mark.parametrize("method", ["rls", "batch", "ols", "physical"])
+@pytest.mark.parametrize("what", ["q", "qd"])
+def test_identify_refuses_degrees_and_deg_per_s(method, what):
+    import mfid
+    from mfid.identification import METHODS
+
+    ds = _log(amplitude=0.1, **{f"{what}_scale": DEG})  # small motion: only the q/qd consistency can see it
+    ds = Dataset.from_arrays(q=ds.q, qd=ds.qd, tau=load_robot("planar2").inverse_dynamics(ds.q, ds.qd, 0 * ds.q),
+                             t=ds.t)
+    options = {"robot": "planar2"} if METHODS[method].needs_robot else {}
+    with pytest.raises(DatasetError, match=r"units look wrong .*qd_1: .*" + ("q looks like degrees" if what == "q"
+                                                                              else "deg/s")):
+        mfid.identify(ds, method, **options)
+
+
+@pytest.mark.parametrize("what", ["q", "qd"])
+def test_validate_refuses_degrees_and_deg_per_s(what):
+    import mfid
+    from mfid.models import DynamicsInformedModel
+    from mfid.regressors import DynamicsInformedRegressor
+
+    reg = DynamicsInformedRegressor(2, "linear")
+    model = DynamicsInformedModel(reg, np.zeros(reg.p))
+    mfid.validate(model, _log())  # SI units: scored
+    with pytest.raises(DatasetError, match="units look wrong"):
+        mfid.validate(model, _log(**{f"{what}_scale": DEG}))

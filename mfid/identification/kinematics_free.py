@@ -24,7 +24,8 @@ from mfid.evaluation import torque_rmse
 from mfid.identification.results import BatchDiagnostics, FitInfo, Preprocessing, RLSDiagnostics
 from mfid.io import Dataset
 from mfid.models import DynamicsInformedModel, ValidityRegion
-from mfid.io.units_check import check_units, raise_on_unit_findings
+from mfid.io.excitation_check import require_excitation
+from mfid.io.units_check import require_units
 from mfid.models.budget import check_parameter_budget, parameter_count
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
@@ -144,10 +145,12 @@ def identify_kinematics_free(
     allow_large : lift the cap on the parameter count (:func:`mfid.models.budget.check_parameter_budget`:
         a p x p matrix beyond min(1 GiB, RAM / 4) is refused before anything is allocated).
 
-    Units are checked first (:func:`mfid.io.units_check.check_units`).
+    Settings, units (:func:`mfid.io.units_check.require_units`) and excitation (every joint must move:
+    :func:`mfid.io.excitation_check.require_excitation`) are checked first, before anything is built.
 
-    Raises DatasetError for unusable data or wrong units, ExcitationError for unexcited data, ModelError for a parameter
-    count beyond the memory cap, SolverError.
+    Raises MfidError for a bad setting (eps or alpha not a positive finite number, n_constraint_states < 1),
+    DatasetError for unusable data or wrong units, ExcitationError for unexcited data (naming the joints),
+    ModelError for a parameter count beyond the memory cap, SolverError.
     """
     if method not in KINEMATICS_FREE_METHODS:
         raise MfidError(f"unknown kinematics-free method {method!r}: expected one of "
@@ -156,7 +159,9 @@ def identify_kinematics_free(
         parameter_count(ds.n, basis, variant="free-c" if method == "batch-free-c" else "christoffel",
                         damping=damping, stiffness=stiffness, coulomb=coulomb, offset=offset),
         what=f"{method} with basis {basis} on {ds.n} joints", allow_large=allow_large)
-    raise_on_unit_findings(check_units(ds), str(ds.path or "dataset"))
+    _check_settings(eps, alpha, n_constraint_states)
+    require_units(ds)
+    require_excitation(ds, f"method {method}")
     q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     n = q.shape[1]
     reg = _regressor_for(method, n, basis, damping, stiffness, coulomb, offset)
@@ -181,6 +186,19 @@ def identify_kinematics_free(
     info.training_rmse = torque_rmse(model, q, qd, qdd, tau).tolist()
     model.info = info.to_dict()
     return model
+
+
+def _check_settings(eps, alpha, n_constraint_states) -> None:
+    """MfidError for a margin eps or an initial covariance alpha that is not a positive finite number, or
+    fewer than one constraint state (M >= eps I with eps <= 0 does not keep M invertible)."""
+    for name, flag, value in (("eps", "--eps", eps), ("alpha", "alpha", alpha)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not (
+                np.isfinite(value) and value > 0):
+            raise MfidError(f"{flag} = {value!r}: expected a positive finite number (eps is the margin of "
+                            "M(q) >= eps I in kg m^2, e.g. 1e-6; alpha the initial RLS covariance, e.g. 1e4)")
+    if isinstance(n_constraint_states, bool) or not isinstance(n_constraint_states, (int, np.integer)) or \
+            n_constraint_states < 1:
+        raise MfidError(f"n_constraint_states = {n_constraint_states!r}: expected an integer >= 1")
 
 
 #: cutting-plane rounds: states of the log where M is not >= eps I join the constraint set

@@ -39,6 +39,7 @@ from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.robots import Robot, load_robot
 from mfid.robots.geometry import link_regions
+from mfid.io.excitation_check import require_excitation
 from mfid.io.units_check import check_units, raise_on_unit_findings
 from mfid.signals import QDD_CUTOFF_HZ, prepare
 
@@ -232,6 +233,7 @@ def identify_physical(
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
     if not (isinstance(prior_weight, str) and prior_weight == "auto"):
         prior_weight = check_prior_weight(prior_weight)
+    require_excitation(ds, f"method {method}")
     q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
         raise_on_unit_findings(check_units(ds, rob), str(ds.path or "dataset"))

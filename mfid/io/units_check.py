@@ -2,7 +2,8 @@
 
 :func:`check_units` looks at a :class:`~mfid.io.dataset.Dataset` (optionally with the robot it
 comes from) and returns :class:`UnitFinding` s; ``mfid inspect`` prints them as warnings,
-``identify`` and ``validate`` refuse the data with :func:`raise_on_unit_findings`.
+``identify`` and ``validate`` (every identification pipeline, :func:`mfid.evaluation.evaluate` and
+the streamed fits) refuse the data with :func:`require_units`.  This is the toolkit's one unit check.
 
 Tests, per joint j (SI units expected: rad, rad/s, s, N m):
 
@@ -29,7 +30,7 @@ import numpy as np
 
 from mfid.errors import DatasetError
 
-__all__ = ["UnitFinding", "check_units", "raise_on_unit_findings", "MAX_ANGLE", "MAX_SPEED"]
+__all__ = ["UnitFinding", "check_units", "raise_on_unit_findings", "require_units", "MAX_ANGLE", "MAX_SPEED"]
 
 #: |q| [rad] beyond which a joint position is taken for degrees (4 full turns)
 MAX_ANGLE = 4 * 2 * math.pi
@@ -156,3 +157,12 @@ def raise_on_unit_findings(findings: list[UnitFinding], source: str = "dataset")
     if findings:
         raise DatasetError(f"{source}: units look wrong (expected rad, rad/s, s, N m): "
                            + "; ".join(str(f) for f in findings))
+
+
+def require_units(ds, robot=None, source: str | None = None) -> None:
+    """Raise DatasetError listing every :func:`check_units` finding of ``ds`` (nothing when none).
+
+    ``ds`` a Dataset, ``robot`` an optional Robot (its limits), ``source`` the name in the message
+    (default: the dataset's path, else "dataset").
+    """
+    raise_on_unit_findings(check_units(ds, robot), source or str(ds.path or "dataset"))

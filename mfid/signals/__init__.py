@@ -1,4 +1,4 @@
-"""Signal processing for logs: zero-phase filtering, differentiation, decimation, unit checks, and the
+"""Signal processing for logs: zero-phase filtering, differentiation, decimation, and the
 preprocessing of a dataset into identification arrays (:mod:`mfid.signals.preprocess`)."""
 
 from mfid.signals.filters import accelerations, decimate, differentiate, lowpass
@@ -10,8 +10,6 @@ from mfid.signals.preprocess import (
     prepare_rows,
     sample_time,
 )
-from mfid.signals.units import UnitIssue, check_units, raise_on_unit_issues
 
-__all__ = ["lowpass", "differentiate", "accelerations", "decimate", "UnitIssue", "check_units",
-           "raise_on_unit_issues", "QDD_CUTOFF_HZ", "prepare", "prepare_rows", "decimation_factor",
-           "align_zero_order_hold", "sample_time"]
+__all__ = ["lowpass", "differentiate", "accelerations", "decimate", "QDD_CUTOFF_HZ", "prepare", "prepare_rows",
+           "decimation_factor", "align_zero_order_hold", "sample_time"]

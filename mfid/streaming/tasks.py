@@ -16,10 +16,11 @@ import numpy as np
 from mfid._blas import single_threaded_blas
 from mfid.errors import MfidError
 from mfid.identification.physical import physical_regressor_for
+from mfid.io import Dataset
+from mfid.io.units_check import require_units
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
 from mfid.robots import load_robot
-from mfid.signals import check_units, raise_on_unit_issues
 from mfid.streaming.sources import chunk_slices, check_agreement, prepare_run
 from mfid.streaming.statistics import StateMoments, chunk_statistics, merge_all
 
@@ -117,7 +118,7 @@ def _prepared(task: FileTask):
     check_agreement(task.reference[0], task.reference[1], task.path, run.meta, run.n)
     if task.units:
         reg = regressor_of(task.spec)
-        raise_on_unit_issues(check_units(run.q, run.qd, run.tau, None, reg.robot.effort_limit), str(task.path))
+        require_units(Dataset.from_arrays(run.q, run.qd, run.tau), reg.robot, str(task.path))
     return run
 
 
