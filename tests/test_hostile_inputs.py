@@ -1,6 +1,8 @@
-"""A representative part of the hostile-input corpus (validation/hostile_inputs.py) runs in the suite:
-every library case of the dataset, model-file, URDF and output-path classes is handled, plus one case
-through the CLI (exit 2, one stderr line)."""
+"""The hostile-input corpus of issue 11 (validation/_hostile_cases.py) runs in the suite: every case is
+made in a fresh folder and handled (library: an MfidError for bad input, the promise kept under a fault;
+CLI in-process through mfid.cli.main, a few in a fresh interpreter: exit 2 with one stderr line, a
+warning where due, only standard JSON with --json).  The faults that need several processes and a
+numba compile (cache, signals, two writers) run in their own test files, named by each case's ``suite``."""
 
 import importlib.util
 import sys
@@ -8,30 +10,35 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "validation" / "hostile_inputs.py"
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "validation" / "hostile_inputs.py"
 _spec = importlib.util.spec_from_file_location("_validation_hostile_inputs", SCRIPT)
 corpus = importlib.util.module_from_spec(_spec)
 sys.modules[_spec.name] = corpus  # dataclasses look their module up
 _spec.loader.exec_module(corpus)
 
-LIBRARY_CLASSES = ("dataset file", "model file", "URDF", "output path")
-CASES = [c for c in corpus.cases() if c.klass in LIBRARY_CLASSES and c.owner == corpus.MINE]
+ALL = corpus.cases()
+CASES = [c for c in ALL if c.suite is None]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{c.klass}: {c.name}" for c in CASES])
-def test_library_handles_the_case(tmp_path, case):
-    row = corpus.run_case(case, tmp_path, cli=False)
+def test_case_is_handled(tmp_path, case):
+    row = corpus.run_case(case, tmp_path)
     assert row["handled"] == "yes", row
 
 
-def test_cli_exits_2_with_one_line(tmp_path):
-    case = next(c for c in corpus.cases() if c.name == "metadata dt = \"1ms\" (text)")
-    row = corpus.run_case(case, tmp_path)
-    assert row["handled"] == "yes" and row["cli"].startswith("exit 2, 1 stderr line(s)"), row
+def test_every_class_is_tried_and_every_case_runs_in_the_suite():
+    assert {c.klass.split()[0] for c in ALL} == set(corpus.CLASSES)
+    assert {c.klass.split()[0] for c in CASES} >= set(corpus.CLASSES) - {"numba", "signals"}
+    for case in ALL:
+        assert case.suite is None or (ROOT / case.suite).is_file(), case.suite
+    assert len({(c.klass, c.name) for c in ALL}) == len(ALL)
 
 
-def test_table_lists_every_row():
-    rows = [{"class": "c", "case": "x", "command": "mfid inspect a|b", "expected": "error", "library": "ok",
-             "cli": "-", "handled": "no", "fix in": "cli.py"}]
+def test_table_has_a_class_summary_and_every_row():
+    rows = [{"class": "units", "case": "x", "command": "mfid inspect a|b", "expected": "error", "library": "ok",
+             "cli": "-", "handled": "no", "seconds": 0.5},
+            {"class": "units", "case": "y", "command": "-", "expected": "ok", "library": "ok", "cli": "-",
+             "handled": "yes", "seconds": 0.5}]
     text = corpus.table(rows)
-    assert "0 of 1 cases handled" in text and "a/b" in text
+    assert "1 of 2 cases handled" in text and "| units | 2 | 1 |" in text and "a/b" in text

@@ -1,7 +1,9 @@
 """The `mfid` command line: argument parsing and printing only.
 
 Exit status: 0 on success, 2 on bad input (one line on stderr naming the problem), 1 on an
-internal failure.  Subcommands that report numbers take `--json` and then print one JSON object.
+internal failure.  Subcommands that report numbers take `--json` and then print one standard JSON object
+(non-finite numbers as null) and nothing else on stdout: what native libraries print is captured and
+reported as ``mfid: warning:`` lines on stderr.
 Layout: ``options`` (parser, argument types, shared flags), ``output`` (JSON/text, warnings, model files),
 ``fit`` (identify, validate), ``commands`` (the other subcommands), ``import_log`` (import); this module holds
 the command table and the entry point.
@@ -52,6 +54,20 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _run(args) -> int:
+    """Run the subcommand with native output captured (:mod:`mfid._native`): a solver's or urdfdom's own
+    prints never reach stdout (``--json`` prints only the JSON) and come out as ``mfid: warning:`` lines."""
+    from mfid._native import native_lines, quiet_native_output
+
+    native: list[str] = []
+    try:
+        with quiet_native_output() as native:
+            return int(args.func(args) or 0)
+    finally:
+        for line in native_lines(native):
+            print(f"mfid: warning: native library output: {line}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     from mfid.io.files import install_signal_cleanup
 
@@ -60,7 +76,7 @@ def main(argv=None) -> int:
     command = next((a for a in argv if not a.startswith("-")), "")
     args = build_parser(command).parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        return _run(args)
     except MfidError as exc:
         msg = " ".join(str(exc).split())
         print(f"mfid: error: {msg}", file=sys.stderr)

@@ -3,6 +3,8 @@ each; the work is done by the library)."""
 
 from __future__ import annotations
 
+import sys
+
 from mfid.cli.options import json_flag, plot_arg, quiet_flag, add_split_arguments
 from mfid.cli.output import emit, print_json, progress_for
 from mfid.errors import DatasetError
@@ -25,12 +27,14 @@ def cmd_robots(args) -> int:
 
 def cmd_inspect(args) -> int:
     from mfid.io import read_dataset, summarize
-    from mfid.signals import check_units
+    from mfid.io.units_check import check_units
     from mfid.text import format_summary
 
     ds = read_dataset(args.dataset)
     summary = summarize(ds)
-    summary["unit_warnings"] = [str(w) for w in check_units(ds.q, ds.qd, ds.tau, ds.t)]
+    summary["unit_warnings"] = [str(w) for w in check_units(ds)]  # identify and validate refuse these
+    for finding in summary["unit_warnings"]:
+        print(f"mfid: warning: units: {finding} (identify and validate refuse this log)", file=sys.stderr)
     if args.plot:
         from mfid.plots import dataset_figures
 

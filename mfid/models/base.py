@@ -10,6 +10,7 @@ it: kinematics-free bases such as the paper's linear one are local models.
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,7 +111,8 @@ def write_json_atomic(obj: dict, path) -> Path:
 def check_model_target(path) -> Path:
     """``path`` if a model may be written there: a ``.json`` name that is new or an mfid model file.
 
-    Raises ModelError for another suffix, a folder, or an existing file that is not an mfid
+    Raises ModelError for another suffix, a folder, a missing or unwritable parent folder, or an existing
+    file that is not an mfid
     model (a dataset, a URDF, any file that is not JSON with a known model ``kind``): a model
     never overwrites its own training data or anything else.
     """
@@ -119,6 +121,12 @@ def check_model_target(path) -> Path:
         raise ModelError(f"cannot write a model to {path}: a model file name must end in {MODEL_SUFFIX}")
     if path.is_dir():
         raise ModelError(f"cannot write a model to {path}: it is a folder; expected a file name")
+    folder = path.parent
+    if not folder.is_dir():
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise ModelError(f"cannot write a model to {path}: {folder} {what}; create the folder or choose another")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ModelError(f"cannot write a model to {path}: folder {folder} is not writable")
     if path.exists() or path.is_symlink():
         try:
             with open(path, "rb") as f:

@@ -59,6 +59,9 @@ class PhysicalModel(Model):
         self.base = base
         self.consistent = bool(consistent)
         self.coulomb_width = float(coulomb_width if coulomb_width is not None else robot.coulomb_width)
+        if not (np.isfinite(self.coulomb_width) and self.coulomb_width > 0):
+            raise ModelError(f"coulomb_width = {self.coulomb_width!r}: expected a positive finite number of rad/s "
+                             "(the smoothing width w of fc tanh(qd / w))")
         self.n_links = robot.model.njoints - 1
         self._model = pin.Model(robot.model)
         for j in range(1, self._model.njoints):

@@ -14,8 +14,9 @@ XML is read here first, with :mod:`xml.etree.ElementTree` after refusing any ``<
 - at least one link with a positive mass besides the root (an all-massless arm has no dynamics).
 
 Each violation raises :class:`~mfid.errors.RobotError` naming the file, the link or joint and the
-attribute.  :func:`quiet_native_output` captures what native code writes on file descriptors 1
-and 2 (urdfdom's own messages) so that none reaches the user's stdout or stderr.
+attribute.  ``quiet_native_output`` (:mod:`mfid._native`, re-exported here for the URDF reader)
+captures what native code writes on file descriptors 1 and 2 (urdfdom's own messages) so that none
+reaches the user's stdout or stderr.
 """
 
 from __future__ import annotations
@@ -23,15 +24,12 @@ from __future__ import annotations
 import math
 import os
 import re
-import sys
-import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
+from mfid._native import quiet_native_output
 from mfid.errors import RobotError
 
 __all__ = ["check_urdf", "check_urdf_text", "quiet_native_output", "PSD_TOLERANCE", "MAX_URDF_BYTES"]
@@ -156,37 +154,3 @@ def check_urdf(path: str | os.PathLike) -> None:
     except OSError as exc:
         raise RobotError(f"{path}: cannot read the URDF ({exc.strerror or exc})") from None
     check_urdf_text(data, str(path))
-
-
-@contextmanager
-def quiet_native_output() -> Iterator[list[str]]:
-    """Redirect file descriptors 1 and 2 to a temporary file for the block; yield a list that
-    receives the captured text (stripped lines) afterwards.  Python-level ``sys.stdout`` and
-    ``sys.stderr`` are flushed first so nothing of theirs is lost or reordered."""
-    captured: list[str] = []
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (AttributeError, ValueError, OSError):
-            pass
-    saved = []
-    try:
-        sink = tempfile.TemporaryFile()
-        for fd in (1, 2):
-            saved.append((fd, os.dup(fd)))
-            os.dup2(sink.fileno(), fd)
-    except OSError:  # no usable descriptors (embedded interpreter): run the block unchanged
-        for fd, copy in saved:
-            os.dup2(copy, fd)
-            os.close(copy)
-        yield captured
-        return
-    try:
-        yield captured
-    finally:
-        for fd, copy in saved:
-            os.dup2(copy, fd)
-            os.close(copy)
-        sink.seek(0)
-        captured.extend(line.strip() for line in sink.read().decode("utf-8", "replace").splitlines() if line.strip())
-        sink.close()

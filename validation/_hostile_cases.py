@@ -1,0 +1,571 @@
+"""The hostile-input corpus of issue 11: every case makes its files in a fresh folder and returns the
+library call and the ``mfid`` command line to try (run by validation/hostile_inputs.py and, in the
+suite, by tests/test_hostile_inputs.py).
+
+Classes: numba cache, dataset file, parquet, units, unexcited data, settings, model file, output path,
+URDF, third-party output, resource caps, concurrency, signals.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+from mfid import _jit  # noqa: E402
+from mfid._native import quiet_native_output  # noqa: E402
+from mfid.io import Dataset, read_dataset, sidecar_path  # noqa: E402
+from mfid.io.excitation_check import require_excitation  # noqa: E402
+from mfid.io.files import is_temporary  # noqa: E402
+from mfid.io.units_check import require_units  # noqa: E402
+from mfid.models import DynamicsInformedModel, PhysicalModel, load_model  # noqa: E402
+from mfid.models.budget import check_parameter_budget, parameter_count  # noqa: E402
+from mfid.regressors import DynamicsInformedRegressor  # noqa: E402
+from mfid.robots import load_robot, planar2_urdf  # noqa: E402
+
+DT = 1e-3  # s, sample time of the generated logs
+DEG = 180 / np.pi
+SUBPROCESS_TIMEOUT = 120  # s
+
+
+@dataclass
+class Case:
+    """One hostile input.  ``make(folder)`` writes the files and returns ``(library call or None, CLI
+    arguments or None)``; ``expected``: "error" (an MfidError; exit 2, one stderr line), "ok" (exit 0),
+    "warning" (exit 0 with an ``mfid: warning`` line), "json" (exit 0, stdout one standard JSON object and
+    nothing else) or a promise about a fault, checked on the files by ``check`` (None: kept)."""
+
+    klass: str
+    name: str
+    expected: str
+    make: Callable[[Path], tuple]
+    check: Callable[[Path], str | None] | None = None
+    subprocess: bool = False  # run the CLI in a fresh interpreter (else in-process through mfid.cli.main)
+    suite: str | None = None  # the test file that runs this fault in the suite (else tests/test_hostile_inputs.py)
+
+
+# ----------------------------------------------------------------------------- inputs
+def _log(N=600, n=2, q_scale=1.0, qd_scale=1.0, with_t=True, meta=None, lock=()) -> Dataset:
+    """A planar2 log of sinusoidal motion, torques from the true inverse dynamics; joints in ``lock`` held."""
+    robot = load_robot("planar2")
+    t = np.arange(N) * DT
+    w = np.array([2.0, 3.0])[:n]
+    q, qd, qdd = np.sin(np.outer(t, w)), w * np.cos(np.outer(t, w)), -(w**2) * np.sin(np.outer(t, w))
+    for j in lock:
+        q[:, j], qd[:, j], qdd[:, j] = 0.3, 0.0, 0.0
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    return Dataset.from_arrays(q=q * q_scale, qd=qd * qd_scale, qdd=qdd, tau=tau, t=t if with_t else None,
+                               meta={"robot": "planar2", **(meta or {})})
+
+
+def _csv(folder: Path, name="log.csv", **kw) -> Path:
+    return _log(**kw).write(folder / name)
+
+
+def _with_meta(folder: Path, meta: dict) -> Path:
+    path = _csv(folder)
+    sidecar_path(path).write_text(json.dumps({"robot": "planar2", **meta}))
+    return path
+
+
+def _text(folder: Path, name: str, text: str | bytes) -> Path:
+    path = folder / name
+    path.write_bytes(text.encode() if isinstance(text, str) else text)
+    return path
+
+
+def _zero_model() -> DynamicsInformedModel:
+    reg = DynamicsInformedRegressor(2, "linear")
+    return DynamicsInformedModel(reg, np.zeros(reg.p))
+
+
+def _model_file(folder: Path, edit=None, name="model.json") -> Path:
+    d = json.loads(json.dumps(_zero_model().to_dict()))
+    if edit is not None:
+        edit(d)
+    return _text(folder, name, json.dumps(d))
+
+
+def _physical_model_file(folder: Path, urdf: Path | None = None, zero=False, name="physical.json") -> Path:
+    robot = load_robot(str(urdf) if urdf else "planar2")
+    names = [f"pi{k}" for k in range(10 * robot.n)] + [f"{b}[{j + 1}]" for b in ("fv", "fc", "offset", "armature")
+                                                        for j in range(robot.n)]
+    params = np.concatenate([robot.inertial_parameters() * (0.0 if zero else 1.0), np.zeros(4 * robot.n)])
+    return PhysicalModel(robot, params, names, consistent=True).save(folder / name)
+
+
+def _urdf(folder: Path, edit, name="robot.urdf") -> Path:
+    return _text(folder, name, edit(planar2_urdf()))
+
+
+def _identify(path, method="rls", *extra, out="m.json"):
+    folder = Path(path).parent
+    robot = ["--robot", "planar2"] if method in ("ols", "wls", "physical") else []
+    return ["identify", str(path), "--method", method, *robot, *extra, "--out", str(folder / out)]
+
+
+# ----------------------------------------------------------------------------- case factories
+def _cli(klass, name, make_args, expected="error", check=None, subprocess=False) -> Case:
+    """A CLI-only case: ``make_args(folder)`` writes the files and returns the arguments."""
+    return Case(klass, name, expected, lambda f: (None, make_args(f)), check, subprocess)
+
+
+def _dataset(name, make_file, expected="error", klass="dataset file") -> Case:
+    def make(folder):
+        path = make_file(folder)
+        return (lambda: read_dataset(path)), ["inspect", str(path)]
+
+    return Case(klass, name, expected, make)
+
+
+def _units(name, command, **kw) -> Case:
+    def make(folder):
+        path = _csv(folder, **kw)
+        args = (_identify(path, "rls") if command == "identify" else
+                ["validate", str(_model_file(folder)), str(path)] if command == "validate" else ["inspect", str(path)])
+        return (lambda: require_units(read_dataset(path))), args
+
+    return Case("units", name, "warning" if command == "inspect" else "error", make)
+
+
+def _unexcited(name, method, lock):
+    def make(folder):
+        path = _csv(folder, "still.csv", lock=lock)
+        return (lambda: require_excitation(read_dataset(path), f"method {method}")), _identify(path, method)
+
+    return Case("unexcited data", name, "error", make)
+
+
+def _model(name, edit) -> Case:
+    def make(folder):
+        model = _model_file(folder, edit)
+        return (lambda: load_model(model)), ["validate", str(model), str(_csv(folder))]
+
+    return Case("model file", name, "error", make)
+
+
+def _urdf_case(name, edit, klass="URDF") -> Case:
+    def make(folder):
+        urdf = _urdf(folder, edit)
+        return (lambda: load_robot(str(urdf))), ["collect", "--robot", str(urdf), "--duration", "0.05",
+                                                  "--out", str(folder / "sim.csv")]
+
+    return Case(klass, name, "error", make)
+
+
+# ----------------------------------------------------------------------------- numba cache
+_KERNEL_SCRIPT = """
+import numpy as np
+from mfid import _jit
+from mfid.robots.kernel import _cross_motion
+out = np.zeros(6); _cross_motion(np.ones(6), np.arange(6.0), out)
+print(_jit.cache_dir())
+"""
+
+
+class _Planted:
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
+
+
+def _jit_env(folder: Path) -> dict:
+    unsafe = folder / "unsafe"
+    unsafe.mkdir(exist_ok=True)
+    os.chmod(unsafe, 0o777)
+    (folder / "tmp").mkdir(exist_ok=True)
+    return dict(os.environ, NUMBA_CACHE_DIR=str(unsafe), TMPDIR=str(folder / "tmp"), PYTHONPATH=str(ROOT))
+
+
+def _kernel_run(env) -> Callable[[], str]:
+    def run():
+        res = subprocess.run([sys.executable, "-c", _KERNEL_SCRIPT], env=env, capture_output=True, text=True,
+                             timeout=SUBPROCESS_TIMEOUT)
+        if res.returncode != 0:
+            raise RuntimeError(res.stderr.strip().splitlines()[-1])
+        return res.stdout.strip()
+
+    return run
+
+
+def _cache_files(folder: Path):
+    return (folder / "tmp" / f"mfid-numba-{os.getuid()}" / _jit._digest()).rglob("*")
+
+
+def _planted_cache(folder: Path):
+    env = _jit_env(folder)
+    _kernel_run(env)()  # a legitimate run writes the cache: learn its file names, then plant them
+    fallback = folder / "tmp" / f"mfid-numba-{os.getuid()}" / _jit._digest()
+    for p in _cache_files(folder):
+        if p.is_file():
+            p.write_bytes(pickle.dumps(_Planted(folder / "PWNED")))
+    for p in [fallback.parent, fallback, *(q for q in fallback.rglob("*") if q.is_dir())]:
+        os.chmod(p, 0o777)
+    return _kernel_run(env), None
+
+
+def _damaged_cache(folder: Path):
+    env = _jit_env(folder)
+    _kernel_run(env)()
+    for i, p in enumerate(sorted(q for q in _cache_files(folder) if q.suffix.startswith(".nb"))):
+        data = p.read_bytes()
+        p.write_bytes([data[: len(data) // 2], b"\x80\x05garbage"][i % 2])
+    return _kernel_run(env), None
+
+
+# ----------------------------------------------------------------------------- files, output paths
+def _flip_parquet(folder: Path) -> Path:
+    ds = _log()
+    path = ds.write(folder / "log.parquet")
+    data = bytearray(path.read_bytes())
+    at = bytes(data).find(np.float64(ds.tau[100, 1]).tobytes())
+    data[at + 3] ^= 0xFF
+    path.write_bytes(bytes(data))
+    return path
+
+
+def _truncated_gz(folder: Path) -> Path:
+    path = _csv(folder, "log.csv.gz")
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    return path
+
+
+def _labels(folder: Path, labels=("a", "a", "a", "b", "b", "b"), suffix=".csv") -> Path:
+    ds = _log(N=6).with_columns(trajectory=np.array(labels, dtype=object))
+    return ds.with_columns(t=np.array([0, 1, 2, 0, 1, 2]) * DT).write(folder / f"runs{suffix}")
+
+
+def _overwrite_input(folder: Path):
+    data = _csv(folder)
+    (folder / "original").write_bytes(data.read_bytes())
+    return (lambda: _zero_model().save(data)), _identify(data, out="log.csv")
+
+
+def _input_intact(folder: Path) -> str | None:
+    return None if (folder / "log.csv").read_bytes() == (folder / "original").read_bytes() else "input overwritten"
+
+
+def _over_notes(folder: Path):
+    data = _csv(folder)
+    _text(folder, "notes.json", '{"my": "notes"}')
+    return (lambda: _zero_model().save(folder / "notes.json")), _identify(data, out="notes.json")
+
+
+def _notes_intact(folder: Path) -> str | None:
+    return None if (folder / "notes.json").read_text() == '{"my": "notes"}' else "notes.json overwritten"
+
+
+def _umask_save(folder: Path):
+    def run():
+        old = os.umask(0o022)
+        try:
+            mode = _zero_model().save(folder / "m.json").stat().st_mode & 0o777
+        finally:
+            os.umask(old)
+        if mode != 0o644:
+            raise RuntimeError(f"mode {mode:o} under umask 022")
+        return f"mode {mode:o}"
+
+    return run, None
+
+
+def _export(model: Path, out: Path, fmt="urdf") -> list[str]:
+    return ["export", str(model), "--format", fmt, "--out", str(out)]
+
+
+def _export_onto_folder(folder: Path) -> list[str]:
+    (folder / "out.urdf").mkdir()
+    return _export(_physical_model_file(folder), folder / "out.urdf")
+
+
+def _no_orphan_sidecar(folder: Path) -> str | None:
+    left = [p.name for p in folder.iterdir() if p.name.endswith(".friction.json") or is_temporary(p)]
+    return f"left behind: {left}" if left else None
+
+
+def _export_over_source(folder: Path) -> list[str]:
+    urdf = _urdf(folder, lambda t: t)
+    (folder / "original").write_bytes(urdf.read_bytes())
+    return _export(_physical_model_file(folder, urdf), urdf)
+
+
+def _source_intact(folder: Path) -> str | None:
+    same = (folder / "robot.urdf").read_bytes() == (folder / "original").read_bytes()
+    return None if same else "source URDF overwritten"
+
+
+def _out_under_a_file(folder: Path) -> list[str]:
+    data = _csv(folder)
+    _text(folder, "plain", "a file, not a folder")
+    return _identify(data, out="plain/m.json")
+
+
+# ----------------------------------------------------------------------------- resources
+def _joints30(folder: Path) -> list[str]:
+    N, n = 400, 30
+    t = np.arange(N) * DT
+    q = np.sin(np.outer(t, 1.0 + 0.1 * np.arange(n)))
+    path = Dataset.from_arrays(q=q, qd=np.gradient(q, t, axis=0), tau=q, t=t).write(folder / "wide.csv")
+    return _identify(path, "rls")
+
+
+# ----------------------------------------------------------------------------- third-party output
+def _native_banner(folder: Path):
+    def run():
+        with quiet_native_output() as said:
+            os.write(1, b"SCS v3 banner on fd 1\n")
+            os.write(2, b"urdfdom: warning on fd 2\n")
+        if said != ["SCS v3 banner on fd 1", "urdfdom: warning on fd 2"]:
+            raise RuntimeError(f"captured {said}")
+        return "captured both lines"
+
+    return run, None
+
+
+def _batch_json(folder: Path) -> list[str]:
+    return _identify(_csv(folder), "batch", "--json")
+
+
+# ----------------------------------------------------------------------------- concurrency
+_WRITER = """
+import sys
+import numpy as np
+from mfid.io import Dataset
+path, writer = sys.argv[1], int(sys.argv[2])
+for k in range(25):
+    z = np.full((300, 2), 1000.0 * writer + k)
+    Dataset.from_arrays(q=z, qd=z, tau=z, t=np.arange(300) * 1e-3, meta={"writer": writer, "write": k}).write(path)
+"""
+
+
+def _two_writers_and_a_reader(folder: Path):
+    path = folder / "shared.csv"
+
+    def run():
+        procs = [subprocess.Popen([sys.executable, "-c", _WRITER, str(path), str(w)],
+                                  env=dict(os.environ, PYTHONPATH=str(ROOT))) for w in (1, 2)]
+        reads, mixed = 0, 0
+        while any(p.poll() is None for p in procs):
+            if path.exists():
+                ds = read_dataset(path)
+                stamp = 1000.0 * ds.meta["writer"] + ds.meta["write"]
+                mixed += int(ds.N != 300 or not np.all(ds.q == stamp))
+                reads += 1
+        if any(p.returncode for p in procs):
+            raise RuntimeError("a writer failed")
+        if mixed:
+            raise RuntimeError(f"{mixed} of {reads} reads mixed two writes")
+        return f"{reads} reads, none mixed"
+
+    return run, None
+
+
+def _concurrent_exports(folder: Path):
+    from mfid.export import export_model
+    from mfid.export.urdf import load_urdf
+
+    model = load_model(_physical_model_file(folder))
+    target = folder / "shared.urdf"
+    errors = []
+
+    def writer():
+        try:
+            for _ in range(8):
+                export_model(model, target, "urdf")
+        except Exception as exc:  # noqa: BLE001 - any failure is the finding
+            errors.append(repr(exc))
+
+    def run():
+        threads = [threading.Thread(target=writer) for _ in range(2)]
+        for th in threads:
+            th.start()
+        reads = 0
+        while any(th.is_alive() for th in threads):
+            if target.exists():
+                load_urdf(target)  # a complete URDF and its sidecar at every moment
+                reads += 1
+        for th in threads:
+            th.join()
+        if errors:
+            raise RuntimeError(errors[0])
+        return f"{reads} complete reads"
+
+    return run, None
+
+
+# ----------------------------------------------------------------------------- signals
+_BIG_WRITER = """
+import signal, sys
+import numpy as np
+from mfid.io import Dataset
+from mfid.io.files import install_signal_cleanup
+install_signal_cleanup()
+signal.signal(signal.SIGINT, signal.default_int_handler)
+z = np.random.default_rng(1).standard_normal((300000, 3))
+ds = Dataset.from_arrays(q=z, qd=z, tau=z, t=np.arange(300000) * 1e-3, meta={"version": "new"})
+print("ready", flush=True)
+ds.write(sys.argv[1])
+"""
+
+
+def _signal_case(sig) -> Case:
+    def make(folder):
+        path = Dataset.from_arrays(q=np.ones((10, 1)), qd=np.ones((10, 1)), tau=np.ones((10, 1)),
+                                   meta={"version": "old"}).write(folder / "log.csv")
+
+        def run():
+            proc = subprocess.Popen([sys.executable, "-c", _BIG_WRITER, str(path)],
+                                    env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+            proc.stdout.readline()
+            deadline = time.monotonic() + 60
+            while not any(is_temporary(p) and p.name.startswith(".log.csv.") and p.stat().st_size > 0
+                          for p in folder.iterdir()) and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.002)
+            proc.send_signal(sig)
+            proc.communicate(timeout=60)
+            return f"exit {proc.returncode}"
+
+        return run, None
+
+    def check(folder):
+        if read_dataset(folder / "log.csv").meta.get("version") != "old":
+            return "old file replaced or lost"
+        left = [p.name for p in folder.iterdir() if is_temporary(p)]
+        return f"temporary left: {left}" if left and sig != signal.SIGKILL else None
+
+    name = {signal.SIGTERM: "SIGTERM", signal.SIGINT: "SIGINT", signal.SIGKILL: "SIGKILL"}[sig]
+    promise = "old pair intact" + ("" if sig == signal.SIGKILL else ", no .tmp left")
+    return Case("signals", f"{name} during a 300k-row Dataset.write", promise, make, check,
+                suite="tests/test_dataset_concurrency.py")
+
+
+def _library_error(call) -> Callable[[Path], tuple]:
+    return lambda folder: (lambda: call(folder), None)
+
+
+# ----------------------------------------------------------------------------- the corpus
+def cases() -> list[Case]:
+    """The corpus, in table order."""
+    limitless = '<limit lower="-3.141592653589793" upper="3.141592653589793" effort="18.0" velocity="10.0"/>'
+    return [
+        Case("numba cache", "planted code-running pickle at the fallback path (world-writable)", "not loaded",
+             _planted_cache, lambda f: "planted pickle ran" if (f / "PWNED").exists() else None,
+             suite="tests/test_jit_cache.py"),
+        Case("numba cache", "truncated / garbage index and data files", "recompiles", _damaged_cache,
+             suite="tests/test_jit_cache.py"),
+        _dataset("truncated .csv.gz", _truncated_gz),
+        _dataset("a 1e300 torque", lambda f: _text(f, "huge.csv", "t,q_1,qd_1,tau_1\n0,0,0,0\n0.001,0,0,1e300\n"
+                                                                    "0.002,0,0,0\n")),
+        _dataset("metadata dt = 0", lambda f: _with_meta(f, {"dt": 0})),
+        _dataset("metadata dt = -0.001", lambda f: _with_meta(f, {"dt": -0.001})),
+        _dataset("metadata dt = \"1ms\" (text)", lambda f: _with_meta(f, {"dt": "1ms"})),
+        _dataset("metadata dt contradicts t (2x)", lambda f: _with_meta(f, {"dt": 2 * DT})),
+        _dataset("unknown tau_hold", lambda f: _with_meta(f, {"tau_hold": "foh"})),
+        _dataset("one-row log", lambda f: _text(f, "one.csv", "t,q_1,qd_1,tau_1\n0,0,0,0\n")),
+        _dataset("empty run label", lambda f: _text(f, "lab.csv", "t,q_1,qd_1,tau_1,trajectory\n0,0,0,0,a\n"
+                                                                   "0.001,0,0,0,\n0.002,0,0,0,a\n")),
+        _dataset("text in a number column", lambda f: _text(f, "txt.csv", "t,q_1,qd_1,tau_1\n0,0,0,0\n"
+                                                                           "0.001,0,zero,0\n0.002,0,0,0\n")),
+        _dataset("string run labels (valid)", _labels, expected="ok"),
+        Case("dataset file", "run labels \"NA\" and \"None\" (valid, kept as text)", "ok",
+             lambda f: ((lambda p: (lambda: read_dataset(p)))(_labels(f, ("NA",) * 3 + ("None",) * 3)),
+                        ["inspect", str(f / "runs.csv")]),
+             lambda f: None if list(read_dataset(f / "runs.csv").frame["trajectory"]) == ["NA"] * 3 + ["None"] * 3
+             else "labels changed"),
+        _dataset("flipped byte in a Parquet data page", _flip_parquet, klass="parquet"),
+        Case("parquet", "Parquet write of a label column mixing ints and strings", "error",
+             _library_error(lambda f: _labels(f, (1, 1, 1, "b", "b", "b"), ".parquet"))),
+        _dataset("Parquet log round trip (valid)", lambda f: _log().write(f / "ok.parquet"), "ok", "parquet"),
+        _units("identify: qd in deg/s, log with t", "identify", qd_scale=DEG),
+        _units("identify: qd in deg/s, log without t", "identify", qd_scale=DEG, with_t=False),
+        _units("identify: q in degrees (small motion, seen through qd/dq/dt)", "identify", q_scale=DEG),
+        _units("validate: qd in deg/s", "validate", qd_scale=DEG),
+        _units("validate: q in degrees", "validate", q_scale=DEG),
+        _units("inspect: qd in deg/s is a warning", "inspect", qd_scale=DEG),
+        _unexcited("rls: constant q (every joint still)", "rls", (0, 1)),
+        _unexcited("batch: joint 2 locked", "batch", (1,)),
+        _unexcited("ols: joint 2 locked", "ols", (1,)),
+        _unexcited("wls: joint 1 locked", "wls", (0,)),
+        _unexcited("physical: constant q", "physical", (0, 1)),
+        _cli("settings", "negative --eps", lambda f: _identify(_csv(f), "batch", "--eps", "-1")),
+        _cli("settings", "zero --eps", lambda f: _identify(_csv(f), "batch", "--eps", "0")),
+        _cli("settings", "--eps nan", lambda f: _identify(_csv(f), "batch", "--eps", "nan")),
+        _model("n = 5000 in a 3 KB file", lambda d: d.update(n=5000)),
+        _model("30 joints (p = 15810, 2 GB covariance)", lambda d: (d.update(n=30, joint_names=None),
+                                                                    d["regressor"].update(n=30))),
+        _model("NaN parameter (null)", lambda d: d["parameters"]["G"].__setitem__(0, None)),
+        _model("unknown kind", lambda d: d.update(kind="magic")),
+        _model("schema_version as text", lambda d: d.update(schema_version="1")),
+        _model("parameter block of the wrong size", lambda d: d["parameters"]["M"].pop()),
+        _model("unknown basis", lambda d: d["regressor"].update(basis="fourier:3")),
+        _model("coulomb_width = 0", lambda d: d["regressor"].update(coulomb_width=0)),
+        _model("coulomb_width negative", lambda d: d["regressor"].update(coulomb_width=-0.02)),
+        Case("model file", "truncated JSON", "error",
+             lambda f: (lambda p: ((lambda: load_model(p)), ["validate", str(p), str(_csv(f))]))(
+                 _text(f, "cut.json", _model_file(f).read_text()[:200]))),
+        Case("model file", "physical model file with every mass zero: export refused", "error",
+             lambda f: (None, _export(_physical_model_file(f, zero=True), f / "zero.urdf"))),
+        Case("output path", "identify X.csv --out X.csv (model over its input)", "input intact, exit 2",
+             _overwrite_input, _input_intact),
+        Case("output path", "identify --out notes.json (a JSON that is not a model)", "notes intact, exit 2",
+             _over_notes, _notes_intact),
+        _cli("output path", "identify --out an existing folder",
+             lambda f: ((f / "models.json").mkdir(), _identify(_csv(f), out="models.json"))[1]),
+        _cli("output path", "identify --out below a file (not a folder)", _out_under_a_file),
+        _cli("output path", "identify --out in a missing folder", lambda f: _identify(_csv(f), out="no/m.json")),
+        Case("output path", "model file mode under umask 022", "ok", _umask_save),
+        _cli("output path", "export URDF onto a folder", _export_onto_folder, check=_no_orphan_sidecar),
+        _cli("output path", "export URDF over its own source URDF", _export_over_source, check=_source_intact),
+        _cli("output path", "export MJCF over its own source URDF",
+             lambda f: _export(_physical_model_file(f, _urdf(f, lambda t: t)), f / "robot.urdf", "mjcf")),
+        _urdf_case("mass=\"abc\"", lambda t: t.replace('<mass value="1.0"/>', '<mass value="abc"/>', 1)),
+        _urdf_case("negative mass", lambda t: t.replace('<mass value="1.0"/>', '<mass value="-1"/>', 1)),
+        _urdf_case("zero mass with inertia", lambda t: t.replace('<mass value="1.0"/>', '<mass value="0"/>', 1)),
+        _urdf_case("inertia not PSD", lambda t: t.replace('ixy="0"', 'ixy="5"', 1)),
+        _urdf_case("all links massless", lambda t: re.sub(r"<inertial>.*?</inertial>", "", t)),
+        _urdf_case("DOCTYPE with an entity", lambda t: t.replace('<robot name="planar2">',
+                                                                 '<!DOCTYPE r [<!ENTITY a "x">]><robot name="&a;">')),
+        _urdf_case("negative damping", lambda t: t.replace('damping="3.0"', 'damping="-3"', 1)),
+        _urdf_case("revolute joint without <limit>: urdfdom's lines folded into the one error",
+                   lambda t: t.replace(limitless, "", 1), klass="third-party output"),
+        Case("third-party output", "native writes on fds 1 and 2 are captured, Python output is not", "ok",
+             _native_banner),
+        _cli("third-party output", "identify --method batch --json (cvxpy, Clarabel): only standard JSON on stdout",
+             _batch_json, expected="json"),
+        _cli("third-party output", "validate --json: only standard JSON on stdout",
+             lambda f: ["validate", str(_model_file(f)), str(_csv(f)), "--json"], expected="json"),
+        _cli("third-party output", "a CLI error through a fresh interpreter: exit 2, one line",
+             lambda f: ["inspect", str(_with_meta(f, {"dt": "1ms"}))], subprocess=True),
+        Case("resource caps", "30 joints into RLS (p = 15810): refused before allocation", "error",
+             lambda f: ((lambda: check_parameter_budget(parameter_count(30, "linear"), what="rls on 30 joints")),
+                        _joints30(f))),
+        Case("concurrency", "two writer processes and a reader on one CSV path", "never mixed",
+             _two_writers_and_a_reader, suite="tests/test_dataset_concurrency.py"),
+        Case("concurrency", "two URDF exporters and a reader on one target", "always complete",
+             _concurrent_exports),
+        _signal_case(signal.SIGTERM),
+        _signal_case(signal.SIGINT),
+        _signal_case(signal.SIGKILL),
+    ]
+
+
+#: the first word of every class (``--only``)
+CLASSES = ("numba", "dataset", "parquet", "units", "unexcited", "settings", "model", "output", "URDF", "third-party",
+           "resource", "concurrency", "signals")
