@@ -105,3 +105,18 @@ def test_good_file_json(results):
     assert (summary["joints"], summary["samples"]) == (3, 25)
     assert summary["sampling"]["rate_hz"] == pytest.approx(1e3)
     assert summary["meta"]["robot"] == "planar3"
+
+
+def test_inspect_warns_on_units_and_keeps_them_in_the_summary(tmp_path, capsys):
+    """In-process: velocities in deg/s are a warning line on stderr (identify and validate refuse them)."""
+    from mfid.cli import main
+
+    t = np.arange(2000) * 1e-3
+    q = np.sin(np.outer(t, [2.0, 3.0]))
+    qd = np.degrees(np.cos(np.outer(t, [2.0, 3.0])) * [2.0, 3.0])
+    path = Dataset.from_arrays(q=q, qd=qd, tau=q, t=t).write(tmp_path / "deg.csv")
+    assert main(["inspect", str(path), "--json"]) == 0
+    out, err = capsys.readouterr()
+    warnings = [ln for ln in err.splitlines() if ln]
+    assert len(warnings) == 2 and all(re.match(r"mfid: warning: units: qd_\d: .*deg/s.*refuse", w) for w in warnings)
+    assert [w.split(":")[0] for w in json.loads(out)["unit_warnings"]] == ["qd_1", "qd_2"]

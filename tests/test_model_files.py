@@ -237,3 +237,10 @@ def test_full_disk_is_a_model_error_and_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(ModelError, match=r"cannot write .*m\.json: No space left on device"):
         _di_model(seed=3).save(path)
     assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["m.json"]
+
+
+@pytest.mark.parametrize("width", [0.0, -0.02, float("nan"), float("inf")])
+def test_physical_model_refuses_a_bad_coulomb_width(width):
+    good = _physical_model()
+    with pytest.raises(ModelError, match=r"coulomb_width = .*expected a positive finite number of rad/s"):
+        PhysicalModel(good.robot, good.parameters, good.parameter_names, coulomb_width=width)

@@ -72,7 +72,7 @@ def test_unexcited_data_names_the_directions():
     q, qd, qdd = robot.random_states(300, rng)
     q[:, 0], qd[:, 0], qdd[:, 0] = 0.0, 0.0, 0.0  # joint 1 never moves
     tau = robot.inverse_dynamics(q, qd, qdd)
-    with pytest.raises(mfid.ExcitationError, match="link"):
+    with pytest.raises(mfid.ExcitationError, match=r"unexcited: joint 1 \(q_1 constant at 0\)"):
         identify(Dataset.from_arrays(q=q, qd=qd, qdd=qdd, tau=tau), "ols", robot="ur5")
 
 

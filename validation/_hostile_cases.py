@@ -299,6 +299,17 @@ def _no_orphan_sidecar(folder: Path) -> str | None:
     return f"left behind: {left}" if left else None
 
 
+def _keep(folder: Path, path: Path) -> Path:
+    """``path``, with a copy of its bytes kept as ``<name>.original`` for :func:`_intact`."""
+    (folder / f"{path.name}.original").write_bytes(path.read_bytes())
+    return path
+
+
+def _intact(folder: Path, name: str) -> str | None:
+    same = (folder / name).read_bytes() == (folder / f"{name}.original").read_bytes()
+    return None if same else f"{name} overwritten"
+
+
 def _export_over_source(folder: Path) -> list[str]:
     urdf = _urdf(folder, lambda t: t)
     (folder / "original").write_bytes(urdf.read_bytes())
@@ -533,6 +544,11 @@ def cases() -> list[Case]:
         Case("output path", "model file mode under umask 022", "ok", _umask_save),
         _cli("output path", "export URDF onto a folder", _export_onto_folder, check=_no_orphan_sidecar),
         _cli("output path", "export URDF over its own source URDF", _export_over_source, check=_source_intact),
+        Case("output path", "export --format json over its own model file", "model intact, exit 2",
+             lambda f: (None, _export(_keep(f, _physical_model_file(f)), f / "physical.json", "json")),
+             lambda f: _intact(f, "physical.json")),
+        Case("output path", "export --format c over a dataset file", "log intact, exit 2",
+             lambda f: (None, _export(_physical_model_file(f), _keep(f, _csv(f)), "c")), lambda f: _intact(f, "log.csv")),
         _cli("output path", "export MJCF over its own source URDF",
              lambda f: _export(_physical_model_file(f, _urdf(f, lambda t: t)), f / "robot.urdf", "mjcf")),
         _urdf_case("mass=\"abc\"", lambda t: t.replace('<mass value="1.0"/>', '<mass value="abc"/>', 1)),

@@ -6,7 +6,9 @@ from pathlib import Path
 
 from mfid.errors import ModelError
 from mfid.io.files import staged_write
+from mfid.io.formats import SUFFIXES
 from mfid.models import Model
+from mfid.models.base import is_model_file
 
 __all__ = ["write_texts", "format_float"]
 
@@ -27,8 +29,8 @@ def write_texts(model: Model, *files: tuple[str | Path, str]) -> list[Path]:
     """Write ``(path, text)`` pairs with :func:`mfid.io.files.staged_write`, renamed in the order given.
 
     model : the model exported (its robot's source URDF is protected).  files : ``(path, text)`` pairs.
-    Every target is checked first (not a directory, folder exists, not the model's own source URDF), so a
-    refused export leaves nothing behind; on any failure while writing, no target is changed.
+    Every target is checked first (not a directory, folder exists, not the model's own source URDF, not an
+    existing mfid model file or dataset file), so a refused export leaves nothing behind; on any failure while writing, no target is changed.
     Returns the target paths.  Raises ModelError naming the path and what to do.
     """
     targets = [Path(p) for p, _ in files]
@@ -40,6 +42,10 @@ def write_texts(model: Model, *files: tuple[str | Path, str]) -> list[Path]:
             raise ModelError(f"cannot write {t}: folder {t.parent} does not exist")
         if t.resolve() in protected:
             raise ModelError(f"cannot write {t}: it is the URDF this model's robot was read from; "
+                             "choose another output file")
+        if t.exists() and (is_model_file(t) or t.name.lower().endswith(SUFFIXES)):
+            what = "an mfid model file" if is_model_file(t) else "a dataset file"
+            raise ModelError(f"refusing to overwrite {t}: it is {what} (an export never replaces a model or a log); "
                              "choose another output file")
     try:
         with staged_write(*targets) as tmps:

@@ -24,7 +24,7 @@ from mfid.io.files import json_text, staged_write
 from mfid.models.schema import SCHEMA_VERSION, check_model_dict, is_model_dict
 
 __all__ = ["SCHEMA_VERSION", "MODEL_SUFFIX", "ValidityRegion", "ExtrapolationWarning", "Model", "write_json_atomic",
-           "check_model_target"]
+           "check_model_target", "is_model_file"]
 
 #: suffix of model files
 MODEL_SUFFIX = ".json"
@@ -108,13 +108,23 @@ def write_json_atomic(obj: dict, path) -> Path:
     return path
 
 
+def is_model_file(path) -> bool:
+    """True when ``path`` is a readable JSON file holding an mfid model (a known ``kind`` and a schema
+    version); False for anything else, including a missing or unreadable file."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(1).lstrip()
+            return head == b"{" and is_model_dict(json.loads(head + f.read()))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+
+
 def check_model_target(path) -> Path:
     """``path`` if a model may be written there: a ``.json`` name that is new or an mfid model file.
 
     Raises ModelError for another suffix, a folder, a missing or unwritable parent folder, or an existing
-    file that is not an mfid
-    model (a dataset, a URDF, any file that is not JSON with a known model ``kind``): a model
-    never overwrites its own training data or anything else.
+    file that is not an mfid model (a dataset, a URDF, any file that is not JSON with a known model
+    ``kind``, :func:`is_model_file`): a model never overwrites its own training data or anything else.
     """
     path = Path(path)
     if path.suffix.lower() != MODEL_SUFFIX:
@@ -124,19 +134,13 @@ def check_model_target(path) -> Path:
     folder = path.parent
     if not folder.is_dir():
         what = "is not a folder" if folder.exists() else "does not exist"
-        raise ModelError(f"cannot write a model to {path}: {folder} {what}; create the folder or choose another")
+        raise ModelError(f"cannot write a model to {path}: folder {folder} {what}; create the folder or choose "
+                         "another")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ModelError(f"cannot write a model to {path}: folder {folder} is not writable")
-    if path.exists() or path.is_symlink():
-        try:
-            with open(path, "rb") as f:
-                head = f.read(1).lstrip()
-                existing = json.loads(head + f.read()) if head == b"{" else None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            existing = None
-        if not is_model_dict(existing):
-            raise ModelError(f"refusing to overwrite {path}: it is not an mfid model file (not JSON with a "
-                             f"model kind); choose another name or remove that file yourself")
+    if (path.exists() or path.is_symlink()) and not is_model_file(path):
+        raise ModelError(f"refusing to overwrite {path}: it is not an mfid model file (not JSON with a "
+                         "model kind); choose another name or remove that file yourself")
     return path
 
 
