@@ -1,6 +1,7 @@
 """The hostile-input corpus of issue 11: every case makes its files in a fresh folder and returns the
 library call and the ``mfid`` command line to try (run by validation/hostile_inputs.py and, in the
-suite, by tests/test_hostile_inputs.py).
+suite, by tests/test_hostile_inputs.py).  The faults needing other processes or threads are in
+validation/_hostile_faults.py.
 
 Classes: numba cache, dataset file, parquet, units, unexcited data, settings, model file, output path,
 URDF, third-party output, resource caps, concurrency, signals.
@@ -10,13 +11,7 @@ from __future__ import annotations
 
 import json
 import os
-import pickle
 import re
-import signal
-import subprocess
-import sys
-import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -25,7 +20,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from mfid import _jit  # noqa: E402
 from mfid._native import quiet_native_output  # noqa: E402
 from mfid.io import Dataset, read_dataset, sidecar_path  # noqa: E402
 from mfid.io.excitation_check import require_excitation  # noqa: E402
@@ -87,19 +81,19 @@ def _text(folder: Path, name: str, text: str | bytes) -> Path:
     return path
 
 
-def _zero_model() -> DynamicsInformedModel:
+def zero_model() -> DynamicsInformedModel:
     reg = DynamicsInformedRegressor(2, "linear")
     return DynamicsInformedModel(reg, np.zeros(reg.p))
 
 
 def _model_file(folder: Path, edit=None, name="model.json") -> Path:
-    d = json.loads(json.dumps(_zero_model().to_dict()))
+    d = json.loads(json.dumps(zero_model().to_dict()))
     if edit is not None:
         edit(d)
     return _text(folder, name, json.dumps(d))
 
 
-def _physical_model_file(folder: Path, urdf: Path | None = None, zero=False, name="physical.json") -> Path:
+def physical_model_file(folder: Path, urdf: Path | None = None, zero=False, name="physical.json") -> Path:
     robot = load_robot(str(urdf) if urdf else "planar2")
     names = [f"pi{k}" for k in range(10 * robot.n)] + [f"{b}[{j + 1}]" for b in ("fv", "fc", "offset", "armature")
                                                         for j in range(robot.n)]
@@ -166,68 +160,6 @@ def _urdf_case(name, edit, klass="URDF") -> Case:
     return Case(klass, name, "error", make)
 
 
-# ----------------------------------------------------------------------------- numba cache
-_KERNEL_SCRIPT = """
-import numpy as np
-from mfid import _jit
-from mfid.robots.kernel import _cross_motion
-out = np.zeros(6); _cross_motion(np.ones(6), np.arange(6.0), out)
-print(_jit.cache_dir())
-"""
-
-
-class _Planted:
-    def __init__(self, marker):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (os.system, (f"touch {self.marker}",))
-
-
-def _jit_env(folder: Path) -> dict:
-    unsafe = folder / "unsafe"
-    unsafe.mkdir(exist_ok=True)
-    os.chmod(unsafe, 0o777)
-    (folder / "tmp").mkdir(exist_ok=True)
-    return dict(os.environ, NUMBA_CACHE_DIR=str(unsafe), TMPDIR=str(folder / "tmp"), PYTHONPATH=str(ROOT))
-
-
-def _kernel_run(env) -> Callable[[], str]:
-    def run():
-        res = subprocess.run([sys.executable, "-c", _KERNEL_SCRIPT], env=env, capture_output=True, text=True,
-                             timeout=SUBPROCESS_TIMEOUT)
-        if res.returncode != 0:
-            raise RuntimeError(res.stderr.strip().splitlines()[-1])
-        return res.stdout.strip()
-
-    return run
-
-
-def _cache_files(folder: Path):
-    return (folder / "tmp" / f"mfid-numba-{os.getuid()}" / _jit._digest()).rglob("*")
-
-
-def _planted_cache(folder: Path):
-    env = _jit_env(folder)
-    _kernel_run(env)()  # a legitimate run writes the cache: learn its file names, then plant them
-    fallback = folder / "tmp" / f"mfid-numba-{os.getuid()}" / _jit._digest()
-    for p in _cache_files(folder):
-        if p.is_file():
-            p.write_bytes(pickle.dumps(_Planted(folder / "PWNED")))
-    for p in [fallback.parent, fallback, *(q for q in fallback.rglob("*") if q.is_dir())]:
-        os.chmod(p, 0o777)
-    return _kernel_run(env), None
-
-
-def _damaged_cache(folder: Path):
-    env = _jit_env(folder)
-    _kernel_run(env)()
-    for i, p in enumerate(sorted(q for q in _cache_files(folder) if q.suffix.startswith(".nb"))):
-        data = p.read_bytes()
-        p.write_bytes([data[: len(data) // 2], b"\x80\x05garbage"][i % 2])
-    return _kernel_run(env), None
-
-
 # ----------------------------------------------------------------------------- files, output paths
 def _flip_parquet(folder: Path) -> Path:
     ds = _log()
@@ -252,30 +184,20 @@ def _labels(folder: Path, labels=("a", "a", "a", "b", "b", "b"), suffix=".csv") 
 
 
 def _overwrite_input(folder: Path):
-    data = _csv(folder)
-    (folder / "original").write_bytes(data.read_bytes())
-    return (lambda: _zero_model().save(data)), _identify(data, out="log.csv")
-
-
-def _input_intact(folder: Path) -> str | None:
-    return None if (folder / "log.csv").read_bytes() == (folder / "original").read_bytes() else "input overwritten"
+    data = _keep(folder, _csv(folder))
+    return (lambda: zero_model().save(data)), _identify(data, out="log.csv")
 
 
 def _over_notes(folder: Path):
-    data = _csv(folder)
-    _text(folder, "notes.json", '{"my": "notes"}')
-    return (lambda: _zero_model().save(folder / "notes.json")), _identify(data, out="notes.json")
-
-
-def _notes_intact(folder: Path) -> str | None:
-    return None if (folder / "notes.json").read_text() == '{"my": "notes"}' else "notes.json overwritten"
+    notes = _keep(folder, _text(folder, "notes.json", '{"my": "notes"}'))
+    return (lambda: zero_model().save(notes)), _identify(_csv(folder), out="notes.json")
 
 
 def _umask_save(folder: Path):
     def run():
         old = os.umask(0o022)
         try:
-            mode = _zero_model().save(folder / "m.json").stat().st_mode & 0o777
+            mode = zero_model().save(folder / "m.json").stat().st_mode & 0o777
         finally:
             os.umask(old)
         if mode != 0o644:
@@ -291,7 +213,7 @@ def _export(model: Path, out: Path, fmt="urdf") -> list[str]:
 
 def _export_onto_folder(folder: Path) -> list[str]:
     (folder / "out.urdf").mkdir()
-    return _export(_physical_model_file(folder), folder / "out.urdf")
+    return _export(physical_model_file(folder), folder / "out.urdf")
 
 
 def _no_orphan_sidecar(folder: Path) -> str | None:
@@ -311,14 +233,8 @@ def _intact(folder: Path, name: str) -> str | None:
 
 
 def _export_over_source(folder: Path) -> list[str]:
-    urdf = _urdf(folder, lambda t: t)
-    (folder / "original").write_bytes(urdf.read_bytes())
-    return _export(_physical_model_file(folder, urdf), urdf)
-
-
-def _source_intact(folder: Path) -> str | None:
-    same = (folder / "robot.urdf").read_bytes() == (folder / "original").read_bytes()
-    return None if same else "source URDF overwritten"
+    urdf = _keep(folder, _urdf(folder, lambda t: t))
+    return _export(physical_model_file(folder, urdf), urdf)
 
 
 def _out_under_a_file(folder: Path) -> list[str]:
@@ -328,12 +244,13 @@ def _out_under_a_file(folder: Path) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- resources
-def _joints30(folder: Path) -> list[str]:
-    N, n = 400, 30
+def _wide(folder: Path, n: int, *extra: str, method="rls") -> list[str]:
+    """An ``n``-joint log of 400 samples (every joint moving) and the identify command on it."""
+    N = 400
     t = np.arange(N) * DT
     q = np.sin(np.outer(t, 1.0 + 0.1 * np.arange(n)))
     path = Dataset.from_arrays(q=q, qd=np.gradient(q, t, axis=0), tau=q, t=t).write(folder / "wide.csv")
-    return _identify(path, "rls")
+    return _identify(path, method, *extra)
 
 
 # ----------------------------------------------------------------------------- third-party output
@@ -353,134 +270,15 @@ def _batch_json(folder: Path) -> list[str]:
     return _identify(_csv(folder), "batch", "--json")
 
 
-# ----------------------------------------------------------------------------- concurrency
-_WRITER = """
-import sys
-import numpy as np
-from mfid.io import Dataset
-path, writer = sys.argv[1], int(sys.argv[2])
-for k in range(25):
-    z = np.full((300, 2), 1000.0 * writer + k)
-    Dataset.from_arrays(q=z, qd=z, tau=z, t=np.arange(300) * 1e-3, meta={"writer": writer, "write": k}).write(path)
-"""
-
-
-def _two_writers_and_a_reader(folder: Path):
-    path = folder / "shared.csv"
-
-    def run():
-        procs = [subprocess.Popen([sys.executable, "-c", _WRITER, str(path), str(w)],
-                                  env=dict(os.environ, PYTHONPATH=str(ROOT))) for w in (1, 2)]
-        reads, mixed = 0, 0
-        while any(p.poll() is None for p in procs):
-            if path.exists():
-                ds = read_dataset(path)
-                stamp = 1000.0 * ds.meta["writer"] + ds.meta["write"]
-                mixed += int(ds.N != 300 or not np.all(ds.q == stamp))
-                reads += 1
-        if any(p.returncode for p in procs):
-            raise RuntimeError("a writer failed")
-        if mixed:
-            raise RuntimeError(f"{mixed} of {reads} reads mixed two writes")
-        return f"{reads} reads, none mixed"
-
-    return run, None
-
-
-def _concurrent_exports(folder: Path):
-    from mfid.export import export_model
-    from mfid.export.urdf import load_urdf
-
-    model = load_model(_physical_model_file(folder))
-    target = folder / "shared.urdf"
-    errors = []
-
-    def writer():
-        try:
-            for _ in range(8):
-                export_model(model, target, "urdf")
-        except Exception as exc:  # noqa: BLE001 - any failure is the finding
-            errors.append(repr(exc))
-
-    def run():
-        threads = [threading.Thread(target=writer) for _ in range(2)]
-        for th in threads:
-            th.start()
-        reads = 0
-        while any(th.is_alive() for th in threads):
-            if target.exists():
-                load_urdf(target)  # a complete URDF and its sidecar at every moment
-                reads += 1
-        for th in threads:
-            th.join()
-        if errors:
-            raise RuntimeError(errors[0])
-        return f"{reads} complete reads"
-
-    return run, None
-
-
-# ----------------------------------------------------------------------------- signals
-_BIG_WRITER = """
-import signal, sys
-import numpy as np
-from mfid.io import Dataset
-from mfid.io.files import install_signal_cleanup
-install_signal_cleanup()
-signal.signal(signal.SIGINT, signal.default_int_handler)
-z = np.random.default_rng(1).standard_normal((300000, 3))
-ds = Dataset.from_arrays(q=z, qd=z, tau=z, t=np.arange(300000) * 1e-3, meta={"version": "new"})
-print("ready", flush=True)
-ds.write(sys.argv[1])
-"""
-
-
-def _signal_case(sig) -> Case:
-    def make(folder):
-        path = Dataset.from_arrays(q=np.ones((10, 1)), qd=np.ones((10, 1)), tau=np.ones((10, 1)),
-                                   meta={"version": "old"}).write(folder / "log.csv")
-
-        def run():
-            proc = subprocess.Popen([sys.executable, "-c", _BIG_WRITER, str(path)],
-                                    env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True)
-            proc.stdout.readline()
-            deadline = time.monotonic() + 60
-            while not any(is_temporary(p) and p.name.startswith(".log.csv.") and p.stat().st_size > 0
-                          for p in folder.iterdir()) and time.monotonic() < deadline and proc.poll() is None:
-                time.sleep(0.002)
-            proc.send_signal(sig)
-            proc.communicate(timeout=60)
-            return f"exit {proc.returncode}"
-
-        return run, None
-
-    def check(folder):
-        if read_dataset(folder / "log.csv").meta.get("version") != "old":
-            return "old file replaced or lost"
-        left = [p.name for p in folder.iterdir() if is_temporary(p)]
-        return f"temporary left: {left}" if left and sig != signal.SIGKILL else None
-
-    name = {signal.SIGTERM: "SIGTERM", signal.SIGINT: "SIGINT", signal.SIGKILL: "SIGKILL"}[sig]
-    promise = "old pair intact" + ("" if sig == signal.SIGKILL else ", no .tmp left")
-    return Case("signals", f"{name} during a 300k-row Dataset.write", promise, make, check,
-                suite="tests/test_dataset_concurrency.py")
-
-
 def _library_error(call) -> Callable[[Path], tuple]:
     return lambda folder: (lambda: call(folder), None)
 
 
 # ----------------------------------------------------------------------------- the corpus
-def cases() -> list[Case]:
-    """The corpus, in table order."""
+def file_cases() -> list[Case]:
+    """The corpus without the faults of validation/_hostile_faults.py, in table order."""
     limitless = '<limit lower="-3.141592653589793" upper="3.141592653589793" effort="18.0" velocity="10.0"/>'
     return [
-        Case("numba cache", "planted code-running pickle at the fallback path (world-writable)", "not loaded",
-             _planted_cache, lambda f: "planted pickle ran" if (f / "PWNED").exists() else None,
-             suite="tests/test_jit_cache.py"),
-        Case("numba cache", "truncated / garbage index and data files", "recompiles", _damaged_cache,
-             suite="tests/test_jit_cache.py"),
         _dataset("truncated .csv.gz", _truncated_gz),
         _dataset("a 1e300 torque", lambda f: _text(f, "huge.csv", "t,q_1,qd_1,tau_1\n0,0,0,0\n0.001,0,0,1e300\n"
                                                                     "0.002,0,0,0\n")),
@@ -532,25 +330,25 @@ def cases() -> list[Case]:
              lambda f: (lambda p: ((lambda: load_model(p)), ["validate", str(p), str(_csv(f))]))(
                  _text(f, "cut.json", _model_file(f).read_text()[:200]))),
         Case("model file", "physical model file with every mass zero: export refused", "error",
-             lambda f: (None, _export(_physical_model_file(f, zero=True), f / "zero.urdf"))),
+             lambda f: (None, _export(physical_model_file(f, zero=True), f / "zero.urdf"))),
         Case("output path", "identify X.csv --out X.csv (model over its input)", "input intact, exit 2",
-             _overwrite_input, _input_intact),
+             _overwrite_input, lambda f: _intact(f, "log.csv")),
         Case("output path", "identify --out notes.json (a JSON that is not a model)", "notes intact, exit 2",
-             _over_notes, _notes_intact),
+             _over_notes, lambda f: _intact(f, "notes.json")),
         _cli("output path", "identify --out an existing folder",
              lambda f: ((f / "models.json").mkdir(), _identify(_csv(f), out="models.json"))[1]),
         _cli("output path", "identify --out below a file (not a folder)", _out_under_a_file),
         _cli("output path", "identify --out in a missing folder", lambda f: _identify(_csv(f), out="no/m.json")),
         Case("output path", "model file mode under umask 022", "ok", _umask_save),
         _cli("output path", "export URDF onto a folder", _export_onto_folder, check=_no_orphan_sidecar),
-        _cli("output path", "export URDF over its own source URDF", _export_over_source, check=_source_intact),
+        _cli("output path", "export URDF over its own source URDF", _export_over_source, check=lambda f: _intact(f, "robot.urdf")),
         Case("output path", "export --format json over its own model file", "model intact, exit 2",
-             lambda f: (None, _export(_keep(f, _physical_model_file(f)), f / "physical.json", "json")),
+             lambda f: (None, _export(_keep(f, physical_model_file(f)), f / "physical.json", "json")),
              lambda f: _intact(f, "physical.json")),
         Case("output path", "export --format c over a dataset file", "log intact, exit 2",
-             lambda f: (None, _export(_physical_model_file(f), _keep(f, _csv(f)), "c")), lambda f: _intact(f, "log.csv")),
+             lambda f: (None, _export(physical_model_file(f), _keep(f, _csv(f)), "c")), lambda f: _intact(f, "log.csv")),
         _cli("output path", "export MJCF over its own source URDF",
-             lambda f: _export(_physical_model_file(f, _urdf(f, lambda t: t)), f / "robot.urdf", "mjcf")),
+             lambda f: _export(physical_model_file(f, _urdf(f, lambda t: t)), f / "robot.urdf", "mjcf")),
         _urdf_case("mass=\"abc\"", lambda t: t.replace('<mass value="1.0"/>', '<mass value="abc"/>', 1)),
         _urdf_case("negative mass", lambda t: t.replace('<mass value="1.0"/>', '<mass value="-1"/>', 1)),
         _urdf_case("zero mass with inertia", lambda t: t.replace('<mass value="1.0"/>', '<mass value="0"/>', 1)),
@@ -569,16 +367,14 @@ def cases() -> list[Case]:
              lambda f: ["validate", str(_model_file(f)), str(_csv(f)), "--json"], expected="json"),
         _cli("third-party output", "a CLI error through a fresh interpreter: exit 2, one line",
              lambda f: ["inspect", str(_with_meta(f, {"dt": "1ms"}))], subprocess=True),
-        Case("resource caps", "30 joints into RLS (p = 15810): refused before allocation", "error",
+        Case("resource caps", "30 joints into RLS (p = 15810, 2 GB): refused before allocation", "error",
              lambda f: ((lambda: check_parameter_budget(parameter_count(30, "linear"), what="rls on 30 joints")),
-                        _joints30(f))),
-        Case("concurrency", "two writer processes and a reader on one CSV path", "never mixed",
-             _two_writers_and_a_reader, suite="tests/test_dataset_concurrency.py"),
-        Case("concurrency", "two URDF exporters and a reader on one target", "always complete",
-             _concurrent_exports),
-        _signal_case(signal.SIGTERM),
-        _signal_case(signal.SIGINT),
-        _signal_case(signal.SIGKILL),
+                        _wide(f, 30))),
+        Case("resource caps", "batch --basis trig:3 on 7 joints (p = 13321, 1.4 GB): refused before allocation",
+             "error", lambda f: ((lambda: check_parameter_budget(parameter_count(7, "trig:3"), what="batch")),
+                                 _wide(f, 7, "--basis", "trig:3", method="batch"))),
+        _cli("resource caps", "--basis poly:99 (degree beyond the cap)", lambda f: _wide(f, 2, "--basis", "poly:99")),
+        _cli("resource caps", "a 70-joint log into RLS (beyond 64 joints)", lambda f: _wide(f, 70)),
     ]
 
 

@@ -1,5 +1,6 @@
-"""Hostile-input corpus (issue 11): generate bad files and faults (validation/_hostile_cases.py), run
-each through the library and through the ``mfid`` command line, and tabulate what happened.
+"""Hostile-input corpus (issue 11): generate bad files and faults (validation/_hostile_cases.py and
+_hostile_faults.py), run each through the library and through the ``mfid`` command line, and tabulate
+what happened.
 
 Every case runs in a fresh temporary folder.  The command line runs in-process through
 ``mfid.cli.main`` (stdout and stderr captured; what native code writes on the descriptors is captured
@@ -39,7 +40,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "validation"))
 
 from _common import add_output_arguments, markdown_table, output_name, parse_args, write_result  # noqa: E402
-from _hostile_cases import CLASSES, SUBPROCESS_TIMEOUT, Case, cases  # noqa: E402
+from _hostile_cases import CLASSES, SUBPROCESS_TIMEOUT, Case, file_cases  # noqa: E402
+from _hostile_faults import cache_cases, process_cases  # noqa: E402
 
 from mfid.errors import MfidError  # noqa: E402
 
@@ -47,6 +49,11 @@ __all__ = ["Case", "cases", "run_case", "run", "table", "CASE_SECONDS", "CLASSES
 
 #: a case (library call, CLI run and checks together) taking longer than this is not handled [s]
 CASE_SECONDS = 30.0
+
+
+def cases() -> list[Case]:
+    """The whole corpus in table order: numba-cache faults, file and CLI cases, concurrency and signals."""
+    return [*cache_cases(), *file_cases(), *process_cases()]
 
 
 def _short(text: str, folder: Path, width: int = 110) -> str:
@@ -187,7 +194,8 @@ def table(rows: list[dict]) -> str:
             "stderr line, exit 0 for valid input, a warning line where due, only standard JSON on stdout with "
             f"--json; protected files intact; under {CASE_SECONDS:.0f} s per case).  Produced by "
             "`python3 validation/hostile_inputs.py --write`; the same corpus runs in the suite "
-            "(tests/test_hostile_inputs.py).\n\n" + summary + "\n\n" + markdown_table(header, body))
+            "(tests/test_hostile_inputs.py; the numba-cache, signal and two-writer faults through "
+            "tests/test_jit_cache.py and tests/test_dataset_concurrency.py).\n\n" + summary + "\n\n" + markdown_table(header, body))
 
 
 def main(argv=None) -> str:
