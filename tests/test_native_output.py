@@ -49,3 +49,19 @@ def test_json_output_is_alone_on_stdout_when_a_library_prints(capfd, monkeypatch
     out, err = capfd.readouterr()
     assert json.loads(out) == {"value": None, "ok": 1.5} and out.count("\n") == 1
     assert err.strip() == "mfid: warning: native library output: SCS v3.2 - Splitting Conic Solver"
+
+
+def test_library_warnings_of_any_command_are_one_line_each(capfd, monkeypatch):
+    import warnings
+
+    def warns(args):
+        for _ in range(3):
+            warnings.warn("solver said something\n  on two lines", UserWarning)
+        print_json({"ok": True})
+        return 0
+
+    monkeypatch.setitem(mfid.cli.COMMANDS, "robots", ("warns", args_robots, warns))
+    assert mfid.cli.main(["robots", "--json"]) == 0
+    out, err = capfd.readouterr()
+    assert json.loads(out) == {"ok": True}
+    assert err.strip() == "mfid: warning: UserWarning: solver said something on two lines (3 times)"

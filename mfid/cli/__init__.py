@@ -20,6 +20,7 @@ from mfid._version import __version__
 from mfid.cli import commands, fit, import_log
 from mfid.cli.fit import KINEMATICS_FREE_OPTIONS, PHYSICAL_OPTIONS
 from mfid.cli.options import HelpFormatter, Parser
+from mfid.cli.output import one_line_warnings
 from mfid.errors import MfidError
 
 __all__ = ["main", "build_parser", "COMMANDS", "KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS"]
@@ -56,12 +57,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 def _run(args) -> int:
     """Run the subcommand with native output captured (:mod:`mfid._native`): a solver's or urdfdom's own
-    prints never reach stdout (``--json`` prints only the JSON) and come out as ``mfid: warning:`` lines."""
+    prints never reach stdout (``--json`` prints only the JSON) and come out as ``mfid: warning:`` lines, as
+    do library warnings (:func:`mfid.cli.output.one_line_warnings`, for every subcommand)."""
     from mfid._native import native_lines, quiet_native_output
 
     native: list[str] = []
     try:
-        with quiet_native_output() as native:
+        with one_line_warnings(), quiet_native_output() as native:
             return int(args.func(args) or 0)
     finally:
         for line in native_lines(native):
