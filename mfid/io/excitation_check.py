@@ -4,7 +4,8 @@ A joint j is *unexcited* when, over the whole log,
 
 - ``std(q_j) < MIN_MOTION`` [rad, or m for a prismatic joint]: a constant position, a locked joint,
   a frozen encoder; or
-- ``std(qd_j) < MIN_SPEED`` [rad/s]: a velocity column that never changes (zero, or constant).
+- a velocity column ``qd_j`` that holds one value throughout (zero, or a constant) while q_j moves:
+  broken data (a motion at a steady speed still varies in a measured or simulated log).
 
 No method can identify what acts through such a joint (its inertia about the axis, its friction
 and stiffness, the position dependence of M and G on it): ordinary least squares then has a rank
@@ -13,7 +14,7 @@ for those directions and writes a model that looks complete.  :func:`unexcited_j
 joints; :func:`require_excitation` (called by every identification pipeline before anything is
 built) refuses the data with an :class:`~mfid.errors.ExcitationError` listing them.
 
-The thresholds are far below the motion of any excitation trajectory (the shared real logs move
+The threshold is far below the motion of any excitation trajectory (the shared real logs move
 every joint with std(q) >= 0.1 rad) and above encoder noise (1e-5..1e-4 rad).
 """
 
@@ -25,12 +26,10 @@ import numpy as np
 
 from mfid.errors import ExcitationError
 
-__all__ = ["UnexcitedJoint", "unexcited_joints", "require_excitation", "MIN_MOTION", "MIN_SPEED"]
+__all__ = ["UnexcitedJoint", "unexcited_joints", "require_excitation", "MIN_MOTION"]
 
 #: std(q_j) [rad or m] below which joint j counts as not moving
 MIN_MOTION = 1e-3
-#: std(qd_j) [rad/s or m/s] below which joint j's velocity counts as constant
-MIN_SPEED = 1e-3
 
 
 @dataclass(frozen=True)
@@ -53,7 +52,7 @@ def unexcited_joints(ds) -> list[UnexcitedJoint]:
     q, qd = ds.q, ds.qd
     names = ds.meta.get("joint_names")
     names = names if isinstance(names, list) and len(names) == ds.n else None
-    sq, sqd = np.std(q, axis=0), np.std(qd, axis=0)
+    sq, span_qd = np.std(q, axis=0), np.ptp(qd, axis=0)
     found = []
     for j in range(ds.n):
         label = f"joint {j + 1}" + (f" {names[j]}" if names else "")
@@ -62,7 +61,7 @@ def unexcited_joints(ds) -> list[UnexcitedJoint]:
             reason = (f"q_{j + 1} constant at {q[0, j]:.4g}" if span == 0 else
                       f"q_{j + 1} spans only {span:.3g} around {np.mean(q[:, j]):.4g}, std {sq[j]:.2g} < {MIN_MOTION:g}")
             found.append(UnexcitedJoint(j, label, reason))
-        elif sqd[j] < MIN_SPEED:
+        elif span_qd[j] == 0:
             found.append(UnexcitedJoint(j, label, f"qd_{j + 1} constant at {qd[0, j]:.4g} while q_{j + 1} moves: "
                                                   "check the velocity column"))
     return found
