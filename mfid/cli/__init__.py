@@ -1,7 +1,9 @@
 """The `mfid` command line: argument parsing and printing only.
 
 Exit status: 0 on success, 2 on bad input (one line on stderr naming the problem), 1 on an
-internal failure.  Subcommands that report numbers take `--json` and then print one JSON object.
+internal failure.  Subcommands that report numbers take `--json` and then print one standard JSON object
+(non-finite numbers as null) and nothing else on stdout: what native libraries print is captured and
+reported as ``mfid: warning:`` lines on stderr.
 Layout: ``options`` (parser, argument types, shared flags), ``output`` (JSON/text, warnings, model files),
 ``fit`` (identify, validate), ``commands`` (the other subcommands), ``import_log`` (import); this module holds
 the command table and the entry point.
@@ -18,6 +20,7 @@ from mfid._version import __version__
 from mfid.cli import commands, fit, import_log
 from mfid.cli.fit import KINEMATICS_FREE_OPTIONS, PHYSICAL_OPTIONS
 from mfid.cli.options import HelpFormatter, Parser
+from mfid.cli.output import one_line_warnings
 from mfid.errors import MfidError
 
 __all__ = ["main", "build_parser", "COMMANDS", "KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS"]
@@ -52,6 +55,21 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _run(args) -> int:
+    """Run the subcommand with native output captured (:mod:`mfid._native`): a solver's or urdfdom's own
+    prints never reach stdout (``--json`` prints only the JSON) and come out as ``mfid: warning:`` lines, as
+    do library warnings (:func:`mfid.cli.output.one_line_warnings`, for every subcommand)."""
+    from mfid._native import native_lines, quiet_native_output
+
+    native: list[str] = []
+    try:
+        with one_line_warnings(), quiet_native_output() as native:
+            return int(args.func(args) or 0)
+    finally:
+        for line in native_lines(native):
+            print(f"mfid: warning: native library output: {line}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     """Run ``mfid`` on ``argv`` (the arguments after the program name; None: ``sys.argv[1:]``). Returns the
     exit status: 0 done, 2 a user error (MfidError, one line on stderr; argparse usage errors exit 2 too),
@@ -63,7 +81,7 @@ def main(argv=None) -> int:
     command = next((a for a in argv if not a.startswith("-")), "")
     args = build_parser(command).parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        return _run(args)
     except MfidError as exc:
         msg = " ".join(str(exc).split())
         print(f"mfid: error: {msg}", file=sys.stderr)

@@ -57,6 +57,7 @@ from mfid.robots.geometry import link_regions
 from mfid.signals import prepare_rows
 from mfid.signals.preprocess import QDD_CUTOFF_HZ, TRIM_TIME_CONSTANTS, derive_setting
 from mfid.simulation import run_scenario, simulate
+from mfid.io.excitation_check import require_excitation
 
 __all__ = ["IV_RESIDUAL_GROWTH", "CLOSED_LOOP_METHODS", "identify_closed_loop", "fit_closed_loop", "ClosedLoopFit", "ExperimentReplay", "CLOSED_LOOP_FRICTION",
            "PID_INTEGRAL_LIMIT", "DEFAULT_IV_ITERATIONS"]
@@ -246,6 +247,7 @@ def identify_closed_loop(
     if rob.n != ds.n:
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
     derive = derive_setting(ds, derive)
+    require_excitation(ds, f"method {method}")
     if check_units_against_limits:
         raise_on_unit_findings(check_units(ds, rob), str(ds.path or "dataset"))
     t0 = time.perf_counter()

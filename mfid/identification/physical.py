@@ -40,6 +40,7 @@ from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.robots import Robot, load_robot
 from mfid.robots.geometry import link_regions
+from mfid.io.excitation_check import require_excitation
 from mfid.io.units_check import check_units, raise_on_unit_findings
 from mfid.signals import QDD_CUTOFF_HZ, prepare
 
@@ -243,6 +244,7 @@ def identify_physical(
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
     if not (isinstance(prior_weight, str) and prior_weight == "auto"):
         prior_weight = check_prior_weight(prior_weight)
+    require_excitation(ds, f"method {method}")
     drive = drive_setup(ds, rob, transmission, estimate_gains, fixed_gain)
     q, qd, qdd, tau, notes = prepare(drive.dataset, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
