@@ -25,7 +25,8 @@ PHYSICAL_OPTIONS = {"robot": "--robot", "friction": "--friction", "prior_weight"
 #: options of one method only (dest -> methods)
 _ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "floor_every": ("rls",),
              "eps": ("batch", "batch-free-c"), "prior_weight": ("physical",), "mass_ratio": ("physical",),
-             "com_bounds": ("physical",)}
+             "com_bounds": ("physical",), **{d: ("ols", "wls", "physical") for d in ("transmission", "fixed_gain",
+                                                                                     "nominal_gains")}}
 
 
 def check_identify_options(args, parser) -> None:
@@ -108,8 +109,10 @@ def cmd_identify(args) -> int:
                                "processed as the data, without decimation); leave it out")
         del preprocessing["decimate"]
     if METHODS[args.method].needs_robot:
-        kwargs = dict(robot=args.robot, friction=args.friction, transmission=args.transmission,
-                      fixed_gain=1 if args.fixed_gain is None else args.fixed_gain, estimate_gains=False if args.nominal_gains else "auto")
+        kwargs = dict(robot=args.robot, friction=args.friction)
+        if args.method not in CLOSED_LOOP_METHODS:
+            kwargs.update(transmission=args.transmission, fixed_gain=1 if args.fixed_gain is None else args.fixed_gain,
+                          estimate_gains=False if args.nominal_gains else "auto")
         if args.method == "physical":
             kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
                           com_bounds=None if args.com_bounds == "none" else args.com_bounds)

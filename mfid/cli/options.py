@@ -68,7 +68,7 @@ TRACKED = {"friction", "qdd_cutoff"}
 
 def json_flag(p) -> None:
     """Add --json (print one JSON object instead of text) to ``p``, a subcommand's argparse parser."""
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help="print one standard JSON object (NaN and infinity as null)")
 
 
 def auto_or(convert, valid, expected: str):
