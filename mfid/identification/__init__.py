@@ -8,6 +8,9 @@ kinematics).
   dynamics-informed regressor; no robot model);
 - :mod:`mfid.identification.physical`: ``ols``, ``wls``, ``physical`` (Pinocchio's regressor plus
   friction, with the robot's kinematics);
+- :mod:`mfid.identification.payload`: ``payload`` (a payload's 10 inertial parameters on a frame of a known
+  or identified robot);
+- :mod:`mfid.identification.run_agreement`: the multi-run check (runs that do not fit one model);
 - :mod:`mfid.identification.results`: the typed view of a model's ``info``.
 """
 
@@ -18,12 +21,13 @@ from typing import Callable
 
 from mfid.errors import MfidError
 from mfid.identification.kinematics_free import KINEMATICS_FREE_METHODS, identify_kinematics_free
+from mfid.identification.payload import identify_payload, identify_payload_model
 from mfid.identification.physical import PHYSICAL_METHODS, identify_physical
 from mfid.identification.results import FitInfo
 from mfid.io import Dataset
 
 __all__ = ["identify", "Method", "METHODS", "method_names", "FitInfo", "identify_kinematics_free",
-           "identify_physical"]
+           "identify_physical", "identify_payload"]
 
 
 @dataclass(frozen=True)
@@ -51,12 +55,15 @@ _DESCRIPTIONS = {
     "ols": "base parameters by ordinary least squares on Pinocchio's regressor plus friction",
     "wls": "base parameters by Gautier's weighted least squares (covariance = Cramer-Rao bound)",
     "physical": "standard parameters under per-link pseudo-inertia LMIs, optional log-det prior to the URDF",
+    "payload": "a payload's 10 inertial parameters on --frame, the known robot's torque (URDF or --base-model) "
+               "subtracted",
 }
 
 #: name -> Method, kinematics-free methods first
 METHODS = {
     **{m: Method(m, identify_kinematics_free, _DESCRIPTIONS[m], False) for m in KINEMATICS_FREE_METHODS},
     **{m: Method(m, identify_physical, _DESCRIPTIONS[m], True) for m in PHYSICAL_METHODS},
+    "payload": Method("payload", identify_payload_model, _DESCRIPTIONS["payload"], True),
 }
 
 
@@ -78,7 +85,9 @@ def identify(ds: Dataset, method: str = "rls", **options):
     ds : the dataset (:func:`mfid.read_dataset`).
     method : a name of ``METHODS``: ``"rls"``, ``"batch"``, ``"batch-free-c"`` (kinematics-free, see
         :func:`~mfid.identification.kinematics_free.identify_kinematics_free`) or ``"ols"``, ``"wls"``,
-        ``"physical"`` (with ``robot=``, see :func:`~mfid.identification.physical.identify_physical`).
+        ``"physical"`` (with ``robot=``, see :func:`~mfid.identification.physical.identify_physical`) or
+        ``"payload"`` (``frame=``, ``robot=`` or ``base_model=``, see
+        :func:`~mfid.identification.payload.identify_payload_model`).
     options : keyword arguments of that pipeline; unknown ones raise TypeError.
 
     Every pipeline checks units first (:func:`mfid.io.units_check.check_units`: degrees, deg/s, wrong

@@ -17,6 +17,7 @@ Every model's info carries its plausibility report against the URDF (:mod:`mfid.
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 
@@ -40,7 +41,17 @@ from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.robots import Robot, load_robot
 from mfid.robots.geometry import link_regions
 from mfid.io.units_check import check_units, raise_on_unit_findings
-from mfid.signals import QDD_CUTOFF_HZ, prepare
+from mfid.signals import QDD_CUTOFF_HZ
+from mfid.signals.preprocess import prepare_rows
+from mfid.identification.run_agreement import (
+    check_run_agreement,
+    disagreement_error,
+    equations_by_run,
+    run_bounds,
+    run_labels,
+    split_bounds,
+    sum_equations,
+)
 
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
            "anchored_standard_parameters", "mass_bounds_for", "com_regions_for", "reference_role",
@@ -185,6 +196,7 @@ def identify_physical(
     eps: float = 1e-8,
     solver_options: dict | None = None,
     check_units_against_limits: bool = True,
+    accept_run_disagreement: bool = False,
 ) -> PhysicalModel:
     """Identify inertial and friction parameters of ``robot`` from the Dataset ``ds``.
 
@@ -216,8 +228,13 @@ def identify_physical(
     "tol_gap_rel": 1e-11, "tol_feas": 1e-11}} (Clarabel's defaults cap the accuracy near 1e-9 relative).
     decimate: None, "auto" or r: parallel filtering and decimation (:func:`mfid.signals.prepare_rows`);
     "auto" makes the covariance (and %sigma, NEES) honest on filtered logs.
+    accept_run_disagreement: a log with several runs (``trajectory`` column) is first checked for runs that do
+    not fit one model (:func:`mfid.identification.run_agreement.check_run_agreement`: per-run fits of the base
+    parameters against the pooled fit); ``info["run_agreement"]`` records the test.  Disagreeing runs (a
+    payload or tool change) raise DatasetError naming them, unless True: then one pooled model is fitted
+    and a warning names them.
 
-    Raises DatasetError (bad data, implausible units), ExcitationError (unexcited base parameters,
+    Raises DatasetError (bad data, implausible units, runs that disagree), ExcitationError (unexcited base parameters,
     naming them), SolverError (the LMI fit failed), ModelError (malformed bounds, bounds that exclude
     the URDF, a bad prior weight).
     """
@@ -232,7 +249,7 @@ def identify_physical(
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
     if not (isinstance(prior_weight, str) and prior_weight == "auto"):
         prior_weight = check_prior_weight(prior_weight)
-    q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
+    q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
         raise_on_unit_findings(check_units(ds, rob), str(ds.path or "dataset"))
     t0 = time.perf_counter()
@@ -246,13 +263,18 @@ def identify_physical(
     if auto and np.min(np.linalg.eigvalsh(pseudo_inertia(reference[: 10 * reg.n_links]))) <= 0:
         auto, prior_weight = False, None
         prior_note = "no prior: a URDF link has no physical inertia (pseudo-inertia not positive definite)"
+    # statistics per run (cut at the held-out boundary k for prior_weight="auto"): the run check and the fit
+    # share the regressor evaluations
+    k = int(round(q.shape[0] * (1.0 - PRIOR_VALIDATION_FRACTION))) if auto else q.shape[0]
+    bounds = run_bounds(ds, rows)
+    pieces, owner = split_bounds(bounds, k)
+    piece_eqs = equations_by_run(reg, q, qd, qdd, tau, pieces)
+    run_eqs = [sum_equations([e for e, o in zip(piece_eqs, owner) if o == r]) for r in range(len(bounds))]
+    agreement = _check_runs(run_eqs, base, run_labels(ds), accept_run_disagreement, str(ds.path or "dataset"))
+    eqs = sum_equations(piece_eqs)
     if auto:
-        k = int(round(q.shape[0] * (1.0 - PRIOR_VALIDATION_FRACTION)))
-        train = reg.joint_normal_equations(q[:k], qd[:k], qdd[:k], tau[:k])
-        held = reg.joint_normal_equations(q[k:], qd[k:], qdd[k:], tau[k:])
-        eqs = [a + b for a, b in zip(train, held)]
-    else:
-        eqs = reg.joint_normal_equations(q, qd, qdd, tau)
+        train = sum_equations([e for e, (a, _) in zip(piece_eqs, pieces) if a < k])
+        held = sum_equations([e for e, (a, _) in zip(piece_eqs, pieces) if a >= k])
     if not physical:
         est = (OrdinaryLeastSquares() if method == "ols" else WeightedLeastSquares()).fit(eqs, base)
         pi = anchored_standard_parameters(base.K, est.base_parameters_, reference)
@@ -292,11 +314,27 @@ def identify_physical(
         "urdf_role": reference_role(ds),
         **notes,
     }
+    if agreement is not None:
+        info["run_agreement"] = agreement.to_dict()
     base_info = fit_record(info, est, base, physical=physical, prior_weight=prior_weight, prior_note=prior_note,
                            options=options if physical else None, com_bounds=com_bounds, selection=selection)
     model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame}, base=base_info,
                           consistent=physical, info=info)
     return with_plausibility(model, torque_rmse(model, q, qd, qdd, tau), regions)
+
+
+def _check_runs(run_eqs, base, labels, accept: bool, what: str):
+    """The run-agreement test of a multi-run log on the base parameters (None for one run); raises the
+    disagreement's DatasetError unless ``accept`` (then warns)."""
+    if sum(e is not None for e in run_eqs) < 2:
+        return None
+    agreement = check_run_agreement([None if e is None else [base.restrict_equations(x) for x in e]
+                                     for e in run_eqs], labels)
+    if not agreement.agree:
+        if not accept:
+            raise disagreement_error(agreement, what)
+        warnings.warn(f"{what}: {agreement.message()}; one pooled model fitted as asked", UserWarning, stacklevel=3)
+    return agreement
 
 
 def fit_record(info: dict, est, base, *, physical: bool, prior_weight, prior_note, options: dict, com_bounds,

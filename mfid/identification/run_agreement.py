@@ -1,0 +1,276 @@
+"""Do the runs of a multi-run log share one model?  Per-run fits against the pooled fit (Chow's test).
+
+A log whose ``trajectory`` column labels several runs is fitted as one model only if the runs agree;
+runs taken with different payloads or tools do not, and one pooled fit would be a compromise that fits
+none of them.  For K runs with per-joint normal equations ``A_rj, b_rj, c_rj`` (N_r samples) of the
+identifiable columns (the base regressor, or a payload's 10 columns):
+
+1. per-joint noise ``s_j^2 = sum_r RSS_rj / sum_r (N_r - k_r / n)`` from each run's *own* least-squares
+   fit (rank k_r), so a disagreement between runs does not inflate it; floored at ``sigma_floor``
+   times the joint's torque RMS (noise-free logs: round-off is no disagreement);
+2. rows whitened by ``1 / s_j``; own fits give ``RSS_r`` (whitened) and ``s^2 = sum RSS_r / sum (N_r n - k_r)``
+   (about 1; taken as at least 1, so a floored ``s_j`` never makes round-off significant);
+3. a set G of runs pooled into one fit has ``RSS_G``; Chow's F statistic
+   ``F = ((RSS_G - sum_G RSS_r) / d1) / s^2`` with ``d1 = sum_G k_r - k_G``, ``d2 = sum (N_r n - k_r)``, and
+   the *excess* ``e = (RSS_G - sum_G RSS_r) / (s^2 sum_G N_r n)``: the pooled fit's extra mean squared
+   residual in units of the noise variance (about d1 / (N n) when the runs agree);
+4. G disagrees when ``p = P(F_{d1,d2} > F) < alpha`` *and* ``e > min_excess``: statistically significant and
+   large enough to matter (long real logs make tiny, irrelevant model errors significant);
+5. runs are grouped agglomeratively: starting from single runs, the two groups whose union has the
+   smallest excess are merged while the union does not disagree.  One group: the runs agree.
+
+:func:`check_run_agreement` returns a :class:`RunAgreement` (groups, per-run figures, the test of all
+runs pooled); :func:`equations_by_run` and :func:`run_bounds` build its input from prepared arrays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import operator
+
+import numpy as np
+
+from mfid.errors import DatasetError, ModelError
+from mfid.io.schema import SEGMENT_COLUMN
+
+__all__ = ["RunAgreement", "check_run_agreement", "equations_by_run", "run_bounds", "run_labels",
+           "split_bounds", "sum_equations", "disagreement_error", "ALPHA", "MIN_EXCESS", "RANK_RTOL"]
+
+#: significance level of the F test
+ALPHA = 1e-3
+#: smallest excess (pooled fit's extra mean squared residual / noise variance) counted as a disagreement
+MIN_EXCESS = 0.25
+#: relative eigenvalue threshold of the column-normalised normal matrix for a run's own-fit rank
+RANK_RTOL = 1e-10
+#: relative floor of the per-joint noise std (of the joint's torque RMS)
+SIGMA_FLOOR = 1e-6
+
+
+@dataclasses.dataclass
+class RunAgreement:
+    """Result of :func:`check_run_agreement`.
+
+    labels : (K,) run labels (the ``trajectory`` values, as strings).
+    samples : (K,) samples per run (after preprocessing).
+    ranks : (K,) rank of each run's own fit.
+    groups : lists of run indices (into ``labels``) that agree with each other; largest first.
+    pooled_ratio : (K,) RMS of each run's whitened residual under the fit of all runs pooled, over the
+        within-run noise (about 1 when the runs agree).
+    statistic, p_value, dof, excess : the F test of all runs pooled (dof = (d1, d2)).
+    alpha, min_excess : the thresholds used.
+    """
+
+    labels: list
+    samples: list
+    ranks: list
+    groups: list
+    pooled_ratio: list
+    statistic: float
+    p_value: float
+    dof: tuple
+    excess: float
+    alpha: float
+    min_excess: float
+
+    @property
+    def agree(self) -> bool:
+        """True when every run is in one group."""
+        return len(self.groups) <= 1
+
+    @property
+    def disagreeing_runs(self) -> list:
+        """Labels of the runs outside the largest group (empty when the runs agree)."""
+        return [self.labels[i] for g in self.groups[1:] for i in g]
+
+    def message(self) -> str:
+        """One sentence naming the groups of runs and the evidence."""
+        def names(g):
+            return ", ".join(repr(self.labels[i]) for i in g)
+
+        if self.agree:
+            return (f"the {len(self.labels)} runs agree (pooled-fit excess {self.excess:.3g} noise variances, "
+                    f"p = {self.p_value:.3g})")
+        others = "; ".join(f"runs {names(g)}" for g in self.groups[1:])
+        worst = max(range(len(self.labels)), key=lambda i: self.pooled_ratio[i])
+        return (f"the runs disagree: {others} do not fit one model with runs {names(self.groups[0])} "
+                f"(F = {self.statistic:.3g}, p = {self.p_value:.2g}; one pooled fit leaves {self.excess:.3g} noise "
+                f"variances of extra residual; run {self.labels[worst]!r} residual {self.pooled_ratio[worst]:.3g}x "
+                "its own noise): a payload or tool change?")
+
+    def to_dict(self) -> dict:
+        """JSON-able dict (as model files record it)."""
+        from mfid.io.files import jsonable
+
+        d = dataclasses.asdict(self)
+        d["groups"] = [[self.labels[i] for i in g] for g in self.groups]
+        d["agree"] = self.agree
+        d["disagreeing_runs"] = self.disagreeing_runs
+        d["message"] = self.message()
+        return jsonable(d)
+
+
+def run_labels(ds) -> list[str]:
+    """Label (string) of each run of ``ds.segments()``: the ``trajectory`` value at its first row, with
+    ``#k`` appended when a label occurs in several separate runs."""
+    segs = ds.segments()
+    if SEGMENT_COLUMN not in ds.columns:
+        return ["all"] * len(segs)
+    col = ds.frame[SEGMENT_COLUMN].to_numpy()
+    out, seen = [], {}
+    for a, _ in segs:
+        s = str(col[a])
+        seen[s] = seen.get(s, 0) + 1
+        out.append(s if seen[s] == 1 else f"{s}#{seen[s]}")
+    return out
+
+
+def run_bounds(ds, rows) -> list[tuple[int, int]]:
+    """Ranges [a, b) of the prepared samples that come from each run of ``ds`` (empty for a run dropped
+    in preprocessing).  rows : (N,) increasing dataset row of each prepared sample
+    (:func:`mfid.signals.prepare_rows`)."""
+    rows = np.asarray(rows)
+    starts = np.array([a for a, _ in ds.segments()] + [ds.N])
+    idx = np.searchsorted(rows, starts)
+    return [(int(idx[k]), int(idx[k + 1])) for k in range(len(starts) - 1)]
+
+
+def equations_by_run(regressor, q, qd, qdd, tau, bounds) -> list:
+    """Per-run per-joint normal equations: for each range (a, b) of ``bounds``,
+    ``regressor.joint_normal_equations(q[a:b], ...)`` (None for an empty range).  Their sum over the
+    runs is the whole log's (same regressor evaluations, no extra cost)."""
+    return [regressor.joint_normal_equations(q[a:b], qd[a:b], qdd[a:b], tau[a:b]) if b > a else None
+            for a, b in bounds]
+
+
+def split_bounds(bounds, k: int) -> tuple[list, list]:
+    """The ranges of ``bounds`` cut at sample k: (pieces, run index of each piece)."""
+    pieces, owner = [], []
+    for r, (a, b) in enumerate(bounds):
+        for lo, hi in ((a, min(b, k)), (max(a, k), b)):
+            if hi > lo:
+                pieces.append((lo, hi))
+                owner.append(r)
+    return pieces, owner
+
+
+def sum_equations(lists) -> list | None:
+    """Per-joint sum of several per-joint NormalEquations lists (None entries skipped; None if none left)."""
+    lists = [e for e in lists if e is not None]
+    if not lists:
+        return None
+    return [functools.reduce(operator.add, col) for col in zip(*lists)]
+
+
+def _solve(A, b, rtol=RANK_RTOL):
+    """Minimum-norm solution of A x = b on the well-determined eigen-directions of the column-normalised A;
+    returns (x, rank)."""
+    d = np.diag(A).copy()
+    scale = np.where(d > 1e-300, 1.0 / np.sqrt(np.where(d > 1e-300, d, 1.0)), 0.0)
+    An = scale[:, None] * A * scale[None, :]
+    lam, V = np.linalg.eigh(0.5 * (An + An.T))
+    keep = lam > rtol * max(lam[-1], 1e-300)
+    y = V[:, keep] @ ((V[:, keep].T @ (scale * b)) / lam[keep])
+    return scale * y, int(keep.sum())
+
+
+def check_run_agreement(run_equations, labels=None, *, alpha: float = ALPHA, min_excess: float = MIN_EXCESS,
+                        sigma_floor: float = SIGMA_FLOOR) -> RunAgreement:
+    """Test whether the runs fit one model (module docstring) and group them.
+
+    Parameters
+    ----------
+    run_equations : K >= 2 lists (one per run) of per-joint NormalEquations of the same regressor, with
+        only identifiable columns (e.g. ``base.restrict_equations`` of each); None entries (runs dropped
+        in preprocessing) are left out.
+    labels : K run labels (default "1".."K").
+    alpha : significance level in (0, 1).  min_excess : >= 0, in noise variances.
+    sigma_floor : relative floor of the per-joint noise std.
+
+    Raises ModelError for fewer than two usable runs, mismatched equations or bad thresholds.
+    """
+    if not 0 < float(alpha) < 1 or not float(min_excess) >= 0:
+        raise ModelError(f"run agreement: alpha must be in (0, 1) and min_excess >= 0, got {alpha!r}, {min_excess!r}")
+    labels = [str(i + 1) for i in range(len(run_equations))] if labels is None else [str(s) for s in labels]
+    if len(labels) != len(run_equations):
+        raise ModelError(f"run agreement: {len(labels)} labels for {len(run_equations)} runs")
+    used = [i for i, e in enumerate(run_equations) if e is not None]
+    if len(used) < 2:
+        raise ModelError(f"run agreement needs at least two runs with data, got {len(used)}")
+    eqs = [run_equations[i] for i in used]
+    labels = [labels[i] for i in used]
+    n, p = len(eqs[0]), eqs[0][0].p
+    if any(len(e) != n or any(x.p != p for x in e) for e in eqs):
+        raise ModelError("run agreement: every run needs the same joints and parameters")
+    A = np.array([[x.A for x in e] for e in eqs])  # (K, n, p, p)
+    b = np.array([[x.b for x in e] for e in eqs])  # (K, n, p)
+    c = np.array([[x.c for x in e] for e in eqs])  # (K, n)
+    N = np.array([e[0].N for e in eqs], dtype=float)  # (K,)
+    K = len(eqs)
+    # 1. per-joint noise from the runs' own (unweighted) fits
+    rss_j = np.empty((K, n))
+    ranks = np.empty(K, dtype=int)
+    for r in range(K):
+        x, ranks[r] = _solve(A[r].sum(0), b[r].sum(0))
+        rss_j[r] = c[r] - 2.0 * b[r] @ x + np.einsum("i,jik,k->j", x, A[r], x)
+    dof_j = np.maximum((N[:, None] - ranks[:, None] / n).sum(0), 1.0)
+    s = np.sqrt(np.maximum(rss_j, 0.0).sum(0) / dof_j)
+    s = np.maximum(s, sigma_floor * np.sqrt(c.sum(0) / N.sum()))
+    s = np.where(s > 0, s, 1.0)
+    w = 1.0 / s**2
+    # 2. whitened per-run statistics and own fits
+    Aw, bw, cw = np.einsum("j,rjik->rik", w, A), np.einsum("j,rji->ri", w, b), c @ w
+    own = np.empty(K)
+    for r in range(K):
+        x, ranks[r] = _solve(Aw[r], bw[r])
+        own[r] = max(cw[r] - 2.0 * bw[r] @ x + x @ Aw[r] @ x, 0.0)
+    rows = N * n
+    d2 = max(float((rows - ranks).sum()), 1.0)
+    s2 = max(float(own.sum()) / d2, 1.0)
+
+    def pooled(G):
+        x, k = _solve(Aw[G].sum(0), bw[G].sum(0))
+        rss = np.maximum(cw[G] - 2.0 * bw[G] @ x + np.einsum("i,rik,k->r", x, Aw[G], x), 0.0)
+        extra = max(float(rss.sum() - own[G].sum()), 0.0)
+        d1 = max(int(ranks[G].sum()) - k, 1)
+        F = extra / d1 / s2
+        excess = extra / s2 / float(rows[G].sum())
+        return F, _f_sf(F, d1, d2), (d1, d2), excess, rss
+
+    def disagree(stats):
+        return stats[1] < alpha and stats[3] > min_excess
+
+    groups = [[r] for r in range(K)]
+    while len(groups) > 1:
+        best = None
+        for i in range(len(groups)):
+            for j in range(i + 1, len(groups)):
+                st = pooled(groups[i] + groups[j])
+                if not disagree(st) and (best is None or st[3] < best[0]):
+                    best = (st[3], i, j)
+        if best is None:
+            break
+        _, i, j = best
+        groups[i] = sorted(groups[i] + groups[j])
+        del groups[j]
+    groups.sort(key=lambda g: (-len(g), g[0]))
+    F, pval, dof, excess, rss = pooled(list(range(K)))
+    ratio = np.sqrt(rss / rows / s2)
+    return RunAgreement(labels=labels, samples=N.astype(int).tolist(), ranks=ranks.tolist(), groups=groups,
+                        pooled_ratio=ratio.tolist(), statistic=float(F), p_value=float(pval), dof=dof,
+                        excess=float(excess), alpha=float(alpha), min_excess=float(min_excess))
+
+
+def _f_sf(F: float, d1: int, d2: float) -> float:
+    """Survival function of the F distribution (scipy), 0 for an infinite statistic."""
+    import scipy.stats
+
+    return 0.0 if not math.isfinite(F) else float(scipy.stats.f.sf(F, d1, d2))
+
+
+def disagreement_error(agreement: RunAgreement, what: str) -> DatasetError:
+    """The DatasetError of a refused multi-run log: the groups, and how to proceed."""
+    return DatasetError(f"{what}: {agreement.message()}. Fit the groups separately (split the log by its "
+                        "'trajectory' column), identify the payload of each (--method payload), or accept one "
+                        "pooled model (--accept-run-disagreement, accept_run_disagreement=True)")

@@ -1,0 +1,170 @@
+"""Payload identification and the multi-run agreement check: identities against Pinocchio, exact recovery
+from noise-free data, errors within the reported standard errors, runs that disagree named, no false alarm."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import mfid
+from mfid.identification import METHODS, identify
+from mfid.identification.payload import (
+    PayloadRegressor,
+    identify_payload,
+    payload_transform,
+    robot_with_payload,
+)
+from mfid.identification.run_agreement import check_run_agreement
+from mfid.io import Dataset
+from mfid.models import DynamicsInformedModel, PhysicalModel, load_model
+from mfid.regressors import DynamicsInformedRegressor, PhysicalRegressor
+from mfid.regressors.dynamics_informed import NormalEquations
+from mfid.robots import load_robot
+
+IDENTITY_TOL = 1e-10  # regressor x parameters vs Pinocchio (relative)
+RECOVERY_TOL = 1e-6  # payload parameters from noise-free data (absolute, kg / kg m / kg m^2)
+Z_MAX = 5.0  # |error| / reported standard error on one noisy log
+FRAME = "tool0"
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return load_robot("ur5")
+
+
+@pytest.fixture(scope="module")
+def payload():
+    """A 2 kg body off the frame's origin with a full (non-diagonal) inertia, in the tool0 frame."""
+    inertia = np.array([[0.012, 0.001, 0.0], [0.001, 0.02, 0.002], [0.0, 0.002, 0.015]])
+    return np.asarray(pin.Inertia(2.0, np.array([0.01, 0.02, 0.05]), inertia).toDynamicParameters()).ravel()
+
+
+def _log(robots, base, N, seed, noise=0.0, labels=None):
+    """Random states of ``base``'s limits; tau from each robot in turn (one run each, labelled)."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for k, rob in enumerate(robots):
+        q, qd, qdd = base.random_states(N, rng)
+        tau = rob.inverse_dynamics(q, qd, qdd) + noise * rng.standard_normal((N, base.n))
+        parts.append((q, qd, qdd, tau, np.full(N, (labels or [f"run{i + 1}" for i in range(len(robots))])[k])))
+    q, qd, qdd, tau, lab = (np.concatenate(x) for x in zip(*parts))
+    extra = {"trajectory": lab} if len(robots) > 1 else None
+    return Dataset.from_arrays(q=q, qd=qd, qdd=qdd, tau=tau, t=np.arange(q.shape[0]) * 1e-3, extra=extra,
+                               meta={"robot": base.name})
+
+
+def test_transform_is_pinocchios_frame_change(payload):
+    X = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 0.5), np.array([0.02, -0.05, 0.1]))
+    expected = X.act(pin.Inertia.FromDynamicParameters(payload)).toDynamicParameters()
+    assert np.abs(payload_transform(X) @ payload - expected).max() < IDENTITY_TOL
+
+
+def test_payload_regressor_times_parameters_is_the_extra_torque(ur5, payload):
+    loaded = robot_with_payload(ur5, FRAME, payload)
+    q, qd, qdd = ur5.random_states(20, np.random.default_rng(1))
+    extra = loaded.inverse_dynamics(q, qd, qdd) - ur5.inverse_dynamics(q, qd, qdd)
+    got = PayloadRegressor(ur5, FRAME).regressor(q, qd, qdd) @ payload
+    assert np.abs(got - extra).max() < IDENTITY_TOL * np.abs(extra).max()
+
+
+def test_noise_free_recovery_of_a_2kg_payload(ur5, payload):
+    res = identify_payload(_log([robot_with_payload(ur5, FRAME, payload)], ur5, 200, seed=2), ur5, frame=FRAME)
+    assert res.consistent and res.status == "optimal"
+    assert np.abs(res.parameters - payload).max() < RECOVERY_TOL
+    assert abs(res.mass - 2.0) < RECOVERY_TOL and np.abs(res.com - [0.01, 0.02, 0.05]).max() < RECOVERY_TOL
+    assert res.plausible and "plausible" in res.plausibility["line"]
+    # the model is the loaded robot: its torques are the truth's
+    q, qd, qdd = ur5.random_states(10, np.random.default_rng(3))
+    truth = robot_with_payload(ur5, FRAME, payload).inverse_dynamics(q, qd, qdd)
+    assert np.abs(res.model.inverse_dynamics(q, qd, qdd) - truth).max() < 1e-6 * np.abs(truth).max()
+
+
+def test_noisy_recovery_is_within_the_reported_standard_errors(ur5, payload):
+    ds = _log([robot_with_payload(ur5, FRAME, payload)], ur5, 300, seed=4, noise=0.3)
+    res = identify_payload(ds, ur5, frame=FRAME)
+    z = (res.parameters - payload) / res.std
+    assert np.abs(z).max() < Z_MAX, z
+    assert abs(res.mass - 2.0) < Z_MAX * res.mass_std and res.mass_std < 0.05
+    assert np.all(res.com_std > 0) and np.all(res.inertia_com_std > 0)
+    assert np.all(np.linalg.eigvalsh(res.covariance) > 0)
+
+
+def test_payload_on_an_identified_model_file(ur5, payload, tmp_path):
+    reg = PhysicalRegressor(ur5, friction=())
+    base = PhysicalModel(ur5, reg.true_parameters(), reg.parameter_names, robot_spec={"name": "ur5"},
+                         consistent=True)
+    path = base.save(tmp_path / "base.json")
+    ds = _log([robot_with_payload(ur5, FRAME, payload)], ur5, 200, seed=5)
+    model = identify(ds, "payload", frame=FRAME, base_model=str(path))
+    assert isinstance(model, PhysicalModel) and model.info["method"] == "payload"
+    got = np.asarray(model.info["payload"]["parameters"])
+    assert np.abs(got - payload).max() < RECOVERY_TOL
+    again = load_model(model.save(tmp_path / "loaded.json"))
+    assert np.allclose(again.parameters, model.parameters)
+
+
+def test_bad_payload_inputs_raise(ur5, tmp_path):
+    ds = _log([ur5], ur5, 50, seed=6)
+    with pytest.raises(mfid.RobotError, match="unknown payload frame 'gripper'"):
+        identify_payload(ds, ur5, frame="gripper")
+    with pytest.raises(mfid.RobotError, match="fixed to the base"):
+        identify_payload(ds, ur5, frame="base_link")
+    path = DynamicsInformedModel(DynamicsInformedRegressor(6), np.zeros(DynamicsInformedRegressor(6).p)).save(
+        tmp_path / "kf.json")
+    with pytest.raises(mfid.ModelError, match="kinematics"):
+        identify_payload(ds, str(path), frame=FRAME)
+    with pytest.raises(mfid.MfidError, match="--frame"):
+        identify(ds, "payload", robot="ur5")
+    with pytest.raises(mfid.ModelError, match="mass_range"):
+        identify_payload(ds, ur5, frame=FRAME, mass_range=(3, 1))
+    assert "payload" in METHODS and METHODS["payload"].needs_robot
+
+
+def test_two_payload_log_is_refused_naming_the_runs(ur5, payload):
+    loaded = robot_with_payload(ur5, FRAME, payload)
+    ds = _log([ur5, loaded, ur5, loaded], ur5, 150, seed=8, noise=0.2, labels=["a", "b", "c", "d"])
+    with pytest.raises(mfid.DatasetError, match=r"runs 'b', 'd' do not fit one model with runs 'a', 'c'"):
+        identify_payload(ds, ur5, frame=FRAME)
+    with pytest.warns(UserWarning, match="runs disagree"):
+        res = identify_payload(ds, ur5, frame=FRAME, accept_run_disagreement=True)
+    assert res.run_agreement["groups"] == [["a", "c"], ["b", "d"]]
+
+
+def test_physical_fit_checks_the_runs(ur5, payload):
+    loaded = robot_with_payload(ur5, FRAME, payload)
+    with pytest.raises(mfid.DatasetError, match=r"runs 'run3', 'run4' do not fit"):
+        identify(_log([ur5, ur5, loaded, loaded], ur5, 150, seed=9, noise=0.2), "wls", robot="ur5", base_states=100)
+    model = identify(_log([loaded] * 3, ur5, 150, seed=10, noise=0.2), "wls", robot="ur5", base_states=100)
+    assert model.info["run_agreement"]["agree"]
+
+
+def _synthetic_runs(shifts, N, seed, p=8, n=3):
+    """Per-run per-joint normal equations of a random linear model tau = Y theta_r + noise (std 0.5, 1, 2)."""
+    rng = np.random.default_rng(seed)
+    theta = rng.normal(size=p)
+    out = []
+    for shift in shifts:
+        eqs = []
+        for j, s in enumerate((0.5, 1.0, 2.0)[:n]):
+            Y = rng.normal(size=(N, p))
+            tau = Y @ (theta + shift) + s * rng.standard_normal(N)
+            eqs.append(NormalEquations(Y.T @ Y, Y.T @ tau, float(tau @ tau), N, 1))
+        out.append(eqs)
+    return out
+
+
+def test_no_false_alarm_on_noise_and_groups_found():
+    for seed in range(20):
+        agreement = check_run_agreement(_synthetic_runs([0.0] * 5, 200, seed))
+        assert agreement.agree, (seed, agreement.message())
+    shift = np.zeros(8)
+    shift[0] = 1.5
+    agreement = check_run_agreement(_synthetic_runs([0, shift, 0, shift, 0], 200, 0), list("ABCDE"))
+    assert [sorted(agreement.labels[i] for i in g) for g in agreement.groups] == [["A", "C", "E"], ["B", "D"]]
+    assert agreement.disagreeing_runs == ["B", "D"]
+
+
+def test_run_agreement_rejects_bad_input():
+    with pytest.raises(mfid.ModelError, match="at least two runs"):
+        check_run_agreement(_synthetic_runs([0.0], 50, 0))
+    with pytest.raises(mfid.ModelError, match="alpha"):
+        check_run_agreement(_synthetic_runs([0.0, 0.0], 50, 0), alpha=2.0)
