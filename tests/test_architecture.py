@@ -31,19 +31,54 @@ def test_identify_is_the_function_after_validate():
     assert r.returncode == 0, r.stderr
 
 
+#: a fork server: third-party libraries imported once, then each mfid module imported in a forked child that
+#: starts with no mfid module loaded (an import cycle inside mfid shows the same as in a fresh interpreter)
+_FORK_SERVER = r"""
+import os, sys, traceback
+import numpy, scipy.linalg, scipy.signal, scipy.optimize, pandas, pyarrow.parquet, numba, pinocchio, cvxpy
+import matplotlib
+matplotlib.use("Agg")
+assert not [m for m in sys.modules if m == "mfid" or m.startswith("mfid.")]
+bad = []
+for name in sys.argv[1:]:
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(read)
+        try:
+            __import__(name)
+            code = 0
+        except BaseException:
+            os.write(write, traceback.format_exc().strip().splitlines()[-1].encode()[:2000])
+            code = 1
+        os._exit(code)
+    os.close(write)
+    with os.fdopen(read, "rb") as f:
+        message = f.read().decode(errors="replace")
+    _, status = os.waitpid(pid, 0)
+    if status:
+        bad.append(f"{name}: {message or 'exit status %d' % status}")
+print("\n".join(bad))
+sys.exit(1 if bad else 0)
+"""
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
 def test_every_module_imports_alone():
-    """Each module in a fresh interpreter (an import cycle shows up as an ImportError in one of them);
-    the interpreters run a few at a time (each mostly waits on reading Pinocchio's and numba's files)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    def import_alone(m):
-        r = subprocess.run([sys.executable, "-c", f"import {m}"], capture_output=True, text=True, cwd=ROOT)
-        return None if r.returncode == 0 else (m, (r.stderr.strip().splitlines() or [""])[-1])
-
+    """Each module imported alone, in a process where no other mfid module is loaded yet (an import cycle
+    shows up as an ImportError in one of them): forked children of one interpreter that has the third-party
+    libraries loaded, which is what made one fresh interpreter per module slow."""
     modules = [m for m in _modules() if m != "mfid.__main__"]  # runs the CLI
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        bad = [b for b in pool.map(import_alone, modules) if b]
-    assert not bad, bad
+    r = subprocess.run([sys.executable, "-c", _FORK_SERVER, *modules], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr[-3000:]
+
+
+def test_the_import_check_sees_a_failing_module(tmp_path):
+    """The fork server reports a module that cannot be imported (the check can fail)."""
+    (tmp_path / "broken_mod.py").write_text("import mfid.no_such_module\n")
+    r = subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, %r)\n" % str(tmp_path) + _FORK_SERVER,
+                        "mfid.split", "broken_mod"], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 1 and "broken_mod" in r.stdout and "mfid.split" not in r.stdout
 
 
 def _top_level_imports(path: Path, module: str) -> set[str]:
@@ -97,31 +132,15 @@ def test_import_graph_is_acyclic():
             visit(m)
 
 
-#: modules owned by other helpers this round (robot, model and dataset internals): their docstrings are
-#: checked once they settle
-DOCSTRING_EXEMPT = ("mfid.robots", "mfid.models", "mfid.io.dataset")
-#: modules whose public API is checked: every parameter is named in the docstring
-DOCUMENTED = ["mfid.identification", "mfid.identification.results", "mfid.identification.kinematics_free",
-              "mfid.identification.physical",
-              "mfid.signals", "mfid.signals.preprocess", "mfid.simulation", "mfid.evaluation", "mfid.text",
-              "mfid.io.summary", "mfid.excitation_design",
-              "mfid.estimators", "mfid.estimators.batch", "mfid.estimators.conic", "mfid.estimators.forgetting_rls",
-              "mfid.estimators.least_squares", "mfid.estimators.lmi", "mfid.estimators.monte_carlo",
-              "mfid.estimators.prior_weight", "mfid.estimators.pseudo_inertia", "mfid.estimators.rls",
-              "mfid.estimators._rls_kernels",
-              "mfid.control", "mfid.control.baselines", "mfid.control.excitation", "mfid.control.jacobian",
-              "mfid.control.joint_pid", "mfid.control.mfctc", "mfid.control.scenarios", "mfid.control.task_pid",
-              "mfid.control._kernels",
-              "mfid.plant", "mfid.plant.plant", "mfid.plant.compiled",
-              "mfid.regressors", "mfid.regressors.bases", "mfid.regressors.dynamics_informed",
-              "mfid.regressors.free_coriolis", "mfid.regressors.friction", "mfid.regressors.physical",
-              "mfid.regressors._states",
-              "mfid.export", "mfid.export.c_header", "mfid.export.document", "mfid.export.formats",
-              "mfid.export.mjcf", "mfid.export.tree", "mfid.export.urdf", "mfid.export._files"]
-
-
 def _public_callables():
-    for name in DOCUMENTED:
+    """Every module of the package (found by walking it, so a new module is checked without a list to keep
+    up to date) and every name in its ``__all__`` that is a function or class defined in mfid."""
+    import pkgutil
+
+    import mfid
+
+    names = ["mfid"] + [m.name for m in pkgutil.walk_packages(mfid.__path__, "mfid.") if m.name != "mfid.__main__"]
+    for name in sorted(names):
         module = importlib.import_module(name)
         for attr in getattr(module, "__all__", []):
             obj = getattr(module, attr)
@@ -131,12 +150,14 @@ def _public_callables():
 
 @pytest.mark.parametrize("name,obj", list(_public_callables()), ids=lambda x: x if isinstance(x, str) else "")
 def test_public_parameters_are_documented(name, obj):
-    """Every parameter of a public function or class appears by name in its docstring (python-control's
-    docstring test, simplified: the name as a word in the text)."""
-    if obj.__module__.startswith(DOCSTRING_EXEMPT):
-        pytest.skip(f"{obj.__module__} is exempt (owned by another helper this round)")
+    """Every parameter of a public function or class (a dataclass's fields) appears by name in its docstring
+    (python-control's docstring test, simplified: the name as a word in the text); no module is exempt."""
     doc = inspect.getdoc(obj) or ""
     assert doc, f"{name} has no docstring"
+    if inspect.isclass(obj):
+        owner = next(c for c in obj.__mro__ if "__init__" in vars(c) or "__new__" in vars(c))
+        if not owner.__module__.startswith("mfid"):
+            return  # the constructor is inherited from outside mfid (argparse, Exception): documented there
     target = obj.__init__ if inspect.isclass(obj) and "__init__" in vars(obj) else obj
     try:
         params = inspect.signature(target).parameters
