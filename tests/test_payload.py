@@ -122,7 +122,7 @@ def test_bad_payload_inputs_raise(ur5, tmp_path):
 def test_two_payload_log_is_refused_naming_the_runs(ur5, payload):
     loaded = robot_with_payload(ur5, FRAME, payload)
     ds = _log([ur5, loaded, ur5, loaded], ur5, 150, seed=8, noise=0.2, labels=["a", "b", "c", "d"])
-    with pytest.raises(mfid.DatasetError, match=r"runs 'b', 'd' do not fit one model with runs 'a', 'c'"):
+    with pytest.raises(mfid.DatasetError, match=r"runs 'b', 'd' and runs 'a', 'c' do not fit one model"):
         identify_payload(ds, ur5, frame=FRAME)
     with pytest.warns(UserWarning, match="runs disagree"):
         res = identify_payload(ds, ur5, frame=FRAME, accept_run_disagreement=True)
@@ -131,7 +131,7 @@ def test_two_payload_log_is_refused_naming_the_runs(ur5, payload):
 
 def test_physical_fit_checks_the_runs(ur5, payload):
     loaded = robot_with_payload(ur5, FRAME, payload)
-    with pytest.raises(mfid.DatasetError, match=r"runs 'run3', 'run4' do not fit"):
+    with pytest.raises(mfid.DatasetError, match=r"runs 'run3', 'run4' and runs 'run1', 'run2' do not fit"):
         identify(_log([ur5, ur5, loaded, loaded], ur5, 150, seed=9, noise=0.2), "wls", robot="ur5", base_states=100)
     model = identify(_log([loaded] * 3, ur5, 150, seed=10, noise=0.2), "wls", robot="ur5", base_states=100)
     assert model.info["run_agreement"]["agree"]
@@ -168,3 +168,35 @@ def test_run_agreement_rejects_bad_input():
         check_run_agreement(_synthetic_runs([0.0], 50, 0))
     with pytest.raises(mfid.ModelError, match="alpha"):
         check_run_agreement(_synthetic_runs([0.0, 0.0], 50, 0), alpha=2.0)
+
+
+def test_cli_payload_and_bounds_options(ur5, payload, tmp_path, capsys):
+    from mfid.cli import main
+
+    loaded = tmp_path / "loaded.csv"
+    _log([robot_with_payload(ur5, FRAME, payload)], ur5, 150, seed=11).write(loaded)
+    two = tmp_path / "two.csv"
+    _log([ur5, robot_with_payload(ur5, FRAME, payload)], ur5, 120, seed=12, noise=0.2).write(two)
+    out = tmp_path / "p.json"
+    assert main(["identify", str(loaded), "--frame", FRAME, "--robot", "ur5", "--out", str(out), "--quiet"]) == 0
+    assert "plausibility: plausible" in capsys.readouterr().out
+    assert abs(load_model(out).info["payload"]["mass"] - 2.0) < RECOVERY_TOL
+    cases = [  # (arguments, what the one-line error names)
+        (["--frame", "gripper", "--robot", "ur5"], "unknown payload frame 'gripper'"),
+        (["--frame", FRAME, "--base-model", str(tmp_path / "none.json")], "model file not found"),
+        (["--method", "physical", "--robot", "ur5", "--mass-bounds", "50:60"], "exclude its URDF mass"),
+        (["--method", "physical", "--robot", "ur5", "--mass-bounds", "1:2:3"], "--mass-bounds"),
+        (["--frame", FRAME, "--robot", "ur5", "--mass-bounds", "1:3,1:3"], "one LO:HI pair"),
+        (["--method", "rls", "--frame", FRAME], "--frame does not apply"),
+        (["--method", "wls", "--robot", "ur5", "--prior-tolerance", "0.1"], "--prior-tolerance applies only"),
+    ]
+    for argv, message in cases:
+        try:  # MfidError -> 2 from main; usage errors -> SystemExit(2) from argparse
+            code = main(["identify", str(loaded), "--out", str(tmp_path / "x.json"), "--quiet", *argv])
+        except SystemExit as exc:
+            code = exc.code
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and message in err and len(err.splitlines()) == 1, (argv, err)
+    assert main(["identify", str(two), "--method", "wls", "--robot", "ur5", "--out", str(tmp_path / "w.json"),
+                 "--quiet"]) == 2
+    assert "run 'run2' and run 'run1' do not fit one model" in capsys.readouterr().err

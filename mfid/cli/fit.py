@@ -7,11 +7,13 @@ from __future__ import annotations
 import sys
 
 from mfid.cli.options import (StoreGiven, add_preprocessing_arguments, add_split_arguments, auto_or_count,
-                              json_flag, plot_arg, prior_weight_arg, quiet_flag, range_arg, was_given)
+                              json_flag, mass_bounds_arg, plot_arg, prior_weight_arg, quiet_flag, range_arg,
+                              was_given)
 from mfid.cli.output import emit, one_line_warnings, print_json, progress_for, save_model
 from mfid.errors import DatasetError
 
 __all__ = ["KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS", "check_identify_options", "read_for_fit", "cmd_identify",
+           "payload_options",
            "cmd_validate", "args_identify", "args_validate"]
 
 #: identify options that only kinematics-free methods take (argument dest -> the option as typed)
@@ -20,11 +22,14 @@ KINEMATICS_FREE_OPTIONS = {"basis": "--basis", "forgetting": "--forgetting", "me
                            "coulomb": "--coulomb", "no_damping": "--no-damping", "no_stiffness": "--no-stiffness"}
 #: identify options that only methods with the robot's kinematics take
 PHYSICAL_OPTIONS = {"robot": "--robot", "friction": "--friction", "prior_weight": "--prior-weight",
-                    "mass_ratio": "--mass-ratio", "com_bounds": "--com-bounds"}
+                    "mass_ratio": "--mass-ratio", "com_bounds": "--com-bounds", "mass_bounds": "--mass-bounds",
+                    "prior_tolerance": "--prior-tolerance", "frame": "--frame", "base_model": "--base-model",
+                    "accept_run_disagreement": "--accept-run-disagreement"}
 #: options of one method only (dest -> methods)
 _ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "floor_every": ("rls",),
              "eps": ("batch", "batch-free-c"), "prior_weight": ("physical",), "mass_ratio": ("physical",),
-             "com_bounds": ("physical",)}
+             "com_bounds": ("physical",), "prior_tolerance": ("physical",), "mass_bounds": ("physical", "payload"),
+             "frame": ("payload",), "base_model": ("payload",), "friction": ("ols", "wls", "physical")}
 
 
 def check_identify_options(args, parser) -> None:
@@ -36,14 +41,15 @@ def check_identify_options(args, parser) -> None:
     from mfid.identification import METHODS
 
     if args.method is None:
-        args.method = "physical" if args.robot is not None else "rls"
+        args.method = "payload" if args.frame is not None else "physical" if args.robot is not None else "rls"
     given = lambda dest: was_given(args, dest)  # noqa: E731
     physical = METHODS[args.method].needs_robot
     wrong = KINEMATICS_FREE_OPTIONS if physical else PHYSICAL_OPTIONS
     for dest, flag in wrong.items():
         if given(dest):
             kind = "methods with the robot's kinematics" if physical else "kinematics-free methods"
-            other = "a kinematics-free method (rls, batch, batch-free-c)" if physical else "ols, wls or physical"
+            other = ("a kinematics-free method (rls, batch, batch-free-c)" if physical
+                     else "ols, wls, physical or payload")
             parser.error(f"{flag} does not apply to --method {args.method} ({kind} do not take it); "
                          f"leave it out or use {other}")
     for dest, methods in _ONLY_FOR.items():
@@ -94,11 +100,17 @@ def cmd_identify(args) -> int:
     progress = progress_for(args)
     ds, split = read_for_fit(args, progress, "train")
     preprocessing = dict(qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
-    if METHODS[args.method].needs_robot:
-        kwargs = dict(robot=args.robot, friction=args.friction)
+    if args.method == "payload":
+        kwargs = payload_options(args)
+    elif METHODS[args.method].needs_robot:
+        kwargs = dict(robot=args.robot, friction=args.friction, accept_run_disagreement=args.accept_run_disagreement)
         if args.method == "physical":
+            pairs = args.mass_bounds
             kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
+                          mass_bounds=pairs[0] if pairs is not None and len(pairs) == 1 else pairs,
                           com_bounds=None if args.com_bounds == "none" else args.com_bounds)
+            if args.prior_tolerance is not None:
+                kwargs["prior_tolerance"] = args.prior_tolerance
     else:
         kwargs = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
                       coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
@@ -119,7 +131,26 @@ def cmd_identify(args) -> int:
     if args.json:
         print_json(dict(model.info, out=str(path), kind=model.kind))
         return 0
+    if args.method == "payload":
+        from mfid.identification.payload import format_payload
+
+        print(format_identify_summary(FitInfo.from_dict(model.info), kind=model.kind, out=path) + "\n"
+              + format_payload(model.info["payload"]))
+        return 0
     return emit(args, FitInfo.from_dict(model.info), format_identify_summary, kind=model.kind, out=path)
+
+
+def payload_options(args) -> dict:
+    """Keyword arguments of the payload pipeline from ``args`` (the parsed command line); --mass-bounds is one
+    LO:HI pair here (open sides: 0 and inf).  Exits 2 (the parser's error) for several pairs."""
+    kwargs = dict(frame=args.frame, robot=args.robot, base_model=args.base_model,
+                  accept_run_disagreement=args.accept_run_disagreement)
+    if args.mass_bounds is not None:
+        if len(args.mass_bounds) != 1:
+            args._parser.error("--mass-bounds for --method payload is one LO:HI pair (the payload's mass) [kg]")
+        lo, hi = args.mass_bounds[0]
+        kwargs["mass_range"] = (0.0 if lo != lo else lo, float("inf") if hi != hi else hi)
+    return kwargs
 
 
 def cmd_validate(args) -> int:
@@ -195,8 +226,8 @@ def args_identify(p) -> None:
     p.add_argument("--eps", type=float, default=None,
                    help="batch, batch-free-c only: M(q) >= eps I at constraint states [kg m^2] (default: 1e-06)")
     p.add_argument("--robot", default=None,
-                   help="ols, wls, physical: robot name or URDF path (default: none; with it --method defaults "
-                        "to physical)")
+                   help="ols, wls, physical, payload: robot name or URDF path (default: none; with it --method "
+                        "defaults to physical)")
     p.add_argument("--friction", default=DEFAULT_FRICTION_SPEC, action=StoreGiven,
                    help=f"ols, wls, physical: friction columns (comma list of {', '.join(FRICTION_TERMS)}, or none)")
     p.add_argument("--prior-weight", type=prior_weight_arg, default=None, metavar="auto|W",
@@ -209,6 +240,21 @@ def args_identify(p) -> None:
     p.add_argument("--com-bounds", default=None, choices=["box", "ellipsoid", "none"],
                    help="physical only: each centre of mass inside its link's URDF-geometry box or ellipsoid "
                         "(default: box)")
+    p.add_argument("--mass-bounds", type=mass_bounds_arg, default=None, metavar="LO:HI[,LO:HI...]",
+                   help="physical: each link's mass within LO..HI kg (one pair for every link, or one per link; an "
+                        "empty side is open, e.g. 0.1:); payload: the payload's mass range (default: none)")
+    p.add_argument("--prior-tolerance", type=float, default=None, metavar="TOL",
+                   help="physical only, --prior-weight auto: the chosen weight is the largest whose held-out error "
+                        "is within (1 + TOL) of the best (default: 0.01)")
+    p.add_argument("--frame", default=None, metavar="NAME",
+                   help="payload only: the frame or link the payload is fixed to (with it --method defaults to "
+                        "payload)")
+    p.add_argument("--base-model", default=None, metavar="M.json",
+                   help="payload only: the known robot as a model from `mfid identify --method physical` "
+                        "(default: the URDF of --robot)")
+    p.add_argument("--accept-run-disagreement", action="store_true",
+                   help="ols, wls, physical, payload: fit one model to a multi-run log whose runs disagree (a "
+                        "payload or tool change) instead of refusing it; a warning names the runs")
     add_split_arguments(p, role=", the rest left for validate")
     add_preprocessing_arguments(p)
     p.add_argument("--out", required=True, help="model file to write (.json)")

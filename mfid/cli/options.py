@@ -9,7 +9,7 @@ import argparse
 from mfid.errors import DatasetError
 
 __all__ = ["Parser", "HelpFormatter", "StoreGiven", "was_given", "auto_or", "auto_or_count", "prior_weight_arg",
-           "range_arg", "time_window_arg", "fraction_arg", "add_split_arguments", "json_flag", "quiet_flag",
+           "mass_bounds_arg", "range_arg", "time_window_arg", "fraction_arg", "add_split_arguments", "json_flag", "quiet_flag",
            "plot_arg", "add_preprocessing_arguments"]
 
 
@@ -104,6 +104,23 @@ def range_arg(text: str) -> tuple[float, float]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected LO:HI (two numbers), got {text!r}") from None
     return lo, hi
+
+
+def mass_bounds_arg(text: str) -> list[tuple[float, float]]:
+    """argparse type for --mass-bounds: ``text`` such as ``"0.5:10"`` (every link) or ``"2:8,0.3:1.5,..."`` (one
+    LO:HI per link) [kg]; an empty side is open (``"0.5:"``, nan).  Returns the (lo, hi) pairs; raises
+    argparse.ArgumentTypeError unless every item is LO:HI with numbers or empty sides."""
+    pairs = []
+    for item in text.split(","):
+        parts = item.split(":")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            pairs.append(tuple(float(v) if v.strip() else float("nan") for v in parts))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected LO:HI [kg] or one LO:HI per link separated by commas "
+                                             f"(an empty side is open), got {item!r} in {text!r}") from None
+    return pairs
 
 
 def time_window_arg(text: str):

@@ -60,7 +60,7 @@ from mfid.robots import Robot, load_robot
 from mfid.signals import QDD_CUTOFF_HZ
 from mfid.signals.preprocess import prepare_rows
 
-__all__ = ["identify_payload", "identify_payload_model", "PayloadResult", "PayloadRegressor", "payload_frame",
+__all__ = ["identify_payload", "identify_payload_model", "PayloadResult", "format_payload", "PayloadRegressor", "payload_frame",
            "payload_transform", "robot_with_payload", "PAYLOAD_NAMES", "MAX_COM_DISTANCE", "MAX_GYRATION_RADIUS",
            "MAX_MASS_RELATIVE_STD"]
 
@@ -79,8 +79,8 @@ MAX_MASS_RELATIVE_STD = 0.2
 # ---------------------------------------------------------------------------------------------
 
 def payload_frame(robot: Robot, frame: str) -> tuple[int, pin.SE3, str]:
-    """(joint j (1..n), placement X_jF of the frame in joint j's frame, frame name) of ``frame``: a frame
-    name of the Pinocchio model (link/body, joint or operational frame; a body frame preferred when several
+    """(joint j (1..n), placement X_jF of the frame in joint j's frame, frame name) of ``frame`` on ``robot``
+    (a :class:`~mfid.robots.Robot`): a frame name of the Pinocchio model (link/body, joint or operational frame; a body frame preferred when several
     share the name) or a joint name.  Raises RobotError for an unknown frame or one fixed to the base."""
     model = robot.model
     ids = [i for i, f in enumerate(model.frames) if f.name == frame]
@@ -199,11 +199,13 @@ class PayloadResult:
     mass, mass_std [kg]; com, com_std (3,) [m] (centre of mass in the frame); inertia_com, inertia_com_std (6,)
     [Ixx, Ixy, Iyy, Ixz, Iyz, Izz] about the centre of mass [kg m^2]; principal_moments (3,) ascending.
     least_squares : (10,) the weighted least-squares estimate (equal to ``parameters`` when no constraint acts).
-    consistent : the LMI fit was used; solver, status : its solver.  min_pseudo_inertia_eigenvalue.
+    consistent : the LMI fit was used; solver, status : its solver.  min_pseudo_inertia_eigenvalue : smallest
+    eigenvalue of the payload's pseudo-inertia (> 0: a physical body).
     residual_rms, noise_sigma : (n,) per-joint residual RMS and noise std [N m].
     condition_number : of the column-normalised payload regressor.  samples : samples fitted.
     base : what the known torque came from.  plausibility : {"plausible", "flags" {code: sentence}, "line"}.
     run_agreement : the multi-run test (dict) or None.  model : the PhysicalModel of robot + payload.
+    The standard errors take the known robot's torque as exact (a base model's own uncertainty is not in them).
     """
 
     frame: str
@@ -246,23 +248,32 @@ class PayloadResult:
         return jsonable(d)
 
     def format(self) -> str:
-        """Text for the CLI: the payload's figures with standard errors and the plausibility line."""
-        def pm(v, s, unit, digits=4):
-            return ", ".join(f"{a:.{digits}g} +- {b:.2g}" for a, b in zip(np.atleast_1d(v), np.atleast_1d(s))) + unit
+        """Text for the CLI (:func:`format_payload` of :meth:`to_dict`)."""
+        return format_payload(self.to_dict())
 
-        lines = [f"payload on frame {self.frame!r} (joint {self.joint}), {self.samples} samples, known torque from "
-                 f"{self.base}",
-                 f"  mass            {pm(self.mass, self.mass_std, ' kg')}",
-                 f"  centre of mass  [{pm(self.com, self.com_std, '')}] m (frame axes)",
-                 f"  inertia at CoM  [{pm(self.inertia_com, self.inertia_com_std, '', 3)}] kg m^2 "
-                 "(Ixx, Ixy, Iyy, Ixz, Iyz, Izz)",
-                 f"  fit: {'pseudo-inertia LMI (' + str(self.solver) + ', ' + str(self.status) + ')' if self.consistent else 'weighted least squares'}"
-                 f", condition number {self.condition_number:.3g}, residual RMS per joint [N m] "
-                 + " ".join(f"{v:.3g}" for v in self.residual_rms),
-                 f"  {self.plausibility['line']}"]
-        if self.run_agreement is not None:
-            lines.append(f"  runs: {self.run_agreement['message']}")
-        return "\n".join(lines)
+
+def format_payload(d: dict) -> str:
+    """Text of a payload result dict (:meth:`PayloadResult.to_dict`, a model's ``info["payload"]``): the payload's
+    figures with standard errors, the fit and the plausibility line."""
+    def pm(v, s, digits=4):
+        return ", ".join(f"{_num(a, digits)} +- {_num(b, 2)}" for a, b in zip(np.atleast_1d(v), np.atleast_1d(s)))
+
+    fit = (f"pseudo-inertia LMI ({d['solver']}, {d['status']})" if d["consistent"] else "weighted least squares")
+    lines = [f"payload on frame {d['frame']!r} (joint {d['joint']}), {d['samples']} samples, known torque from "
+             f"{d['base']}",
+             f"  mass            {pm(d['mass'], d['mass_std'])} kg",
+             f"  centre of mass  [{pm(d['com'], d['com_std'])}] m (frame axes)",
+             f"  inertia at CoM  [{pm(d['inertia_com'], d['inertia_com_std'], 3)}] kg m^2 (Ixx, Ixy, Iyy, Ixz, Iyz, Izz)",
+             f"  fit: {fit}, condition number {d['condition_number']:.3g}, residual RMS per joint [N m] "
+             + " ".join(_num(v, 3) for v in d["residual_rms"]),
+             f"  {d['plausibility']['line']}"]
+    if d.get("run_agreement") is not None:
+        lines.append(f"  runs: {d['run_agreement']['message']}")
+    return "\n".join(lines)
+
+
+def _num(x, digits: int) -> str:
+    return "nan" if x is None else f"{x:.{digits}g}"
 
 
 def _plausibility(frame, m, m_std, c, Ic, eig_min, mass_range) -> dict:
@@ -435,9 +446,10 @@ def _payload_model(rob, base_model, reg, phi, result, notes, ds, fit_s) -> Physi
 
 def identify_payload_model(ds: Dataset, method: str = "payload", *, frame: str | None = None, robot=None,
                            base_model=None, **options) -> PhysicalModel:
-    """The ``METHODS["payload"]`` pipeline: :func:`identify_payload` on ``base_model`` (a PhysicalModel or its
-    file) or else ``robot`` (default ``ds.meta["robot"]``); returns ``result.model`` (robot + payload, the
-    result in ``info["payload"]``).  Raises MfidError without a frame, with both robot and base_model, or
+    """The ``METHODS["payload"]`` pipeline: :func:`identify_payload` of the dataset ``ds`` on ``base_model`` (a
+    PhysicalModel or its file) or else ``robot`` (default ``ds.meta["robot"]``), with the payload on ``frame``
+    and the other keyword ``options`` of :func:`identify_payload`; ``method`` must be "payload".  Returns
+    ``result.model`` (robot + payload, the result in ``info["payload"]``).  Raises MfidError without a frame, with both robot and base_model, or
     without either; otherwise as :func:`identify_payload`."""
     if method != "payload":
         raise MfidError(f"unknown payload method {method!r}: expected 'payload'")

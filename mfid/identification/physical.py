@@ -255,8 +255,9 @@ def identify_physical(
     t0 = time.perf_counter()
     reg = physical_regressor_for(rob, friction)
     reference = reg.true_parameters()
-    base = base_parameters(reg, n_states=base_states, seed=seed)
     physical = method == "physical"
+    mass_limits = mass_bounds_for(reference[0: 10 * reg.n_links: 10], mass_bounds, mass_ratio) if physical else None
+    base = base_parameters(reg, n_states=base_states, seed=seed)
     regions = link_regions(rob)
     auto = physical and isinstance(prior_weight, str)
     selection, prior_note = None, None
@@ -281,7 +282,7 @@ def identify_physical(
     else:
         options = dict(
             nonnegative=reg.nonnegative_indices, eps=eps, prior=reference, solver_options=solver_options,
-            mass_bounds=mass_bounds_for(reference[0: 10 * reg.n_links: 10], mass_bounds, mass_ratio),
+            mass_bounds=mass_limits,
             com_regions=com_regions_for(rob, com_bounds, regions),
         )
         if auto:

@@ -87,14 +87,14 @@ class RunAgreement:
     def message(self) -> str:
         """One sentence naming the groups of runs and the evidence."""
         def names(g):
-            return ", ".join(repr(self.labels[i]) for i in g)
+            return ("run " if len(g) == 1 else "runs ") + ", ".join(repr(self.labels[i]) for i in g)
 
         if self.agree:
             return (f"the {len(self.labels)} runs agree (pooled-fit excess {self.excess:.3g} noise variances, "
                     f"p = {self.p_value:.3g})")
-        others = "; ".join(f"runs {names(g)}" for g in self.groups[1:])
+        others = "; ".join(names(g) for g in self.groups[1:])
         worst = max(range(len(self.labels)), key=lambda i: self.pooled_ratio[i])
-        return (f"the runs disagree: {others} do not fit one model with runs {names(self.groups[0])} "
+        return (f"the runs disagree: {others} and {names(self.groups[0])} do not fit one model "
                 f"(F = {self.statistic:.3g}, p = {self.p_value:.2g}; one pooled fit leaves {self.excess:.3g} noise "
                 f"variances of extra residual; run {self.labels[worst]!r} residual {self.pooled_ratio[worst]:.3g}x "
                 "its own noise): a payload or tool change?")
@@ -112,7 +112,7 @@ class RunAgreement:
 
 
 def run_labels(ds) -> list[str]:
-    """Label (string) of each run of ``ds.segments()``: the ``trajectory`` value at its first row, with
+    """Label (string) of each run of the Dataset ``ds`` (``ds.segments()``): the ``trajectory`` value at its first row, with
     ``#k`` appended when a label occurs in several separate runs."""
     segs = ds.segments()
     if SEGMENT_COLUMN not in ds.columns:
@@ -138,7 +138,8 @@ def run_bounds(ds, rows) -> list[tuple[int, int]]:
 
 def equations_by_run(regressor, q, qd, qdd, tau, bounds) -> list:
     """Per-run per-joint normal equations: for each range (a, b) of ``bounds``,
-    ``regressor.joint_normal_equations(q[a:b], ...)`` (None for an empty range).  Their sum over the
+    ``regressor.joint_normal_equations(q[a:b], qd[a:b], qdd[a:b], tau[a:b])`` (None for an empty range), with
+    q, qd, qdd, tau the prepared arrays (N, n) [rad, rad/s, rad/s^2, N m].  Their sum over the
     runs is the whole log's (same regressor evaluations, no extra cost)."""
     return [regressor.joint_normal_equations(q[a:b], qd[a:b], qdd[a:b], tau[a:b]) if b > a else None
             for a, b in bounds]
@@ -270,7 +271,8 @@ def _f_sf(F: float, d1: int, d2: float) -> float:
 
 
 def disagreement_error(agreement: RunAgreement, what: str) -> DatasetError:
-    """The DatasetError of a refused multi-run log: the groups, and how to proceed."""
+    """The DatasetError of a refused multi-run log: ``what`` (the dataset's name), the ``agreement``'s
+    groups (:meth:`RunAgreement.message`), and how to proceed."""
     return DatasetError(f"{what}: {agreement.message()}. Fit the groups separately (split the log by its "
                         "'trajectory' column), identify the payload of each (--method payload), or accept one "
                         "pooled model (--accept-run-disagreement, accept_run_disagreement=True)")
