@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -44,8 +43,7 @@ import pinocchio as pin
 from mfid.errors import MfidError, ModelError, RobotError
 from mfid.estimators import PhysicallyConsistentLeastSquares, WeightedLeastSquares, pseudo_inertia
 from mfid.identification.run_agreement import (
-    check_run_agreement,
-    disagreement_error,
+    enforce_agreement,
     equations_by_run,
     run_bounds,
     run_labels,
@@ -380,14 +378,7 @@ def identify_payload(
     t0 = time.perf_counter()
     residual = tau - known(q, qd, qdd)
     run_eqs = equations_by_run(reg, q, qd, qdd, residual, run_bounds(ds, rows))
-    agreement = None
-    if sum(e is not None for e in run_eqs) >= 2:
-        agreement = check_run_agreement(run_eqs, run_labels(ds))
-        if not agreement.agree:
-            if not accept_run_disagreement:
-                raise disagreement_error(agreement, str(ds.path or "dataset"))
-            warnings.warn(f"{ds.path or 'dataset'}: {agreement.message()}; one payload fitted as asked", UserWarning,
-                          stacklevel=2)
+    agreement = enforce_agreement(run_eqs, run_labels(ds), accept_run_disagreement, str(ds.path or "dataset"))
     eqs = sum_equations(run_eqs)
     names = {"base_indices": np.arange(10), "K": np.eye(10), "names": list(PAYLOAD_NAMES)}
     wls = WeightedLeastSquares().fit(eqs, names)

@@ -17,7 +17,6 @@ Every model's info carries its plausibility report against the URDF (:mod:`mfid.
 from __future__ import annotations
 
 import time
-import warnings
 
 import numpy as np
 
@@ -44,8 +43,7 @@ from mfid.io.units_check import check_units, raise_on_unit_findings
 from mfid.signals import QDD_CUTOFF_HZ
 from mfid.signals.preprocess import prepare_rows
 from mfid.identification.run_agreement import (
-    check_run_agreement,
-    disagreement_error,
+    enforce_agreement,
     equations_by_run,
     run_bounds,
     run_labels,
@@ -56,7 +54,7 @@ from mfid.identification.run_agreement import (
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
            "anchored_standard_parameters", "mass_bounds_for", "com_regions_for", "reference_role",
            "COM_BOUND_KINDS", "PRIOR_VALIDATION_FRACTION", "FALLBACK_PRIOR_WEIGHT", "fit_record",
-           "with_plausibility"]
+           "with_plausibility", "check_runs"]
 
 #: centre-of-mass bounds: the link's bounding box (h between m lower and m upper) or its ellipsoid (tr(Q J) >= 0)
 COM_BOUND_KINDS = ("box", "ellipsoid")
@@ -271,7 +269,8 @@ def identify_physical(
     pieces, owner = split_bounds(bounds, k)
     piece_eqs = equations_by_run(reg, q, qd, qdd, tau, pieces)
     run_eqs = [sum_equations([e for e, o in zip(piece_eqs, owner) if o == r]) for r in range(len(bounds))]
-    agreement = _check_runs(run_eqs, base, run_labels(ds), accept_run_disagreement, str(ds.path or "dataset"))
+    agreement = check_runs(run_eqs, base, run_labels(ds), accept_run_disagreement, str(ds.path or "dataset"),
+                           vary=np.arange(10 * (reg.n_links - 1), 10 * reg.n_links))
     eqs = sum_equations(piece_eqs)
     if auto:
         train = sum_equations([e for e, (a, _) in zip(piece_eqs, pieces) if a < k])
@@ -324,18 +323,25 @@ def identify_physical(
     return with_plausibility(model, torque_rmse(model, q, qd, qdd, tau), regions)
 
 
-def _check_runs(run_eqs, base, labels, accept: bool, what: str):
-    """The run-agreement test of a multi-run log on the base parameters (None for one run); raises the
-    disagreement's DatasetError unless ``accept`` (then warns)."""
-    if sum(e is not None for e in run_eqs) < 2:
-        return None
-    agreement = check_run_agreement([None if e is None else [base.restrict_equations(x) for x in e]
-                                     for e in run_eqs], labels)
-    if not agreement.agree:
-        if not accept:
-            raise disagreement_error(agreement, what)
-        warnings.warn(f"{what}: {agreement.message()}; one pooled model fitted as asked", UserWarning, stacklevel=3)
-    return agreement
+def check_runs(run_eqs, base, labels, accept: bool, what: str, vary=None):
+    """The run-agreement test of a multi-run log on the base parameters, or None for fewer than two runs.
+
+    run_eqs : per run, its per-joint NormalEquations of the full regressor (None: a run dropped).
+    base : the base projection (:func:`mfid.regressors.base_parameters`).  labels : the run names.
+    accept : fit anyway (a UserWarning names the runs) instead of raising.  what : the log's name in messages.
+    vary : None (runs may differ in every base parameter) or the standard-parameter indices whose change between
+        runs is tested (identify_physical: the last link's 10 inertial parameters, where a payload or tool sits;
+        their base directions ``K[:, vary]``).
+
+    Raises DatasetError naming the runs that disagree (:func:`~mfid.identification.run_agreement.check_run_agreement`)
+    unless ``accept``."""
+    subspace, name = None, "all base parameters"
+    if vary is not None:
+        u, sv, _ = np.linalg.svd(np.asarray(base.K, dtype=float)[:, vary], full_matrices=False)
+        subspace = u[:, sv > 1e-9 * max(sv.max(initial=0.0), 1e-300)]
+        name = f"the last link's inertial parameters ({subspace.shape[1]} base directions)"
+    return enforce_agreement([None if e is None else [base.restrict_equations(x) for x in e] for e in run_eqs],
+                             labels, accept, what, subspace=subspace, subspace_name=name)
 
 
 def fit_record(info: dict, est, base, *, physical: bool, prior_weight, prior_note, options: dict, com_bounds,
