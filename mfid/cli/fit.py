@@ -199,12 +199,15 @@ def cmd_validate(args) -> int:
 def args_identify(p) -> None:
     """The arguments of ``mfid identify`` added to ``p``, its argparse parser (methods and friction terms read
     from their registries)."""
+    from mfid.estimators.prior_weight import DEFAULT_PRIOR_TOLERANCE
     from mfid.identification import METHODS
     from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, FRICTION_TERMS
 
     p.add_argument("dataset", metavar="DATASET", help="CSV (.csv, .csv.gz) or Parquet file")
     p.add_argument("--method", default=None, choices=list(METHODS),
-                   help="; ".join(f"{m.name}: {m.description}" + (" (needs --robot)" if m.needs_robot else "")
+                   help="; ".join(f"{m.name}: {m.description}" + ((" (needs --robot or --base-model)"
+                                                                     if m.name == "payload" else " (needs --robot)")
+                                                                    if m.needs_robot else "")
                                   for m in METHODS.values()) + " (default: physical with --robot, else rls)")
     kf = "kinematics-free methods only: "
     p.add_argument("--basis", default=None, help=kf + "basis linear | poly:D | trig:D (default: linear)")
@@ -245,7 +248,7 @@ def args_identify(p) -> None:
                         "empty side is open, e.g. 0.1:); payload: the payload's mass range (default: none)")
     p.add_argument("--prior-tolerance", type=float, default=None, metavar="TOL",
                    help="physical only, --prior-weight auto: the chosen weight is the largest whose held-out error "
-                        "is within (1 + TOL) of the best (default: 0.01)")
+                        f"is within (1 + TOL) of the best (default: {DEFAULT_PRIOR_TOLERANCE:g})")
     p.add_argument("--frame", default=None, metavar="NAME",
                    help="payload only: the frame or link the payload is fixed to (with it --method defaults to "
                         "payload)")
