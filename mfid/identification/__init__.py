@@ -10,6 +10,9 @@ kinematics).
   friction, with the robot's kinematics);
 - :mod:`mfid.identification.closed_loop`: ``iv``, ``didim`` (errors-in-variables estimators for closed-loop
   logs with noisy positions: the log's experiment replayed on the model);
+- :mod:`mfid.identification.payload`: ``payload`` (a payload's 10 inertial parameters on a frame of a known
+  or identified robot);
+- :mod:`mfid.identification.run_agreement`: the multi-run check (runs that do not fit one model);
 - :mod:`mfid.identification.results`: the typed view of a model's ``info``.
 """
 
@@ -21,12 +24,13 @@ from typing import Callable
 from mfid.errors import MfidError
 from mfid.identification.closed_loop import CLOSED_LOOP_METHODS, identify_closed_loop
 from mfid.identification.kinematics_free import KINEMATICS_FREE_METHODS, identify_kinematics_free
+from mfid.identification.payload import identify_payload, identify_payload_model
 from mfid.identification.physical import PHYSICAL_METHODS, identify_physical
 from mfid.identification.results import FitInfo
 from mfid.io import Dataset
 
 __all__ = ["identify", "Method", "METHODS", "method_names", "FitInfo", "identify_kinematics_free",
-           "identify_physical", "identify_closed_loop"]
+           "identify_physical", "identify_closed_loop", "identify_payload"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,8 @@ _DESCRIPTIONS = {
     "physical": "standard parameters under per-link pseudo-inertia LMIs, optional log-det prior to the URDF",
     "iv": "IDIM-IV: instruments from the closed-loop replay of the log's experiment on the model (noisy positions)",
     "didim": "DIDIM: Gauss-Newton on the torque error of the closed-loop replay of the log's experiment",
+    "payload": "a payload's 10 inertial parameters on --frame, the known robot's torque (URDF or --base-model) "
+               "subtracted",
 }
 
 #: name -> Method, kinematics-free methods first
@@ -63,6 +69,7 @@ METHODS = {
     **{m: Method(m, identify_kinematics_free, _DESCRIPTIONS[m], False) for m in KINEMATICS_FREE_METHODS},
     **{m: Method(m, identify_physical, _DESCRIPTIONS[m], True) for m in PHYSICAL_METHODS},
     **{m: Method(m, identify_closed_loop, _DESCRIPTIONS[m], True) for m in CLOSED_LOOP_METHODS},
+    "payload": Method("payload", identify_payload_model, _DESCRIPTIONS["payload"], True),
 }
 
 
@@ -85,7 +92,9 @@ def identify(ds: Dataset, method: str = "rls", **options):
     method : a name of ``METHODS``: ``"rls"``, ``"batch"``, ``"batch-free-c"`` (kinematics-free, see
         :func:`~mfid.identification.kinematics_free.identify_kinematics_free`) or ``"ols"``, ``"wls"``,
         ``"physical"`` (with ``robot=``, see :func:`~mfid.identification.physical.identify_physical`) or
-        ``"iv"``, ``"didim"`` (with ``robot=``, see :func:`~mfid.identification.closed_loop.identify_closed_loop`).
+        ``"iv"``, ``"didim"`` (with ``robot=``, see :func:`~mfid.identification.closed_loop.identify_closed_loop`) or
+        ``"payload"`` (``frame=``, ``robot=`` or ``base_model=``, see
+        :func:`~mfid.identification.payload.identify_payload_model`).
     options : keyword arguments of that pipeline; unknown ones raise TypeError.
 
     Every pipeline checks units first (:func:`mfid.io.units_check.check_units`: degrees, deg/s, wrong

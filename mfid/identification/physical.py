@@ -42,12 +42,20 @@ from mfid.robots import Robot, load_robot
 from mfid.robots.geometry import link_regions
 from mfid.io.excitation_check import require_excitation
 from mfid.io.units_check import check_units, raise_on_unit_findings
-from mfid.signals import QDD_CUTOFF_HZ, prepare
+from mfid.signals import QDD_CUTOFF_HZ
+from mfid.signals.preprocess import prepare_rows
+from mfid.identification.run_agreement import (
+    enforce_agreement,
+    run_bounds,
+    run_labels,
+    split_bounds,
+    sum_equations,
+)
 
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
            "anchored_standard_parameters", "mass_bounds_for", "com_regions_for", "reference_role",
            "COM_BOUND_KINDS", "PRIOR_VALIDATION_FRACTION", "FALLBACK_PRIOR_WEIGHT", "fit_record",
-           "with_plausibility"]
+           "with_plausibility", "check_runs"]
 
 #: centre-of-mass bounds: the link's bounding box (h between m lower and m upper) or its ellipsoid (tr(Q J) >= 0)
 COM_BOUND_KINDS = ("box", "ellipsoid")
@@ -191,6 +199,7 @@ def identify_physical(
     transmission=None,
     estimate_gains="auto",
     fixed_gain: int = 1,
+    accept_run_disagreement: bool = False,
 ) -> PhysicalModel:
     """Identify inertial and friction parameters of ``robot`` from the Dataset ``ds``.
 
@@ -228,8 +237,13 @@ def identify_physical(
     torques is fitted through the transmission's drive gains; estimate_gains ("auto": when currents are used,
     True, False) makes them parameters, with motor ``fixed_gain``'s gain held nominal to fix the scale
     (:mod:`mfid.identification.drives`; stated in ``info["drive_gains"]``).
+    accept_run_disagreement: a log with several runs (``trajectory`` column) is first checked for runs that do
+    not fit one model (:func:`mfid.identification.run_agreement.check_run_agreement`: per-run fits of the base
+    parameters against the pooled fit); ``info["run_agreement"]`` records the test.  Disagreeing runs (a
+    payload or tool change) raise DatasetError naming them, unless True: then one pooled model is fitted
+    and a warning names them.
 
-    Raises DatasetError (bad data, implausible units), ExcitationError (unexcited base parameters,
+    Raises DatasetError (bad data, implausible units, runs that disagree), ExcitationError (unexcited base parameters,
     naming them), SolverError (the LMI fit failed), ModelError (malformed bounds, bounds that exclude
     the URDF, a bad prior weight).
     """
@@ -246,7 +260,7 @@ def identify_physical(
         prior_weight = check_prior_weight(prior_weight)
     require_excitation(ds, f"method {method}")
     drive = drive_setup(ds, rob, transmission, estimate_gains, fixed_gain)
-    q, qd, qdd, tau, notes = prepare(drive.dataset, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
+    q, qd, qdd, tau, notes, rows = prepare_rows(drive.dataset, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
         raise_on_unit_findings(check_units(drive.dataset, rob), str(ds.path or "dataset"))
     t0 = time.perf_counter()
@@ -258,27 +272,35 @@ def identify_physical(
                                           currents=None if cur is None else cur[rows])
 
     reference = reg.true_parameters()
-    base = base_parameters(reg, n_states=base_states, seed=seed)
     physical = method == "physical"
+    mass_limits = mass_bounds_for(reference[0: 10 * reg.n_links: 10], mass_bounds, mass_ratio) if physical else None
+    base = base_parameters(reg, n_states=base_states, seed=seed)
     regions = link_regions(rob)
     auto = physical and isinstance(prior_weight, str)
     selection, prior_note = None, None
     if auto and np.min(np.linalg.eigvalsh(pseudo_inertia(reference[: 10 * reg.n_links]))) <= 0:
         auto, prior_weight = False, None
         prior_note = "no prior: a URDF link has no physical inertia (pseudo-inertia not positive definite)"
+    # statistics per run (cut at the held-out boundary k for prior_weight="auto"): the run check and the fit
+    # share the regressor evaluations
+    k = int(round(q.shape[0] * (1.0 - PRIOR_VALIDATION_FRACTION))) if auto else q.shape[0]
+    bounds = run_bounds(ds, rows)
+    pieces, owner = split_bounds(bounds, k)
+    piece_eqs = [equations(slice(a, b)) if b > a else None for a, b in pieces]
+    run_eqs = [sum_equations([e for e, o in zip(piece_eqs, owner) if o == r]) for r in range(len(bounds))]
+    agreement = check_runs(run_eqs, base, run_labels(ds), accept_run_disagreement, str(ds.path or "dataset"),
+                           vary=np.arange(10 * (reg.n_links - 1), 10 * reg.n_links))
+    eqs = sum_equations(piece_eqs)
     if auto:
-        k = int(round(q.shape[0] * (1.0 - PRIOR_VALIDATION_FRACTION)))
-        train, held = equations(slice(None, k)), equations(slice(k, None))
-        eqs = [a + b for a, b in zip(train, held)]
-    else:
-        eqs = equations(slice(None))
+        train = sum_equations([e for e, (a, _) in zip(piece_eqs, pieces) if a < k])
+        held = sum_equations([e for e, (a, _) in zip(piece_eqs, pieces) if a >= k])
     if not physical:
         est = (OrdinaryLeastSquares() if method == "ols" else WeightedLeastSquares()).fit(eqs, base)
         pi = anchored_standard_parameters(base.K, est.base_parameters_, reference)
     else:
         options = dict(
             nonnegative=reg.nonnegative_indices, eps=eps, prior=reference, solver_options=solver_options,
-            mass_bounds=mass_bounds_for(reference[0: 10 * reg.n_links: 10], mass_bounds, mass_ratio),
+            mass_bounds=mass_limits,
             com_regions=com_regions_for(rob, com_bounds, regions),
         )
         if auto:
@@ -311,12 +333,35 @@ def identify_physical(
         "urdf_role": reference_role(ds),
         **notes,
     }
+    if agreement is not None:
+        info["run_agreement"] = agreement.to_dict()
     base_info = fit_record(info, est, base, physical=physical, prior_weight=prior_weight, prior_note=prior_note,
                            options=options if physical else None, com_bounds=com_bounds, selection=selection)
     model = drive.model(rob, pi, reg, base_info, info, consistent=physical,
                         robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame})
     tau = drive.joint_torques(tau, cur, getattr(model, "drive_gains", None))
     return with_plausibility(model, torque_rmse(model, q, qd, qdd, tau), regions)
+
+
+def check_runs(run_eqs, base, labels, accept: bool, what: str, vary=None):
+    """The run-agreement test of a multi-run log on the base parameters, or None for fewer than two runs.
+
+    run_eqs : per run, its per-joint NormalEquations of the full regressor (None: a run dropped).
+    base : the base projection (:func:`mfid.regressors.base_parameters`).  labels : the run names.
+    accept : fit anyway (a UserWarning names the runs) instead of raising.  what : the log's name in messages.
+    vary : None (runs may differ in every base parameter) or the standard-parameter indices whose change between
+        runs is tested (identify_physical: the last link's 10 inertial parameters, where a payload or tool sits;
+        their base directions ``K[:, vary]``).
+
+    Raises DatasetError naming the runs that disagree (:func:`~mfid.identification.run_agreement.check_run_agreement`)
+    unless ``accept``."""
+    subspace, name = None, "all base parameters"
+    if vary is not None:
+        u, sv, _ = np.linalg.svd(np.asarray(base.K, dtype=float)[:, vary], full_matrices=False)
+        subspace = u[:, sv > 1e-9 * max(sv.max(initial=0.0), 1e-300)]
+        name = f"the last link's inertial parameters ({subspace.shape[1]} base directions)"
+    return enforce_agreement([None if e is None else [base.restrict_equations(x) for x in e] for e in run_eqs],
+                             labels, accept, what, subspace=subspace, subspace_name=name)
 
 
 def fit_record(info: dict, est, base, *, physical: bool, prior_weight, prior_note, options: dict, com_bounds,
