@@ -155,7 +155,8 @@ class PayloadRegressor(PhysicalRegressor):
         self.parameter_names = list(PAYLOAD_NAMES)
         self.nonnegative_indices = np.zeros(0, dtype=int)
 
-    def _regressor_batch(self, q, qd, qdd) -> np.ndarray:
+    def _regressor_batch(self, q, qd, qdd, currents=None) -> np.ndarray:
+        """(N, n, 10) payload columns at the (N, n) states; ``currents`` is unused (no drive-gain columns)."""
         robot, model, data = self.robot, self.robot.model, self.robot.data
         cols = slice(10 * (self.joint - 1), 10 * self.joint)
         Y = np.empty((q.shape[0], self.n, 10))
