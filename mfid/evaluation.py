@@ -7,7 +7,11 @@
   positive definite, relative skew residual ||N + N^T|| / ||dM/dt|| of N = dM/dt - 2C (dM/dt by
   central differences along qd);
 - with a robot (Pinocchio ground truth): relative errors of M, C qd and G at the states, the
-  torque RMSE of the robot's own model (the URDF/CAD reference) on the same data.
+  torque RMSE of the robot's own model (the URDF/CAD reference) on the same data, and the parameter
+  error: base-parameter error for physical models, for kinematics-free models on simulated logs (true_
+  columns) the best-in-class error ``||P (theta - theta*)|| / ||theta*||`` with theta* the projection of
+  the true dynamics onto the model's basis over the scored log's true states
+  (:func:`mfid.best_in_class.parameter_error`; on the training log this is the training-states theta*).
 States are the dataset's true_ columns when present (simulated logs), else the measured ones.
 """
 
@@ -19,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mfid.best_in_class import parameter_error
 from mfid.errors import ModelError
 from mfid.io import Dataset
 from mfid.models import ExtrapolationWarning, PhysicalModel
@@ -117,6 +122,8 @@ class Validation:
     extrapolation_share : per joint, fraction of samples outside the model's padded training range (None when
         the model records no validity region).
     verdict : :class:`Verdict` (what to trust), or None.
+    parameter_error : :meth:`mfid.best_in_class.ParameterError.to_dict` of a kinematics-free model (with a
+        robot, on a simulated log): best-in-class error over the scored log's true states, or None.
     """
 
     samples: int
@@ -132,6 +139,7 @@ class Validation:
     physical: PhysicalChecks | None = None
     extrapolation_share: list | None = None
     verdict: "Verdict | None" = None
+    parameter_error: dict | None = None
 
     @property
     def status(self) -> str:
@@ -397,6 +405,8 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
             out.ground_truth = ground_truth_errors(model, robot, qs, qds)
             ref = robot.inverse_dynamics(q, qd, qdd)
             out.urdf_torque_rmse = np.sqrt(np.mean((tau - ref) ** 2, axis=0)).tolist()
+            if not isinstance(model, PhysicalModel) and ds.has("true_qdd_1"):
+                out.parameter_error = parameter_error(model, ds, robot).to_dict()
         out.extrapolation_share = extrapolation_share(model, q)
     t = None if ds.t is None else ds.t[rows]
     limit = getattr(robot if robot is not None else getattr(model, "robot", None), "effort_limit", None)

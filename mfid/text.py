@@ -101,6 +101,12 @@ def format_validation(v) -> str:
             line += (f"; base-parameter error vs URDF {p.base_parameter_error:.3g}, NEES {p.nees:.3g} "
                      "(about 1 when the Cramer-Rao bound holds)")
         lines.append(line)
+    if v.parameter_error is not None:
+        e = v.parameter_error
+        err = "undefined (theta* = 0)" if e["relative_error"] is None else f"{e['relative_error']:.3g}"
+        lines.append(f"  parameter error vs best-in-class: {err} (||P (theta - theta*)|| / ||theta*||, theta* = the "
+                     f"projection of the true dynamics on the basis over this log's {e['states']} true states; "
+                     f"rank {e['rank']} of {e['p']}, basis residual {e['fit_residual']:.3g})")
     if v.verdict is not None:
         lines.append(format_verdict(v.verdict))
     return "\n".join(lines)

@@ -1,29 +1,30 @@
 """The ``excite-task`` scenario family: exciting task-space references for the model-free controller.
 
-Identification data from MF-CTC (issue 13): the controller tracks a band-limited multi-sine
-task-space reference, ramped in from rest, that stays inside the reachable workspace and the joint
-limits; redundant arms (n > m) also get a joint-space multi-sine posture in the task null space
-(the posture term ``N^T (Kp_null (q_null(t) - q) - Kd_null qd)`` of the task PID, with a
-time-varying ``q_null``).  No disturbance and no payload change unless asked.
+Identification data from MF-CTC (issue 13): the controller tracks a task-space reference, ramped in
+from rest, that is the end-effector path of a band-limited joint multi-sine kept inside the joint
+limits (the harness builds it from the arm's kinematics: :mod:`mfid.simulation.excite`); redundant arms
+(n > m) also get the joint multi-sine itself as their null-space posture target (the posture term
+``N^T (Kp_null (q_null(t) - q) - Kd_null qd)`` of the task PID, with a time-varying ``q_null``).  No
+disturbance and no payload change unless asked.
 
-Reference (per task axis a, harmonics k = 1..K of the base frequency f_0)::
+Multi-sine (per axis a, harmonics k = 1..K of the base frequency f_0)::
 
-    x_a(t) = c_a + s(t) sum_k A_ka sin(2 pi k f_0 t + phi_ka)
+    y_a(t) = c_a + s(t) sum_k A_ka sin(2 pi k f_0 t + phi_ka)
     s(t)   = 10 u^3 - 15 u^4 + 6 u^5,  u = min(t / T_ramp, 1)     (rest at t = 0)
 
-with amplitudes ``A_ka = r w_k / sum_k w_k``, ``w_k = 1 / k`` (so |x_a - c_a| <= r).  The posture
-``q_null(t) = q_0 + s(t) sum_k B_kj sin(2 pi k f_0 t + psi_kj)`` likewise, with radius ``r_null``.
+with amplitudes ``A_ka = r_a w_k / sum_k w_k``, ``w_k = 1 / k`` (so |y_a - c_a| <= r_a).
 
-This module holds what the controller sees (the reference, the posture schedule, the gains per
-robot); the harness side, which uses the robot's kinematics (the workspace check by inverse
-kinematics, building and registering the scenario for an arm), is :mod:`mfid.simulation.excite`.
+This module holds what the controller sees (the multi-sine, the gains per robot and the estimator
+settings for noisy measurements: ``PID_OPTIONS``, ``MFCTC_OPTIONS``); the harness side, which uses the
+robot's kinematics (the joint path's image in task space, its check, building and registering the
+scenario for an arm), is :mod:`mfid.simulation.excite`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, ClassVar
 
 import numpy as np
 
@@ -34,22 +35,31 @@ __all__ = [
     "MultiSine",
     "ExciteTaskScenario",
     "SETTINGS",
+    "PID_OPTIONS",
+    "MFCTC_OPTIONS",
     "family_name",
 ]
 
 #: the family's name (``collect --scenario excite-task`` resolves it per robot)
 FAMILY = "excite-task"
 
-#: per-robot settings (read by :func:`mfid.simulation.excite.excite_task_scenario`): task centre offset from the home end-effector position [m], radius [m],
-#: posture radius [rad], (kp, kd, ki) of the task PID, null-space (kp, kd), home posture source
+#: per-robot settings (read by :func:`mfid.simulation.excite.excite_task_scenario`): centre and start posture q0
+#: [rad], cap on each joint's excursion radius [rad], cap on the joint speed [rad/s], (kp, kd, ki) of the task
+#: PID, null-space (kp, kd) [N m/rad, N m s/rad], torque limit [N m] (None: the URDF's)
 SETTINGS = {
-    "planar2": dict(q0=(-0.9, 1.6), radius=0.35, null_radius=0.0, gains=(400.0, 40.0, 20.0), null=(0.0, 0.0),
+    "planar2": dict(q0=(-0.9, 1.6), radius=1.2, max_velocity=2.0, gains=(400.0, 40.0, 20.0), null=(0.0, 0.0),
                     torque_limit=18.0),
-    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=0.2, null_radius=0.6, gains=(2000.0, 200.0, 500.0),
+    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=1.2, max_velocity=2.0, gains=(2000.0, 200.0, 500.0),
                 null=(50.0, 10.0)),
-    "panda": dict(q0=SCENARIOS["panda-task"].q0, radius=0.2, null_radius=0.6, gains=(2000.0, 200.0, 500.0),
+    "panda": dict(q0=SCENARIOS["panda-task"].q0, radius=1.2, max_velocity=2.0, gains=(2000.0, 200.0, 500.0),
                   null=(20.0, 5.0)),
 }
+#: Jacobian estimator of the estimated-Jacobian controllers ("pid-jac", "mfctc") on this family, for
+#: measurement noise: pairs ``lag`` steps apart (signal x lag at the same noise), a window of 64 pairs, a
+#: Tikhonov weight matching the noise (:class:`~mfid.control.jacobian.WindowedJacobianEstimator`)
+PID_OPTIONS = {"jacobian_options": {"lag": 10, "window": 64, "mu": 1e-7}}
+#: MF-CTC's regression signals low-passed at 50 Hz (as ``mfid.simulation.NOISY_MFCTC_OPTIONS``)
+MFCTC_OPTIONS = {"regression_cutoff_hz": 50.0}
 
 
 def _ramp(t, T: float):
@@ -75,15 +85,18 @@ class MultiSine:
     phases: tuple
     f_base: float
     ramp: float = 1.0
+    #: calls with an array of times are vectorised (the harness tabulates it on the control grid once)
+    vectorized: ClassVar[bool] = True
 
     @classmethod
     def random(cls, centre, radius: float, *, harmonics: int = 5, f_base: float = 0.1, ramp: float = 1.0,
                rng=None) -> "MultiSine":
-        """Amplitudes ``radius w_k / sum w``, ``w_k = 1/k``, per axis; random phases from ``rng``."""
+        """Amplitudes ``radius_a w_k / sum w``, ``w_k = 1/k``, per axis a (``radius``: scalar or (m,)); random
+        phases from ``rng``."""
         centre = np.asarray(centre, dtype=float)
         rng = np.random.default_rng(rng)
         w = 1.0 / np.arange(1, harmonics + 1)
-        amp = np.outer(radius * w / w.sum(), np.ones(centre.size))
+        amp = np.outer(w / w.sum(), np.broadcast_to(np.asarray(radius, dtype=float), centre.shape))
         ph = rng.uniform(0, 2 * np.pi, size=amp.shape)
         return cls(tuple(centre), tuple(map(tuple, amp)), tuple(map(tuple, ph)), float(f_base), float(ramp))
 
@@ -96,6 +109,17 @@ class MultiSine:
     def radius(self) -> float:
         """Largest excursion bound sum_k |A_ka| over the axes."""
         return float(np.abs(np.asarray(self.amplitudes)).sum(axis=0).max())
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Excursion bound per axis, sum_k |A_ka| (m,)."""
+        return np.abs(np.asarray(self.amplitudes)).sum(axis=0)
+
+    @property
+    def rate_bounds(self) -> np.ndarray:
+        """Bound per axis of |dy/dt| once ramped in, sum_k 2 pi k f_0 |A_ka| (m,) [unit of y per s]."""
+        k = np.arange(1, len(self.amplitudes) + 1)[:, None]
+        return (2 * math.pi * self.f_base * k * np.abs(np.asarray(self.amplitudes))).sum(axis=0)
 
     def __call__(self, t):
         t_arr = np.asarray(t, dtype=float)

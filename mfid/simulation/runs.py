@@ -44,7 +44,8 @@ def check_positive(name, value):
 
 
 class _Tabulated:
-    """A reference t -> (q, qd, qdd) evaluated once, vectorized, on the plant's clock (t_0 = 0,
+    """A reference t -> (y, yd, ydd) (references whose ``vectorized`` attribute is true, and the
+    excitation's Fourier series) evaluated once, vectorized, on the plant's clock (t_0 = 0,
     t_(k+1) = t_k + dt, accumulated as the plant does) and looked up there; other times are evaluated."""
 
     def __init__(self, reference, N: int, dt: float):
@@ -215,6 +216,7 @@ def run_scenario(
 
     A scenario with a ``posture`` schedule (:class:`~mfid.control.excite_task.ExciteTaskScenario`)
     sets the controller's null-space posture target ``q_null = posture(t)`` before every command.
+    References and postures with a true ``vectorized`` attribute are evaluated once on the control grid.
 
     The tracking error is measured against the *true* position (no measurement noise).  A run
     that makes the plant state non-finite, or whose error exceeds ``DIVERGED_ERROR``, is
@@ -247,11 +249,14 @@ def run_scenario(
     limit = sc.torque_limit if sc.torque_limit is not None else "urdf"
     plant = Plant(rob, dt=sc.dt, q0=q0, noise=noise, seed=plant_seed, tau_dist=dist, payload=pay,
                   torque_limit=limit, engine=engine)
+    N = int(round(sc.duration / sc.dt))
+    if getattr(ref, "vectorized", False):
+        ref = _Tabulated(ref, N + 1, sc.dt)
     ctrl = make_controller(controller, sc, robot=rob, reference=ref, x0=x0, seed=ctrl_seed, gains=gains,
                            truth=rob, **(controller_options or {}))
     if getattr(sc, "posture", None) is not None:
-        ctrl = PostureSchedule(ctrl, sc.posture)
-    N = int(round(sc.duration / sc.dt))
+        posture = _Tabulated(sc.posture, N + 1, sc.dt) if getattr(sc.posture, "vectorized", False) else sc.posture
+        ctrl = PostureSchedule(ctrl, posture)
     probes = {}
     if getattr(ctrl, "estimator", None) is not None and jacobian_error:
         probes["J"] = ((rob.m, n), lambda c: c.J)
