@@ -92,18 +92,24 @@ def _figure(path: Path, t, tau, preds: dict) -> None:
     plt.close(fig)
 
 
-def _parameter_lines(perr: dict, control: dict, collection) -> str:
-    """The parameter-error table and the first-step (compile) times of the closed loops."""
-    lines = ["", "parameter error (physical: ||beta - beta_true|| / ||beta_true||; kinematics-free: best-in-class "
-             "||P (theta - theta*)|| / ||theta*||,", "  theta* = least-squares projection of the true dynamics on the "
-             "basis over the training states)", f"{'model':<28} {'parameter error':>16} {'kind':>16}"]
-    for label, e in perr.items():
-        val = "-" if e.relative_error is None else f"{e.relative_error:.4f}"
-        lines.append(f"{label:<28} {val:>16} {e.kind:>16}")
+def _closing_lines(physical_info: dict, control: dict, collection) -> str:
+    """The physical model's plausibility against the URDF, the identification log's nature and the first-step
+    (compile) times of the closed loops."""
+    rep = physical_info.get("plausibility") or {}
+    links = rep.get("links", [])
+    masses = ", ".join(f"{ln['mass']:.3g} kg (URDF {ln['reference_mass']:.3g})" for ln in links)
+    inside = sum(bool(ln["com_inside"]) for ln in links)
+    lines = ["", f"physical model plausibility vs the URDF: link masses {masses}; centres of mass inside their boxes "
+             f"{inside}/{len(links)}; " + ("plausible" if rep.get("plausible") else
+                                           "IMPLAUSIBLE: " + "; ".join(rep.get("flags", [])))]
+    sc = collection.scenario
+    jerr = sc.get("jacobian_error_median_after_warmup")
+    lines.append(f"identification log: closed loop (MF-CTC on scenario '{sc['scenario']}', tracking RMSE after warm-up "
+                 f"{1e3 * sc['tracking_rmse_total_after_warmup']:.2f} mm"
+                 + ("" if jerr is None else f", controller's Jacobian error median {100 * jerr:.1f} %") + ")")
     first = [f"{label} {sm['first_step_seconds']:.2f} s" for label, sm in control.items()]
-    first.append(f"excite-task log {collection.scenario['first_step_seconds']:.2f} s")
-    lines += ["first control step (numba compile or cache load; not in the per-step figures): " + ", ".join(first),
-              f"identification log: closed loop (MF-CTC on scenario '{collection.scenario['scenario']}')"]
+    first.append(f"excite-task log {sc['first_step_seconds']:.2f} s")
+    lines.append("first control step (numba compile or cache load; not in the per-step figures): " + ", ".join(first))
     return "\n".join(lines)
 
 
@@ -140,8 +146,10 @@ def run_demo(out_dir="mfid-demo", seed: int = 0, duration: float = 30.0) -> dict
         scores[label] = (FitInfo.from_dict(model.info), v)
     fig = out / "demo_torques.png"
     _figure(fig, test.t[rows], tau, preds)
-    text = format_demo({label: run.summary for label, run in runs.items()}, summary, scores, train.N, test.N,
-                       [path_fig, fig], out, time.perf_counter() - t_start)
-    text += "\n" + _parameter_lines(perr, {label: run.summary for label, run in runs.items()}, summary)
+    control = {label: run.summary for label, run in runs.items()}
+    text = format_demo(control, summary, scores, train.N, test.N, [path_fig, fig], out, time.perf_counter() - t_start,
+                       parameter_errors=perr)
+    text += "\n" + _closing_lines(next(fits[label]["info"] for label, method, _ in DEMO_FITS if method == "physical"),
+                                  control, summary)
     return {"control": {label: run.summary for label, run in runs.items()}, "collect": summary.to_dict(), "fits": fits,
             "figures": [str(path_fig), str(fig)], "text": text}

@@ -308,7 +308,7 @@ def format_export(result: dict) -> str:
 
 
 def format_demo(control: dict, collection, fits: dict, train_samples: int, test_samples: int, figures, out_dir,
-                seconds: float) -> str:
+                seconds: float, parameter_errors: dict | None = None) -> str:
     """The report of `mfid demo`.
 
     Parameters
@@ -321,7 +321,9 @@ def format_demo(control: dict, collection, fits: dict, train_samples: int, test_
     figures : paths of the figures written.
     out_dir : the output folder.
     seconds : run time of the demo [s].
+    parameter_errors : model label -> :class:`mfid.best_in_class.ParameterError` (the "param err" column), or None.
     """
+    perr = parameter_errors or {}
     lines = ["mfid demo: planar2, the paper's 2-link arm (Table I)", "",
              "1. control, scenario paper-b (task-space line, disturbance from t = 5 s, 10 s)",
              f"{'controller':<28} {'RMSE after 1 s [mm]':>20} {'max error [mm]':>15} {'Jacobian error':>15}"
@@ -333,17 +335,21 @@ def format_demo(control: dict, collection, fits: dict, train_samples: int, test_
                      f"{'-' if jerr is None else f'{100 * jerr:.2f} %':>15} {1e6 * sm['seconds_per_step']:>12.0f}")
     lines += ["", "2. collect", format_collect_summary(collection), "",
               f"3. identify on the first 70 % ({train_samples} samples), validate on the last 30 % ({test_samples} "
-              "samples)", "", f"{'model':<28} {'p':>3}  {'held-out NRMSE':>16}  {'M err':>7} {'C qd err':>8} "
-              f"{'G err':>7}  {'M > 0':>6}  {'skew':>8}  {'fit [s]':>7}"]
+              "samples)", "", f"{'model':<28} {'p':>3}  {'held-out NRMSE':>16}  {'param err':>9}  {'M err':>7} "
+              f"{'C qd err':>8} {'G err':>7}  {'M > 0':>6}  {'skew':>8}  {'fit [s]':>7}"]
     for label, (info, v) in fits.items():
         gt, cons = v.ground_truth, v.consistency
+        e = perr.get(label)
+        e = "-" if e is None or e.relative_error is None else f"{e.relative_error:.4f}"
         lines.append(f"{label:<28} {info.parameters:>3}  {'/'.join(f'{x:.3f}' for x in v.torque_nrmse):>16}  "
-                     f"{gt.M_error:>7.3f} {gt.Cqd_error:>8.3f} {gt.G_error:>7.3f}  "
+                     f"{e:>9}  {gt.M_error:>7.3f} {gt.Cqd_error:>8.3f} {gt.G_error:>7.3f}  "
                      f"{100 * cons.M_positive_definite_fraction:>5.0f}%  {cons.skew_residual:>8.1e}  "
                      f"{info.fit_time_s:>7.2f}")
     names = ", ".join(getattr(f, "name", str(f)) for f in figures)
-    lines += ["", "NRMSE: torque RMSE / RMS per joint; errors of M, C qd, G relative to Pinocchio's at the held-out "
-              "states;", "M > 0: held-out states with M positive definite; skew: ||N + N^T|| / ||dM/dt||, N = dM/dt - 2C.",
+    lines += ["", "NRMSE: torque RMSE / RMS per joint; param err: parameter error, the base-parameter error ||beta - beta_true|| / "
+              "||beta_true|| (physical), best-in-class error ||P (theta - theta*)|| / ||theta*|| (kinematics-free; "
+              "theta* = least-squares projection of the true dynamics on the basis over the training states);",
+              "errors of M, C qd, G relative to Pinocchio's at the held-out states;", "M > 0: held-out states with M positive definite; skew: ||N + N^T|| / ||dM/dt||, N = dM/dt - 2C.",
               "", f"4. wrote the models (JSON; URDF of the physical one), the dataset and the figures {names} "
               f"to {out_dir}/", f"done in {seconds:.1f} s"]
     return "\n".join(lines)

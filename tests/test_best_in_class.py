@@ -55,3 +55,43 @@ def test_real_log_without_truth_is_refused(planar_log):
     bare = Dataset.from_arrays(t=planar_log.t, **block)
     with pytest.raises(DatasetError, match="true_q"):
         parameter_error(model, bare, rob)
+
+
+def test_validate_reports_the_best_in_class_error_of_kinematics_free_models(planar_log):
+    """``mfid validate`` (evaluate, its dict, --json, the text) carries the best-in-class error on simulated logs
+    with the robot; not without the robot, not on a log without ground truth, not for physical models."""
+    from mfid.evaluation import evaluate
+    from mfid.io.files import json_text
+    from mfid.text import format_validation
+
+    rob = load_robot("planar2")
+    model = identify(planar_log, "batch", basis="trig:2")
+    v = evaluate(model, planar_log, rob)
+    direct = parameter_error(model, planar_log, rob)
+    assert v.parameter_error["kind"] == "best-in-class"
+    assert v.parameter_error["relative_error"] == pytest.approx(direct.relative_error, rel=1e-12)
+    assert '"parameter_error"' in json_text(v.to_dict())
+    assert "parameter error vs best-in-class" in format_validation(v)
+    assert evaluate(model, planar_log).parameter_error is None
+    f = planar_log.frame
+    bare = Dataset.from_arrays(t=planar_log.t, **{k: f[[f"{k}_{j}" for j in (1, 2)]].to_numpy()
+                                                  for k in ("q", "qd", "qdd", "tau")})
+    assert evaluate(model, bare, rob).parameter_error is None
+    physical = identify(planar_log, "physical", robot=rob, prior_weight=1e-4)
+    assert evaluate(physical, planar_log, rob).parameter_error is None  # its base-parameter error is under physical
+
+
+def test_demo_table_has_the_parameter_error_column(planar_log):
+    from mfid.evaluation import evaluate
+    from mfid.identification import FitInfo
+    from mfid.text import format_demo
+
+    rob = load_robot("planar2")
+    model = identify(planar_log, "batch", basis="linear")
+    e = parameter_error(model, planar_log, rob)
+    summary = collect("planar2", "excite", duration=0.05)[1]
+    text = format_demo({}, summary, {"batch": (FitInfo.from_dict(model.info), evaluate(model, planar_log, rob))},
+                       10, 5, [], "out", 1.0, parameter_errors={"batch": e})
+    header = next(line for line in text.splitlines() if line.startswith("model"))
+    row = next(line for line in text.splitlines() if line.startswith("batch "))
+    assert "param err" in header and f"{e.relative_error:.4f}" in row

@@ -1,16 +1,24 @@
 """Identification from the model-free controller's logs vs from joint-PID excitation logs (issue 13).
 
-For planar2, ur5 and panda: a 30 s MF-CTC ``excite-task`` log (tracking RMSE and joint range printed,
-limits checked) and a joint-PID Fourier excitation log (``collect`` controller ``excite``) of the same
-length and noise; every method (physical, batch, rls) is fitted on each and scored on two common
-held-out logs (another excite-task run and another PID excitation run, other seeds): torque RMSE
-(over all joints), parameter error (base-parameter error for physical, best-in-class error for
-batch/rls: :func:`mfid.best_in_class.parameter_error`), M/C/G errors (:func:`mfid.validate` with the
-robot), and the condition number of the physical base regressor on each training log.  Target: the
-MF-CTC-log fit within 2x the PID-log fit's held-out torque error, for physical and batch.
+For planar2, ur5 and panda: a 30 s MF-CTC ``excite-task`` log (tracking RMSE, the controller's Jacobian
+error and the joint range printed, limits checked) and a joint-PID Fourier excitation log (``collect``
+controller ``excite``) of the same length and noise; every method (physical, batch, rls) is fitted on
+each and scored on two common held-out logs (another excite-task run and another PID excitation run,
+other seeds, 10 s each): torque RMSE (over all joints), parameter error (base-parameter error for
+physical, best-in-class error for batch/rls: :func:`mfid.best_in_class.parameter_error`), M/C/G errors
+(:func:`mfid.evaluation.evaluate` with the robot, on the PID test log), the plausibility of the physical
+fits against the URDF (link masses / URDF masses, centres of mass inside their boxes), and the condition
+number of the physical base regressor on each training log.  Target: the MF-CTC-log fit within 2x the
+PID-log fit's held-out torque error, for physical and batch.
 
-Run: ``python3 validation/mfctc_identification.py [--quick] [--write]`` (``--quick``: planar2 only,
-10 s logs; ``--write`` rewrites validation/results/mfctc_identification.md).
+The physical fits use a fixed small prior (``prior_weight=1e-4``, centre-of-mass box bounds; one solve, not
+the auto weight's grid): the simulation's URDF is its truth, so a strong prior toward it would hide what the
+log leaves undetermined, and none at all leaves those directions implausible.  Fits and scores after
+parallel filtering and decimation (``decimate="auto"``), as the pipelines do; the robots run in parallel
+processes (``--workers``).
+
+Run: ``python3 validation/mfctc_identification.py [--quick] [--write] [--workers N]`` (``--quick``: planar2
+only, 8 s training logs; ``--write`` rewrites validation/results/mfctc_identification.md).
 """
 
 from __future__ import annotations
@@ -18,12 +26,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-from _common import add_output_arguments, footer, parse_args, publish
+from _common import add_output_arguments, footer, markdown_table, parse_args, publish
 
 import mfid
 from mfid.best_in_class import parameter_error
+from mfid.evaluation import evaluate
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.signals import prepare
 from mfid.simulation import collect
@@ -32,9 +42,13 @@ NOISE = dict(noise_q=1e-5, noise_qd=1e-4, noise_tau=0.01)
 #: kinematics-free basis per robot (trig:2 represents planar2 exactly)
 BASIS = {"planar2": "trig:2", "ur5": "linear", "panda": "linear"}
 METHODS = ("physical", "batch", "rls")
+#: options of each method's fit (physical: a fixed small log-det prior toward the URDF, one solve instead of the
+#: auto weight's grid; it settles the directions the log leaves undetermined and moves the base parameters little)
+FIT_OPTIONS = {"physical": {"prior_weight": 1e-4}, "batch": {}, "rls": {}}
 #: parallel filtering and decimation for every fit and score (both kinds of log): the MF-CTC torques carry
 #: the controller's high-frequency Jacobian-probing perturbation, which a low-passed qdd cannot follow
 DECIMATE = "auto"
+TEST_SECONDS = 10.0
 
 
 def condition_number(robot, ds) -> float:
@@ -48,64 +62,99 @@ def condition_number(robot, ds) -> float:
     return float(np.linalg.cond(W))
 
 
-def logs(name: str, duration: float):
-    """(train logs {"MF-CTC": ds, "PID": ds}, test logs {...}, tracking summary of the MF-CTC log)."""
+def plausibility_cell(model) -> str:
+    """'masses x0.52-1.19 URDF, CoM 7/7 in box, plausible' from a physical model's plausibility report."""
+    rep = model.info.get("plausibility")
+    if not rep:
+        return "-"
+    ratios = [ln["mass_ratio"] for ln in rep["links"] if ln["mass_ratio"] is not None]
+    inside = [ln["com_inside"] for ln in rep["links"] if ln["com_inside"] is not None]
+    return (f"masses x{min(ratios):.3g}-{max(ratios):.3g} URDF, CoM {sum(inside)}/{len(inside)} in box, "
+            f"{'plausible' if rep['plausible'] else 'IMPLAUSIBLE (' + str(len(rep['flags'])) + ' flags)'}")
+
+
+def logs(name: str, duration: float, test_duration: float):
+    """(train logs {"MF-CTC": ds, "PID": ds}, test logs {...}, summary of the MF-CTC training log)."""
     mf, mf_sum = collect(name, "mfctc", scenario="excite-task", duration=duration, seed=0, **NOISE)
     pid, _ = collect(name, "excite", duration=duration, seed=0, **NOISE)
-    test_mf, _ = collect(name, "mfctc", scenario="excite-task", duration=duration / 3, seed=7, **NOISE)
-    test_pid, _ = collect(name, "excite", duration=duration / 3, seed=7, **NOISE)
+    test_mf, _ = collect(name, "mfctc", scenario="excite-task", duration=test_duration, seed=7, **NOISE)
+    test_pid, _ = collect(name, "excite", duration=test_duration, seed=7, **NOISE)
     return {"MF-CTC": mf, "PID": pid}, {"MF-CTC test": test_mf, "PID test": test_pid}, mf_sum
 
 
-def main(argv=None) -> int:
+def robot_case(name: str, duration: float, test_duration: float) -> dict:
+    """Every fit and score for one robot: {"lines" (markdown), "ratios" [(method, test, ratio)], "seconds"}."""
+    t0 = time.perf_counter()
+    rob = mfid.load_robot(name)
+    train, tests, s = logs(name, duration, test_duration)
+    t_logs = time.perf_counter() - t0
+    q_true = train["MF-CTC"].true("q")
+    inside = bool(np.all(q_true >= rob.lower) and np.all(q_true <= rob.upper))
+    sc = s.scenario
+    lines = [f"## {name}", "",
+             f"MF-CTC excite-task ({sc['scenario_description']['text']}): tracking RMSE after warm-up "
+             f"{sc['tracking_rmse_total_after_warmup']:.3g} m, max error {s.tracking_max_error:.3g} m, saturated "
+             f"{100 * s.saturated_fraction:.1f} % of steps; controller's Jacobian error (relative Frobenius, vs the "
+             f"true J) median {sc['jacobian_error_median_after_warmup']:.3g} after warm-up, p90 "
+             f"{sc['jacobian_error_p90']:.3g}; joint range {np.round(q_true.max(0) - q_true.min(0), 2).tolist()} rad "
+             f"(PID log: {np.round(np.ptp(train['PID'].true('q'), axis=0), 2).tolist()} rad), inside the joint "
+             f"limits: {'yes' if inside else 'NO'}.", ""]
+    rows, rmse = [], {}
+    for log_name, ds in train.items():
+        cond = condition_number(rob, ds)
+        for method in METHODS:
+            kw = {"robot": rob} if method == "physical" else {"basis": BASIS[name]}
+            model = mfid.identify(ds, method, decimate=DECIMATE, **kw, **FIT_OPTIONS[method])
+            perr = parameter_error(model, ds, rob)
+            scores = {test: evaluate(model, t, rob if test == "PID test" else None, decimate=DECIMATE)
+                      for test, t in tests.items()}
+            tot = [float(np.sqrt(np.mean(np.square(v.torque_rmse)))) for v in scores.values()]
+            gt = scores["PID test"].ground_truth
+            rmse[(log_name, method)] = tot
+            rows.append([log_name, method, f"{cond:.3g}", f"{perr.relative_error:.3g} ({perr.kind})",
+                         plausibility_cell(model) if method == "physical" else "-", f"{tot[0]:.4g}", f"{tot[1]:.4g}",
+                         f"{gt.M_error:.3g}", f"{gt.Cqd_error:.3g}", f"{gt.G_error:.3g}"])
+    lines += [markdown_table(["train log", "method", "cond(W_b)", "parameter error", "plausibility (physical)",
+                              "RMSE on MF-CTC test", "RMSE on PID test", "M error", "C qd error", "G error"], rows), ""]
+    ratios = [(method, test, rmse[("MF-CTC", method)][k] / rmse[("PID", method)][k])
+              for method in METHODS for k, test in enumerate(tests)]
+    return {"name": name, "lines": lines, "ratios": ratios, "log_seconds": t_logs,
+            "seconds": time.perf_counter() - t0}
+
+
+def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_output_arguments(parser)
+    parser.add_argument("--workers", type=int, default=3, help="robots run in parallel processes (default 3)")
     args = parse_args(parser, argv)
-    robots, duration = (("planar2",), 10.0) if args.quick else (("planar2", "ur5", "panda"), 30.0)
+    robots, duration, test_duration = (("planar2",), 8.0, 4.0) if args.quick else \
+        (("planar2", "ur5", "panda"), 30.0, TEST_SECONDS)
     t0 = time.perf_counter()
+    if args.workers > 1 and len(robots) > 1:
+        with ProcessPoolExecutor(max_workers=min(args.workers, len(robots))) as pool:
+            cases = list(pool.map(robot_case, robots, [duration] * len(robots), [test_duration] * len(robots)))
+    else:
+        cases = [robot_case(name, duration, test_duration) for name in robots]
     out = [f"# Identification from MF-CTC excite-task logs vs joint-PID excitation logs ({duration:g} s each)", "",
-           f"Noise: q {NOISE['noise_q']} rad, qd {NOISE['noise_qd']} rad/s, tau {NOISE['noise_tau']} N m. "
-           "Held-out torque RMSE over all joints [N m] on two common test logs (other seeds, a third of the "
-           "length); parameter error: base parameters (physical), best-in-class (batch, rls). Fits and scores after "
-           "parallel filtering and decimation (decimate='auto').", ""]
+           f"Noise: q {NOISE['noise_q']} rad, qd {NOISE['noise_qd']} rad/s, tau {NOISE['noise_tau']} N m. Held-out "
+           f"torque RMSE over all joints [N m] on two common test logs (other seeds, {test_duration:g} s); parameter "
+           "error: base parameters (physical), best-in-class (batch, rls) over the training log's true states; "
+           "M/C/G errors on the PID test log. Physical fits: LMI with a log-det prior toward the URDF of fixed weight 1e-4, CoM box bounds. Fits "
+           "and scores after parallel filtering and decimation (decimate='auto').", ""]
     verdicts = []
-    for name in robots:
-        rob = mfid.load_robot(name)
-        train, tests, s = logs(name, duration)
-        q_true = train["MF-CTC"].true("q")
-        inside = bool(np.all(q_true >= rob.lower) and np.all(q_true <= rob.upper))
-        out += [f"## {name}", "",
-                f"MF-CTC excite-task: tracking RMSE after warm-up {s.scenario['tracking_rmse_total_after_warmup']:.3g} m, "
-                f"max error {s.tracking_max_error:.3g} m, saturated {100 * s.saturated_fraction:.1f} % of steps, "
-                f"joint range {np.round(q_true.max(0) - q_true.min(0), 2).tolist()} rad, inside the joint limits: "
-                f"{'yes' if inside else 'NO'}.", "",
-                "| train log | method | cond(W_b) | parameter error | RMSE on MF-CTC test | RMSE on PID test | "
-                "M error | C qd error | G error |", "|---|---|---|---|---|---|---|---|---|"]
-        rmse = {}
-        for log_name, ds in train.items():
-            cond = condition_number(rob, ds)
-            for method in METHODS:
-                kw = {"robot": rob} if method == "physical" else {"basis": BASIS[name]}
-                model = mfid.identify(ds, method, decimate=DECIMATE, **kw)
-                perr = parameter_error(model, ds, rob).relative_error
-                scores = [mfid.validate(model, t, rob, decimate=DECIMATE) for t in tests.values()]
-                tot = [float(np.sqrt(np.mean(np.square(v["torque_rmse"])))) for v in scores]
-                gt = scores[0]["ground_truth"]
-                rmse[(log_name, method)] = tot
-                out.append(f"| {log_name} | {method} | {cond:.3g} | {perr:.3g} | {tot[0]:.4g} | {tot[1]:.4g} | "
-                           f"{gt['M_error']:.3g} | {gt['Cqd_error']:.3g} | {gt['G_error']:.3g} |")
-        out.append("")
-        for method in METHODS:
-            for k, test_name in enumerate(tests):
-                ratio = rmse[("MF-CTC", method)][k] / rmse[("PID", method)][k]
-                verdicts.append([name, method, test_name, ratio])
+    for case in cases:
+        out += case["lines"]
+        verdicts += [[case["name"], m, t, f"{x:.3g}", "yes" if x <= 2 else "no"] for m, t, x in case["ratios"]]
     out += ["## Target: MF-CTC-log RMSE / PID-log RMSE <= 2 (physical and batch)", "",
-            "| robot | method | test log | ratio | within 2x |", "|---|---|---|---|---|"]
-    out += [f"| {r} | {m} | {t} | {x:.3g} | {'yes' if x <= 2 else 'no'} |" for r, m, t, x in verdicts]
-    out += ["", footer("mfctc_identification", args.quick, t0)]
-    publish("mfctc_identification", "\n".join(out) + "\n", args)
-    return 0
+            markdown_table(["robot", "method", "test log", "ratio", "within 2x"], verdicts), "",
+            "Wall time per robot (logs / total): " + ", ".join(
+                f"{c['name']} {c['log_seconds']:.0f} / {c['seconds']:.0f} s" for c in cases) + ".", "",
+            footer("mfctc_identification", args.quick, t0)]
+    text = "\n".join(out) + "\n"
+    publish("mfctc_identification", text, args)
+    return text
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
+    sys.exit(0)
