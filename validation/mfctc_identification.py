@@ -18,7 +18,7 @@ parallel filtering and decimation (``decimate="auto"``), as the pipelines do; th
 processes (``--workers``).
 
 Run: ``python3 validation/mfctc_identification.py [--quick] [--write] [--workers N]`` (``--quick``: planar2
-only, 8 s training logs; ``--write`` rewrites validation/results/mfctc_identification.md).
+only, 5 s training and 2 s test logs; ``--write`` rewrites validation/results/mfctc_identification.md).
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def main(argv=None) -> str:
     add_output_arguments(parser)
     parser.add_argument("--workers", type=int, default=3, help="robots run in parallel processes (default 3)")
     args = parse_args(parser, argv)
-    robots, duration, test_duration = (("planar2",), 8.0, 4.0) if args.quick else \
+    robots, duration, test_duration = (("planar2",), 5.0, 2.0) if args.quick else \
         (("planar2", "ur5", "panda"), 30.0, TEST_SECONDS)
     t0 = time.perf_counter()
     if args.workers > 1 and len(robots) > 1:

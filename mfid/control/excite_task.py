@@ -147,9 +147,10 @@ class MultiSine:
 
 @dataclass(frozen=True)
 class ExciteTaskScenario(Scenario):
-    """A :class:`~mfid.control.scenarios.Scenario` whose ``reference`` is a :class:`MultiSine` and whose
+    """A :class:`~mfid.control.scenarios.Scenario` whose ``reference`` is a task-space callable with a
+    ``to_dict()`` (the joint path's image, :class:`mfid.simulation.excite.JointPathReference`) and whose
     ``posture`` (a :class:`MultiSine` in joint space, or None) drives the null-space posture target;
-    ``check`` is the workspace check's report (:func:`check_reference`)."""
+    ``check`` is the path check's report (:func:`mfid.simulation.excite.check_joint_path`)."""
 
     posture: Callable | None = None
     check: dict = field(default_factory=dict)
