@@ -47,12 +47,13 @@ FAMILY = "excite-task"
 #: [rad], cap on each joint's excursion radius [rad], cap on the joint speed [rad/s], (kp, kd, ki) of the task
 #: PID, null-space (kp, kd) [N m/rad, N m s/rad], torque limit [N m] (None: the URDF's)
 SETTINGS = {
-    "planar2": dict(q0=(-0.9, 1.6), radius=1.2, max_velocity=2.0, gains=(400.0, 40.0, 20.0), null=(0.0, 0.0),
+    "planar2": dict(q0=(-0.9, 1.6), radius=(1.6, 1.3), max_velocity=2.0, gains=(400.0, 40.0, 20.0), null=(0.0, 0.0),
                     torque_limit=18.0),
-    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=1.2, max_velocity=2.0, gains=(2000.0, 200.0, 500.0),
+    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=1.5, max_velocity=2.0, gains=(2000.0, 200.0, 500.0),
                 null=(50.0, 10.0)),
-    "panda": dict(q0=SCENARIOS["panda-task"].q0, radius=1.2, max_velocity=2.0, gains=(2000.0, 200.0, 500.0),
-                  null=(20.0, 5.0)),
+    # centred in the joint ranges (the home posture has joints 2 and 4 near their limits)
+    "panda": dict(q0=(0.0, 0.0, 0.0, -1.57, 0.0, 1.87, 0.785), radius=1.5, max_velocity=2.0,
+                  gains=(2000.0, 200.0, 500.0), null=(20.0, 5.0)),
 }
 #: Jacobian estimator of the estimated-Jacobian controllers ("pid-jac", "mfctc") on this family, for
 #: measurement noise: pairs ``lag`` steps apart (signal x lag at the same noise), a window of 64 pairs, a
