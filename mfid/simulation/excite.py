@@ -108,6 +108,7 @@ def check_joint_path(robot, joints: MultiSine, duration: float, *, check_dt: flo
                      min_singular: float = 0.02) -> dict:
     """Check the joint path ``joints`` every ``check_dt`` [s] over ``duration`` [s]: inside the joint
     limits and the position Jacobian's smallest singular value above ``min_singular`` [m/rad].
+    robot : the arm (limits, end effector, Jacobian).
 
     Returns {"ok", "reason" (None when ok), "q_min", "q_max" (n,) [rad], "x_min", "x_max" (m,) [m],
     "qd_max" (n,) [rad/s], "min_singular", "samples", "check_dt"}."""
