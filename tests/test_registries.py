@@ -68,3 +68,19 @@ def test_fit_info_round_trip():
         assert info.extra == {}
         assert (info.rls is not None) == (method == "rls") and (info.batch is not None) == (method == "batch")
         assert info.status == ("solved" if method == "rls" else info.batch.status)
+
+
+def test_closed_loop_methods_are_registered_without_loading_the_simulator():
+    """The registry names iv and didim (the same tuple as mfid.identification.closed_loop) and importing the
+    registry does not import the simulator (closed_loop is imported when a closed-loop fit runs)."""
+    import subprocess
+    import sys
+
+    from mfid.identification import CLOSED_LOOP_METHODS
+    from mfid.identification import closed_loop
+
+    assert tuple(closed_loop.CLOSED_LOOP_METHODS) == CLOSED_LOOP_METHODS
+    assert {m for m in CLOSED_LOOP_METHODS} <= set(METHODS)
+    code = "import sys, mfid.identification; assert 'mfid.simulation' not in sys.modules, 'simulator loaded'"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

@@ -95,7 +95,7 @@ def cmd_identify(args) -> int:
     DatasetError / ModelError / RobotError / SolverError from the fit, and exits 2 for options that do not
     apply to the method."""
     from mfid.identification import METHODS, FitInfo, identify
-    from mfid.identification.closed_loop import CLOSED_LOOP_METHODS
+    from mfid.identification import CLOSED_LOOP_METHODS
     from mfid.text import format_identify_summary
 
     from mfid.models.base import check_model_target

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 from mfid.errors import MfidError
-from mfid.identification.closed_loop import CLOSED_LOOP_METHODS, identify_closed_loop
 from mfid.identification.kinematics_free import KINEMATICS_FREE_METHODS, identify_kinematics_free
 from mfid.identification.payload import identify_payload, identify_payload_model
 from mfid.identification.physical import PHYSICAL_METHODS, identify_physical
@@ -63,6 +62,18 @@ _DESCRIPTIONS = {
     "payload": "a payload's 10 inertial parameters on --frame, the known robot's torque (URDF or --base-model) "
                "subtracted",
 }
+
+#: the closed-loop methods (mfid.identification.closed_loop, imported on first use: it loads the simulator)
+CLOSED_LOOP_METHODS = ("iv", "didim")
+
+
+def identify_closed_loop(ds: Dataset, method: str = "iv", **options):
+    """:func:`mfid.identification.closed_loop.identify_closed_loop` (same ``ds``, ``method`` and keyword
+    ``options``), imported when first called so that the other methods do not load the simulator."""
+    from mfid.identification import closed_loop
+
+    return closed_loop.identify_closed_loop(ds, method, **options)
+
 
 #: name -> Method, kinematics-free methods first
 METHODS = {
