@@ -231,9 +231,14 @@ def test_model_file_round_trip_and_old_readers_refuse(ur5, log, tmp_path):
     back = TransmissionPhysicalModel.from_dict(d)
     q, qd, qdd = ur5.random_states(4, np.random.default_rng(7))
     assert np.array_equal(back.inverse_dynamics(q, qd, qdd), model.inverse_dynamics(q, qd, qdd))
-    # a reader of joint-side models refuses the file rather than misreading motor friction as joint friction
+    # load_model reads it back as a transmission model (motor friction never read as joint friction)
+    loaded = mfid.load_model(path)
+    assert isinstance(loaded, TransmissionPhysicalModel)
+    assert np.array_equal(loaded.inverse_dynamics(q, qd, qdd), model.inverse_dynamics(q, qd, qdd))
+    # a joint-side reader's view: without friction_side, the motor_ names are refused
+    d.pop("friction_side")
     with pytest.raises(mfid.errors.ModelError, match="motor_fv"):
-        mfid.load_model(path)
+        mfid.models.model_from_dict(d)
 
 
 @pytest.mark.parametrize("case, extra, match", [

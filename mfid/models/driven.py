@@ -88,6 +88,16 @@ class TransmissionPhysicalModel(PhysicalModel):
         d["friction_side"] = "motor"
         return d
 
+    @staticmethod
+    def joint_side_view(d: dict) -> dict:
+        """``d`` (a dict of :meth:`to_dict`) with the motor-side names without their prefix: the layout the
+        physical model-file schema checks (:func:`mfid.models.schema.check_model_dict`)."""
+        names = d.get("parameter_names")
+        if not isinstance(names, list):
+            return d
+        return dict(d, parameter_names=[s[len(_MOTOR):] if isinstance(s, str) and s.startswith(_MOTOR) else s
+                                        for s in names])
+
     @classmethod
     def from_dict(cls, d: dict) -> "TransmissionPhysicalModel":
         """The model of a dict written by :meth:`to_dict`.  Raises ModelError for a missing or bad transmission."""
@@ -95,8 +105,7 @@ class TransmissionPhysicalModel(PhysicalModel):
             tr = load_transmission(d["transmission"])
         except (KeyError, TypeError, RobotError) as exc:
             raise ModelError(f"malformed transmission model: {exc}") from None
-        names = [s[len(_MOTOR):] if str(s).startswith(_MOTOR) else s for s in d.get("parameter_names", [])]
-        plain = PhysicalModel.from_dict(dict(d, parameter_names=names))
+        plain = PhysicalModel.from_dict(cls.joint_side_view(d))
         return cls(plain.robot, plain.parameters, plain.parameter_names, transmission=tr,
                    drive_gains=d.get("drive_gains"), robot_spec=plain.robot_spec, base=plain.base,
                    consistent=plain.consistent, validity=plain.validity, info=plain.info)
