@@ -38,7 +38,8 @@ import mfid
 from mfid.io import Dataset
 from mfid.io.files import staged_write
 
-from _common import add_output_arguments, parse_args  # noqa: E402  (validation/ helper, the script's folder)
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # validation/_common, also when loaded by the tests
+from _common import add_output_arguments, markdown_table, parse_args  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 1e-3
@@ -87,11 +88,27 @@ def _params(model):
     return np.asarray(getattr(model, "theta"))
 
 
+def replicate_logs(robot, folder, files: int, samples: int, trajectories: int, seed: int = 0) -> list[Path]:
+    """``files`` runs made cheaply: ``trajectories`` noise-free synthetic runs (inverse dynamics evaluated once
+    each), file i = run ``i % trajectories`` plus its own N(0, NOISE_TAU^2) torque noise (seed 10000 + i)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    base = [synthetic_log(robot, samples, seed + k, noise_tau=0.0) for k in range(trajectories)]
+    out = []
+    for i in range(files):
+        ds = base[i % trajectories]
+        tau = ds.tau + np.random.default_rng(10_000 + seed + i).normal(0.0, NOISE_TAU, size=ds.tau.shape)
+        meta = dict(ds.meta, seed=seed + i, noise_tau=NOISE_TAU, trajectory_seed=seed + i % trajectories)
+        out.append(Dataset.from_arrays(q=ds.q, qd=ds.qd, tau=tau, t=ds.t, meta=meta).write(folder / f"run{i:04d}.parquet"))
+    return out
+
+
 def _child(argv) -> dict:
-    """In a fresh process (clean peak RSS): fit, then report seconds, samples and peak RSS [bytes]."""
+    """In a fresh process (clean peak RSS): fit, then report seconds, samples, CPU and peak RSS [bytes]."""
     kind, folder, files, workers = argv[0], Path(argv[1]), int(argv[2]), int(argv[3])
     paths = sorted(folder.glob("run*.parquet"))[:files]
     rob = mfid.load_robot("panda")
+    cpu0 = os.times()
     t0 = time.perf_counter()
     if kind == "baseline":  # imports and the robot only
         from mfid import streaming  # noqa: F401
@@ -112,24 +129,58 @@ def _child(argv) -> dict:
         from mfid.streaming import concatenate_runs
         model = mfid.identify(concatenate_runs(paths), "wls", robot=rob)
     seconds = time.perf_counter() - t0
+    cpu1 = os.times()
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    info = model.info.get("streaming", {})
     return {"kind": kind, "files": len(paths), "samples": model.info["samples"], "seconds": seconds,
+            "cpu_self": (cpu1.user - cpu0.user) + (cpu1.system - cpu0.system),
+            "worker_cpu_s": info.get("worker_cpu_s", {}), "start_method": info.get("start_method"),
             "rss_self": own, "rss_children_max": kids, "parameters": model.parameters.tolist(),
-            "masses": model.parameters[: 10 * rob.n: 10].tolist(), "urdf_masses": rob.inertial_parameters()[::10].tolist()}
+            "masses": model.parameters[: 10 * rob.n: 10].tolist(), "urdf_masses": rob.inertial_parameters()[::10].tolist(),
+            "coms": _coms(model.parameters, rob.n), "urdf_coms": _coms(rob.inertial_parameters(), rob.n)}
+
+
+def _coms(pi, n):
+    pi = np.asarray(pi, float)[: 10 * n].reshape(n, 10)
+    return (pi[:, 1:4] / pi[:, :1]).tolist()
 
 
 def _run_child(*args) -> dict:
+    """Run ``_child(args)`` in a fresh interpreter; beside its own figures, the peak total proportional set size
+    (PSS: shared pages counted once) of its process tree, sampled every 0.5 s with psutil when installed."""
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    out = subprocess.run([sys.executable, __file__, "--child", *map(str, args)], capture_output=True, text=True,
-                         env=env, check=False)
-    if out.returncode:
-        raise RuntimeError(f"child {args} failed: {out.stderr[-2000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    proc = subprocess.Popen([sys.executable, __file__, "--child", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    peak_pss = None
+    try:
+        import psutil
+
+        top, peak_pss = psutil.Process(proc.pid), 0
+        while proc.poll() is None:
+            total = 0
+            try:
+                for p in [top, *top.children(recursive=True)]:
+                    total += p.memory_full_info().pss
+            except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+                pass
+            peak_pss = max(peak_pss, total)
+            time.sleep(0.5)
+    except ImportError:
+        pass
+    out, err = proc.communicate()
+    if proc.returncode:
+        raise RuntimeError(f"child {args} failed: {err[-2000:]}")
+    result = json.loads(out.strip().splitlines()[-1])
+    result["pss_tree_peak"] = peak_pss
+    return result
 
 
 def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+EQUALITY_NOTE = "(see the equality note in the module docstring)"
 
 
 def equality_rows(tmp: Path, quick: bool) -> list[list]:
@@ -188,111 +239,146 @@ def bad_input_rows(tmp: Path) -> list[list]:
     return rows
 
 
-def _executors_only(args, markdown_table, lines) -> Path:
-    with tempfile.TemporaryDirectory() as td:
-        folder = Path(td) / "fleet"
-        write_logs(mfid.load_robot("panda"), folder, args.speedup_files, args.samples)
-        rows = []
-        for attempt in (1, 2):
-            load = _load()
-            w1 = _run_child("streamed", folder, args.speedup_files, 1)
-            w2 = _run_child("streamed", folder, args.speedup_files, 2)
-            rows.append([attempt, load, _load(), w1["seconds"], w2["seconds"], w1["seconds"] / w2["seconds"],
-                         relative(w2["parameters"], w1["parameters"])])
-    lines += [f"## workers=2 against workers=1, {args.speedup_files} files of {args.samples} samples (Panda, WLS)", "",
-              markdown_table(["attempt", "load before", "load after", "workers=1 [s]", "workers=2 [s]", "speed-up",
-                              "rel. diff parameters"], rows), ""]
-    target = args.out / "streaming_benchmark_executors.md"
-    with staged_write(target) as (tmpfile,):
-        tmpfile.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    return target
+def _autogroup() -> str:
+    try:
+        return Path("/proc/sys/kernel/sched_autogroup_enabled").read_text().strip()
+    except OSError:
+        return "unknown"
+
+
+def _rss(r) -> float:
+    return max(r["rss_self"], r["rss_children_max"])
+
+
+def executor_section(folder: Path, files: int, samples: int, repeats: int, markdown_table) -> list[str]:
+    """workers=1 against workers=2 (fresh processes, alternated ``repeats`` times), with the CPU of every worker,
+    then a Dask LocalCluster with 2 worker processes against serial."""
+    rows, cpu_rows, w1 = [], [], None
+    for attempt in range(1, repeats + 1):
+        load = _load()
+        w1 = _run_child("streamed", folder, files, 1)
+        w2 = _run_child("streamed", folder, files, 2)
+        workers = sorted(w2["worker_cpu_s"].values())
+        critical = w2["cpu_self"] + (workers[-1] if workers else 0.0)
+        rows.append([attempt, load, _load(), w1["seconds"], w2["seconds"], w1["seconds"] / w2["seconds"],
+                     w1["cpu_self"] / critical, relative(w2["parameters"], w1["parameters"])])
+        cpu_rows.append([attempt, w1["cpu_self"], sum(w1["worker_cpu_s"].values()), w2["cpu_self"],
+                         " / ".join(f"{c:.1f}" for c in workers), w2["start_method"]])
+    try:
+        dk = _run_child("dask", folder, files, 2)
+        dask_row = [dk["seconds"], w1["seconds"] / dk["seconds"], relative(dk["parameters"], w1["parameters"]),
+                    " / ".join(f"{c:.1f}" for c in sorted(dk["worker_cpu_s"].values()))]
+    except RuntimeError as exc:
+        dask_row = ["failed", str(exc).splitlines()[-1][:120], "", ""]
+    return [
+        f"## Executors: {files} files of {samples} samples (Panda, WLS), workers=1 against workers=2", "",
+        f"Each fit in a fresh process, alternated. The machine has {os.cpu_count()} cores shared with other agents; "
+        f"the kernel's autogroup scheduling is {'on' if _autogroup() == '1' else 'off (' + _autogroup() + ')'}: "
+        "under contention every session (each agent, and this script) gets one fair share of the CPUs however many "
+        "processes it runs, so the wall-clock speed-up tends to 1 when the load average is well above 2. The "
+        "CPU-bound speed-up is what the wall speed-up is on 2 free cores: serial CPU / (parent CPU + the busiest "
+        "worker's CPU) of the 2-worker fit.", "",
+        markdown_table(["attempt", "load before", "load after", "workers=1 [s]", "workers=2 [s]", "wall speed-up",
+                        "CPU-bound speed-up", "rel. diff parameters"], rows), "",
+        "CPU seconds per process (tasks: CPU of the per-file tasks, measured in the process that ran them; parent: "
+        "the whole fitting process, for workers=1 tasks included):", "",
+        markdown_table(["attempt", "workers=1 process", "workers=1 tasks", "workers=2 parent", "workers=2 workers (tasks)",
+                        "start method"], cpu_rows), "",
+        markdown_table(["Dask LocalCluster, 2 worker processes (loopback)", "seconds", "wall speed-up vs workers=1",
+                        "rel. diff parameters vs serial", "worker CPU [s]"],
+                       [["WLS through the Client", *dask_row]]), ""]
+
+
+def large_section(folder: Path, args, markdown_table) -> list[str]:
+    """--large: ``args.files`` files of ``args.samples`` (10^7 samples) by WLS, streamed, with peak memory, beside the
+    in-memory fit on the largest log it takes."""
+    rob = mfid.load_robot("panda")
+    t = time.perf_counter()
+    replicate_logs(rob, folder, args.files, args.samples, args.trajectories)
+    gen_s = time.perf_counter() - t
+    load0 = _load()
+    base = _run_child("baseline", folder, 0, 1)
+    quarter = _run_child("streamed", folder, max(1, args.files // 10), 2)
+    big = _run_child("streamed", folder, args.files, 2)
+    mem = _run_child("memory", folder, args.memory_files, 1)
+    load1 = _load()
+    mb = lambda x: float("nan") if x is None else x / 2**20  # noqa: E731
+
+    def row(name, r):
+        return [name, r["samples"], r["seconds"], r["samples"] / r["seconds"], mb(r["rss_self"]),
+                mb(r["rss_children_max"]), mb(r["pss_tree_peak"]), _rss(r) / r["samples"]]
+
+    over = (_rss(mem) - base["rss_self"]) / mem["samples"]
+    budget = (1.5 * 2**30 - base["rss_self"]) / over
+    masses, urdf = np.asarray(big["masses"]), np.asarray(big["urdf_masses"])
+    com_err = np.abs(np.asarray(big["coms"]) - np.asarray(big["urdf_coms"])).max()
+    return [
+        f"## Scale: Panda (7 DoF), WLS, {args.files} files of {args.samples} samples", "",
+        f"Logs made cheaply: {args.trajectories} synthetic trajectories (sums of sines, inverse dynamics of the URDF "
+        f"model with its friction), each replicated with its own torque noise (N(0, {NOISE_TAU}^2) N m, a seed per "
+        f"file) into {args.files} Parquet files: {gen_s:.0f} s. Each fit runs in a fresh process; peak RSS from "
+        "getrusage (the process, and the largest worker), and the peak total PSS of the process tree (shared pages "
+        "counted once, psutil, sampled every 0.5 s). Importing mfid and loading the robot alone peaks at "
+        f"{mb(base['rss_self']):.0f} MB. Load average before / after: {load0} / {load1}.", "",
+        markdown_table(["fit", "samples", "seconds", "samples/s", "peak RSS process [MB]", "peak RSS largest worker [MB]",
+                        "peak PSS tree [MB]", "bytes / sample (peak RSS)"],
+                       [row(f"streamed, workers=2, {quarter['files']} files", quarter),
+                        row(f"streamed, workers=2, {big['files']} files", big),
+                        row(f"in memory, {mem['files']} files concatenated", mem)]), "",
+        f"In memory the peak grows by {over:.0f} bytes per sample over the import baseline, so the largest log it "
+        f"takes within 1.5 GB is about {budget:.3g} samples (extrapolated from the {mem['samples']}-sample run); "
+        "streamed, the peak does not grow with the number of files.", "",
+        f"Plausibility of the streamed fit (simulated from the URDF, so the URDF is the truth): masses {np.round(masses, 3).tolist()} "
+        f"kg against the URDF's {np.round(urdf, 3).tolist()} (largest relative difference "
+        f"{np.max(np.abs(masses - urdf) / urdf):.2g}); centres of mass within {com_err:.2g} m of the URDF's.", ""]
 
 
 def main(argv=None) -> Path:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_output_arguments(parser)  # --quick (a few small files), --write, --out
-    parser.add_argument("--files", type=int, default=100)
-    parser.add_argument("--samples", type=int, default=100_000)
-    parser.add_argument("--memory-files", type=int, default=10, help="files of the in-memory reference fit")
-    parser.add_argument("--speedup-files", type=int, default=8, help="files of the workers=1 / 2 comparison")
+    parser.add_argument("--large", action="store_true",
+                        help="only the scale run: --files files of --samples samples (10^7) by WLS, peak memory")
+    parser.add_argument("--files", type=int, default=100, help="--large: files")
+    parser.add_argument("--samples", type=int, default=100_000, help="--large: samples per file")
+    parser.add_argument("--trajectories", type=int, default=10, help="--large: distinct trajectories replicated")
+    parser.add_argument("--memory-files", type=int, default=10, help="--large: files of the in-memory reference fit")
+    parser.add_argument("--speedup-files", type=int, default=100, help="files of the workers=1 / 2 comparison")
+    parser.add_argument("--speedup-samples", type=int, default=10_000, help="samples per file of that comparison")
+    parser.add_argument("--repeats", type=int, default=2, help="alternations of workers=1 / workers=2")
     parser.add_argument("--executors-only", action="store_true",
-                    help="only workers=1 against workers=2 on --speedup-files files (re-measure when the load is lower)")
+                        help="only workers=1 against workers=2 (re-measure when the load is lower)")
     parser.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
     args = parse_args(parser, argv)
     if args.child:
         print(json.dumps(_child(args.child)))
         return None
     if args.quick:
-        args.files, args.samples, args.memory_files, args.speedup_files = 4, 5000, 2, 4
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from _common import markdown_table
-
+        args.files, args.samples, args.trajectories, args.memory_files = 4, 5000, 2, 2
+        args.speedup_files, args.speedup_samples, args.repeats = 4, 3000, 1
+    name = "streaming_benchmark" + ("_large" if args.large else "_executors" if args.executors_only else "")
     lines = [f"# Streamed identification (mfid.streaming){' (quick)' if args.quick else ''}", "",
              f"Load average at start (1, 5, 15 min; the machine has {os.cpu_count()} cores): {_load()}", ""]
-    if args.executors_only:
-        return _executors_only(args, markdown_table, lines)
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
-        t = time.perf_counter()
-        eq = equality_rows(tmp, args.quick)
-        lines += ["## Streamed vs in-memory (mfid.identify on the concatenated runs)", "",
-                  "Each file a run, prepared whole (zero-phase filter, trim); chunks of 997 prepared rows. "
-                  "Last column: one file in chunks of 101 rows against one chunk.", "",
-                  markdown_table(["robot", "method", "files x samples", "rel. diff parameters",
-                                  "rel. diff training RMSE", "101-row chunks vs 1 chunk", "compared"], eq),
-                  "", f"({time.perf_counter() - t:.0f} s)", ""]
-        rob = mfid.load_robot("panda")
-        t = time.perf_counter()
-        folder = tmp / "fleet"
-        write_logs(rob, folder, args.files, args.samples)
-        gen_s = time.perf_counter() - t
-        load0 = _load()
-        base = _run_child("baseline", folder, 0, 1)
-        small = _run_child("streamed", folder, max(1, args.files // 4), 2)
-        big = _run_child("streamed", folder, args.files, 2)
-        mem = _run_child("memory", folder, args.memory_files, 1)
-        sub = min(args.speedup_files, args.files)
-        load1 = _load()
-        w1 = _run_child("streamed", folder, sub, 1)
-        w2 = _run_child("streamed", folder, sub, 2)
-        load2 = _load()
-        try:
-            dk = _run_child("dask", folder, sub, 2)
-        except RuntimeError as exc:
-            dk = {"error": str(exc)[-300:]}
-        rss = lambda r: max(r["rss_self"], r["rss_children_max"])  # noqa: E731
-        lines += [f"## Scale: Panda (7 DoF), WLS, {args.files} files of {args.samples} samples", "",
-                  f"Generated in {gen_s:.0f} s. Peak RSS = max(process, largest worker) from getrusage in a "
-                  f"fresh process; importing mfid and loading the robot alone peaks at {base['rss_self'] / 2**20:.0f} MB. "
-                  f"Load average before: {load0}.", "",
-                  markdown_table(["fit", "samples", "seconds", "samples/s", "peak RSS [MB]",
-                                  "bytes / sample"],
-                                 [[f"streamed, workers=2, {r['files']} files", r["samples"], r["seconds"],
-                                   r["samples"] / r["seconds"], rss(r) / 2**20, rss(r) / r["samples"]]
-                                  for r in (small, big)] +
-                                 [
-                                  [f"in memory, {mem['files']} files concatenated", mem["samples"], mem["seconds"],
-                                   mem["samples"] / mem["seconds"], rss(mem) / 2**20, rss(mem) / mem["samples"]]]),
-                  "", f"Streamed parameters vs in-memory ({mem['files']} files) are on different logs; masses "
-                  f"(kg) streamed: {np.round(big['masses'], 3).tolist()}, URDF: "
-                  f"{np.round(big['urdf_masses'], 3).tolist()}.", ""]
-        same_dask = relative(dk["parameters"], w1["parameters"]) if "parameters" in dk else dk.get("error")
-        lines += [f"## Executors on {sub} files of {args.samples} samples", "",
-                  f"Load average before/after: {load1} / {load2} (other agents share the 2 cores: a load "
-                  "above 2 depresses the speed-up).", "",
-                  markdown_table(["executor", "seconds", "samples/s", "speed-up vs workers=1",
-                                  "rel. diff parameters vs serial"],
-                                 [["workers=1 (serial)", w1["seconds"], w1["samples"] / w1["seconds"], 1.0, 0.0],
-                                  ["workers=2 (processes)", w2["seconds"], w2["samples"] / w2["seconds"],
-                                   w1["seconds"] / w2["seconds"], relative(w2["parameters"], w1["parameters"])],
-                                  ["Dask LocalCluster, 2 processes", dk.get("seconds", float("nan")),
-                                   dk["samples"] / dk["seconds"] if "seconds" in dk else float("nan"),
-                                   w1["seconds"] / dk["seconds"] if "seconds" in dk else float("nan"), same_dask]]),
-                  ""]
-        lines += ["## Bad input", "", markdown_table(["input", "error", "message"], bad_input_rows(tmp)), ""]
+        if args.large:
+            lines += large_section(tmp / "large", args, markdown_table)
+        else:
+            if not args.executors_only:
+                t = time.perf_counter()
+                eq = equality_rows(tmp, args.quick)
+                lines += ["## Streamed vs in-memory (mfid.identify on the concatenated runs)", "",
+                          "Each file a run, prepared whole (zero-phase filter, trim); chunks of 997 prepared rows. "
+                          "Last column: one file in chunks of 101 rows against one chunk. " + EQUALITY_NOTE, "",
+                          markdown_table(["robot", "method", "files x samples", "rel. diff parameters",
+                                          "rel. diff training RMSE", "101-row chunks vs 1 chunk", "compared"], eq),
+                          "", f"({time.perf_counter() - t:.0f} s)", ""]
+            write_logs(mfid.load_robot("panda"), tmp / "fleet", args.speedup_files, args.speedup_samples)
+            lines += executor_section(tmp / "fleet", args.speedup_files, args.speedup_samples, args.repeats,
+                                      markdown_table)
+            if not args.executors_only:
+                lines += ["## Bad input", "", markdown_table(["input", "error", "message"], bad_input_rows(tmp)), ""]
     args.out.mkdir(parents=True, exist_ok=True)
-    target = args.out / ("streaming_benchmark_quick.md" if args.quick else "streaming_benchmark.md")
+    target = args.out / (f"{name}_quick.md" if args.quick else f"{name}.md")
     with staged_write(target) as (tmpfile,):
         tmpfile.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -7,21 +7,39 @@ names the file), and a worker that dies raises MfidError naming the task's label
 workers are Dask's (``retries=``); the local process pool does not retry.
 
 Tasks and their arguments must be picklable module-level functions and values (a robot is passed by
-name or URDF path and rebuilt in the worker).
+name or URDF path and rebuilt in the worker, once per worker process: the task modules cache it).
+
+Start-up of local workers: a worker that imports mfid, Pinocchio and numba afresh spends seconds of CPU
+before its first task, which is what made ``spawn`` workers slower than one process on a few files.
+:class:`ProcessExecutor` therefore *forks* its workers from the parent (which has imported everything
+and built the regressor: copy-on-write, no start-up) when the parent runs a single Python thread, and
+otherwise starts them from a ``forkserver`` that has imported the task modules once (forking a threaded
+parent can deadlock on a lock another thread held).  The pool lives for all passes of one fit.
+
+Every executor records the CPU time its tasks used per worker process (``worker_cpu_s``: {worker: s}),
+the figure to read beside the wall time on a shared machine.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 import time
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from functools import partial
 
 from mfid.errors import MfidError
 
-__all__ = ["Progress", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "executor_for", "WorkerError"]
+__all__ = ["Progress", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "executor_for", "WorkerError",
+           "START_METHODS", "PRELOAD_MODULES"]
+
+#: start methods of ProcessExecutor (None: fork when the parent is single-threaded, else forkserver)
+START_METHODS = (None, "fork", "forkserver", "spawn")
+#: modules a forkserver imports once before forking workers
+PRELOAD_MODULES = ["mfid.streaming.tasks", "mfid.streaming.validation", "mfid.streaming.sweeps"]
 
 
 class WorkerError(MfidError, RuntimeError):
@@ -47,53 +65,92 @@ class Progress:
         return self.samples_done / self.elapsed_s if self.elapsed_s > 0 else 0.0
 
 
+def _timed(fn, item):
+    """Run ``fn(item)`` in a worker: (result, worker label, CPU seconds of the task)."""
+    t0 = time.process_time()
+    out = fn(item)
+    return out, f"{os.uname().nodename}:{os.getpid()}", time.process_time() - t0
+
+
 class _Reporter:
-    def __init__(self, stage, total, progress):
-        self.stage, self.total, self.progress = stage, total, progress
+    def __init__(self, stage, total, progress, usage):
+        self.stage, self.total, self.progress, self.usage = stage, total, progress, usage
         self.done, self.samples, self.t0 = 0, 0, time.perf_counter()
 
-    def __call__(self, result):
+    def __call__(self, timed):
+        """Account one finished ``_timed`` triple; returns its result."""
+        result, worker, cpu = timed
+        self.usage[worker] = self.usage.get(worker, 0.0) + cpu
         self.done += 1
         self.samples += int(getattr(result, "samples", 0))
         if self.progress is not None:
             self.progress(Progress(self.stage, self.done, self.total, self.samples, time.perf_counter() - self.t0))
+        return result
 
 
-class SerialExecutor:
+class _Usage:
+    """``worker_cpu_s``: CPU seconds of the tasks per worker process, summed over the executor's runs."""
+
+    def _reporter(self, stage, total, progress):
+        if not hasattr(self, "worker_cpu_s"):
+            self.worker_cpu_s = {}
+        return _Reporter(stage, total, progress, self.worker_cpu_s)
+
+
+class SerialExecutor(_Usage):
     """Run tasks one after the other in this process."""
 
     workers = 1
 
     def run(self, fn, items, labels, progress=None, stage="statistics"):
         """Results of ``fn(item)`` in order; progress(Progress) after each (see the module docstring)."""
-        report = _Reporter(stage, len(items), progress)
-        out = []
-        for item in items:
-            out.append(fn(item))
-            report(out[-1])
-        return out
+        report = self._reporter(stage, len(items), progress)
+        return [report(_timed(fn, item)) for item in items]
 
 
-class ProcessExecutor:
-    """Run tasks on ``workers`` local processes (``spawn`` start: no state inherited from a threaded parent).
+def start_method(requested: str | None = None) -> str:
+    """The multiprocessing start method of :class:`ProcessExecutor` (module docstring): ``requested``, or
+    ``fork`` when available and this process runs one Python thread, else ``forkserver`` (or ``spawn``)."""
+    if requested is not None:
+        return requested
+    available = multiprocessing.get_all_start_methods()
+    if "fork" in available and threading.active_count() == 1:
+        return "fork"
+    return "forkserver" if "forkserver" in available else "spawn"
 
-    workers : number of processes (>= 1).  Raises MfidError for a bad count.
+
+class ProcessExecutor(_Usage):
+    """Run tasks on ``workers`` local processes, started by :func:`start_method` (module docstring).
+
+    workers : number of processes (>= 1).  start : None (automatic), "fork", "forkserver" or "spawn".
+    Raises MfidError for a bad count or start method.
     """
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, start: str | None = None):
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise MfidError(f"workers must be a positive integer, got {workers!r}")
-        self.workers = workers
+        if start not in START_METHODS or (start and start not in multiprocessing.get_all_start_methods()):
+            raise MfidError(f"start method {start!r} is not available here: expected one of "
+                            f"{', '.join(multiprocessing.get_all_start_methods())} or None")
+        self.workers, self.start = workers, start
         self._pool = None
+
+    def _open(self):
+        method = start_method(self.start)
+        ctx = multiprocessing.get_context(method)
+        if method == "forkserver":
+            ctx.set_forkserver_preload(PRELOAD_MODULES)
+        self.start_method_ = method
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
 
     def run(self, fn, items, labels, progress=None, stage="statistics"):
         """Results of ``fn(item)`` in order; the first failure cancels the rest and is raised.  The pool is
         started on the first run and kept for the next ones (a fit's passes) until :meth:`close`."""
-        report = _Reporter(stage, len(items), progress)
+        report = self._reporter(stage, len(items), progress)
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+            self._pool = self._open()
         out = [None] * len(items)
-        futures = {self._pool.submit(fn, item): i for i, item in enumerate(items)}
+        futures = {self._pool.submit(_timed, fn, item): i for i, item in enumerate(items)}
         pending = set(futures)
         try:
             while pending:
@@ -106,7 +163,7 @@ class ProcessExecutor:
                         self.close()
                         raise WorkerError(f"a worker process died while processing {labels[i]} ({exc}); "
                                           "no model was fitted: rerun, with fewer workers if memory ran out") from None
-                    report(out[i])
+                    out[i] = report(out[i])
         except BaseException:
             for f in pending:
                 f.cancel()
@@ -120,7 +177,7 @@ class ProcessExecutor:
             self._pool = None
 
 
-class DaskExecutor:
+class DaskExecutor(_Usage):
     """Run tasks on a Dask distributed cluster: a ``dask.distributed.Client`` or a scheduler address.
 
     client : a Client, or None to connect to ``scheduler`` ("tcp://host:8786").  retries : Dask's
@@ -151,8 +208,8 @@ class DaskExecutor:
         """Results of ``fn(item)`` in order; a task error or a lost worker cancels the rest and is raised."""
         from dask.distributed import as_completed
 
-        report = _Reporter(stage, len(items), progress)
-        futures = self.client.map(fn, items, key=[f"mfid-{stage}-{os.getpid()}-{time.time_ns()}-{i}"
+        report = self._reporter(stage, len(items), progress)
+        futures = self.client.map(partial(_timed, fn), items, key=[f"mfid-{stage}-{os.getpid()}-{time.time_ns()}-{i}"
                                                   for i in range(len(items))],
                                   retries=self.retries, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
@@ -167,7 +224,7 @@ class DaskExecutor:
                 except Exception as exc:  # KilledWorker, CommClosedError, ...: the cluster failed the task
                     raise WorkerError(f"the Dask cluster failed the task of {labels[i]}: {type(exc).__name__}: "
                                       f"{exc}; no model was fitted") from None
-                report(out[i])
+                out[i] = report(out[i])
         finally:
             self.client.cancel([f for f in futures if not f.done()])
         return out

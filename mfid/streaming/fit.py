@@ -216,7 +216,9 @@ def _streaming_info(job, samples, seconds) -> dict:
     return {"files": [str(p) for p in job.files], "executor": type(job.ex).__name__,
             "workers": int(getattr(job.ex, "workers", 1)), "chunk_rows": job.chunk_rows,
             "preprocessing": "each file prepared whole as one run; chunks are prepared rows",
-            "samples_per_s": samples / seconds if seconds > 0 else None}
+            "samples_per_s": samples / seconds if seconds > 0 else None, "wall_s": seconds,
+            "start_method": getattr(job.ex, "start_method_", None),
+            "worker_cpu_s": dict(sorted(getattr(job.ex, "worker_cpu_s", {}).items()))}
 
 
 def _physical(job, method, robot, o):
