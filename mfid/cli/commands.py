@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from mfid.cli.options import json_flag, plot_arg, quiet_flag, add_split_arguments
 from mfid.cli.output import emit, print_json, progress_for
+from mfid.cli.streamed import add_sweep_arguments, cmd_collect_sweep, refuse_sweep_options
 from mfid.errors import DatasetError
 
 __all__ = ["cmd_robots", "cmd_inspect", "cmd_split", "cmd_collect", "cmd_export", "cmd_demo", "args_robots",
@@ -57,6 +58,9 @@ def cmd_collect(args) -> int:
     from mfid.simulation import collect
     from mfid.text import format_collect_summary
 
+    if args.seeds is not None:
+        return cmd_collect_sweep(args)
+    refuse_sweep_options(args)
     with progress_for(args).stage(f"simulate {args.robot} under {args.controller}"):
         ds, summary = collect(
             robot=args.robot, controller=args.controller, duration=args.duration, dt=args.dt, noise_q=args.noise_q,
@@ -134,7 +138,9 @@ def args_collect(p) -> None:
                    help="excite: optimise the Fourier coefficients for the condition number of the base "
                         "regressor (SLSQP, 2 starts)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
-    p.add_argument("--out", required=True, help="output file (.csv, .csv.gz or .parquet)")
+    add_sweep_arguments(p)
+    p.add_argument("--out", required=True, help="output file (.csv, .csv.gz or .parquet); with --seeds a folder or "
+                   "a file name with {seed}")
     plot_arg(p, "tracking.png: x vs x_des, or q vs q_des")
     quiet_flag(p)
     json_flag(p)

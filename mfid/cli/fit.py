@@ -9,6 +9,7 @@ import sys
 from mfid.cli.options import (StoreGiven, add_preprocessing_arguments, add_split_arguments, auto_or_count,
                               json_flag, plot_arg, prior_weight_arg, quiet_flag, range_arg, was_given)
 from mfid.cli.output import emit, one_line_warnings, print_json, progress_for, save_model
+from mfid.cli.streamed import add_stream_arguments, cmd_identify_streamed, cmd_validate_streamed, is_streamed
 from mfid.errors import DatasetError
 
 __all__ = ["KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS", "check_identify_options", "read_for_fit", "cmd_identify",
@@ -78,6 +79,9 @@ def cmd_identify(args) -> int:
     from mfid.models.base import check_model_target
 
     check_identify_options(args, args._parser)
+    if is_streamed(args):
+        return cmd_identify_streamed(args)
+    args.dataset = args.dataset[0]
     check_model_target(args.out)  # before the fit: a model never overwrites its input or a non-model file
     progress = progress_for(args)
     ds, split = read_for_fit(args, progress, "train")
@@ -116,6 +120,9 @@ def cmd_validate(args) -> int:
     from mfid.robots import load_robot
     from mfid.text import format_validation
 
+    if is_streamed(args):
+        return cmd_validate_streamed(args)
+    args.dataset = args.dataset[0]
     model = load_model(args.model)
     if args.held_out:
         if args.train_fraction is not None or args.time_window is not None:
@@ -152,7 +159,9 @@ def args_identify(p) -> None:
     from mfid.identification import METHODS
     from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, FRICTION_TERMS
 
-    p.add_argument("dataset", metavar="DATASET", help="CSV (.csv, .csv.gz) or Parquet file")
+    p.add_argument("dataset", metavar="DATASET", nargs="+",
+                   help="CSV (.csv, .csv.gz) or Parquet file; several files, glob patterns or directories are "
+                        "streamed, each file a run (ols, wls, physical, batch, batch-free-c)")
     p.add_argument("--method", default=None, choices=list(METHODS),
                    help="; ".join(f"{m.name}: {m.description}" + (" (needs --robot)" if m.needs_robot else "")
                                   for m in METHODS.values()) + " (default: physical with --robot, else rls)")
@@ -192,6 +201,7 @@ def args_identify(p) -> None:
                         "(default: box)")
     add_split_arguments(p, role=", the rest left for validate")
     add_preprocessing_arguments(p)
+    add_stream_arguments(p)
     p.add_argument("--out", required=True, help="model file to write (.json)")
     quiet_flag(p)
     json_flag(p)
@@ -199,12 +209,15 @@ def args_identify(p) -> None:
 
 def args_validate(p) -> None:
     p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
-    p.add_argument("dataset", metavar="DATASET", help="held-out dataset (.csv, .csv.gz, .parquet)")
+    p.add_argument("dataset", metavar="DATASET", nargs="+",
+                   help="held-out dataset (.csv, .csv.gz, .parquet); several files, glob patterns or directories "
+                        "are streamed (torque RMSE and NRMSE over all of them)")
     p.add_argument("--robot", default=None, help="robot name or URDF path: compare M, C, G with Pinocchio")
     g = add_split_arguments(p, role="; validate scores the complementary part (the same split as identify's)")
     g.add_argument("--held-out", action="store_true",
                    help="score the part the model was not trained on (the split recorded by identify)")
     add_preprocessing_arguments(p)
     plot_arg(p, "torque.png, residuals.png, mass_matrix_eigenvalues.png, plausibility.png for physical models")
+    add_stream_arguments(p)
     quiet_flag(p)
     json_flag(p)
