@@ -12,7 +12,7 @@ from mfid.cli.output import emit, one_line_warnings, print_json, progress_for, s
 from mfid.cli.streamed import add_stream_arguments, cmd_identify_streamed, cmd_validate_streamed, is_streamed
 from mfid.errors import DatasetError
 
-__all__ = ["KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS", "check_identify_options", "read_for_fit", "cmd_identify",
+__all__ = ["KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS", "check_identify_options", "method_options", "read_for_fit", "cmd_identify",
            "cmd_validate", "args_identify", "args_validate"]
 
 #: identify options that only kinematics-free methods take (argument dest -> the option as typed)
@@ -26,6 +26,8 @@ PHYSICAL_OPTIONS = {"robot": "--robot", "friction": "--friction", "prior_weight"
 _ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "floor_every": ("rls",),
              "eps": ("batch", "batch-free-c"), "prior_weight": ("physical",), "mass_ratio": ("physical",),
              "com_bounds": ("physical",)}
+#: identify keywords of rls only (never passed to a streamed fit)
+_ONLY_RLS = ("forgetting", "memory", "recall", "floor_every")
 
 
 def check_identify_options(args, parser) -> None:
@@ -72,6 +74,21 @@ def read_for_fit(args, progress, what: str):
     return ds, split
 
 
+def method_options(args) -> dict:
+    """The keyword options of :func:`mfid.identify` for ``args.method`` (options checked already)."""
+    from mfid.identification import METHODS
+
+    if METHODS[args.method].needs_robot:
+        kwargs = dict(robot=args.robot, friction=args.friction)
+        if args.method == "physical":
+            kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
+                          com_bounds=None if args.com_bounds == "none" else args.com_bounds)
+        return kwargs
+    return dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
+                coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
+                floor_every=args.floor_every, eps=args.eps)
+
+
 def cmd_identify(args) -> int:
     from mfid.identification import METHODS, FitInfo, identify
     from mfid.text import format_identify_summary
@@ -79,22 +96,14 @@ def cmd_identify(args) -> int:
     from mfid.models.base import check_model_target
 
     check_identify_options(args, args._parser)
-    if is_streamed(args):
-        return cmd_identify_streamed(args)
+    kwargs = method_options(args)
+    if is_streamed(args):  # rls options are refused for the batch methods by check_identify_options
+        return cmd_identify_streamed(args, {k: v for k, v in kwargs.items() if k not in _ONLY_RLS})
     args.dataset = args.dataset[0]
     check_model_target(args.out)  # before the fit: a model never overwrites its input or a non-model file
     progress = progress_for(args)
     ds, split = read_for_fit(args, progress, "train")
     preprocessing = dict(qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt, decimate=args.decimate)
-    if METHODS[args.method].needs_robot:
-        kwargs = dict(robot=args.robot, friction=args.friction)
-        if args.method == "physical":
-            kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
-                          com_bounds=None if args.com_bounds == "none" else args.com_bounds)
-    else:
-        kwargs = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
-                      coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
-                      floor_every=args.floor_every, eps=args.eps)
     stage = f"fit ({args.method}" + (", prior weight chosen on a grid" if args.prior_weight == "auto"
                                      and args.method == "physical" else "") + f", {ds.N} samples)"
     with one_line_warnings(), progress.stage(stage):

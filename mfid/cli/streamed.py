@@ -122,8 +122,8 @@ def _run(work):
         return None, 1
 
 
-def cmd_identify_streamed(args) -> int:
-    """``mfid identify`` over several files (options already checked by ``check_identify_options``)."""
+def cmd_identify_streamed(args, options: dict) -> int:
+    """``mfid identify`` over several files; ``options``: the method's keywords (``mfid.cli.fit.method_options``)."""
     from mfid.identification import FitInfo
     from mfid.models.base import check_model_target
     from mfid.streaming import identify_streamed
@@ -132,14 +132,6 @@ def cmd_identify_streamed(args) -> int:
     _refuse(args, {"train_fraction": "--train-fraction", "time_window": "--time-window"},
             "every file is a whole training run")
     check_model_target(args.out)
-    if args.method in ("ols", "wls", "physical"):
-        options = dict(robot=args.robot, friction=args.friction)
-        if args.method == "physical":
-            options.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
-                           com_bounds=None if args.com_bounds == "none" else args.com_bounds)
-    else:
-        options = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
-                       coulomb=args.coulomb, eps=args.eps)
     with one_line_warnings():
         model, status = _run(lambda: identify_streamed(
             args.dataset, args.method, progress=_progress(args), qdd_cutoff_hz=args.qdd_cutoff, dt=args.dt,
