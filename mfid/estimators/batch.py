@@ -17,6 +17,15 @@ eigen-decomposition of A), so the log is never visited again.  Constraints:
 Solved with cvxpy: Clarabel by default, SCS as fallback, by the acceptance rule of
 :mod:`mfid.estimators.conic` (failures raise SolverError).  Without constraints the
 minimum-norm least-squares solution is returned directly (no solver).
+
+Refinement (``refine=True``, default): the solver's point is accurate to its tolerances (about 1e-10), so
+two fits of statistics that differ by round-off (streamed and in-memory) differ at that level.  Near the
+optimum each active LMI whose smallest eigenvalue is simple is the smooth equality
+``lambda_min(X_s(theta)) = eps_s`` (gradient ``u^T B_k u``, Hessian ``2 sum_j (u^T B_k u_j)(u^T B_l u_j) /
+(lambda_min - lambda_j)``); Newton steps on the KKT system of the active set, with an active-set check
+(add a violated LMI, drop one with a negative multiplier), reach the exact optimum to round-off.  The
+refined point is kept only when every LMI holds and the multipliers are non-negative; otherwise (a
+repeated smallest eigenvalue at an active LMI, no convergence) the solver's point stays (``refined_``).
 """
 
 from __future__ import annotations
@@ -121,7 +130,8 @@ class ConstrainedLeastSquares:
     bounded; solver "CLARABEL" (default) or "SCS"; fallback solver tried when the first fails
     (None: no fallback); scs_eps for SCS; verbose passes cvxpy's solver log through.  `fit(stats, lmis=(), equalities=None)` returns self with
     theta_ (p,), status_, solver_, solve_time_, margins_ (LMI name -> min eigenvalue - eps),
-    equality_residual_, rank_, cond_, objective_ (mean weighted squared residual per sample).
+    equality_residual_, rank_, cond_, objective_ (mean weighted squared residual per sample), refined_ (the
+    solver's point refined to the exact optimum, module docstring; ``refine=False`` skips it).
     """
 
     ridge: float = 1e-9
@@ -129,6 +139,7 @@ class ConstrainedLeastSquares:
     fallback: str | None = "SCS"
     scs_eps: float = 1e-9
     verbose: bool = False
+    refine: bool = True
     theta_: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def fit(self, stats, lmis=(), equalities=None) -> "ConstrainedLeastSquares":
@@ -147,7 +158,7 @@ class ConstrainedLeastSquares:
             if lmi.B.ndim != 4 or lmi.B.shape[-1] != p or lmi.B.shape[1] != lmi.B.shape[2]:
                 raise ModelError(f"LMI {lmi.name!r}: B must be (k, m, m, {p}), got {lmi.B.shape}")
         t0 = time.perf_counter()
-        Z = None
+        Z, self.refined_ = None, False
         if E is not None:
             Z = null_space(E / np.maximum(np.linalg.norm(E, axis=1, keepdims=True), 1e-300), rcond=1e-10)
             if Z.shape[1] == 0:
@@ -180,7 +191,13 @@ class ConstrainedLeastSquares:
             sol = solve_conic(problem, [z], [self.solver, self.fallback], options, verbose=self.verbose,
                               what="constrained least squares",
                               hint="The constraints may be infeasible (lower eps, or check that the data excite the model)")
-            theta = np.array(z.value) if Z is None else Z @ np.array(z.value)
+            zv = np.array(z.value)
+            self.refined_ = False
+            if self.refine:
+                polished = _refine(R if Z is None else R @ Z, d, ridge, _blocks(lmis, Z), zv)
+                if polished is not None:
+                    zv, self.refined_ = polished, True
+            theta = zv if Z is None else Z @ zv
             self.status_, self.solver_ = sol.status, sol.solver
         self.solve_time_ = time.perf_counter() - t0
         self.theta_ = theta
@@ -188,3 +205,118 @@ class ConstrainedLeastSquares:
         self.equality_residual_ = 0.0 if E is None else float(np.max(np.abs(E @ theta)))
         self.objective_ = float(stats.rss(theta) / stats.N)
         return self
+
+
+#: refinement: an LMI starts active when its margin is below this relative to its matrix scale; the smallest
+#: eigenvalue of an active LMI must be separated from the next by this (relative) to be a smooth constraint
+ACTIVE_RTOL, EIGEN_GAP_RTOL = 1e-6, 1e-8
+#: refinement: Newton stops after a full step whose decrement is below this relative to the objective
+DECREMENT_RTOL, ACTIVE_ROUNDS, NEWTON_STEPS = 1e-15, 20, 30
+
+
+def _blocks(lmis, Z):
+    """Every matrix constraint as (Bsym (m, m, q), c (m, m), eps) in the solver's variable (theta, or z with
+    theta = Z z)."""
+    out = []
+    for lmi in lmis:
+        B = 0.5 * (lmi.B + np.swapaxes(lmi.B, 1, 2))
+        if Z is not None:
+            B = B @ Z
+        for s in range(B.shape[0]):
+            c = np.zeros(B.shape[1:3]) if lmi.c is None else 0.5 * (lmi.c[s] + lmi.c[s].T)
+            out.append((B[s], c, float(lmi.eps)))
+    return out
+
+
+def _eig(block, z):
+    Bs, c, eps = block
+    X = np.einsum("ijk,k->ij", Bs, z) + c
+    lam, U = np.linalg.eigh(0.5 * (X + X.T))
+    return lam, U, 1.0 + float(np.abs(X).max())
+
+
+def _block_rows(block, z):
+    """Equality rows of an active LMI at z: a simple smallest eigenvalue gives one smooth row ``lambda_min = eps``
+    (gradient, value, Hessian); a matrix with all eigenvalues at eps gives the linear rows ``X_ij = eps delta_ij``
+    (i <= j; Hessian 0); None for a partly repeated smallest eigenvalue (not smooth)."""
+    Bs, c, eps = block
+    lam, U, scale = _eig(block, z)
+    m = lam.size
+    cluster = int(np.sum(lam - lam[0] <= EIGEN_GAP_RTOL * scale))
+    if cluster == 1:
+        u = U[:, 0]
+        W = np.einsum("i,ijk,jl->lk", u, Bs, U[:, 1:])  # (m - 1, q): u^T B_k u_j
+        curvature = 2.0 * (W.T / (lam[0] - lam[1:])) @ W
+        return np.einsum("i,ijk,j->k", u, Bs, u)[None], np.array([lam[0] - eps]), curvature
+    if cluster == m:
+        iu = np.triu_indices(m)
+        X = np.einsum("ijk,k->ij", Bs, z) + c
+        return Bs[iu], (X - eps * np.eye(m))[iu], None
+    return None
+
+
+def _multiplier_sign(mu, m_rows, m):
+    """The smallest eigenvalue of an active LMI's multiplier (>= 0 at a KKT point): mu itself for one row,
+    the matrix S (S_ii = mu_ii, S_ij = mu_ij / 2) for the entry rows of a whole matrix."""
+    if m_rows == 1:
+        return float(mu[0])
+    S = np.zeros((m, m))
+    S[np.triu_indices(m)] = mu
+    S = 0.5 * (S + S.T)
+    return float(np.linalg.eigvalsh(S)[0])
+
+
+def _active_step(Rz, d, ridge, blocks, active, z, mu):
+    """One Newton step on the KKT system of the active LMIs (module docstring): (dz, multipliers per active
+    block, decrement) or None."""
+    q = z.size
+    H = 2.0 * (Rz.T @ Rz + ridge * np.eye(q))
+    g = 2.0 * (Rz.T @ (Rz @ z - d) + ridge * z)
+    rows, h, sizes = [], [], []
+    for k, i in enumerate(active):
+        got = _block_rows(blocks[i], z)
+        if got is None:
+            return None
+        a, v, curvature = got
+        if curvature is not None and mu[k] is not None:
+            H -= float(mu[k][0]) * curvature
+        rows.append(a)
+        h.append(v)
+        sizes.append(a.shape[0])
+    A = np.concatenate(rows) if rows else np.zeros((0, q))
+    m = A.shape[0]
+    K = np.block([[H, -A.T], [A, np.zeros((m, m))]])
+    sol = np.linalg.lstsq(K, np.concatenate([-g, -np.concatenate(h) if h else np.zeros(0)]), rcond=None)[0]
+    dz = sol[:q]
+    split = np.split(sol[q:], np.cumsum(sizes)[:-1]) if sizes else []
+    return dz, list(split), float(dz @ H @ dz)
+
+
+def _refine(Rz, d, ridge, blocks, z0):
+    """The exact optimum near the solver's point z0 (module docstring), or None."""
+    margin = lambda b, z: (lambda e: (e[0][0] - b[2]) / e[2])(_eig(b, z))  # noqa: E731
+    active = [i for i, b in enumerate(blocks) if margin(b, z0) <= ACTIVE_RTOL]
+    for _ in range(ACTIVE_ROUNDS):
+        z, mu = z0.copy(), [None] * len(active)
+        for _ in range(NEWTON_STEPS):
+            step = _active_step(Rz, d, ridge, blocks, active, z, mu)
+            if step is None:
+                return None
+            dz, mu, dec = step
+            z = z + dz
+            if dec <= DECREMENT_RTOL * max(float(np.sum((Rz @ z - d) ** 2) + ridge * z @ z), 1e-300):
+                break
+        else:
+            return None
+        margins = np.array([margin(b, z) for b in blocks])
+        inactive = np.setdiff1d(np.arange(len(blocks)), active)
+        violated = inactive[margins[inactive] < -1e-12] if inactive.size else inactive
+        signs = [_multiplier_sign(mu[k], mu[k].size, blocks[i][0].shape[0]) for k, i in enumerate(active)]
+        scale = max([1.0] + [float(np.abs(x).max()) for x in mu if x.size])
+        if violated.size:
+            active.append(int(violated[np.argmin(margins[violated])]))
+        elif signs and min(signs) < -1e-12 * scale:
+            active.pop(int(np.argmin(signs)))
+        else:
+            return z
+    return None

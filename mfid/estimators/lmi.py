@@ -16,6 +16,17 @@ per-joint noise), ``R^T d = b_w``, N samples (Wensing, Kim, Slotine 2017; the di
 the log-det / Bregman divergence of Lee, Wensing and Park 2020, zero at the reference).  The
 same compiled problem is re-solved for several weights gamma (:meth:`fit_path`), which is what the
 automatic weight selection of :mod:`mfid.estimators.prior_weight` uses.
+
+Refinement (``refine=True``, the default): the interior-point solution is only as accurate as the
+solver's tolerances (about 1e-8 relative), so two fits of the same data reduced in another order
+(streamed R factors against in-memory sums) differ at that level, not at round-off.  When every
+pseudo-inertia LMI is inactive at the solver's point (smallest eigenvalue above ``2 eps``; with a prior
+the log-det term keeps them so), the problem near the optimum is smooth and strictly convex under
+linear constraints ``A pi >= b`` (non-negative friction, mass bounds, centre-of-mass boxes, ellipsoids):
+Newton steps on the KKT system of the active linear constraints, with an active-set check (add a
+violated constraint, drop one with a negative multiplier), reach the exact optimum to round-off.  The
+refined point is kept only when it satisfies every constraint and does not raise the objective;
+otherwise (an active LMI, e.g. without prior) the solver's point is returned (``refined_`` False).
 """
 
 from __future__ import annotations
@@ -83,7 +94,8 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
     (n_links, 4), ``status_``, ``solver_``, ``solve_time_`` (s, wall time of every attempted
     ``problem.solve`` including cvxpy's compilation), ``objective_``, ``data_term_``,
     ``prior_term_``, ``attempts_`` (list of (solver, status)), ``polished_`` (links whose
-    solver point was projected onto the LMI, with the eigenvalue before; see ``_polish``).
+    solver point was projected onto the LMI, with the eigenvalue before; see ``_polish``), ``refined_``
+    (the solver's point was refined to the exact optimum: module docstring; ``refine=False`` skips it).
     ``data_term_`` is the whitened RSS / N (about n for a good fit with the right noise levels),
     ``prior_term_`` the divergence sum, ``objective_ = data_term_ + prior_weight * prior_term_``.
     ``covariance_`` is the unconstrained Cramér-Rao bound ``A_w^-1`` (exact when no constraint
@@ -110,6 +122,7 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         solver_options: dict | None = None,
         max_condition: float = MAX_CONDITION,
         verbose: bool = False,
+        refine: bool = True,
     ):
         if isinstance(n_links, bool) or not isinstance(n_links, (int, np.integer)) or n_links < 1:
             raise ModelError(f"n_links must be a positive integer, got {n_links!r}")
@@ -133,6 +146,7 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         self.solver_options = dict(solver_options or {})
         self.max_condition = positive_number(max_condition, "max_condition")
         self.verbose = bool(verbose)
+        self.refine = bool(refine)
 
     # -------------------------------------------------------------------------------------
     def fit(self, equations, base=None) -> "PhysicallyConsistentLeastSquares":
@@ -212,9 +226,9 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
             J = cp.reshape(_T16 @ x[10 * i: 10 * i + 10], (4, 4), order="C")
             Js.append(J)
             cons.append(J >> self.eps * np.eye(4))
-        if self.nonnegative.size:
-            cons.append(x[self.nonnegative] >= 0)
-        cons += self._bound_constraints(x, Js)
+        A_lin, b_lin = self._linear_constraints(p)
+        if A_lin.shape[0]:
+            cons.append(A_lin @ x >= b_lin)
         # data term ||R K pi - d||^2 / N as an epigraph t >= ||res||^2, written as the second-order
         # cone ||(2 res, t - 1)|| <= t + 1: markedly more robust in Clarabel than a quadratic
         # objective with large curvature (tiny noise levels) next to the log-det cones.
@@ -236,6 +250,7 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
             obj = t + gamma * sum(div)
         problem = cp.Problem(cp.Minimize(obj), cons)
         return {"prob": prob, "problem": problem, "x": x, "gamma": gamma, "w": w, "Aw": Aw, "bw": bw,
+                "M": M / math.sqrt(N), "d": d / math.sqrt(N), "A_lin": A_lin, "b_lin": b_lin,
                 "Dw": Dw, "Lw": Lw, "s": s, "x_ols": x_ols, "cond": (cond_raw, cond_n), "N": N, "J0": J0,
                 "attempts": [], "solve_time": 0.0}
 
@@ -277,27 +292,32 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
                     f"{float(np.sum(region * J0[i])):.3g} < 0): enlarge the ellipsoid or fix the URDF"
                 )
 
-    def _bound_constraints(self, x, Js) -> list:
-        cons = []
-        if self.mass_bounds is not None:
-            for i, (lo, hi) in enumerate(self.mass_bounds):
-                if np.isfinite(lo):
-                    cons.append(x[10 * i] >= lo)
-                if np.isfinite(hi):
-                    cons.append(x[10 * i] <= hi)
-        if self.com_regions is not None:
-            import cvxpy as cp
+    def _linear_constraints(self, p: int):
+        """Every constraint but the LMIs as rows ``A pi >= b``: A (m, p), b (m,) (non-negative entries, mass
+        bounds, centre-of-mass boxes ``m lo <= h <= m hi``, ellipsoids ``tr(Q_i J_i) >= 0``)."""
+        rows, rhs = [], []
 
-            for i, region in enumerate(self.com_regions):
-                if region is None:
-                    continue
-                if isinstance(region, tuple):
-                    lo, hi = region
-                    m, h = x[10 * i], x[10 * i + 1: 10 * i + 4]
-                    cons += [h >= m * lo, h <= m * hi]
-                else:
-                    cons.append(cp.sum(cp.multiply(region, Js[i])) >= 0)
-        return cons
+        def row(b_k, *terms):  # terms: (index, coefficient) pairs
+            rows.append(np.zeros(p))
+            for k, v in terms:
+                rows[-1][k] += v
+            rhs.append(float(b_k))
+
+        for k in self.nonnegative:
+            row(0.0, (k, 1.0))
+        for i, (lo, hi) in enumerate(self.mass_bounds if self.mass_bounds is not None else ()):
+            if np.isfinite(lo):
+                row(lo, (10 * i, 1.0))
+            if np.isfinite(hi):
+                row(-hi, (10 * i, -1.0))
+        for i, region in enumerate(self.com_regions if self.com_regions is not None else ()):
+            if isinstance(region, tuple):
+                for c in range(3):  # h_c - m lo_c >= 0 and m hi_c - h_c >= 0
+                    row(0.0, (10 * i + 1 + c, 1.0), (10 * i, -region[0][c]))
+                    row(0.0, (10 * i + 1 + c, -1.0), (10 * i, region[1][c]))
+            elif region is not None:
+                row(0.0, *zip(range(10 * i, 10 * i + 10), region.ravel() @ _T16))
+        return np.array(rows, dtype=float).reshape(-1, p), np.array(rhs, dtype=float)
 
     def _solve_at(self, setup: dict, weight: float, solvers=None) -> np.ndarray:
         if setup["gamma"] is not None:
@@ -314,6 +334,11 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         setup["status"], setup["solver"] = sol.status, sol.solver
         pi, setup["polished"] = self._polish(np.asarray(setup["x"].value, dtype=float).copy(),
                                              f"{sol.solver} solution (status {sol.status})")
+        setup["refined"] = False
+        if self.refine:
+            refined = _refine(setup, pi, float(weight), self.n_links, self.eps)
+            if refined is not None:
+                pi, setup["refined"] = refined, True
         return pi
 
     def _record(self, setup: dict, pi, base, weight=None) -> "PhysicallyConsistentLeastSquares":
@@ -323,6 +348,7 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         self.solve_time_ = setup["solve_time"]
         self.attempts_ = setup["attempts"]
         self.status_, self.solver_, self.polished_ = setup["status"], setup["solver"], setup["polished"]
+        self.refined_ = setup["refined"]
         self.parameters_ = pi
         xb = prob.K @ pi
         self.data_term_ = max(float(w @ prob.c - 2.0 * bw @ xb + xb @ Aw @ xb), 0.0) / N
@@ -364,6 +390,97 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         if self.nonnegative.size:
             pi[self.nonnegative] = np.maximum(pi[self.nonnegative], 0.0)
         return pi, polished
+
+
+#: refinement: an LMI counts as inactive when its smallest eigenvalue exceeds this many eps
+LMI_INACTIVE = 2.0
+#: refinement: a linear constraint starts active when its slack is below this (relative to its scale)
+ACTIVE_RTOL = 1e-6
+#: refinement: Newton stops after a full step whose decrement dx^T H dx (the objective change it predicts) is
+#: below this relative to the objective: the round-off floor of f (weakly determined standard-parameter
+#: directions still move by ~cond(H) 1e-16 there, base parameters do not); active-set rounds, Newton steps
+DECREMENT_RTOL, ACTIVE_ROUNDS, NEWTON_STEPS = 1e-15, 20, 30
+
+
+def _objective(setup, x, gamma, n_links, J0inv, with_derivatives=False):
+    """f(pi) = ||M pi - d||^2 / N + gamma sum_i [tr(J0_i^-1 J_i) - logdet J_i] (the solver's objective up to a
+    constant), with its gradient (p,) and Hessian (p, p) when asked; None when a J_i is not positive definite."""
+    M, r = setup["M"], setup["M"] @ x - setup["d"]  # the residual itself: no cancellation of x^T A x - 2 b.x + c
+    f = float(r @ r)
+    g = 2.0 * (M.T @ r) if with_derivatives else None
+    H = 2.0 * (M.T @ M) if with_derivatives else None
+    if gamma > 0:
+        J = pseudo_inertia(x[: 10 * n_links])
+        for i in range(n_links):
+            try:
+                c = np.linalg.cholesky(J[i])
+            except np.linalg.LinAlgError:
+                return None
+            f += gamma * (float(np.sum(J0inv[i] * J[i])) - 2.0 * float(np.sum(np.log(np.diag(c)))))
+            if with_derivatives:
+                Jinv = np.linalg.inv(J[i])
+                sl = slice(10 * i, 10 * i + 10)
+                g[sl] += gamma * (_T16.T @ (J0inv[i] - Jinv).ravel())
+                H[sl, sl] += gamma * (_T16.T @ np.kron(Jinv, Jinv) @ _T16)
+    return (f, g, H) if with_derivatives else f
+
+
+def _newton(setup, x, active, gamma, n_links, eps, J0inv):
+    """Newton on the KKT system of f with the ``active`` rows of A pi >= b as equalities; (pi, multipliers
+    mu >= 0 expected for the active rows) or None when it leaves the LMIs' interior or does not converge."""
+    A, b = setup["A_lin"][active], setup["b_lin"][active]
+    p, m = x.size, int(active.sum())
+    for _ in range(NEWTON_STEPS):
+        out = _objective(setup, x, gamma, n_links, J0inv, with_derivatives=True)
+        if out is None:
+            return None
+        f, g, H = out
+        K = np.block([[H, A.T], [A, np.zeros((m, m))]])
+        sol = np.linalg.lstsq(K, np.concatenate([-g, b - A @ x]), rcond=None)[0]
+        dx, lam = sol[:p], sol[p:]
+        t = 1.0
+        while t > 1e-6 and np.min(pseudo_inertia_eigenvalues(x + t * dx, n_links)) <= eps:
+            t *= 0.5
+        if t <= 1e-6:
+            return None
+        x = x + t * dx
+        if t == 1.0 and float(dx @ H @ dx) <= DECREMENT_RTOL * max(abs(f), 1e-12):
+            return x, -lam
+    return None
+
+
+def _refine(setup, pi, gamma, n_links, eps):
+    """The exact optimum near the solver's point ``pi`` (module docstring), or None when it cannot be reached
+    (an LMI active or left, no convergence, a constraint violated, a higher objective)."""
+    if np.min(pseudo_inertia_eigenvalues(pi, n_links)) <= LMI_INACTIVE * eps:
+        return None
+    J0inv = None if gamma <= 0 else np.linalg.inv(setup["J0"])
+    A, b = setup["A_lin"], setup["b_lin"]
+    scale = 1.0 + np.abs(b) + np.abs(A) @ np.abs(pi)
+    active = (A @ pi - b) <= ACTIVE_RTOL * scale
+    x = pi
+    for _ in range(ACTIVE_ROUNDS):
+        out = _newton(setup, pi.copy(), active, gamma, n_links, eps, J0inv)
+        if out is None:
+            return None
+        x, mu = out
+        slack = A @ x - b
+        violated = ~active & (slack < -1e-12 * scale)
+        negative = np.zeros_like(active)
+        negative[np.flatnonzero(active)] = mu < -1e-12 * max(1.0, float(np.abs(mu).max(initial=0.0)))
+        if violated.any():
+            active[np.argmin(np.where(violated, slack / scale, np.inf))] = True
+        elif negative.any():
+            k = np.flatnonzero(active)[np.argmin(mu)]
+            active[k] = False
+        else:
+            break
+    else:
+        return None
+    f0, f1 = _objective(setup, pi, gamma, n_links, J0inv), _objective(setup, x, gamma, n_links, J0inv)
+    if f1 is None or f0 is None or f1 > f0 + 1e-12 * max(abs(f0), 1.0):
+        return None
+    return x
 
 
 def check_prior_weight(weight):
