@@ -180,11 +180,19 @@ def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-EQUALITY_NOTE = "(see the equality note in the module docstring)"
+EQUALITY_NOTE = (
+    "The physical (LMI) and batch fits are conic programs: their interior-point points are refined to the exact "
+    "optimum (Newton on the KKT system of the active constraints, mfid.estimators.lmi / batch), so both paths "
+    "solve the same problem to round-off. Physical fits are compared on the base parameters K pi: the data fix "
+    "only those; the standard parameters along the directions only the weak prior (1e-3) fixes have a Hessian "
+    "condition number near 1e11 and move by round-off times that (column 'standard / theta'). Chunking is compared "
+    "on the same quantity and on the predicted torques over the file: one 2.5-s planar2 run leaves directions "
+    "excited at 1e-9 of the strongest (cond(Y) 4e4), where the batch theta moves by round-off x 1e9.")
 
 
 def equality_rows(tmp: Path, quick: bool) -> list[list]:
     """Streamed against in-memory on multi-file logs, per method (relative differences)."""
+    from mfid.signals import prepare
     from mfid.streaming import concatenate_runs, identify_streamed
 
     rows = []
@@ -193,6 +201,7 @@ def equality_rows(tmp: Path, quick: bool) -> list[list]:
         rob = mfid.load_robot(name)
         paths = write_logs(rob, tmp / f"eq-{name}", files, samples)
         ds = concatenate_runs(paths)
+        q1, qd1, qdd1, _, _ = prepare(concatenate_runs(paths[:1]))
         methods = [("ols", {}), ("wls", {}), ("physical", {"prior_weight": 1e-3})]
         if name == "planar2":
             methods.append(("batch", {}))
@@ -202,15 +211,14 @@ def equality_rows(tmp: Path, quick: bool) -> list[list]:
             got = identify_streamed(paths, method, chunk_rows=997, **kw)
             one = identify_streamed(paths[:1], method, chunk_rows=10**7, **kw)
             many = identify_streamed(paths[:1], method, chunk_rows=101, **kw)
-            if method == "batch":
-                p, q, p1, pm = ref.theta, got.theta, one.theta, many.theta
-            else:
-                K = np.asarray(ref.base["K"]) if method == "physical" else np.eye(ref.parameters.size)
-                p, q, p1, pm = (K @ m.parameters for m in (ref, got, one, many))
-            rows.append([name, method, f"{files} x {samples}", relative(q, p),
-                         relative(got.info["training_rmse"], ref.info["training_rmse"]), relative(pm, p1),
-                         "base parameters K pi (conic solver)" if method == "physical" else
-                         ("theta (conic solver)" if method == "batch" else "standard parameters")])
+            full = [m.theta if method == "batch" else m.parameters for m in (ref, got, one, many)]
+            K = np.asarray(ref.base["K"]) if method == "physical" else np.eye(full[0].size)
+            p, q, p1, pm = (K @ x for x in full)
+            torque = relative(many.inverse_dynamics(q1, qd1, qdd1), one.inverse_dynamics(q1, qd1, qdd1))
+            rows.append([name, method, f"{files} x {samples}", relative(q, p), relative(full[1], full[0]),
+                         relative(got.info["training_rmse"], ref.info["training_rmse"]), relative(pm, p1), torque,
+                         "base parameters K pi" if method == "physical" else
+                         ("theta" if method == "batch" else "standard parameters")])
     return rows
 
 
@@ -369,8 +377,10 @@ def main(argv=None) -> Path:
                 lines += ["## Streamed vs in-memory (mfid.identify on the concatenated runs)", "",
                           "Each file a run, prepared whole (zero-phase filter, trim); chunks of 997 prepared rows. "
                           "Last column: one file in chunks of 101 rows against one chunk. " + EQUALITY_NOTE, "",
-                          markdown_table(["robot", "method", "files x samples", "rel. diff parameters",
-                                          "rel. diff training RMSE", "101-row chunks vs 1 chunk", "compared"], eq),
+                          markdown_table(["robot", "method", "files x samples", "rel. diff (compared)",
+                                          "rel. diff standard / theta", "rel. diff training RMSE",
+                                          "101-row chunks vs 1 chunk (compared)", "101 vs 1: predicted torques",
+                                          "compared"], eq),
                           "", f"({time.perf_counter() - t:.0f} s)", ""]
             write_logs(mfid.load_robot("panda"), tmp / "fleet", args.speedup_files, args.speedup_samples)
             lines += executor_section(tmp / "fleet", args.speedup_files, args.speedup_samples, args.repeats,

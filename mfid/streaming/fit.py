@@ -29,6 +29,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from mfid._blas import single_threaded_blas
 from mfid.errors import DatasetError, ExcitationError, MfidError
 from mfid.estimators import (
     OrdinaryLeastSquares,
@@ -170,9 +171,11 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
     ex = executor if executor is not None else executor_for(workers, scheduler, client)
     job = SimpleNamespace(files=files, prep=prep, first=first, ex=ex, chunk_rows=int(chunk_rows), progress=progress)
     try:
+        # the parent's own numerics (base parameters, merges, the fit) are small products: one BLAS thread
+        # (threaded OpenBLAS made the base-parameter QR 20x slower on a loaded 2-core machine)
         if method in PHYSICAL_METHODS:
-            return _physical(job, method, robot, _physical_options(options))
-        return _batch(job, method, _batch_options(options))
+            return single_threaded_blas(_physical)(job, method, robot, _physical_options(options))
+        return single_threaded_blas(_batch)(job, method, _batch_options(options))
     finally:
         if executor is None and hasattr(ex, "close"):
             ex.close()
