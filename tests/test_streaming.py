@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import os
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -36,10 +37,8 @@ _spec.loader.exec_module(bench)
 
 #: streamed vs in-memory: both reduce the same rows; only the order of the floating-point sums differs
 EQUAL_RTOL = 1e-10
-#: the constrained batch fit solves a conic program (ConstrainedLeastSquares): its default accuracy
-BATCH_RTOL = 1e-8
-#: interior-point solutions (the LMI fit) reproduce to the solver's accuracy, not to round-off
-SOLVER_RTOL = 1e-5
+#: the conic fits (LMI, constrained batch) refine the solver's point to the exact optimum: round-off again
+CONIC_RTOL = 1e-10
 
 
 @pytest.fixture(scope="module")
@@ -66,19 +65,20 @@ def test_streamed_batch_equals_in_memory(planar_logs):
     _, paths = planar_logs
     ref = mfid.identify(concatenate_runs(paths), "batch")
     got = identify_streamed(paths, "batch", chunk_rows=500)
-    assert bench.relative(got.theta, ref.theta) < BATCH_RTOL
+    assert bench.relative(got.theta, ref.theta) < CONIC_RTOL
     assert bench.relative(got.info["training_rmse"], ref.info["training_rmse"]) < EQUAL_RTOL
     assert got.info["constraint_states"] == ref.info["constraint_states"]
     np.testing.assert_allclose(got.validity.cov, ref.validity.cov, rtol=1e-12, atol=1e-15)
 
 
-def test_streamed_physical_matches_in_memory_to_solver_accuracy(planar_logs):
+def test_streamed_physical_equals_in_memory(planar_logs):
     robot, paths = planar_logs
     opts = dict(robot=robot, prior_weight=1e-3)
     ref = mfid.identify(concatenate_runs(paths), "physical", **opts)
     got = identify_streamed(paths, "physical", chunk_rows=400, **opts)
     K = np.asarray(ref.base["K"])
-    assert bench.relative(K @ got.parameters, K @ ref.parameters) < SOLVER_RTOL
+    assert bench.relative(K @ got.parameters, K @ ref.parameters) < CONIC_RTOL
+    assert bench.relative(got.parameters, ref.parameters) < CONIC_RTOL  # the prior fixes the rest (planar arm)
     assert got.info["status"] == "optimal"
 
 
@@ -197,3 +197,47 @@ def test_streamed_validation_equals_the_concatenated_log(planar_logs, tmp_path):
     np.testing.assert_allclose(got["rmse"], np.sqrt(np.mean(err**2, axis=0)), rtol=1e-12)
     np.testing.assert_allclose(got["nrmse"], np.sqrt(np.mean(err**2, axis=0)) / tau.std(axis=0), rtol=1e-9)
     assert got["samples"] == q.shape[0]
+
+
+@pytest.mark.parametrize("method", ["physical", "batch"])
+def test_refined_conic_fits_agree_across_chunkings(planar_logs, method):
+    """The statistics of one chunk and of merged halves differ by round-off; the refined conic optima (exact
+    KKT points) then agree to round-off, and refinement does not raise the objective beyond round-off."""
+    from mfid.estimators import ConstrainedLeastSquares, PhysicallyConsistentLeastSquares
+    from mfid.identification.kinematics_free import _lmis, constraint_states
+    from mfid.identification.physical import physical_regressor_for
+    from mfid.regressors import DynamicsInformedRegressor, base_parameters
+    from mfid.regressors.friction import DEFAULT_FRICTION_SPEC
+    from mfid.regressors.physical import sum_normal_equations
+    from mfid.streaming.sources import prepare_run
+
+    robot, paths = planar_logs
+    runs = [prepare_run(p, qdd_cutoff_hz=mfid.signals.QDD_CUTOFF_HZ) for p in paths]  # three runs: active LMIs
+    run = SimpleNamespace(**{k: np.concatenate([getattr(r, k) for r in runs]) for k in ("q", "qd", "qdd", "tau")})
+    run.N = run.q.shape[0]
+    if method == "physical":
+        reg = physical_regressor_for(robot, DEFAULT_FRICTION_SPEC)
+        Y = reg.regressor(run.q, run.qd, run.qdd)
+    else:
+        reg = DynamicsInformedRegressor(robot.n, "linear")
+        Y = reg.regressor(run.q, run.qd, run.qdd)
+    s, half = probe_scales(Y), run.N // 2
+    whole = chunk_statistics(Y, run.tau, s)
+    halves = chunk_statistics(Y[:half], run.tau[:half], s) + chunk_statistics(Y[half:], run.tau[half:], s)
+    if method == "physical":
+        base = base_parameters(reg, n_states=200, seed=0)
+        opts = dict(nonnegative=reg.nonnegative_indices, prior=reg.true_parameters(), prior_weight=1e-3)
+        fit = lambda st, refine: PhysicallyConsistentLeastSquares(reg.n_links, refine=refine, **opts).fit(  # noqa: E731
+            st.normal_equations(), base)
+        value = lambda est: base.K @ est.parameters_  # noqa: E731
+    else:
+        lmis = _lmis(reg, run.q[constraint_states(run.q, 100)], 1e-6)
+        fit = lambda st, refine: ConstrainedLeastSquares(refine=refine).fit(  # noqa: E731
+            sum_normal_equations(st.normal_equations()), lmis)
+        value = lambda est: est.theta_  # noqa: E731
+    a, b, raw = fit(whole, True), fit(halves, True), fit(whole, False)
+    assert a.refined_ and b.refined_ and not raw.refined_
+    if method == "batch":
+        assert min(a.margins_.values()) < 1e-12  # M(q) >= eps I is active: the refinement kept it
+    assert bench.relative(value(a), value(b)) < CONIC_RTOL
+    assert a.objective_ <= raw.objective_ * (1 + 1e-9)  # objective_ itself carries c - 2 b.x + x^T A x round-off
