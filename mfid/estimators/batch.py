@@ -128,7 +128,8 @@ class ConstrainedLeastSquares:
 
     Settings: ridge (>= 0, relative to the mean eigenvalue of A/N) keeps unexcited directions
     bounded; solver "CLARABEL" (default) or "SCS"; fallback solver tried when the first fails
-    (None: no fallback); scs_eps for SCS; verbose passes cvxpy's solver log through.  `fit(stats, lmis=(), equalities=None)` returns self with
+    (None: no fallback); scs_eps for SCS; verbose passes cvxpy's solver log through; refine (default True)
+    refines a solver's point to the exact optimum (module docstring).  `fit(stats, lmis=(), equalities=None)` returns self with
     theta_ (p,), status_, solver_, solve_time_, margins_ (LMI name -> min eigenvalue - eps),
     equality_residual_, rank_, cond_, objective_ (mean weighted squared residual per sample), refined_ (the
     solver's point refined to the exact optimum, module docstring; ``refine=False`` skips it).

@@ -85,7 +85,8 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         or an array of known per-joint noise std (N m).  sigma_floor : relative floor of the
         per-joint s_j (as in :class:`~mfid.estimators.least_squares.WeightedLeastSquares`).
     max_condition : column-normalised condition number of the base regressor above which
-        ``fit`` raises ExcitationError.  verbose : print the solvers' logs.
+        ``fit`` raises ExcitationError.  verbose : print the solvers' logs.  refine : refine the solver's
+        point to the exact optimum when the LMIs are inactive there (module docstring; default True).
     solver : cvxpy solver name (default ``"CLARABEL"``); fallback : tried when it fails
         (default ``"SCS"``, None for none); solver_options : dict of options per solver name.
         Solutions are accepted by the rule of :mod:`mfid.estimators.conic`.

@@ -1,7 +1,8 @@
 """Where per-file tasks run: serially, on local processes, or on a Dask distributed cluster.
 
-Every executor has one method, ``run(fn, items, labels, progress=None) -> list`` (results in the order
-of ``items``), and the same failure contract: the first task that raises makes the whole run raise (no
+Every executor has one method, ``run(fn, items, labels, progress=None, stage=..., meanwhile=None) -> list``
+(results in the order of ``items``; ``meanwhile()``, when given, runs in this process while the tasks run
+elsewhere: the parent's own work overlaps the workers'), and the same failure contract: the first task that raises makes the whole run raise (no
 partial result is ever returned), an :class:`~mfid.errors.MfidError` from a task is re-raised as is (it
 names the file), and a worker that dies raises MfidError naming the task's label.  Retries of lost
 workers are Dask's (``retries=``); the local process pool does not retry.
@@ -102,9 +103,11 @@ class SerialExecutor(_Usage):
 
     workers = 1
 
-    def run(self, fn, items, labels, progress=None, stage="statistics"):
+    def run(self, fn, items, labels, progress=None, stage="statistics", meanwhile=None):
         """Results of ``fn(item)`` in order; progress(Progress) after each (see the module docstring)."""
         report = self._reporter(stage, len(items), progress)
+        if meanwhile is not None:
+            meanwhile()
         return [report(_timed(fn, item)) for item in items]
 
 
@@ -143,7 +146,7 @@ class ProcessExecutor(_Usage):
         self.start_method_ = method
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
 
-    def run(self, fn, items, labels, progress=None, stage="statistics"):
+    def run(self, fn, items, labels, progress=None, stage="statistics", meanwhile=None):
         """Results of ``fn(item)`` in order; the first failure cancels the rest and is raised.  The pool is
         started on the first run and kept for the next ones (a fit's passes) until :meth:`close`."""
         report = self._reporter(stage, len(items), progress)
@@ -153,6 +156,8 @@ class ProcessExecutor(_Usage):
         futures = {self._pool.submit(_timed, fn, item): i for i, item in enumerate(items)}
         pending = set(futures)
         try:
+            if meanwhile is not None:
+                meanwhile()
             while pending:
                 done, pending = wait(pending, return_when=FIRST_EXCEPTION)
                 for f in sorted(done, key=futures.get):
@@ -204,7 +209,7 @@ class DaskExecutor(_Usage):
         self.client, self.retries = client, int(retries)
         self.workers = max(1, len(client.scheduler_info().get("workers", {})))
 
-    def run(self, fn, items, labels, progress=None, stage="statistics"):
+    def run(self, fn, items, labels, progress=None, stage="statistics", meanwhile=None):
         """Results of ``fn(item)`` in order; a task error or a lost worker cancels the rest and is raised."""
         from dask.distributed import as_completed
 
@@ -215,6 +220,8 @@ class DaskExecutor(_Usage):
         index = {f.key: i for i, f in enumerate(futures)}
         out = [None] * len(items)
         try:
+            if meanwhile is not None:
+                meanwhile()
             for f in as_completed(futures):
                 i = index[f.key]
                 try:

@@ -193,8 +193,8 @@ def _count(job, spec, units):
     return np.concatenate([[0], np.cumsum(sizes)[:-1]]), int(sizes.sum())
 
 
-def _statistics(job, tasks):
-    return job.ex.run(file_statistics, tasks, [str(p) for p in job.files], job.progress, "statistics")
+def _statistics(job, tasks, meanwhile=None):
+    return job.ex.run(file_statistics, tasks, [str(p) for p in job.files], job.progress, "statistics", meanwhile)
 
 
 def _scale(job, reg):
@@ -251,12 +251,13 @@ def _physical(job, method, robot, o):
     if auto:
         offsets, total = _count(job, spec, units)
         split_at = int(round(total * (1.0 - PRIOR_VALIDATION_FRACTION)))
-    results = _statistics(job, _tasks(job, spec, _scale(job, reg), units, offsets, split_at))
+    regions = []  # the link geometry (plausibility, centre-of-mass boxes) is read while the workers run
+    results = _statistics(job, _tasks(job, spec, _scale(job, reg), units, offsets, split_at),
+                          meanwhile=lambda: regions.extend(link_regions(rob)))
     t0 = time.perf_counter()
     base = base_parameters(reg, n_states=o["base_states"], seed=o["seed"])
     parts = [r.train for r in results if r.train is not None], [r.held for r in results if r.held is not None]
     full = merge_all(parts[0] + parts[1])
-    regions = link_regions(rob)
     if auto:
         train, held = (merge_all(p).normal_equations() for p in parts)
         eqs = [a + b for a, b in zip(train, held)]
