@@ -24,6 +24,9 @@ __all__ = ["add_stream_arguments", "is_streamed", "StreamProgress", "cmd_identif
 
 #: options that make a call streamed (argument dest -> the option as typed)
 STREAM_OPTIONS = {"workers": "--workers", "scheduler": "--scheduler", "chunk_rows": "--chunk-rows"}
+#: identify keywords a streamed fit takes (mfid.streaming.identify_streamed); others must be unset
+STREAMED_KEYWORDS = frozenset({"robot", "friction", "prior_weight", "mass_ratio", "com_bounds", "mass_bounds",
+                               "prior_tolerance", "basis", "damping", "stiffness", "coulomb", "eps"})
 #: at most this many progress lines per pass when stderr is not a terminal
 PROGRESS_LINES = 20
 
@@ -131,6 +134,12 @@ def cmd_identify_streamed(args, options: dict) -> int:
 
     _refuse(args, {"train_fraction": "--train-fraction", "time_window": "--time-window"},
             "every file is a whole training run")
+    unsupported = {k: v for k, v in options.items() if k not in STREAMED_KEYWORDS}
+    given = [k for k, v in unsupported.items() if v is not None and v is not False]
+    if given:
+        args._parser.error(f"--{given[0].replace('_', '-')} does not apply to several files (streamed fits take "
+                           f"{', '.join(sorted(STREAMED_KEYWORDS))}); run it on one file")
+    options = {k: v for k, v in options.items() if k in STREAMED_KEYWORDS}
     check_model_target(args.out)
     with one_line_warnings():
         model, status = _run(lambda: identify_streamed(
