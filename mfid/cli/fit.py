@@ -10,10 +10,11 @@ from mfid.cli.options import (StoreGiven, add_preprocessing_arguments, add_split
                               json_flag, mass_bounds_arg, plot_arg, prior_weight_arg, quiet_flag, range_arg,
                               was_given)
 from mfid.cli.output import emit, one_line_warnings, print_json, progress_for, save_model
+from mfid.cli.streamed import add_stream_arguments, cmd_identify_streamed, cmd_validate_streamed, is_streamed
 from mfid.errors import DatasetError
 
-__all__ = ["KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS", "check_identify_options", "read_for_fit", "cmd_identify",
-           "payload_options",
+__all__ = ["KINEMATICS_FREE_OPTIONS", "PHYSICAL_OPTIONS", "check_identify_options", "method_options",
+           "payload_options", "read_for_fit", "cmd_identify",
            "cmd_validate", "args_identify", "args_validate"]
 
 #: identify options that only kinematics-free methods take (argument dest -> the option as typed)
@@ -32,6 +33,8 @@ _ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "fl
              "com_bounds": ("physical",), "prior_tolerance": ("physical",), "mass_bounds": ("physical", "payload"),
              "frame": ("payload",), "base_model": ("payload",), "friction": ("ols", "wls", "physical", "iv", "didim"),
              **{d: ("ols", "wls", "physical") for d in ("transmission", "fixed_gain", "nominal_gains")}}
+#: identify keywords of rls only (never passed to a streamed fit)
+_ONLY_RLS = ("forgetting", "memory", "recall", "floor_every")
 
 
 def check_identify_options(args, parser) -> None:
@@ -89,6 +92,37 @@ def read_for_fit(args, progress, what: str):
     return ds, split
 
 
+def method_options(args) -> dict:
+    """The keyword options of :func:`mfid.identify` for ``args.method`` (options checked already); the
+    transmission keywords only with --transmission, accept_run_disagreement only when given (a streamed fit
+    refuses every keyword it does not take)."""
+    from mfid.identification import CLOSED_LOOP_METHODS, METHODS
+
+    if args.method == "payload":
+        return payload_options(args)
+    if METHODS[args.method].needs_robot:
+        kwargs = dict(robot=args.robot, friction=args.friction)
+        if args.method not in CLOSED_LOOP_METHODS:
+            if args.transmission is not None:
+                kwargs.update(transmission=args.transmission,
+                              fixed_gain=1 if args.fixed_gain is None else args.fixed_gain,
+                              estimate_gains=False if args.nominal_gains else "auto")
+            if args.accept_run_disagreement:
+                kwargs["accept_run_disagreement"] = True
+        if args.method == "physical":
+            pairs = args.mass_bounds
+            kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
+                          com_bounds=None if args.com_bounds == "none" else args.com_bounds)
+            if pairs is not None:
+                kwargs["mass_bounds"] = pairs[0] if len(pairs) == 1 else pairs
+            if args.prior_tolerance is not None:
+                kwargs["prior_tolerance"] = args.prior_tolerance
+        return kwargs
+    return dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
+                coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
+                floor_every=args.floor_every, eps=args.eps)
+
+
 def cmd_identify(args) -> int:
     """``mfid identify``: fit a model on the (training part of the) dataset and write the model file.
     ``args``: the parsed command line (argparse.Namespace from :func:`mfid.cli.build_parser`); returns 0; raises
@@ -101,6 +135,10 @@ def cmd_identify(args) -> int:
     from mfid.models.base import check_model_target
 
     check_identify_options(args, args._parser)
+    kwargs = method_options(args)
+    if is_streamed(args):  # rls options are refused for the batch methods by check_identify_options
+        return cmd_identify_streamed(args, {k: v for k, v in kwargs.items() if k not in _ONLY_RLS})
+    args.dataset = args.dataset[0]
     check_model_target(args.out)  # before the fit: a model never overwrites its input or a non-model file
     progress = progress_for(args)
     ds, split = read_for_fit(args, progress, "train")
@@ -113,25 +151,6 @@ def cmd_identify(args) -> int:
             args._parser.error(f"--decimate does not apply to --method {args.method} (the closed-loop replay is "
                                "processed as the data, without decimation); leave it out")
         del preprocessing["decimate"]
-    if args.method == "payload":
-        kwargs = payload_options(args)
-    elif METHODS[args.method].needs_robot:
-        kwargs = dict(robot=args.robot, friction=args.friction)
-        if args.method not in CLOSED_LOOP_METHODS:
-            kwargs.update(transmission=args.transmission, fixed_gain=1 if args.fixed_gain is None else args.fixed_gain,
-                          estimate_gains=False if args.nominal_gains else "auto",
-                          accept_run_disagreement=args.accept_run_disagreement)
-        if args.method == "physical":
-            pairs = args.mass_bounds
-            kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
-                          mass_bounds=pairs[0] if pairs is not None and len(pairs) == 1 else pairs,
-                          com_bounds=None if args.com_bounds == "none" else args.com_bounds)
-            if args.prior_tolerance is not None:
-                kwargs["prior_tolerance"] = args.prior_tolerance
-    else:
-        kwargs = dict(basis=args.basis, damping=not args.no_damping, stiffness=not args.no_stiffness,
-                      coulomb=args.coulomb, forgetting=args.forgetting, memory=args.memory, recall=args.recall,
-                      floor_every=args.floor_every, eps=args.eps)
     stage = f"fit ({args.method}" + (", prior weight chosen on a grid" if args.prior_weight == "auto"
                                      and args.method == "physical" else "") + f", {ds.N} samples)"
     with one_line_warnings(), progress.stage(stage):
@@ -186,6 +205,9 @@ def cmd_validate(args) -> int:
     from mfid.robots import load_robot
     from mfid.text import format_validation
 
+    if is_streamed(args):
+        return cmd_validate_streamed(args)
+    args.dataset = args.dataset[0]
     model = load_model(args.model)
     if args.held_out:
         if args.train_fraction is not None or args.time_window is not None:
@@ -225,7 +247,9 @@ def args_identify(p) -> None:
     from mfid.identification import METHODS
     from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, FRICTION_TERMS
 
-    p.add_argument("dataset", metavar="DATASET", help="CSV (.csv, .csv.gz) or Parquet file")
+    p.add_argument("dataset", metavar="DATASET", nargs="+",
+                   help="CSV (.csv, .csv.gz) or Parquet file; several files, glob patterns or directories are "
+                        "streamed, each file a run (ols, wls, physical, batch, batch-free-c)")
     p.add_argument("--method", default=None, choices=list(METHODS),
                    help="; ".join(f"{m.name}: {m.description}" + ((" (needs --robot or --base-model)"
                                                                      if m.name == "payload" else " (needs --robot)")
@@ -292,6 +316,7 @@ def args_identify(p) -> None:
                         "payload or tool change) instead of refusing it; a warning names the runs")
     add_split_arguments(p, role=", the rest left for validate")
     add_preprocessing_arguments(p)
+    add_stream_arguments(p)
     p.add_argument("--out", required=True, help="model file to write (.json)")
     quiet_flag(p)
     json_flag(p)
@@ -300,12 +325,15 @@ def args_identify(p) -> None:
 def args_validate(p) -> None:
     """The arguments of ``mfid validate`` added to ``p``, its argparse parser."""
     p.add_argument("model", metavar="MODEL", help="model file written by `mfid identify` (.json)")
-    p.add_argument("dataset", metavar="DATASET", help="held-out dataset (.csv, .csv.gz, .parquet)")
+    p.add_argument("dataset", metavar="DATASET", nargs="+",
+                   help="held-out dataset (.csv, .csv.gz, .parquet); several files, glob patterns or directories "
+                        "are streamed (torque RMSE and NRMSE over all of them)")
     p.add_argument("--robot", default=None, help="robot name or URDF path: compare M, C, G with Pinocchio")
     g = add_split_arguments(p, role="; validate scores the complementary part (the same split as identify's)")
     g.add_argument("--held-out", action="store_true",
                    help="score the part the model was not trained on (the split recorded by identify)")
     add_preprocessing_arguments(p)
     plot_arg(p, "torque.png, residuals.png, mass_matrix_eigenvalues.png, plausibility.png for physical models")
+    add_stream_arguments(p)
     quiet_flag(p)
     json_flag(p)

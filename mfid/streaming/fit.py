@@ -29,6 +29,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from mfid._blas import single_threaded_blas
 from mfid.errors import DatasetError, ExcitationError, MfidError
 from mfid.estimators import (
     OrdinaryLeastSquares,
@@ -170,9 +171,11 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
     ex = executor if executor is not None else executor_for(workers, scheduler, client)
     job = SimpleNamespace(files=files, prep=prep, first=first, ex=ex, chunk_rows=int(chunk_rows), progress=progress)
     try:
+        # the parent's own numerics (base parameters, merges, the fit) are small products: one BLAS thread
+        # (threaded OpenBLAS made the base-parameter QR 20x slower on a loaded 2-core machine)
         if method in PHYSICAL_METHODS:
-            return _physical(job, method, robot, _physical_options(options))
-        return _batch(job, method, _batch_options(options))
+            return single_threaded_blas(_physical)(job, method, robot, _physical_options(options))
+        return single_threaded_blas(_batch)(job, method, _batch_options(options))
     finally:
         if executor is None and hasattr(ex, "close"):
             ex.close()
@@ -190,8 +193,8 @@ def _count(job, spec, units):
     return np.concatenate([[0], np.cumsum(sizes)[:-1]]), int(sizes.sum())
 
 
-def _statistics(job, tasks):
-    return job.ex.run(file_statistics, tasks, [str(p) for p in job.files], job.progress, "statistics")
+def _statistics(job, tasks, meanwhile=None):
+    return job.ex.run(file_statistics, tasks, [str(p) for p in job.files], job.progress, "statistics", meanwhile)
 
 
 def _scale(job, reg):
@@ -216,7 +219,9 @@ def _streaming_info(job, samples, seconds) -> dict:
     return {"files": [str(p) for p in job.files], "executor": type(job.ex).__name__,
             "workers": int(getattr(job.ex, "workers", 1)), "chunk_rows": job.chunk_rows,
             "preprocessing": "each file prepared whole as one run; chunks are prepared rows",
-            "samples_per_s": samples / seconds if seconds > 0 else None}
+            "samples_per_s": samples / seconds if seconds > 0 else None, "wall_s": seconds,
+            "start_method": getattr(job.ex, "start_method_", None),
+            "worker_cpu_s": dict(sorted(getattr(job.ex, "worker_cpu_s", {}).items()))}
 
 
 def _physical(job, method, robot, o):
@@ -246,12 +251,13 @@ def _physical(job, method, robot, o):
     if auto:
         offsets, total = _count(job, spec, units)
         split_at = int(round(total * (1.0 - PRIOR_VALIDATION_FRACTION)))
-    results = _statistics(job, _tasks(job, spec, _scale(job, reg), units, offsets, split_at))
+    regions = []  # the link geometry (plausibility, centre-of-mass boxes) is read while the workers run
+    results = _statistics(job, _tasks(job, spec, _scale(job, reg), units, offsets, split_at),
+                          meanwhile=lambda: regions.extend(link_regions(rob)))
     t0 = time.perf_counter()
     base = base_parameters(reg, n_states=o["base_states"], seed=o["seed"])
     parts = [r.train for r in results if r.train is not None], [r.held for r in results if r.held is not None]
     full = merge_all(parts[0] + parts[1])
-    regions = link_regions(rob)
     if auto:
         train, held = (merge_all(p).normal_equations() for p in parts)
         eqs = [a + b for a, b in zip(train, held)]
