@@ -128,9 +128,11 @@ def test_cli_decimate_option(tmp_path):
 
 
 def test_solver_options_tighten_the_physical_fit():
+    """Noise-free log: the default fit is exact (the interior-point point refined to the KKT point of the
+    active constraints) and tighter Clarabel tolerances are taken and stay exact."""
     robot = load_robot("ur5")
     ds = _dataset(robot, 400, seed=10)
     tight = {"CLARABEL": {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}}
     errs = [validate(identify(ds, "physical", robot="ur5", solver_options=so), ds, robot)["physical"]
             ["base_parameter_error"] for so in (None, tight)]
-    assert errs[1] < 1e-10 and errs[1] < errs[0]
+    assert errs[0] < 1e-10 and errs[1] < 1e-10

@@ -339,7 +339,9 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
         setup["refined"] = False
         if self.refine:
             refined = _refine(setup, pi, float(weight), self.n_links, self.eps)
-            if refined is not None:
+            if refined is not None:  # an active bound pi_k >= 0 is met to rounding: set it exactly
+                if self.nonnegative.size:
+                    refined[self.nonnegative] = np.maximum(refined[self.nonnegative], 0.0)
                 pi, setup["refined"] = refined, True
         return pi
 
