@@ -55,6 +55,8 @@ def test_joint_names_from_the_metadata():
 @pytest.mark.parametrize("method", list(METHODS))
 def test_every_method_refuses_a_locked_joint(method):
     options = {"robot": "planar2"} if METHODS[method].needs_robot else {}
+    if method == "payload":  # a payload on the end effector of the known arm
+        options["frame"] = mfid.load_robot("planar2").end_effector_frame
     with pytest.raises(ExcitationError, match=rf"method {method} needs every joint to move; unexcited: joint 2 "):
         mfid.identify(_log(lock=(1,)), method, **options)
 

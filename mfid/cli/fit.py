@@ -93,7 +93,8 @@ def read_for_fit(args, progress, what: str):
 
 
 def method_options(args) -> dict:
-    """The keyword options of :func:`mfid.identify` for ``args.method`` (options checked already); the
+    """The keyword options of :func:`mfid.identify` for ``args.method`` (``args``: the parsed command line, options
+    checked already); the
     transmission keywords only with --transmission, accept_run_disagreement only when given (a streamed fit
     refuses every keyword it does not take)."""
     from mfid.identification import CLOSED_LOOP_METHODS, METHODS

@@ -52,7 +52,7 @@ def _executor_arguments(p) -> None:
 
 
 def add_stream_arguments(p) -> None:
-    """--workers, --scheduler and --chunk-rows of identify and validate."""
+    """--workers, --scheduler and --chunk-rows of identify and validate, added to ``p`` (their argparse parser)."""
     from mfid.streaming.fit import DEFAULT_CHUNK_ROWS
 
     _executor_arguments(p)
@@ -62,7 +62,7 @@ def add_stream_arguments(p) -> None:
 
 
 def is_streamed(args) -> bool:
-    """Whether the call is streamed: several DATASET entries, a directory or glob pattern, or a streaming option."""
+    """Whether the call (``args``, the parsed command line) is streamed: several DATASET entries, a directory or glob pattern, or a streaming option."""
     if len(args.dataset) > 1 or any(was_given(args, d) for d in STREAM_OPTIONS):
         return True
     entry = args.dataset[0]
@@ -81,6 +81,7 @@ class StreamProgress:
     samples/s`` on stderr, redrawn in place on a terminal, else at most PROGRESS_LINES lines per pass.
 
     enabled : show it (``mfid.progress`` rules: off with --json / --quiet, on on a terminal or MFID_PROGRESS=1).
+    stream : the text stream written to (default: sys.stderr).
     """
 
     def __init__(self, enabled: bool, stream=None):
@@ -126,7 +127,7 @@ def _run(work):
 
 
 def cmd_identify_streamed(args, options: dict) -> int:
-    """``mfid identify`` over several files; ``options``: the method's keywords (``mfid.cli.fit.method_options``)."""
+    """``mfid identify`` over several files (``args``: the parsed command line); ``options``: the method's keywords (``mfid.cli.fit.method_options``)."""
     from mfid.identification import FitInfo
     from mfid.models.base import check_model_target
     from mfid.streaming import identify_streamed
@@ -158,7 +159,8 @@ def cmd_identify_streamed(args, options: dict) -> int:
 
 
 def cmd_validate_streamed(args) -> int:
-    """``mfid validate MODEL DATASET...``: per-joint torque RMSE and NRMSE over several files."""
+    """``mfid validate MODEL DATASET...``: per-joint torque RMSE and NRMSE over several files (``args``: the parsed
+    command line); returns the exit status."""
     from mfid.streaming import validate_streamed
 
     _refuse(args, {"train_fraction": "--train-fraction", "time_window": "--time-window", "held_out": "--held-out",
@@ -180,7 +182,7 @@ def cmd_validate_streamed(args) -> int:
 
 
 def add_sweep_arguments(p) -> None:
-    """--seeds and its executors (collect)."""
+    """--seeds and its executors, added to ``p`` (the collect parser)."""
     p.add_argument("--seeds", default=None, metavar="A:B",
                    help="run every seed of A:B (A..B-1), A:B:STEP or a comma list, each to its own file: --out is "
                         "then a folder, or a file name with {seed} (e.g. logs/run{seed:03d}.parquet) (default: none, "
@@ -189,14 +191,15 @@ def add_sweep_arguments(p) -> None:
 
 
 def refuse_sweep_options(args) -> None:
-    """--workers / --scheduler without --seeds are one-line errors (a single run has nothing to distribute)."""
+    """For ``args`` (the parsed collect command line): --workers / --scheduler without --seeds are one-line errors (a single run has nothing to distribute)."""
     for dest in ("workers", "scheduler"):
         if was_given(args, dest):
             args._parser.error(f"{STREAM_OPTIONS[dest]} applies only with --seeds (a single run is not distributed)")
 
 
 def cmd_collect_sweep(args) -> int:
-    """``mfid collect --seeds A:B``: :func:`mfid.streaming.collect_sweep`, one file per seed."""
+    """``mfid collect --seeds A:B``: :func:`mfid.streaming.collect_sweep`, one file per seed (``args``: the parsed
+    command line); returns the exit status."""
     from pathlib import Path
 
     from mfid.streaming import collect_sweep, parse_seeds

@@ -50,6 +50,7 @@ from mfid.identification.run_agreement import (
     sum_equations,
 )
 from mfid.io import Dataset
+from mfid.io.excitation_check import require_excitation
 from mfid.io.units_check import check_units, raise_on_unit_findings
 from mfid.models.physical import PhysicalModel
 from mfid.regressors import PhysicalRegressor
@@ -373,6 +374,7 @@ def identify_payload(
         if not 0 <= lo < hi:
             raise ModelError(f"payload mass_range must be (lo, hi) with 0 <= lo < hi [kg], got {mass_range!r}")
         bounds_m = np.array([[lo, hi]])
+    require_excitation(ds, "method payload")
     q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     if check_units_against_limits:
         raise_on_unit_findings(check_units(ds, rob), str(ds.path or "dataset"))
