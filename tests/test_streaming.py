@@ -3,10 +3,7 @@ and merge order do not matter; bad input fails the whole fit naming the file; ex
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import os
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -30,13 +27,8 @@ from mfid.streaming import (
     probe_scales,
     validate_streamed,
 )
+from _streaming_bench import bench
 
-BENCH = Path(__file__).resolve().parents[1] / "validation" / "streaming_benchmark.py"
-if str(BENCH.parent) not in sys.path:  # the script imports validation/_common.py
-    sys.path.insert(0, str(BENCH.parent))
-_spec = importlib.util.spec_from_file_location("_validation_streaming_benchmark", BENCH)
-bench = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bench)
 
 #: streamed vs in-memory: both reduce the same rows; only the order of the floating-point sums differs
 EQUAL_RTOL = 1e-10

@@ -5,7 +5,6 @@ one file per seed; a dask.distributed LocalCluster of 2 worker processes (loopba
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
@@ -18,11 +17,8 @@ import mfid
 import mfid.streaming.fit as streaming_fit
 from mfid.cli import main
 from mfid.streaming import identify_streamed, validate_streamed
+from _streaming_bench import bench
 
-BENCH = Path(__file__).resolve().parents[1] / "validation" / "streaming_benchmark.py"
-_spec = importlib.util.spec_from_file_location("_validation_streaming_benchmark_cli", BENCH)
-bench = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bench)
 
 #: the CLI runs the library's streamed fit: the same statistics, merged in the same order
 SAME_RTOL = 1e-12

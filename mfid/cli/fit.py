@@ -33,8 +33,6 @@ _ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "fl
              "com_bounds": ("physical",), "prior_tolerance": ("physical",), "mass_bounds": ("physical", "payload"),
              "frame": ("payload",), "base_model": ("payload",), "friction": ("ols", "wls", "physical", "iv", "didim"),
              **{d: ("ols", "wls", "physical") for d in ("transmission", "fixed_gain", "nominal_gains")}}
-#: identify keywords of rls only (never passed to a streamed fit)
-_ONLY_RLS = ("forgetting", "memory", "recall", "floor_every")
 
 
 def check_identify_options(args, parser) -> None:
@@ -137,8 +135,8 @@ def cmd_identify(args) -> int:
 
     check_identify_options(args, args._parser)
     kwargs = method_options(args)
-    if is_streamed(args):  # rls options are refused for the batch methods by check_identify_options
-        return cmd_identify_streamed(args, {k: v for k, v in kwargs.items() if k not in _ONLY_RLS})
+    if is_streamed(args):  # it refuses every given keyword a streamed fit does not take
+        return cmd_identify_streamed(args, kwargs)
     args.dataset = args.dataset[0]
     check_model_target(args.out)  # before the fit: a model never overwrites its input or a non-model file
     progress = progress_for(args)

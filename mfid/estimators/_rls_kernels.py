@@ -28,7 +28,7 @@ njit_fma = njit(fastmath={"contract"})
 __all__ = [
     "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC", "FLOOR_SPREAD",
     "STEP_SKIPPED", "STEP_UPDATED", "STEP_NON_FINITE", "STEP_NOT_PD",
-    "matvec", "matmul_nt", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "spread_rows", "rls_step", "rls_flush",
+    "matvec", "matmul_nt", "finite_sample", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "spread_rows", "rls_step", "rls_flush",
     "rls_fit", "sqrt_info_step", "sqrt_info_fit",
 ]
 
@@ -69,6 +69,19 @@ def matmul_nt(A, B, out):
 
 
 # ----------------------------------------------------------------------------- RLS pieces
+@njit
+def finite_sample(Y, tau):
+    """True when every entry of Y (n, p) and tau (n,) is finite (a sample an update may use)."""
+    n, p = Y.shape
+    for a in range(n):
+        if not math.isfinite(tau[a]):
+            return False
+        for j in range(p):
+            if not math.isfinite(Y[a, j]):
+                return False
+    return True
+
+
 @njit
 def recall_gate(stat, trace_s, n, lam, threshold, max_interval, uncertainty, since):
     """Adaptive recall: returns (skip, since).  since += 1; the sample is skipped if
@@ -228,12 +241,8 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     if (Ps.shape[0] != p or Ps.shape[1] != p or theta.shape[0] != p or tau.shape[0] != n or e.shape[0] != n
             or nr < n or pending.shape[1] != p or (nr > n and settings[5] != FLOOR_SPREAD)):
         raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
-    for a in range(n):
-        if not math.isfinite(tau[a]):
-            return STEP_NON_FINITE
-        for j in range(p):
-            if not math.isfinite(Y[a, j]):
-                return STEP_NON_FINITE
+    if not finite_sample(Y, tau):
+        return STEP_NON_FINITE
     lam, sig = settings[0], counters[0]
     At = np.zeros((nr, p))  # rows: Y P_s, then the floor rows w e_i^T P_s
     if counters[5] != 0:
@@ -391,12 +400,8 @@ def sqrt_info_step(R, z, theta, Y, tau, settings, counters, e, W):
     if (R.shape[0] != p or R.shape[1] != p or z.shape[0] != p or theta.shape[0] != p or tau.shape[0] != n
             or e.shape[0] != n or W.shape[0] != n + 2 or W.shape[1] != p):
         raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
-    for a in range(n):
-        if not math.isfinite(tau[a]):
-            return STEP_NON_FINITE
-        for j in range(p):
-            if not math.isfinite(Y[a, j]):
-                return STEP_NON_FINITE
+    if not finite_sample(Y, tau):
+        return STEP_NON_FINITE
     for k in range(n):
         s = 0.0
         for j in range(p):

@@ -63,7 +63,8 @@ _DESCRIPTIONS = {
                "subtracted",
 }
 
-#: the closed-loop methods (mfid.identification.closed_loop, imported on first use: it loads the simulator)
+#: the closed-loop methods, defined here for the registry and mfid.identification.closed_loop (imported on first
+#: use: it loads the simulator)
 CLOSED_LOOP_METHODS = ("iv", "didim")
 
 

@@ -39,11 +39,13 @@ from mfid.estimators import WeightedLeastSquares
 from mfid.estimators.didim import JACOBIANS, DirectInverseDynamics
 from mfid.estimators.instrumental import InstrumentalVariables
 from mfid.evaluation import torque_rmse
+from mfid.identification import CLOSED_LOOP_METHODS  # the registry's names (the package defines them)
 from mfid.identification.physical import (
     anchored_standard_parameters,
     fit_record,
     physical_regressor_for,
     reference_role,
+    robot_for,
     with_plausibility,
 )
 from mfid.io import Dataset
@@ -52,7 +54,7 @@ from mfid.models.physical import PhysicalModel
 from mfid.plant import Plant
 from mfid.regressors import base_parameters
 from mfid.regressors.friction import parse_friction
-from mfid.robots import Robot, load_robot
+from mfid.robots import Robot
 from mfid.robots.geometry import link_regions
 from mfid.signals import prepare_rows
 from mfid.signals.preprocess import QDD_CUTOFF_HZ, TRIM_TIME_CONSTANTS, derive_setting
@@ -62,7 +64,6 @@ from mfid.io.excitation_check import require_excitation
 __all__ = ["IV_RESIDUAL_GROWTH", "CLOSED_LOOP_METHODS", "identify_closed_loop", "fit_closed_loop", "ClosedLoopFit", "ExperimentReplay", "CLOSED_LOOP_FRICTION",
            "PID_INTEGRAL_LIMIT", "DEFAULT_IV_ITERATIONS"]
 
-CLOSED_LOOP_METHODS = ("iv", "didim")
 #: friction terms the replayed plant can carry (viscous and Coulomb in the plant, the offset as a constant torque)
 CLOSED_LOOP_FRICTION = ("viscous", "coulomb", "offset")
 #: the integral clamp [rad s] of the excitation's joint PID (as :func:`mfid.simulation.run_excitation` sets it)
@@ -239,11 +240,7 @@ def identify_closed_loop(
         raise MfidError(f"unknown DIDIM jacobian {jacobian!r}: expected one of {', '.join(JACOBIANS)}")
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
         raise MfidError(f"iterations must be an integer >= 1, got {iterations!r}")
-    if robot is None:
-        robot = ds.meta.get("robot")
-        if robot is None:
-            raise MfidError(f"method {method!r} needs the robot's kinematics: give --robot NAME or a URDF path")
-    rob = robot if isinstance(robot, Robot) else load_robot(robot)
+    rob = robot_for(robot, ds.meta, method)
     if rob.n != ds.n:
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
     derive = derive_setting(ds, derive)

@@ -53,7 +53,7 @@ from mfid.identification.run_agreement import (
 )
 
 __all__ = ["identify_physical", "PHYSICAL_METHODS", "parse_friction", "physical_regressor_for",
-           "anchored_standard_parameters", "mass_bounds_for", "com_regions_for", "reference_role",
+           "anchored_standard_parameters", "mass_bounds_for", "robot_for", "com_regions_for", "reference_role",
            "COM_BOUND_KINDS", "PRIOR_VALIDATION_FRACTION", "FALLBACK_PRIOR_WEIGHT", "fit_record",
            "with_plausibility", "check_runs"]
 
@@ -164,6 +164,17 @@ def com_regions_for(robot: Robot, kind: str | None, regions=None) -> list | None
     return out
 
 
+def robot_for(robot, meta: dict, method: str) -> Robot:
+    """The Robot of ``robot`` (a Robot, a catalog name or a URDF path) or, when it is None, of the log's
+    metadata key ``robot`` (``meta``: the dataset's metadata).  Raises MfidError naming ``method`` when there
+    is neither, RobotError for a robot that does not load."""
+    if robot is None:
+        robot = meta.get("robot")
+        if robot is None:
+            raise MfidError(f"method {method!r} needs the robot's kinematics: give --robot NAME or a URDF path")
+    return robot if isinstance(robot, Robot) else load_robot(robot)
+
+
 def reference_role(ds: Dataset) -> str:
     """How the URDF relates to the log: only a simulated log can have it as ground truth.
 
@@ -249,11 +260,7 @@ def identify_physical(
     """
     if method not in PHYSICAL_METHODS:
         raise MfidError(f"unknown physical method {method!r}: expected one of {', '.join(PHYSICAL_METHODS)}")
-    if robot is None:
-        robot = ds.meta.get("robot")
-        if robot is None:
-            raise MfidError(f"method {method!r} needs the robot's kinematics: give --robot NAME or a URDF path")
-    rob = robot if isinstance(robot, Robot) else load_robot(robot)
+    rob = robot_for(robot, ds.meta, method)
     if rob.n != ds.n:
         raise MfidError(f"robot {rob.name} has {rob.n} joints but the dataset has {ds.n}")
     if not (isinstance(prior_weight, str) and prior_weight == "auto"):

@@ -51,6 +51,7 @@ from mfid.identification.physical import (
     fit_record,
     mass_bounds_for,
     reference_role,
+    robot_for,
     with_plausibility,
 )
 from mfid.identification.results import FitInfo, Preprocessing
@@ -60,7 +61,6 @@ from mfid.models.physical import PhysicalModel
 from mfid.regressors import base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.regressors.physical import sum_normal_equations
-from mfid.robots import Robot, load_robot
 from mfid.robots.geometry import link_regions
 from mfid.signals import QDD_CUTOFF_HZ
 from mfid.streaming.executors import executor_for
@@ -227,11 +227,7 @@ def _streaming_info(job, samples, seconds) -> dict:
 def _physical(job, method, robot, o):
     t_start = time.perf_counter()
     meta = job.first.meta
-    if robot is None:
-        robot = meta.get("robot")
-        if robot is None:
-            raise MfidError(f"method {method!r} needs the robot's kinematics: give --robot NAME or a URDF path")
-    rob = robot if isinstance(robot, Robot) else load_robot(robot)
+    rob = robot_for(robot, meta, method)
     if rob.n != job.first.n:
         raise DatasetError(f"{job.files[0]}: robot {rob.name} has {rob.n} joints but the file has {job.first.n}")
     prior_weight = o["prior_weight"]
