@@ -204,3 +204,31 @@ def test_auto_falls_back_to_a_fixed_weight_when_the_first_part_alone_is_unexcite
     model = identify_physical(ds, robot=robot)
     assert model.info["prior_weight"] == FALLBACK_PRIOR_WEIGHT and "prior_selection" not in model.info
     assert "cannot choose it" in model.info["prior"] and "fc[1]" in model.info["prior"]
+
+
+def test_a_weight_the_solvers_fail_at_is_skipped_not_fatal(ur5_problem, monkeypatch):
+    """fit_path tries the fallback solver where the primary fails, and a weight where both fail is left out
+    of the selection (status "failed: ..."), instead of failing the whole automatic prior weight."""
+    from mfid.errors import SolverError
+    from mfid.estimators import lmi
+
+    robot, reg, pi0, truth, base, train, held = ur5_problem
+    real = lmi.solve_conic
+    calls = []
+
+    def flaky(problem, variables, solvers, *args, **kw):
+        gamma = problem.parameters()[0].value
+        calls.append((solvers[0], gamma))
+        if np.isclose(gamma, GRID[2]) or (np.isclose(gamma, GRID[3]) and solvers[0] == "CLARABEL"):
+            raise SolverError(f"planted failure of {solvers[0]}")
+        return real(problem, variables, solvers, *args, **kw)
+
+    monkeypatch.setattr(lmi, "solve_conic", flaky)
+    est = _estimator(reg, pi0, solver="CLARABEL", fallback="SCS")
+    sel = select_prior_weight(est, train, held, base, grid=GRID, tolerance=0.02)
+    assert sel.status[2].startswith("failed") and np.isinf(sel.validation_error[2]) and sel.weight != GRID[2]
+    assert not sel.status[3].startswith("failed") and np.isfinite(sel.validation_error[3])  # the fallback solved it
+    assert ("SCS", GRID[3]) in [(s, float(g)) for s, g in calls]
+    monkeypatch.setattr(lmi, "solve_conic", lambda *a, **k: (_ for _ in ()).throw(SolverError("planted")))
+    with pytest.raises(SolverError, match="no prior weight of the path"):
+        _estimator(reg, pi0).fit_path(train, base, GRID[:2])

@@ -157,24 +157,39 @@ class PhysicallyConsistentLeastSquares(LeastSquaresBase):
 
     def fit_path(self, equations, base, weights) -> list[np.ndarray]:
         """Standard parameters (p,) for each prior weight in ``weights`` (> 0), from one compiled
-        problem (the data, bounds and prior fixed; only gamma changes).  Only the primary ``solver``
-        is used (no fallback: a path is a search, the chosen weight is refitted by :meth:`fit`); the
-        status of each point is in ``path_status_`` (an inaccurate point is accepted by the rule of
-        :mod:`mfid.estimators.conic`, without a warning per point).  The fitted attributes are those
-        of the last weight.  Needs ``prior``; raises as :meth:`fit`."""
+        problem (the data, bounds and prior fixed; only gamma changes).  Each point is solved by the
+        primary ``solver``, and by the ``fallback`` only where the primary fails; a point where both
+        fail is None in the returned list (status "failed: ..." in ``path_status_``; a path is a
+        search, the chosen weight is refitted by :meth:`fit`).  An inaccurate point is accepted by
+        the rule of :mod:`mfid.estimators.conic`, without a warning per point.  The fitted attributes
+        are those of the last point solved.  Needs ``prior``; raises as :meth:`fit`, and SolverError
+        when no point of the path is solved."""
         if self.prior is None:
             raise ModelError("fit_path needs prior: the reference standard parameters (e.g. the URDF's)")
         weights = [check_prior_weight(w) for w in np.atleast_1d(np.asarray(weights, dtype=float))]
         if not weights or any(w is None or w <= 0 for w in weights):
             raise ModelError(f"fit_path needs prior weights > 0, got {weights}")
         setup = self._setup(equations, base, with_prior=True)
-        out, self.path_status_ = [], []
+        out, self.path_status_, last = [], [], None
         for w in weights:
-            with warnings.catch_warnings():  # an inaccurate point is recorded in path_status_
-                warnings.simplefilter("ignore", RuntimeWarning)
-                out.append(self._solve_at(setup, w, solvers=[self.solver]))
+            pi = None
+            for solver in dict.fromkeys(s for s in (self.solver, self.fallback) if s):
+                try:
+                    with warnings.catch_warnings():  # an inaccurate point is recorded in path_status_
+                        warnings.simplefilter("ignore", RuntimeWarning)
+                        pi = self._solve_at(setup, w, solvers=[solver])
+                    break
+                except SolverError as exc:
+                    setup["status"] = f"failed: {exc}"[:300]
+            out.append(pi)
             self.path_status_.append(setup["status"])
-        self._record(setup, out[-1], base, weight=weights[-1])
+            if pi is not None:
+                last = (pi, w, dict(setup))
+        if last is None:
+            raise SolverError(f"physically consistent fit: no prior weight of the path {weights} was solved "
+                              f"({self.path_status_[-1]}); try other solver_options or a fixed prior weight")
+        pi, w, solved = last
+        self._record(solved, pi, base, weight=w)
         return out
 
     # -------------------------------------------------------------------------------------

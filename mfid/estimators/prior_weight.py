@@ -72,8 +72,9 @@ def select_prior_weight(estimator, train_equations, validation_equations, base, 
     train_equations / validation_equations : per-joint NormalEquations of the training part and of
     the held-out part (same regressor).  base : the base projection.  grid : weights > 0.
     tolerance : >= 0.  Returns a PriorWeightSelection; ``estimator`` is left fitted on the training
-    part at the last grid weight.  Raises ModelError for a bad grid or tolerance, and what the
-    estimator's fit raises.
+    part at the last grid weight it solved (a weight where every solver fails is skipped: its
+    ``status`` entry says why).  Raises ModelError for a bad grid or tolerance, and what the
+    estimator's fit raises (SolverError when no weight is solved).
     """
     g = np.unique(np.asarray(grid, dtype=float).ravel())
     if g.size == 0 or not (np.isfinite(g).all() and (g > 0).all()):
@@ -86,8 +87,8 @@ def select_prior_weight(estimator, train_equations, validation_equations, base, 
     val = prepare_problem(validation_equations, base)
     if val.A.shape[0] != w.size:
         raise ModelError(f"validation statistics have {val.A.shape[0]} joints, training {w.size}")
-    rss = np.array([val.rss(val.K @ pi) for pi in path])  # (G, n)
-    err = rss @ w / max(val.N, 1)
+    rss = np.array([val.rss(val.K @ pi) if pi is not None else np.full(w.size, np.inf) for pi in path])  # (G, n)
+    err = rss @ w / max(val.N, 1)  # a weight the solvers failed at has err = inf: never chosen
     best = float(err.min())
     ok = np.flatnonzero(err <= (1.0 + tol) * best)
     k = int(ok.max())
