@@ -28,9 +28,11 @@ from mfid.errors import ModelError
 from mfid.io import Dataset
 from mfid.models import ExtrapolationWarning, PhysicalModel
 from mfid.models.base import RANGE_PADDING
+from mfid.models.driven import TransmissionPhysicalModel
 from mfid.regressors import PhysicalRegressor
 from mfid.regressors.friction import DEFAULT_FRICTION
 from mfid.plausibility import plausibility_report
+from mfid.robots.transmission import load_transmission
 from mfid.io.units_check import require_units
 from mfid.signals import QDD_CUTOFF_HZ, prepare_rows
 
@@ -68,11 +70,14 @@ class GroundTruthErrors:
     Parameters
     ----------
     M_error, Cqd_error, G_error : ||model - true|| / ||true|| of M, C qd and G over the states.
+    note : what the comparison leaves out (a motor-side model against a robot without its transmission:
+        M_error is then of the rigid-body part, M - N^T diag(I_a) N), or None.
     """
 
     M_error: float
     Cqd_error: float
     G_error: float
+    note: str | None = None
 
 
 @dataclass
@@ -290,25 +295,39 @@ def consistency(model, q, qd) -> Consistency:
     )
 
 
-def ground_truth_errors(model, robot, q, qd) -> GroundTruthErrors:
+def ground_truth_errors(model, robot, q, qd, transmission=None) -> GroundTruthErrors:
     """Relative errors of M, C qd and G against the robot's Pinocchio model at states.
+
+    For a motor-side model (:class:`~mfid.models.driven.TransmissionPhysicalModel`) the true M is
+    M_robot + N^T diag(I_a) N of the true ``transmission``; without one, the model's rigid-body part
+    (its M minus its own reflected rotor inertia) is compared with the robot's and ``note`` says so.
 
     Parameters
     ----------
     model : an identified model.
     robot : the true robot (:func:`mfid.load_robot`).
     q, qd : states (N, n) [rad, rad/s].
+    transmission : the true Transmission behind the robot's joints, or None.
     """
     Cqd = np.einsum("nij,nj->ni", model.coriolis_matrix(q, qd), qd)
     Cqd_true = np.einsum("nij,nj->ni", robot.coriolis_matrix(q, qd), qd)
+    M, M_true, note = model.mass_matrix(q), robot.mass_matrix(q), None
+    if isinstance(model, TransmissionPhysicalModel):
+        if transmission is not None:
+            M_true = M_true + transmission.reflected_inertia()
+        else:
+            M = M - model.reflected_inertia()
+            note = ("rigid-body part of M only (the model's M minus its reflected rotor inertia N^T I_a N): the robot "
+                    "carries no transmission; pass the true one (transmission=, --transmission) for the whole M")
     return GroundTruthErrors(
-        M_error=_rel(model.mass_matrix(q), robot.mass_matrix(q)),
+        M_error=_rel(M, M_true),
         Cqd_error=_rel(Cqd, Cqd_true),
         G_error=_rel(model.gravity(q), robot.gravity(q)),
+        note=note,
     )
 
 
-def physical_checks(model, robot=None) -> PhysicalChecks:
+def physical_checks(model, robot=None, transmission=None) -> PhysicalChecks:
     """Pseudo-inertia eigenvalues per link; with the true robot: base-parameter error against the URDF's
     true base parameters and the normalized estimation error squared e^T Sigma^-1 e / r (about 1 when the
     Cramér-Rao bound describes the error; Sigma is the fit's covariance).
@@ -317,14 +336,21 @@ def physical_checks(model, robot=None) -> PhysicalChecks:
     ----------
     model : a :class:`~mfid.models.PhysicalModel`.
     robot : the true robot, or None (pseudo-inertias only).
+    transmission : for a motor-side model, the true Transmission (its motor friction and rotor inertia are
+        part of the true base parameters); without one the base-parameter error and the NEES are left out
+        (``nees_note`` says why).
 
     Raises ModelError when the model's parameters do not match the robot's regressor.
     """
     eig = model.pseudo_inertia_eigenvalues()
     out = PhysicalChecks(pseudo_inertia_min_eigenvalue=float(eig.min()),
                          links_physically_consistent=int(np.sum(eig.min(axis=1) >= -1e-9)), links=int(eig.shape[0]))
-    if robot is not None and model.base is not None:
-        reg = PhysicalRegressor(robot, friction=model.info.get("friction", DEFAULT_FRICTION))
+    if robot is not None and model.base is not None and isinstance(model, TransmissionPhysicalModel) and transmission is None:
+        out.nees_note = ("no base-parameter error or NEES: the model's base parameters include motor friction and rotor "
+                         "inertia, which the robot without a transmission does not have; pass the true transmission")
+    elif robot is not None and model.base is not None:
+        drive = {"transmission": transmission} if isinstance(model, TransmissionPhysicalModel) else {}
+        reg = PhysicalRegressor(robot, friction=model.info.get("friction", DEFAULT_FRICTION), **drive)
         if reg.parameter_names != model.parameter_names:
             raise ModelError("the model's parameters do not match the robot's regressor: different robot or friction")
         K = np.asarray(model.base["K"], dtype=float)
@@ -347,16 +373,17 @@ def physical_checks(model, robot=None) -> PhysicalChecks:
 
 
 def validate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None,
-             decimate=None) -> dict:
+             decimate=None, transmission=None) -> dict:
     """Score `model` on `ds` (module docstring); returns :func:`evaluate`'s result as a plain dict (JSON-able).
 
-    Parameters model, ds, robot, qdd_cutoff_hz, dt, decimate and errors as :func:`evaluate`.
+    Parameters model, ds, robot, qdd_cutoff_hz, dt, decimate, transmission and errors as :func:`evaluate`.
     """
-    return evaluate(model, ds, robot, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate).to_dict()
+    return evaluate(model, ds, robot, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate,
+                    transmission=transmission).to_dict()
 
 
 def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOFF_HZ, dt: float | None = None,
-             decimate=None, keep_series: bool = False) -> Validation:
+             decimate=None, keep_series: bool = False, transmission=None) -> Validation:
     """Score `model` on `ds` (module docstring); returns a :class:`Validation`.
 
     Parameters
@@ -365,6 +392,10 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
     ds : held-out dataset.
     robot : the true robot for the ground-truth comparison, or None.
     qdd_cutoff_hz, dt, decimate : preprocessing (:func:`mfid.signals.prepare_rows`).
+    transmission : the true transmission behind ``robot``'s joints, for a motor-side model's ground-truth
+        comparison (a Transmission or what :func:`mfid.robots.transmission.load_transmission` takes, "urdf" for
+        the robot URDF's ``<transmission>`` elements); without one M is compared on its rigid-body part and
+        the base-parameter error is left out (:func:`ground_truth_errors`, :func:`physical_checks`).
     keep_series : keep the scored arrays as ``result.series`` (a dict, not in ``to_dict()``: t (N,) or None,
         q, qd, qdd, tau, predicted (N, n), the matrix-check states q_states (S, n)) for plots.
 
@@ -378,6 +409,10 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
     """
     if model.n != ds.n:
         raise ModelError(f"the model has {model.n} joints but the dataset has {ds.n}")
+    if robot is not None and isinstance(model, TransmissionPhysicalModel) and transmission is not None:
+        transmission = load_transmission(transmission, robot)
+    else:
+        transmission = None
     require_units(ds, robot if robot is not None else getattr(model, "robot", None))
     q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     with warnings.catch_warnings(record=True) as caught:
@@ -404,9 +439,9 @@ def evaluate(model, ds: Dataset, robot=None, *, qdd_cutoff_hz: float = QDD_CUTOF
             torque_rms=rms.tolist(),
             extrapolating=any(issubclass(w.category, ExtrapolationWarning) for w in caught),
             qdd=notes["qdd"], consistency=consistency(model, qs, qds),
-            physical=physical_checks(model, robot) if isinstance(model, PhysicalModel) else None)
+            physical=physical_checks(model, robot, transmission) if isinstance(model, PhysicalModel) else None)
         if robot is not None:
-            out.ground_truth = ground_truth_errors(model, robot, qs, qds)
+            out.ground_truth = ground_truth_errors(model, robot, qs, qds, transmission)
             ref = robot.inverse_dynamics(q, qd, qdd)
             out.urdf_torque_rmse = np.sqrt(np.mean((tau - ref) ** 2, axis=0)).tolist()
             if not isinstance(model, PhysicalModel) and ds.has("true_qdd_1"):

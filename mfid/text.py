@@ -92,7 +92,7 @@ def format_validation(v) -> str:
     if v.ground_truth is not None:
         g = v.ground_truth
         lines.append(f"  vs Pinocchio: M error {g.M_error:.3g}, C qd error {g.Cqd_error:.3g}, "
-                     f"G error {g.G_error:.3g} (relative)")
+                     f"G error {g.G_error:.3g} (relative)" + (f"; {g.note}" if g.note else ""))
     if v.physical is not None:
         p = v.physical
         line = (f"  physical: {p.links_physically_consistent}/{p.links} links with a positive semidefinite "
@@ -100,6 +100,8 @@ def format_validation(v) -> str:
         if p.base_parameter_error is not None:
             line += (f"; base-parameter error vs URDF {p.base_parameter_error:.3g}, NEES {p.nees:.3g} "
                      "(about 1 when the Cramer-Rao bound holds)")
+        elif p.nees_note:
+            line += f"; {p.nees_note}"
         lines.append(line)
     if v.parameter_error is not None:
         e = v.parameter_error

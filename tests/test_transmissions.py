@@ -274,3 +274,19 @@ def test_joint_side_exports_refuse_a_motor_side_model(fmt, suffix, ur5, log, tmp
     with pytest.raises(mfid.errors.ModelError, match="motor side.*--format mjcf"):
         export_model(model, tmp_path / f"m{suffix}", fmt, force=True)
     assert not list(tmp_path.iterdir())
+
+
+def test_validate_a_motor_side_model_against_the_robot_with_and_without_its_transmission(ur5, log):
+    """With the true transmission, M (rotor inertia included) and the base parameters match to rounding on
+    noise-free data; without it, M is compared on its rigid-body part and the base-parameter error is left out
+    (they would compare the rotor inertia and motor friction with a robot that has none), each with a note."""
+    tr = coupled_wrist()
+    model = mfid.identify(log, method="ols", robot=ur5, transmission=tr, friction=FRICTION)
+    held = simulate_drive_log(ur5, tr, duration=0.8, dt=4e-3, seed=4, engine="pinocchio")
+    full = mfid.validate(model, held, ur5, transmission=tr)
+    assert full["ground_truth"]["M_error"] < RECOVERY_TOL and full["ground_truth"].get("note") is None
+    assert full["physical"]["base_parameter_error"] < RECOVERY_TOL
+    rigid = mfid.validate(model, held, ur5)
+    assert rigid["ground_truth"]["M_error"] < RECOVERY_TOL and "rigid-body part" in rigid["ground_truth"]["note"]
+    assert rigid["physical"].get("base_parameter_error") is None and "rotor inertia" in rigid["physical"]["nees_note"]
+    assert mfid.validate(model, held, ur5, transmission="urdf")["ground_truth"]["M_error"] > 1e-2  # URDF: no rotor inertia
