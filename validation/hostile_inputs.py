@@ -13,7 +13,10 @@ by the CLI itself), a few cases through ``python3 -m mfid`` in a fresh interpret
   an ``mfid: warning`` line when a warning is due; exits 0 with exactly one standard JSON object (no
   NaN or Infinity) and nothing else on stdout for ``--json``;
 - the files the case protects are intact afterwards;
-- it all took less than ``CASE_SECONDS``.
+- it all took less than ``CASE_SECONDS`` and its peak memory stayed under ``CASE_MEGABYTES`` (the
+  allocations traced by :mod:`tracemalloc` in this process, numpy's included, and the maximum resident set of
+  a ``python3 -m mfid`` child, from ``os.wait4``; the helper processes a fault case starts itself are not
+  measured).
 
     python3 validation/hostile_inputs.py            # print the Markdown table
     python3 validation/hostile_inputs.py --write    # also write validation/results/hostile_inputs.md
@@ -33,6 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,6 +53,8 @@ __all__ = ["Case", "cases", "run_case", "run", "table", "CASE_SECONDS", "CLASSES
 
 #: a case (library call, CLI run and checks together) taking longer than this is not handled [s]
 CASE_SECONDS = 30.0
+#: a case whose peak memory (traced allocations in process, or a CLI child's max RSS) exceeds this is not handled [MB]
+CASE_MEGABYTES = 1024.0
 
 
 def cases() -> list[Case]:
@@ -84,13 +90,26 @@ def _cli_in_process(args: list[str]) -> tuple[str, str, int]:
     return out.getvalue(), err.getvalue(), rc
 
 
-def _cli_subprocess(args: list[str], folder: Path) -> tuple[str, str, int]:
-    try:
-        res = subprocess.run([sys.executable, "-m", "mfid", *args], cwd=folder, capture_output=True, text=True,
-                             timeout=SUBPROCESS_TIMEOUT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    except subprocess.TimeoutExpired:
-        return "", f"timeout after {SUBPROCESS_TIMEOUT} s", -1
-    return res.stdout, res.stderr, res.returncode
+def _cli_subprocess(args: list[str], folder: Path) -> tuple[str, str, int, float]:
+    """(stdout, stderr, exit code, the child's max resident set [MB]) of ``python3 -m mfid args``."""
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "mfid", *args], cwd=folder, stdout=out, stderr=err, text=True,
+                                env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        deadline = time.monotonic() + SUBPROCESS_TIMEOUT
+        while True:  # os.wait4 reaps the child with its resource usage (Popen.wait would not give it)
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.monotonic() > deadline:
+                proc.kill()
+                os.wait4(proc.pid, 0)
+                proc.returncode = -9
+                return "", f"timeout after {SUBPROCESS_TIMEOUT} s", -1, 0.0
+            time.sleep(0.01)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        return out.read(), err.read(), proc.returncode, usage.ru_maxrss / 1024.0  # Linux: ru_maxrss in KiB
 
 
 def _one_json_object(stdout: str) -> bool:
@@ -116,6 +135,12 @@ def _cli_verdict(expected: str, stdout: str, lines: list[str], rc: int) -> bool:
 def run_case(case: Case, folder: Path, cli: bool = True) -> dict:
     """Run one case in ``folder`` (``cli=False``: the library only); a row of the table as a dict."""
     start = time.monotonic()
+    tracing = tracemalloc.is_tracing()
+    if tracing:
+        tracemalloc.reset_peak()
+    else:
+        tracemalloc.start()
+    child_mb = 0.0
     call, args = case.make(folder)
     args = args if cli else None
     lib_got, lib_ok = _library(call, folder) if call is not None else ("-", True)
@@ -128,7 +153,10 @@ def run_case(case: Case, folder: Path, cli: bool = True) -> dict:
     handled = lib_ok
     if args is not None:
         t0 = time.monotonic()
-        stdout, stderr, rc = _cli_subprocess(args, folder) if case.subprocess else _cli_in_process(args)
+        if case.subprocess:
+            stdout, stderr, rc, child_mb = _cli_subprocess(args, folder)
+        else:
+            stdout, stderr, rc = _cli_in_process(args)
         seconds = time.monotonic() - t0
         lines = [ln for ln in stderr.splitlines() if ln.strip()]
         row["command"] = "mfid " + " ".join(shlex.quote(a if not a.startswith(str(folder)) else
@@ -144,8 +172,15 @@ def run_case(case: Case, folder: Path, cli: bool = True) -> dict:
             row["library"] += f" [{broken}]"
             handled = False
     seconds = time.monotonic() - start
+    traced_mb = tracemalloc.get_traced_memory()[1] / 2**20
+    if not tracing:
+        tracemalloc.stop()
     if seconds > CASE_SECONDS:
         row["library"] += f" [took {seconds:.0f} s]"
+        handled = False
+    row["memory"] = f"{traced_mb:.1f} traced" + (f", child {child_mb:.0f} RSS" if child_mb else "")
+    if max(traced_mb, child_mb) > CASE_MEGABYTES:
+        row["library"] += f" [peak {max(traced_mb, child_mb):.0f} MB]"
         handled = False
     row["seconds"] = seconds
     row["handled"] = "yes" if handled else "no"
@@ -186,13 +221,16 @@ def table(rows: list[dict]) -> str:
     done = sum(r["handled"] == "yes" for r in rows)
     total_s = sum(r.get("seconds", 0.0) for r in rows)
     summary = markdown_table(["class", "tried", "handled"], [[k, a, b] for k, (a, b) in classes.items()])
-    header = ["class", "case", "command", "expected", "library", "CLI", "handled"]
+    header = ["class", "case", "command", "expected", "library", "CLI", "peak memory [MB]", "handled"]
     body = [[r["class"], r["case"], f"`{r['command']}`".replace("|", "/") if r["command"] != "-" else "-",
-             r["expected"], r["library"].replace("|", "/"), r["cli"].replace("|", "/"), r["handled"]] for r in rows]
+             r["expected"], r["library"].replace("|", "/"), r["cli"].replace("|", "/"), r.get("memory", "-"),
+             r["handled"]] for r in rows]
+    peak = max((float(r.get("memory", "0").split()[0]) for r in rows), default=0.0)
     return (f"# Hostile inputs (issue 11)\n\n{done} of {len(rows)} cases handled in {total_s:.0f} s (library: an "
             "MfidError for bad input, success for valid input, the promise kept under a fault; CLI: exit 2 with one "
             "stderr line, exit 0 for valid input, a warning line where due, only standard JSON on stdout with "
-            f"--json; protected files intact; under {CASE_SECONDS:.0f} s per case).  Produced by "
+            f"--json; protected files intact; under {CASE_SECONDS:.0f} s and {CASE_MEGABYTES:.0f} MB per case; the "
+            f"largest traced peak was {peak:.0f} MB).  Produced by "
             "`python3 validation/hostile_inputs.py --write`; the same corpus runs in the suite "
             "(tests/test_hostile_inputs.py; the numba-cache, signal and two-writer faults through "
             "tests/test_jit_cache.py and tests/test_dataset_concurrency.py).\n\n" + summary + "\n\n" + markdown_table(header, body))
