@@ -15,6 +15,7 @@ from mfid.identification.payload import (
 )
 from mfid.identification.run_agreement import check_run_agreement
 from mfid.io import Dataset
+from mfid.export import export_model
 from mfid.models import DynamicsInformedModel, PhysicalModel, load_model
 from mfid.regressors import DynamicsInformedRegressor, PhysicalRegressor
 from mfid.regressors.dynamics_informed import NormalEquations
@@ -100,6 +101,13 @@ def test_payload_on_an_identified_model_file(ur5, payload, tmp_path):
     assert np.abs(got - payload).max() < RECOVERY_TOL
     again = load_model(model.save(tmp_path / "loaded.json"))
     assert np.allclose(again.parameters, model.parameters)
+    # export checks the arm without the payload against the URDF, and the payload by its own check: a 2 kg payload
+    # on the 0.19 kg wrist link is not an implausible link (it was refused as 11.6x the URDF's mass)
+    urdf = export_model(again, tmp_path / "loaded.urdf", "urdf")
+    assert np.isclose(mfid.load_robot(str(urdf)).inertial_parameters()[50], model.parameters[50])  # payload included
+    again.info["payload"]["plausibility"] = {"plausible": False, "flags": {"com_far": "planted"}}
+    with pytest.raises(mfid.ModelError, match="payload is implausible .*planted"):
+        export_model(again, tmp_path / "bad.urdf", "urdf")
 
 
 def test_bad_payload_inputs_raise(ur5, tmp_path):

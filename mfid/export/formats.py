@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -11,6 +12,7 @@ from mfid.export.c_header import export_c
 from mfid.export.document import export_json
 from mfid.export.mjcf import export_mjcf
 from mfid.export.urdf import export_urdf
+from mfid.identification.payload import payload_frame, payload_transform
 from mfid.models import Model, PhysicalModel
 from mfid.plausibility import is_plausible, plausibility_report
 
@@ -33,6 +35,20 @@ def _parameters(model: Model) -> tuple[np.ndarray, list[str]]:
     return np.asarray(model.theta, dtype=float), list(model.regressor.parameter_names)
 
 
+def _arm_and_payload(model: PhysicalModel):
+    """(the arm, the payload's plausibility dict or None) of a physical model.  For a payload model
+    (``info["payload"]``, :mod:`mfid.identification.payload`) the arm is the model's links with the payload's
+    share T phi removed from the link it rides on: the URDF describes the arm, and the payload was checked
+    on its own (mass, centre of mass, gyration radius) when it was identified."""
+    pl = model.info.get("payload") if isinstance(model.info, dict) else None
+    if not isinstance(pl, dict) or "frame" not in pl or "parameters" not in pl:
+        return model, None
+    j, placement, _ = payload_frame(model.robot, pl["frame"])
+    links = np.array(model.link_parameters, dtype=float)
+    links[j - 1] -= payload_transform(placement) @ np.asarray(pl["parameters"], dtype=float)
+    return SimpleNamespace(link_parameters=links, robot=model.robot), pl.get("plausibility") or {}
+
+
 def _check_exportable(model: Model) -> None:
     """Refuse to export a model a controller should not use (ModelError saying why; force=True skips this).
 
@@ -41,7 +57,8 @@ def _check_exportable(model: Model) -> None:
     method: the one that claims physical parameters a simulator can use) that is implausible against its URDF reference
     (:func:`mfid.plausibility.is_plausible`: masses outside 1/3..3x the URDF's, near-zero masses, centres of
     mass outside the link's bounding region, principal moments violating the triangle inequality or off
-    by more than 10x); the message names the links and why.  OLS/WLS models are not physical bodies in the
+    by more than 10x; a payload model's arm without its payload, and the payload by its own check); the
+    message names the links and why.  OLS/WLS models are not physical bodies in the
     first place (URDF and MJCF refuse them; the C header and JSON reproduce whatever parameters they hold).
     """
     values, names = _parameters(model)
@@ -55,7 +72,11 @@ def _check_exportable(model: Model) -> None:
         raise ModelError(f"every link of the physical model is massless (all inertial parameters are zero): it "
                          f"predicts no inertia and no gravity; identify again, or {override}")
     if isinstance(model, PhysicalModel) and model.consistent:
-        report = plausibility_report(model)
+        arm, payload = _arm_and_payload(model)
+        report = plausibility_report(arm)
+        if payload is not None and not payload.get("plausible", True):
+            raise ModelError(f"the identified payload is implausible ({'; '.join(payload['flags'].values())}); a "
+                             f"simulator or controller would use these values: identify it again, or {override}")
         if not is_plausible(report):
             flags = report.flags
             shown = "; ".join(flags[:4]) + (f"; and {len(flags) - 4} more" if len(flags) > 4 else "")
