@@ -33,6 +33,7 @@ from mfid.estimators.lmi import check_prior_weight
 from mfid.estimators.prior_weight import DEFAULT_PRIOR_GRID, DEFAULT_PRIOR_TOLERANCE
 from mfid.evaluation import torque_rmse
 from mfid.identification.drives import drive_setup
+from mfid.identification.regressor_filtering import FILTERING, equations_from_regressor, regressor_filtered_rows
 from mfid.io import Dataset
 from mfid.models.physical import PhysicalModel
 from mfid.plausibility import plausibility_report
@@ -211,6 +212,7 @@ def identify_physical(
     estimate_gains="auto",
     fixed_gain: int = 1,
     accept_run_disagreement: bool = False,
+    filtering: str = "states",
 ) -> PhysicalModel:
     """Identify inertial and friction parameters of ``robot`` from the Dataset ``ds``.
 
@@ -248,6 +250,11 @@ def identify_physical(
     torques is fitted through the transmission's drive gains; estimate_gains ("auto": when currents are used,
     True, False) makes them parameters, with motor ``fixed_gain``'s gain held nominal to fix the scale
     (:mod:`mfid.identification.drives`; stated in ``info["drive_gains"]``).
+    filtering: "states" (default: q, qd, tau filtered, qdd differentiated, the regressor built from the filtered
+    states, :func:`mfid.signals.prepare_rows`) or "regressor" (each sample's or hold interval's equation built
+    from the raw samples, then the regressor and the torque filtered together at ``qdd_cutoff_hz`` and
+    decimated, ``decimate`` default "auto": exact for any torque, e.g. the chatter of a closed loop with an
+    estimated Jacobian, :mod:`mfid.identification.regressor_filtering`; torque logs only).
     accept_run_disagreement: a log with several runs (``trajectory`` column) is first checked for runs that do
     not fit one model (:func:`mfid.identification.run_agreement.check_run_agreement`: per-run fits of the base
     parameters against the pooled fit); ``info["run_agreement"]`` records the test.  Disagreeing runs (a
@@ -267,14 +274,27 @@ def identify_physical(
         prior_weight = check_prior_weight(prior_weight)
     require_excitation(ds, f"method {method}")
     drive = drive_setup(ds, rob, transmission, estimate_gains, fixed_gain)
-    q, qd, qdd, tau, notes, rows = prepare_rows(drive.dataset, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
+    if filtering not in FILTERING:
+        raise MfidError(f"unknown filtering {filtering!r}: expected one of {', '.join(FILTERING)}")
+    by_regressor = filtering == "regressor"
+    if by_regressor and drive.uses_currents:
+        raise MfidError("filtering='regressor' fits torque logs; this log gives motor currents: use filtering='states'")
+    reg = physical_regressor_for(rob, friction, **drive.regressor_options())
+    if by_regressor:
+        Yf, tau, rows, notes = regressor_filtered_rows(drive.dataset, reg.regressor, cutoff_hz=qdd_cutoff_hz, dt=dt,
+                                                       decimate="auto" if decimate is None else decimate)
+        q = drive.dataset.q[rows]  # the states of the kept equations, for the validity range
+    else:
+        q, qd, qdd, tau, notes, rows = prepare_rows(drive.dataset, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt,
+                                                    decimate=decimate)
     if check_units_against_limits:
         raise_on_unit_findings(check_units(drive.dataset, rob), str(ds.path or "dataset"))
     t0 = time.perf_counter()
-    reg = physical_regressor_for(rob, friction, **drive.regressor_options())
     tau, cur = drive.targets(tau)
 
     def equations(rows):  # per-joint statistics of torques, or of currents when the gains are estimated
+        if by_regressor:
+            return equations_from_regressor(Yf[rows], tau[rows])
         return reg.joint_normal_equations(q[rows], qd[rows], qdd[rows], None if tau is None else tau[rows],
                                           currents=None if cur is None else cur[rows])
 
@@ -346,6 +366,9 @@ def identify_physical(
                            options=options if physical else None, com_bounds=com_bounds, selection=selection)
     model = drive.model(rob, pi, reg, base_info, info, consistent=physical,
                         robot_spec={"name": rob.reload_name, "end_effector": rob.end_effector_frame})
+    if by_regressor:  # the training residual of the filtered equations (there are no filtered states)
+        rmse = np.sqrt(np.mean((tau - np.einsum("knp,p->kn", Yf, pi)) ** 2, axis=0))
+        return with_plausibility(model, rmse, regions)
     tau = drive.joint_torques(tau, cur, getattr(model, "drive_gains", None))
     return with_plausibility(model, torque_rmse(model, q, qd, qdd, tau), regions)
 
