@@ -104,3 +104,30 @@ def test_collect_excite_task_metadata():
     assert summary.scenario["tracking_rmse_total"] < 0.01
     _, s2 = collect("ur5", "mfctc", scenario="ur5-task", duration=0.1)
     assert s2.scenario["scenario_description"]["payload_changes"] == [{"t": 5.0, "mass": 1.0}]
+
+
+def test_multisine_round_trips_through_its_description():
+    ref = MultiSine.random([0.1, -0.5], [0.2, 0.3], harmonics=3, f_base=0.2, ramp=0.5, rng=4)
+    again = MultiSine.from_dict(ref.to_dict())
+    t = np.linspace(0.0, 6.0, 31)
+    assert all(np.allclose(a, b, atol=TAB_TOL) for a, b in zip(ref(t), again(t)))
+    with pytest.raises(ControlError, match="not a multi-sine description"):
+        MultiSine.from_dict({"kind": "joint-path"})
+
+
+def test_closed_loop_replay_rebuilds_the_logged_excite_task_reference():
+    """The IV / DIDIM replay of an excite-task log runs the log's own joint path (here a variant with another
+    centre, which the family would not rebuild from its name, duration and seed alone)."""
+    from mfid.identification.closed_loop import ExperimentReplay
+    from mfid.regressors import PhysicalRegressor, base_parameters
+
+    rob = load_robot("planar2")
+    base = excite_task_scenario(rob, duration=0.5, seed=3)
+    joints = MultiSine.random([-0.7, 1.2], [0.3, 0.2], rng=5)
+    sc = base.replace(reference=JointPathReference(rob, joints), q0=(-0.7, 1.2))
+    ds, _ = collect("planar2", "mfctc", scenario=sc, duration=0.5, seed=3)
+    reg = PhysicalRegressor(rob)
+    replay = ExperimentReplay(ds, rob, reg, base_parameters(reg), {})
+    rebuilt = replay.scenario()
+    assert rebuilt.q0 == (-0.7, 1.2)
+    assert np.allclose(rebuilt.reference(ds.t)[0], ds.x_des, atol=TAB_TOL)

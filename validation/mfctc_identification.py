@@ -24,8 +24,10 @@ only, 5 s training and 2 s test logs; ``--write`` rewrites validation/results/mf
 from __future__ import annotations
 
 import argparse
+import pickle
 import sys
 import time
+from pathlib import Path
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -34,9 +36,12 @@ from _common import add_output_arguments, footer, markdown_table, parse_args, pu
 import mfid
 from mfid.best_in_class import parameter_error
 from mfid.evaluation import evaluate
+from mfid.io.files import staged_write
 from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.signals import prepare
+from mfid.control.excite_task import MultiSine
 from mfid.simulation import collect
+from mfid.simulation.excite import JointPathReference, excite_task_scenario
 
 NOISE = dict(noise_q=1e-5, noise_qd=1e-4, noise_tau=0.01)
 #: kinematics-free basis per robot (trig:2 represents planar2 exactly)
@@ -45,10 +50,41 @@ METHODS = ("physical", "batch", "rls")
 #: options of each method's fit (physical: a fixed small log-det prior toward the URDF, one solve instead of the
 #: auto weight's grid; it settles the directions the log leaves undetermined and moves the base parameters little)
 FIT_OPTIONS = {"physical": {"prior_weight": 1e-4}, "batch": {}, "rls": {}}
+#: extra physical rows (``--methods``): the closed-loop estimators of :mod:`mfid.identification.closed_loop`
+#: (they replay the log's experiment; their own zero-phase qdd filter, no decimation)
+EXTRA_METHODS = {"iv": {}, "didim": {}}
 #: parallel filtering and decimation for every fit and score (both kinds of log): the MF-CTC torques carry
 #: the controller's high-frequency Jacobian-probing perturbation, which a low-passed qdd cannot follow
 DECIMATE = "auto"
 TEST_SECONDS = 10.0
+#: planar2's MF-CTC logs: the joint multi-sine's elbow centre and radius [rad] of the elbow-crossing variant
+#: (q2 = 0.35 +- 1.45 rad, the velocity cap's radius: the reference's end-effector path passes through the
+#: workspace boundary and the arm's elbow changes branch, so the log covers both branches as the PID log does)
+ELBOW_CROSSING = {"planar2": (0.35, 1.45)}
+
+
+def elbow_crossing_scenario(rob, duration: float, seed: int):
+    """planar2's excite-task scenario with its joint multi-sine's elbow centred at ``ELBOW_CROSSING`` (q2 changes
+    sign: the end-effector path touches the workspace boundary at every crossing).  The family's path check refuses
+    such paths (the position Jacobian is singular at q2 = 0); this variant skips it: the task-space controller
+    ``J^T F`` does not invert J, and the elbow's momentum carries it over (the branch is not the reference's: the
+    task does not define it)."""
+    base = excite_task_scenario(rob, duration=duration, seed=seed)
+    ms = base.reference.joints
+    centre, r2 = ELBOW_CROSSING[rob.reload_name]
+    q0 = np.array([ms.centre[0], centre])
+    radii = ms.radii.copy()
+    radii[1] = r2
+    joints = MultiSine.random(q0, radii, harmonics=len(ms.amplitudes), f_base=ms.f_base,
+                              rng=np.random.default_rng(seed))
+    x = rob.end_effector(joints(np.arange(0.0, duration, 0.02))[0])
+    text = (f"{rob.name}: task reference = end-effector path of a band-limited joint multi-sine whose elbow changes "
+            f"sign ({len(ms.amplitudes)} harmonics of {ms.f_base:g} Hz, joint centre {np.round(q0, 2).tolist()} rad, "
+            f"radii {np.round(joints.radii, 2).tolist()} rad, |qd| <= {joints.rate_bounds.max():.2f} rad/s, ramped in "
+            f"over {joints.ramp:g} s; task extent {np.round(np.ptp(x, axis=0), 2).tolist()} m; the family's singular "
+            "path check skipped), no disturbance, no payload change")
+    return base.replace(reference=JointPathReference(rob, joints), q0=tuple(q0.tolist()), description=text,
+                        check={"ok": True, "reason": "singular path check skipped (elbow-crossing variant)"})
 
 
 def condition_number(robot, ds) -> float:
@@ -73,20 +109,57 @@ def plausibility_cell(model) -> str:
             f"{'plausible' if rep['plausible'] else 'IMPLAUSIBLE (' + str(len(rep['flags'])) + ' flags)'}")
 
 
-def logs(name: str, duration: float, test_duration: float):
+def mfctc_scenario(name: str, duration: float, seed: int):
+    """The MF-CTC logs' scenario: the excite-task family's, planar2's elbow-crossing variant (``ELBOW_CROSSING``)."""
+    if name in ELBOW_CROSSING:
+        return elbow_crossing_scenario(mfid.load_robot(name), duration, seed)
+    return "excite-task"
+
+
+def cached(cache, key: str, make):
+    """``make()``, or its pickle under the folder ``cache`` (None: no cache) when written by an earlier run."""
+    if cache is None:
+        return make()
+    path = Path(cache) / f"{key}.pkl"
+    if path.is_file():
+        return pickle.loads(path.read_bytes())
+    value = make()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with staged_write(path) as (tmp,):
+        tmp.write_bytes(pickle.dumps(value))
+    return value
+
+
+def logs(name: str, duration: float, test_duration: float, noise: dict = NOISE, cache=None):
     """(train logs {"MF-CTC": ds, "PID": ds}, test logs {...}, summary of the MF-CTC training log)."""
-    mf, mf_sum = collect(name, "mfctc", scenario="excite-task", duration=duration, seed=0, **NOISE)
-    pid, _ = collect(name, "excite", duration=duration, seed=0, **NOISE)
-    test_mf, _ = collect(name, "mfctc", scenario="excite-task", duration=test_duration, seed=7, **NOISE)
-    test_pid, _ = collect(name, "excite", duration=test_duration, seed=7, **NOISE)
-    return {"MF-CTC": mf, "PID": pid}, {"MF-CTC test": test_mf, "PID test": test_pid}, mf_sum
+    def mf(d, seed):
+        return collect(name, "mfctc", scenario=mfctc_scenario(name, d, seed), duration=d, seed=seed, **noise)
+
+    def pid(d, seed):
+        return collect(name, "excite", duration=d, seed=seed, **noise)
+
+    tag = f"{name}_{duration:g}_{test_duration:g}_{'noisy' if any(noise.values()) else 'clean'}"
+    (mf_ds, mf_sum), (pid_ds, _), (test_mf, _), (test_pid, _) = (
+        cached(cache, f"{tag}_{k}", f) for k, f in
+        (("mf", lambda: mf(duration, 0)), ("pid", lambda: pid(duration, 0)),
+         ("test_mf", lambda: mf(test_duration, 7)), ("test_pid", lambda: pid(test_duration, 7))))
+    return {"MF-CTC": mf_ds, "PID": pid_ds}, {"MF-CTC test": test_mf, "PID test": test_pid}, mf_sum
 
 
-def robot_case(name: str, duration: float, test_duration: float) -> dict:
+def fit(ds, method: str, rob, name: str):
+    """The model of ``method`` (``METHODS`` or ``EXTRA_METHODS``) fitted on ``ds``."""
+    if method in EXTRA_METHODS:
+        return mfid.identify(ds, method, robot=rob, **EXTRA_METHODS[method])
+    kw = {"robot": rob} if method == "physical" else {"basis": BASIS[name]}
+    return mfid.identify(ds, method, decimate=DECIMATE, **kw, **FIT_OPTIONS[method])
+
+
+def robot_case(name: str, duration: float, test_duration: float, methods=METHODS, noise: dict = NOISE,
+               cache=None) -> dict:
     """Every fit and score for one robot: {"lines" (markdown), "ratios" [(method, test, ratio)], "seconds"}."""
     t0 = time.perf_counter()
     rob = mfid.load_robot(name)
-    train, tests, s = logs(name, duration, test_duration)
+    train, tests, s = logs(name, duration, test_duration, noise, cache)
     t_logs = time.perf_counter() - t0
     q_true = train["MF-CTC"].true("q")
     inside = bool(np.all(q_true >= rob.lower) and np.all(q_true <= rob.upper))
@@ -102,9 +175,8 @@ def robot_case(name: str, duration: float, test_duration: float) -> dict:
     rows, rmse = [], {}
     for log_name, ds in train.items():
         cond = condition_number(rob, ds)
-        for method in METHODS:
-            kw = {"robot": rob} if method == "physical" else {"basis": BASIS[name]}
-            model = mfid.identify(ds, method, decimate=DECIMATE, **kw, **FIT_OPTIONS[method])
+        for method in methods:
+            model = fit(ds, method, rob, name)
             perr = parameter_error(model, ds, rob)
             scores = {test: evaluate(model, t, rob if test == "PID test" else None, decimate=DECIMATE)
                       for test, t in tests.items()}
@@ -112,12 +184,12 @@ def robot_case(name: str, duration: float, test_duration: float) -> dict:
             gt = scores["PID test"].ground_truth
             rmse[(log_name, method)] = tot
             rows.append([log_name, method, f"{cond:.3g}", f"{perr.relative_error:.3g} ({perr.kind})",
-                         plausibility_cell(model) if method == "physical" else "-", f"{tot[0]:.4g}", f"{tot[1]:.4g}",
+                         plausibility_cell(model) if method not in ("batch", "rls") else "-", f"{tot[0]:.4g}", f"{tot[1]:.4g}",
                          f"{gt.M_error:.3g}", f"{gt.Cqd_error:.3g}", f"{gt.G_error:.3g}"])
     lines += [markdown_table(["train log", "method", "cond(W_b)", "parameter error", "plausibility (physical)",
                               "RMSE on MF-CTC test", "RMSE on PID test", "M error", "C qd error", "G error"], rows), ""]
     ratios = [(method, test, rmse[("MF-CTC", method)][k] / rmse[("PID", method)][k])
-              for method in METHODS for k, test in enumerate(tests)]
+              for method in methods for k, test in enumerate(tests)]
     return {"name": name, "lines": lines, "ratios": ratios, "log_seconds": t_logs,
             "seconds": time.perf_counter() - t0}
 
@@ -126,17 +198,27 @@ def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_output_arguments(parser)
     parser.add_argument("--workers", type=int, default=3, help="robots run in parallel processes (default 3)")
+    parser.add_argument("--robots", default=None, help="comma-separated subset of planar2,ur5,panda")
+    parser.add_argument("--methods", default=",".join(METHODS),
+                        help=f"comma-separated methods (default {','.join(METHODS)}; extra: {','.join(EXTRA_METHODS)})")
+    parser.add_argument("--noise-free", action="store_true", help="logs without measurement noise (bias study)")
+    parser.add_argument("--cache", default=None, help="folder to keep the simulated logs in between runs")
     args = parse_args(parser, argv)
     robots, duration, test_duration = (("planar2",), 5.0, 2.0) if args.quick else \
         (("planar2", "ur5", "panda"), 30.0, TEST_SECONDS)
+    if args.robots:
+        robots = tuple(args.robots.split(","))
+    methods = tuple(args.methods.split(","))
+    noise = {k: 0.0 for k in NOISE} if args.noise_free else NOISE
     t0 = time.perf_counter()
+    jobs = [(name, duration, test_duration, methods, noise, args.cache) for name in robots]
     if args.workers > 1 and len(robots) > 1:
         with ProcessPoolExecutor(max_workers=min(args.workers, len(robots))) as pool:
-            cases = list(pool.map(robot_case, robots, [duration] * len(robots), [test_duration] * len(robots)))
+            cases = list(pool.map(robot_case, *zip(*jobs)))
     else:
-        cases = [robot_case(name, duration, test_duration) for name in robots]
+        cases = [robot_case(*job) for job in jobs]
     out = [f"# Identification from MF-CTC excite-task logs vs joint-PID excitation logs ({duration:g} s each)", "",
-           f"Noise: q {NOISE['noise_q']} rad, qd {NOISE['noise_qd']} rad/s, tau {NOISE['noise_tau']} N m. Held-out "
+           f"Noise: q {noise['noise_q']} rad, qd {noise['noise_qd']} rad/s, tau {noise['noise_tau']} N m. Held-out "
            f"torque RMSE over all joints [N m] on two common test logs (other seeds, {test_duration:g} s); parameter "
            "error: base parameters (physical), best-in-class (batch, rls) over the training log's true states; "
            "M/C/G errors on the PID test log. Physical fits: LMI with a log-det prior toward the URDF of fixed weight 1e-4, CoM box bounds. Fits "

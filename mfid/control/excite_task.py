@@ -28,6 +28,7 @@ from typing import Callable, ClassVar
 
 import numpy as np
 
+from mfid.control.jacobian import ControlError
 from mfid.control.scenarios import SCENARIOS, Scenario
 
 __all__ = [
@@ -100,6 +101,21 @@ class MultiSine:
         amp = np.outer(w / w.sum(), np.broadcast_to(np.asarray(radius, dtype=float), centre.shape))
         ph = rng.uniform(0, 2 * np.pi, size=amp.shape)
         return cls(tuple(centre), tuple(map(tuple, amp)), tuple(map(tuple, ph)), float(f_base), float(ramp))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MultiSine":
+        """The MultiSine of a :meth:`to_dict` description (a log's ``scenario_settings``).
+
+        Raises ControlError when ``d`` is not a multi-sine description (kind, centre, amplitudes, phases)."""
+        try:
+            if d["kind"] != "multisine":
+                raise KeyError("kind")
+            return cls(tuple(float(c) for c in d["centre"]), tuple(tuple(map(float, a)) for a in d["amplitudes"]),
+                       tuple(tuple(map(float, p)) for p in d["phases"]), float(d["f_base_hz"]), float(d["ramp_s"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ControlError(f"not a multi-sine description (missing or bad {exc}): expected the dict of "
+                               "MultiSine.to_dict (kind 'multisine', centre, amplitudes, phases, f_base_hz, ramp_s)") \
+                from None
 
     def scaled(self, factor: float) -> "MultiSine":
         """The same reference with its amplitudes times ``factor``."""

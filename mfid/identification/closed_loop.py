@@ -19,7 +19,8 @@ log must be processed as the data are), or qd and qdd from q with ``derive="q"``
 The experiment is read from the log's metadata (as ``mfid collect`` writes it): a joint PID (``gains``
 kp, kd, ki) tracking a Fourier ``trajectory`` (``controller = "excite"``), or a closed-loop
 ``scenario`` run by ``controller`` (``mfid.simulation.run_scenario`` with the log's ``seed``, the
-scenario's own disturbance and payload change: known in simulation, not on a real robot).
+scenario's own disturbance and payload change: known in simulation, not on a real robot); an ``excite-task``
+scenario is rebuilt from the log's ``scenario_settings`` (its joint multi-sine, posture, start posture).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import pinocchio as pin
 
 from mfid.control import JointPID
 from mfid.control.excitation import FourierTrajectory
+from mfid.control.excite_task import MultiSine
 from mfid.control.scenarios import get_scenario
 from mfid.errors import DatasetError, MfidError, ModelError, SolverError
 from mfid.estimators import WeightedLeastSquares
@@ -59,6 +61,7 @@ from mfid.robots.geometry import link_regions
 from mfid.signals import prepare_rows
 from mfid.signals.preprocess import QDD_CUTOFF_HZ, TRIM_TIME_CONSTANTS, derive_setting
 from mfid.simulation import run_scenario, simulate
+from mfid.simulation.excite import JointPathReference, resolve_scenario
 from mfid.io.excitation_check import require_excitation
 
 __all__ = ["IV_RESIDUAL_GROWTH", "CLOSED_LOOP_METHODS", "identify_closed_loop", "fit_closed_loop", "ClosedLoopFit", "ExperimentReplay", "CLOSED_LOOP_FRICTION",
@@ -161,14 +164,31 @@ class ExperimentReplay:
             ctrl = JointPID(self._reference, kp, kd, ki, dt=self.dt, z_max=np.full(rob.n, PID_INTEGRAL_LIMIT))
             run = simulate(plant, ctrl, self.steps, target=("q_des", rob.n), clock="wall")
             return None if run.error is not None or run.steps < self.steps else run.log
-        meta = self.ds.meta
-        sc = get_scenario(meta["scenario"])
+        sc = self.scenario()
         if dist is not None and sc.disturbance is not None:  # the scenario's known disturbance, plus the offset
             dist = (lambda t, d=sc.disturbance: np.asarray(d(t), dtype=float) - offset)
         run = run_scenario(sc, meta["controller"], seed=int(meta.get("seed", 0)),
                            duration=self.steps * self.dt, noise=None, jacobian_error=False, plant_robot=rob,
                            disturbance=dist if dist is not None else "scenario")
         return None if run.summary["diverged"] or run.log["t"].size < self.steps else run.log
+
+    def scenario(self):
+        """The log's scenario: a catalogue name (:func:`~mfid.control.scenarios.get_scenario`), or an ``excite-task``
+        scenario rebuilt from the log's ``scenario_settings`` (its joint multi-sine, posture and start posture: the
+        reference depends on the log's duration and seed, and a log may carry a variant of the family's path).
+
+        Raises ControlError (an MfidError) for an unknown scenario or an unreadable multi-sine description."""
+        meta = self.ds.meta
+        settings = meta.get("scenario_settings") or {}
+        ref = settings.get("reference")
+        if not (isinstance(ref, dict) and ref.get("kind") == "joint-path"):
+            return get_scenario(meta["scenario"])
+        sc = resolve_scenario(meta["scenario"], self.robot, duration=float(settings.get("duration", self.steps * self.dt)),
+                              seed=int(meta.get("seed", 0)))
+        posture = settings.get("posture")
+        return sc.replace(reference=JointPathReference(self.robot, MultiSine.from_dict(ref["joints"])),
+                          posture=None if posture is None else MultiSine.from_dict(posture),
+                          q0=tuple(float(v) for v in settings.get("q0", sc.q0)))
 
     def __call__(self, beta):
         """(q, qd, qdd, tau) (N, n) of the replay with base parameters ``beta`` (r,), on the data's rows, or None.
