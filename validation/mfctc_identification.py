@@ -15,10 +15,22 @@ The physical fits use a fixed small prior (``prior_weight=1e-4``, centre-of-mass
 the auto weight's grid): the simulation's URDF is its truth, so a strong prior toward it would hide what the
 log leaves undetermined, and none at all leaves those directions implausible.  Fits and scores after
 parallel filtering and decimation (``decimate="auto"``), as the pipelines do; the robots run in parallel
-processes (``--workers``).
+processes (``--workers``).  The row ``physical-rf`` is the same LMI fit on the zero-order-hold equations
+filtered at the regressor level (:func:`regressor_filtered_fit`): on panda the estimated-Jacobian controller's
+torque chatters at the Nyquist rate in a few per cent of the steps, and filtering q, qd and tau before building
+the (nonlinear) regressor leaves an equation error that biases the pipeline's fit (printed per log: the chatter
+fraction and the true parameters' RMSE after the table's preprocessing, the floor of every fit on that log).
 
-Run: ``python3 validation/mfctc_identification.py [--quick] [--write] [--workers N]`` (``--quick``: planar2
-only, 5 s training and 2 s test logs; ``--write`` rewrites validation/results/mfctc_identification.md).
+planar2's MF-CTC logs run an elbow-crossing variant of its excite-task path (:func:`elbow_crossing_scenario`):
+the family's path stays on one elbow branch, where the kinematics-free basis, fitted there, extrapolates on the
+PID test log that covers both.
+
+Run: ``python3 validation/mfctc_identification.py [--quick] [--write] [--workers N] [--robots R1,R2]
+[--methods M1,M2] [--noise-free] [--cache DIR]`` (``--quick``: planar2 only, 5 s training and 2 s test logs;
+``--write`` rewrites validation/results/mfctc_identification.md, or ``mfctc_identification_noise_free.md`` with
+``--noise-free``: logs without measurement noise, to separate the noise's bias from the deterministic one;
+``--methods`` also takes ``iv`` and ``didim`` (:mod:`mfid.identification.closed_loop`); ``--cache DIR`` keeps
+the simulated logs between runs while iterating).
 """
 
 from __future__ import annotations
@@ -31,14 +43,21 @@ from pathlib import Path
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+from scipy.signal import butter, filtfilt
 from _common import add_output_arguments, footer, markdown_table, parse_args, publish
 
 import mfid
 from mfid.best_in_class import parameter_error
 from mfid.evaluation import evaluate
 from mfid.io.files import staged_write
-from mfid.regressors import PhysicalRegressor, base_parameters
+from mfid.estimators import PhysicallyConsistentLeastSquares
+from mfid.identification.physical import com_regions_for, physical_regressor_for, reference_role, with_plausibility
+from mfid.models.physical import PhysicalModel
+from mfid.regressors import NormalEquations, PhysicalRegressor, base_parameters
+from mfid.regressors.friction import DEFAULT_FRICTION_SPEC
+from mfid.robots.geometry import link_regions
 from mfid.signals import prepare
+from mfid.signals.preprocess import decimation_factor
 from mfid.control.excite_task import MultiSine
 from mfid.simulation import collect
 from mfid.simulation.excite import JointPathReference, excite_task_scenario
@@ -46,17 +65,24 @@ from mfid.simulation.excite import JointPathReference, excite_task_scenario
 NOISE = dict(noise_q=1e-5, noise_qd=1e-4, noise_tau=0.01)
 #: kinematics-free basis per robot (trig:2 represents planar2 exactly)
 BASIS = {"planar2": "trig:2", "ur5": "linear", "panda": "linear"}
-METHODS = ("physical", "batch", "rls")
+METHODS = ("physical", "physical-rf", "batch", "rls")
 #: options of each method's fit (physical: a fixed small log-det prior toward the URDF, one solve instead of the
 #: auto weight's grid; it settles the directions the log leaves undetermined and moves the base parameters little)
 FIT_OPTIONS = {"physical": {"prior_weight": 1e-4}, "batch": {}, "rls": {}}
 #: extra physical rows (``--methods``): the closed-loop estimators of :mod:`mfid.identification.closed_loop`
 #: (they replay the log's experiment; their own zero-phase qdd filter, no decimation)
 EXTRA_METHODS = {"iv": {}, "didim": {}}
+#: the script-side row (``--methods``, in the default set): the physical fit after regressor-level parallel
+#: filtering (:func:`regressor_filtered_fit`), the diagnosis of the panda MF-CTC physical fit's bias
+REGRESSOR_FILTERED = "physical-rf"
+#: its zero-phase Butterworth (order 4) cutoff [Hz]; kept rate 2.5x the cutoff, 4 time constants trimmed per end
+RF_CUTOFF_HZ = 10.0
 #: parallel filtering and decimation for every fit and score (both kinds of log): the MF-CTC torques carry
 #: the controller's high-frequency Jacobian-probing perturbation, which a low-passed qdd cannot follow
 DECIMATE = "auto"
 TEST_SECONDS = 10.0
+#: a torque step above this fraction of the effort limit counts as chatter (:func:`chatter_fraction`)
+CHATTER_STEP = 0.05
 #: planar2's MF-CTC logs: the joint multi-sine's elbow centre and radius [rad] of the elbow-crossing variant
 #: (q2 = 0.35 +- 1.45 rad, the velocity cap's radius: the reference's end-effector path passes through the
 #: workspace boundary and the arm's elbow changes branch, so the log covers both branches as the PID log does)
@@ -98,6 +124,20 @@ def condition_number(robot, ds) -> float:
     return float(np.linalg.cond(W))
 
 
+def chatter_fraction(rob, ds) -> float:
+    """Fraction of the log's steps whose measured torque changes by more than ``CHATTER_STEP`` of the effort limit
+    on some joint (the estimated-Jacobian controllers' Nyquist-rate bursts; a smooth excitation has none)."""
+    return float(np.mean(np.any(np.abs(np.diff(ds.tau, axis=0)) > CHATTER_STEP * rob.effort_limit, axis=1)))
+
+
+def true_model_rmse(rob, ds) -> float:
+    """RMSE over all joints [N m] of the true robot's inverse dynamics on ``ds`` after the table's preprocessing
+    (``prepare(ds, decimate=DECIMATE)``): the floor every fit meets on that log."""
+    q, qd, qdd, tau = prepare(ds, decimate=DECIMATE)[:4]
+    pred = np.array([rob.inverse_dynamics(a, b, c) for a, b, c in zip(q, qd, qdd)])
+    return float(np.sqrt(np.mean((tau - pred) ** 2)))
+
+
 def plausibility_cell(model) -> str:
     """'masses x0.52-1.19 URDF, CoM 7/7 in box, plausible' from a physical model's plausibility report."""
     rep = model.info.get("plausibility")
@@ -107,6 +147,30 @@ def plausibility_cell(model) -> str:
     inside = [ln["com_inside"] for ln in rep["links"] if ln["com_inside"] is not None]
     return (f"masses x{min(ratios):.3g}-{max(ratios):.3g} URDF, CoM {sum(inside)}/{len(inside)} in box, "
             f"{'plausible' if rep['plausible'] else 'IMPLAUSIBLE (' + str(len(rep['flags'])) + ' flags)'}")
+
+
+#: how to read the tables (printed after the verdicts; the figures it points at are the tables' own)
+READING = [
+    "## Reading",
+    "",
+    "- planar2: the MF-CTC logs run the elbow-crossing variant of the excite-task path (its description above): "
+    "the family's own path stays on one elbow branch (the path check refuses q2 = 0), and the kinematics-free basis "
+    "fitted there extrapolated on the PID test log, which covers both branches (batch ratio 19 on the PID test "
+    "before). The J^T F controller does not invert J: the arm carries over q2 = 0 (the elbow's branch is not the "
+    "reference's, the task does not define it; tracking RMSE above).",
+    "- The MF-CTC test column: every fit, the true parameters included ('Floor'), meets the same floor on the MF-CTC "
+    "test log, so its ratios are near 1 by construction; the PID test column is the one that tells fits apart.",
+    "- physical vs physical-rf: the estimated-Jacobian controller's torque chatters at the Nyquist rate in a few per "
+    "cent of the steps ('Torque chatter' above; none on the PID logs). Through the nonlinear regressor, filtering "
+    "q, qd and tau before building it (the pipelines' parallel filtering, also decimate=None with central "
+    "differences) leaves an equation error correlated with the regressor: the 'Floor' on the MF-CTC training log, "
+    "far above the PID log's. That error biases the pipeline's physical fit; it is deterministic (it stays without "
+    "noise: mfctc_identification_noise_free.md), so it is not the closed-loop noise feedback an instrumental-variable "
+    "estimator removes. physical-rf (the same LMI fit and prior on the per-sample zero-order-hold equations, "
+    "filtered at the regressor level: regressor_filtered_fit) removes it.",
+    "- iv / didim (--methods iv,didim): their replay runs the log's controller on the model; on the panda MF-CTC log "
+    "the replay of the least-squares start fails (SolverError), so they are not in the default set.",
+]
 
 
 def mfctc_scenario(name: str, duration: float, seed: int):
@@ -146,8 +210,53 @@ def logs(name: str, duration: float, test_duration: float, noise: dict = NOISE, 
     return {"MF-CTC": mf_ds, "PID": pid_ds}, {"MF-CTC test": test_mf, "PID test": test_pid}, mf_sum
 
 
+def regressor_filtered_fit(ds, rob) -> PhysicalModel:
+    """The physical fit (LMI, the table's prior and CoM boxes) on the zero-order-hold equations filtered at the
+    regressor level.
+
+    For each hold interval k (torque tau_k applied over [t_k, t_(k+1)]) the equation
+
+        tau_k = Y(q_mid, qd_mid, (qd_(k+1) - qd_k) / dt) pi,   q_mid = (q_k + q_(k+1)) / 2, ...
+
+    holds to O(dt^2) whatever the torque does between samples; the columns of Y (N, n, p) and tau_k then pass
+    one zero-phase Butterworth (order 4, ``RF_CUTOFF_HZ``), 4 time constants are trimmed at both ends and the
+    kept rate is 2.5x the cutoff.  Filtering q, qd and tau before building Y (the pipelines' parallel filtering)
+    is exact only while Y is near linear over the signals' high-frequency content: the estimated-Jacobian
+    controller's Nyquist-rate torque chatter breaks that (the results file's diagnosis).  The per-joint normal
+    equations go to :class:`mfid.estimators.PhysicallyConsistentLeastSquares` with the physical pipeline's
+    default friction, a log-det prior toward the URDF of weight ``FIT_OPTIONS["physical"]["prior_weight"]`` and
+    centre-of-mass boxes; plausibility against the URDF as the pipelines report it.
+    """
+    reg = physical_regressor_for(rob, DEFAULT_FRICTION_SPEC)
+    base = base_parameters(reg)
+    q, qd, tau, t = ds.q, ds.qd, ds.tau, ds.t
+    dt = float(np.median(np.diff(t)))
+    mid = (lambda a: 0.5 * (a[1:] + a[:-1]))
+    Y = reg.regressor(mid(q), mid(qd), np.diff(qd, axis=0) / dt)  # (N - 1, n, p)
+    b, a = butter(4, 2 * RF_CUTOFF_HZ * dt)
+    trim = int(4 / RF_CUTOFF_HZ / dt)
+    keep = slice(trim, Y.shape[0] - trim, decimation_factor("auto", dt, RF_CUTOFF_HZ))
+    eqs = []
+    for j in range(rob.n):
+        Yj, yj = filtfilt(b, a, Y[:, j, :], axis=0)[keep], filtfilt(b, a, tau[:-1, j])[keep]
+        eqs.append(NormalEquations(Yj.T @ Yj, Yj.T @ yj, float(yj @ yj), yj.size, 1))
+    reference = reg.true_parameters()
+    est = PhysicallyConsistentLeastSquares(
+        reg.n_links, nonnegative=reg.nonnegative_indices, prior=reference,
+        prior_weight=FIT_OPTIONS["physical"]["prior_weight"],
+        com_regions=com_regions_for(rob, "box", link_regions(rob))).fit(eqs, base)
+    pi = est.parameters_
+    model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name},
+                          base={"K": base.K, "names": base.names, "base_parameters": base.K @ pi, "covariance": None},
+                          consistent=True, info={"method": REGRESSOR_FILTERED, "urdf_role": reference_role(ds)})
+    rss = [e.c - 2 * e.b @ pi + pi @ e.A @ pi for e in eqs]
+    return with_plausibility(model, np.sqrt(np.maximum(rss, 0) / eqs[0].N), link_regions(rob))
+
+
 def fit(ds, method: str, rob, name: str):
-    """The model of ``method`` (``METHODS`` or ``EXTRA_METHODS``) fitted on ``ds``."""
+    """The model of ``method`` (``METHODS``, ``REGRESSOR_FILTERED`` or ``EXTRA_METHODS``) fitted on ``ds``."""
+    if method == REGRESSOR_FILTERED:
+        return regressor_filtered_fit(ds, rob)
     if method in EXTRA_METHODS:
         return mfid.identify(ds, method, robot=rob, **EXTRA_METHODS[method])
     kw = {"robot": rob} if method == "physical" else {"basis": BASIS[name]}
@@ -171,7 +280,12 @@ def robot_case(name: str, duration: float, test_duration: float, methods=METHODS
              f"true J) median {sc['jacobian_error_median_after_warmup']:.3g} after warm-up, p90 "
              f"{sc['jacobian_error_p90']:.3g}; joint range {np.round(q_true.max(0) - q_true.min(0), 2).tolist()} rad "
              f"(PID log: {np.round(np.ptp(train['PID'].true('q'), axis=0), 2).tolist()} rad), inside the joint "
-             f"limits: {'yes' if inside else 'NO'}.", ""]
+             f"limits: {'yes' if inside else 'NO'}.", "",
+             "Floor (the true parameters' torque RMSE over all joints after the table's preprocessing, decimate='auto'): "
+             + ", ".join(f"{test} {true_model_rmse(rob, t):.3g}" for test, t in tests.items())
+             + f" N m; on the training logs: " + ", ".join(f"{k} {true_model_rmse(rob, t):.3g}" for k, t in train.items())
+             + f" N m. Torque chatter (steps changing by more than {100 * CHATTER_STEP:g} % of the effort limit): "
+             + ", ".join(f"{k} {100 * chatter_fraction(rob, t):.2g} %" for k, t in train.items()) + ".", ""]
     rows, rmse = [], {}
     for log_name, ds in train.items():
         cond = condition_number(rob, ds)
@@ -229,11 +343,12 @@ def main(argv=None) -> str:
         verdicts += [[case["name"], m, t, f"{x:.3g}", "yes" if x <= 2 else "no"] for m, t, x in case["ratios"]]
     out += ["## Target: MF-CTC-log RMSE / PID-log RMSE <= 2 (physical and batch)", "",
             markdown_table(["robot", "method", "test log", "ratio", "within 2x"], verdicts), "",
+            *READING, "",
             "Wall time per robot (logs / total): " + ", ".join(
                 f"{c['name']} {c['log_seconds']:.0f} / {c['seconds']:.0f} s" for c in cases) + ".", "",
-            footer("mfctc_identification", args.quick, t0)]
+            footer("mfctc_identification", args.quick, t0).replace(".py", ".py --noise-free" if args.noise_free else ".py")]
     text = "\n".join(out) + "\n"
-    publish("mfctc_identification", text, args)
+    publish("mfctc_identification" + ("_noise_free" if args.noise_free else ""), text, args)
     return text
 
 

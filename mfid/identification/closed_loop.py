@@ -127,6 +127,7 @@ class ExperimentReplay:
             raise DatasetError(f"{ds.path or 'dataset'}: {len(ds.segments())} runs (trajectory column): methods iv and "
                                "didim replay one experiment; identify each run on its own, or use --method wls")
         self.simulations = 0
+        self._scenario = None
 
     def _reference(self, t):
         """The trajectory at t [s], looked up on the plant's clock (sample k at round(t / dt)) once tabulated."""
@@ -164,7 +165,10 @@ class ExperimentReplay:
             ctrl = JointPID(self._reference, kp, kd, ki, dt=self.dt, z_max=np.full(rob.n, PID_INTEGRAL_LIMIT))
             run = simulate(plant, ctrl, self.steps, target=("q_des", rob.n), clock="wall")
             return None if run.error is not None or run.steps < self.steps else run.log
-        sc = self.scenario()
+        meta = self.ds.meta
+        if self._scenario is None:
+            self._scenario = self.scenario()
+        sc = self._scenario
         if dist is not None and sc.disturbance is not None:  # the scenario's known disturbance, plus the offset
             dist = (lambda t, d=sc.disturbance: np.asarray(d(t), dtype=float) - offset)
         run = run_scenario(sc, meta["controller"], seed=int(meta.get("seed", 0)),
@@ -200,7 +204,7 @@ class ExperimentReplay:
         self.simulations += 1
         try:
             log = self._log(np.asarray(beta, dtype=float))
-        except MfidError:
+        except (MfidError, np.linalg.LinAlgError):  # a controller's estimator failing numerically: a failed replay
             return None
         if log is None or not np.isfinite(log["tau"]).all():
             return None
