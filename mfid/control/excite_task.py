@@ -50,7 +50,9 @@ FAMILY = "excite-task"
 SETTINGS = {
     "planar2": dict(q0=(-0.9, 1.6), radius=(1.6, 1.3), max_velocity=2.0, gains=(400.0, 40.0, 20.0), null=(0.0, 0.0),
                     torque_limit=18.0),
-    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=1.5, max_velocity=2.0, gains=(2000.0, 200.0, 500.0),
+    # radii up to 1.8 rad at up to 2.5 rad/s: the joint range the kinematics-free basis needs to generalise to a
+    # joint-PID excitation log (validation/mfctc_identification.py)
+    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=1.8, max_velocity=2.5, gains=(2000.0, 200.0, 500.0),
                 null=(50.0, 10.0)),
     # centred in the joint ranges (the home posture has joints 2 and 4 near their limits)
     "panda": dict(q0=(0.0, 0.0, 0.0, -1.57, 0.0, 1.87, 0.785), radius=1.5, max_velocity=2.0,
