@@ -168,6 +168,10 @@ READING = [
     "noise: mfctc_identification_noise_free.md), so it is not the closed-loop noise feedback an instrumental-variable "
     "estimator removes. physical-rf (the same LMI fit and prior on the per-sample zero-order-hold equations, "
     "filtered at the regressor level: regressor_filtered_fit) removes it.",
+    "- ur5: its excite-task radii were raised to 1.8 rad at 2.5 rad/s (from 1.5 rad at 2 rad/s: batch ratio 2.03 on the "
+    "PID test, physical 1.14): the wider joint range brings the kinematics-free fit within 2x, while the larger "
+    "motion makes the controller chatter more, so the pipeline's physical fit is biased as on panda and physical-rf "
+    "is not.",
     "- iv / didim (--methods iv,didim): their replay runs the log's controller on the model; on the panda MF-CTC log "
     "the replay of the least-squares start fails (SolverError), so they are not in the default set.",
 ]
@@ -337,6 +341,10 @@ def main(argv=None) -> str:
            "error: base parameters (physical), best-in-class (batch, rls) over the training log's true states; "
            "M/C/G errors on the PID test log. Physical fits: LMI with a log-det prior toward the URDF of fixed weight 1e-4, CoM box bounds. Fits "
            "and scores after parallel filtering and decimation (decimate='auto').", ""]
+    if args.noise_free:
+        out += ["Noise-free logs (the bias study): what remains is deterministic. The ratios divide by the PID fits' "
+                "near-zero errors (down to ~1e-5 N m): read the parameter errors and the plausibility.",
+                ""]
     verdicts = []
     for case in cases:
         out += case["lines"]
