@@ -28,6 +28,7 @@ from typing import Callable, ClassVar
 
 import numpy as np
 
+from mfid.control.jacobian import ControlError
 from mfid.control.scenarios import SCENARIOS, Scenario
 
 __all__ = [
@@ -49,7 +50,9 @@ FAMILY = "excite-task"
 SETTINGS = {
     "planar2": dict(q0=(-0.9, 1.6), radius=(1.6, 1.3), max_velocity=2.0, gains=(400.0, 40.0, 20.0), null=(0.0, 0.0),
                     torque_limit=18.0),
-    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=1.5, max_velocity=2.0, gains=(2000.0, 200.0, 500.0),
+    # radii up to 1.8 rad at up to 2.5 rad/s: the joint range the kinematics-free basis needs to generalise to a
+    # joint-PID excitation log (validation/mfctc_identification.py)
+    "ur5": dict(q0=SCENARIOS["ur5-task"].q0, radius=1.8, max_velocity=2.5, gains=(2000.0, 200.0, 500.0),
                 null=(50.0, 10.0)),
     # centred in the joint ranges (the home posture has joints 2 and 4 near their limits)
     "panda": dict(q0=(0.0, 0.0, 0.0, -1.57, 0.0, 1.87, 0.785), radius=1.5, max_velocity=2.0,
@@ -100,6 +103,21 @@ class MultiSine:
         amp = np.outer(w / w.sum(), np.broadcast_to(np.asarray(radius, dtype=float), centre.shape))
         ph = rng.uniform(0, 2 * np.pi, size=amp.shape)
         return cls(tuple(centre), tuple(map(tuple, amp)), tuple(map(tuple, ph)), float(f_base), float(ramp))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MultiSine":
+        """The MultiSine of a :meth:`to_dict` description (a log's ``scenario_settings``).
+
+        Raises ControlError when ``d`` is not a multi-sine description (kind, centre, amplitudes, phases)."""
+        try:
+            if d["kind"] != "multisine":
+                raise KeyError("kind")
+            return cls(tuple(float(c) for c in d["centre"]), tuple(tuple(map(float, a)) for a in d["amplitudes"]),
+                       tuple(tuple(map(float, p)) for p in d["phases"]), float(d["f_base_hz"]), float(d["ramp_s"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ControlError(f"not a multi-sine description (missing or bad {exc}): expected the dict of "
+                               "MultiSine.to_dict (kind 'multisine', centre, amplitudes, phases, f_base_hz, ramp_s)") \
+                from None
 
     def scaled(self, factor: float) -> "MultiSine":
         """The same reference with its amplitudes times ``factor``."""
