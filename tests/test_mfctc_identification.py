@@ -47,6 +47,6 @@ def test_regressor_filtered_fit_recovers_the_truth_from_a_chattering_mfctc_log(m
     rob = mfid.load_robot("planar2")
     ds, _ = collect("planar2", "mfctc", scenario="excite-task", duration=4.0, seed=1)
     assert module.chatter_fraction(rob, ds) > 0
-    model = module.regressor_filtered_fit(ds, rob)
+    model = module.fit(ds, module.REGRESSOR_FILTERED, rob, "planar2")  # the pipeline, filtering="regressor"
     assert parameter_error(model, ds, rob).relative_error < RF_TOL
-    assert model.info["plausible"]
+    assert model.info["plausibility"]["plausible"]

@@ -15,8 +15,9 @@ The physical fits use a fixed small prior (``prior_weight=1e-4``, centre-of-mass
 the auto weight's grid): the simulation's URDF is its truth, so a strong prior toward it would hide what the
 log leaves undetermined, and none at all leaves those directions implausible.  Fits and scores after
 parallel filtering and decimation (``decimate="auto"``), as the pipelines do; the robots run in parallel
-processes (``--workers``).  The row ``physical-rf`` is the same LMI fit on the zero-order-hold equations
-filtered at the regressor level (:func:`regressor_filtered_fit`): on panda the estimated-Jacobian controller's
+processes (``--workers``).  The row ``physical-rf`` is the same pipeline with ``filtering="regressor"``
+(``mfid identify --filtering regressor``: the zero-order-hold equations from the raw samples, the regressor and
+the torque filtered together, :mod:`mfid.identification.regressor_filtering`): on panda the estimated-Jacobian controller's
 torque chatters at the Nyquist rate in a few per cent of the steps, and filtering q, qd and tau before building
 the (nonlinear) regressor leaves an equation error that biases the pipeline's fit (printed per log: the chatter
 fraction and the true parameters' RMSE after the table's preprocessing, the floor of every fit on that log).
@@ -43,21 +44,14 @@ from pathlib import Path
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 from _common import add_output_arguments, footer, markdown_table, parse_args, publish
 
 import mfid
 from mfid.best_in_class import parameter_error
 from mfid.evaluation import evaluate
 from mfid.io.files import staged_write
-from mfid.estimators import PhysicallyConsistentLeastSquares
-from mfid.identification.physical import com_regions_for, physical_regressor_for, reference_role, with_plausibility
-from mfid.models.physical import PhysicalModel
-from mfid.regressors import NormalEquations, PhysicalRegressor, base_parameters
-from mfid.regressors.friction import DEFAULT_FRICTION_SPEC
-from mfid.robots.geometry import link_regions
+from mfid.regressors import PhysicalRegressor, base_parameters
 from mfid.signals import prepare
-from mfid.signals.preprocess import decimation_factor
 from mfid.control.excite_task import MultiSine
 from mfid.simulation import collect
 from mfid.simulation.excite import JointPathReference, excite_task_scenario
@@ -72,11 +66,9 @@ FIT_OPTIONS = {"physical": {"prior_weight": 1e-4}, "batch": {}, "rls": {}}
 #: extra physical rows (``--methods``): the closed-loop estimators of :mod:`mfid.identification.closed_loop`
 #: (they replay the log's experiment; their own zero-phase qdd filter, no decimation)
 EXTRA_METHODS = {"iv": {}, "didim": {}}
-#: the script-side row (``--methods``, in the default set): the physical fit after regressor-level parallel
-#: filtering (:func:`regressor_filtered_fit`), the diagnosis of the panda MF-CTC physical fit's bias
+#: the physical pipeline with ``filtering="regressor"`` (:mod:`mfid.identification.regressor_filtering`: the
+#: zero-order-hold equations from the raw samples, regressor and torque filtered together), in the default set
 REGRESSOR_FILTERED = "physical-rf"
-#: its zero-phase Butterworth (order 4) cutoff [Hz]; kept rate 2.5x the cutoff, 4 time constants trimmed per end
-RF_CUTOFF_HZ = 10.0
 #: parallel filtering and decimation for every fit and score (both kinds of log): the MF-CTC torques carry
 #: the controller's high-frequency Jacobian-probing perturbation, which a low-passed qdd cannot follow
 DECIMATE = "auto"
@@ -166,8 +158,8 @@ READING = [
     "differences) leaves an equation error correlated with the regressor: the 'Floor' on the MF-CTC training log, "
     "far above the PID log's. That error biases the pipeline's physical fit; it is deterministic (it stays without "
     "noise: mfctc_identification_noise_free.md), so it is not the closed-loop noise feedback an instrumental-variable "
-    "estimator removes. physical-rf (the same LMI fit and prior on the per-sample zero-order-hold equations, "
-    "filtered at the regressor level: regressor_filtered_fit) removes it.",
+    "estimator removes. physical-rf (the same pipeline, LMI fit and prior with filtering='regressor': the per-sample "
+    "zero-order-hold equations from the raw samples, filtered at the regressor level) removes it.",
     "- ur5: its excite-task radii were raised to 1.8 rad at 2.5 rad/s (from 1.5 rad at 2 rad/s: batch ratio 2.03 on the "
     "PID test, physical 1.14): the wider joint range brings the kinematics-free fit within 2x, while the larger "
     "motion makes the controller chatter more, so the pipeline's physical fit is biased as on panda and physical-rf "
@@ -214,53 +206,10 @@ def logs(name: str, duration: float, test_duration: float, noise: dict = NOISE, 
     return {"MF-CTC": mf_ds, "PID": pid_ds}, {"MF-CTC test": test_mf, "PID test": test_pid}, mf_sum
 
 
-def regressor_filtered_fit(ds, rob) -> PhysicalModel:
-    """The physical fit (LMI, the table's prior and CoM boxes) on the zero-order-hold equations filtered at the
-    regressor level.
-
-    For each hold interval k (torque tau_k applied over [t_k, t_(k+1)]) the equation
-
-        tau_k = Y(q_mid, qd_mid, (qd_(k+1) - qd_k) / dt) pi,   q_mid = (q_k + q_(k+1)) / 2, ...
-
-    holds to O(dt^2) whatever the torque does between samples; the columns of Y (N, n, p) and tau_k then pass
-    one zero-phase Butterworth (order 4, ``RF_CUTOFF_HZ``), 4 time constants are trimmed at both ends and the
-    kept rate is 2.5x the cutoff.  Filtering q, qd and tau before building Y (the pipelines' parallel filtering)
-    is exact only while Y is near linear over the signals' high-frequency content: the estimated-Jacobian
-    controller's Nyquist-rate torque chatter breaks that (the results file's diagnosis).  The per-joint normal
-    equations go to :class:`mfid.estimators.PhysicallyConsistentLeastSquares` with the physical pipeline's
-    default friction, a log-det prior toward the URDF of weight ``FIT_OPTIONS["physical"]["prior_weight"]`` and
-    centre-of-mass boxes; plausibility against the URDF as the pipelines report it.
-    """
-    reg = physical_regressor_for(rob, DEFAULT_FRICTION_SPEC)
-    base = base_parameters(reg)
-    q, qd, tau, t = ds.q, ds.qd, ds.tau, ds.t
-    dt = float(np.median(np.diff(t)))
-    mid = (lambda a: 0.5 * (a[1:] + a[:-1]))
-    Y = reg.regressor(mid(q), mid(qd), np.diff(qd, axis=0) / dt)  # (N - 1, n, p)
-    b, a = butter(4, 2 * RF_CUTOFF_HZ * dt)
-    trim = int(4 / RF_CUTOFF_HZ / dt)
-    keep = slice(trim, Y.shape[0] - trim, decimation_factor("auto", dt, RF_CUTOFF_HZ))
-    eqs = []
-    for j in range(rob.n):
-        Yj, yj = filtfilt(b, a, Y[:, j, :], axis=0)[keep], filtfilt(b, a, tau[:-1, j])[keep]
-        eqs.append(NormalEquations(Yj.T @ Yj, Yj.T @ yj, float(yj @ yj), yj.size, 1))
-    reference = reg.true_parameters()
-    est = PhysicallyConsistentLeastSquares(
-        reg.n_links, nonnegative=reg.nonnegative_indices, prior=reference,
-        prior_weight=FIT_OPTIONS["physical"]["prior_weight"],
-        com_regions=com_regions_for(rob, "box", link_regions(rob))).fit(eqs, base)
-    pi = est.parameters_
-    model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name},
-                          base={"K": base.K, "names": base.names, "base_parameters": base.K @ pi, "covariance": None},
-                          consistent=True, info={"method": REGRESSOR_FILTERED, "urdf_role": reference_role(ds)})
-    rss = [e.c - 2 * e.b @ pi + pi @ e.A @ pi for e in eqs]
-    return with_plausibility(model, np.sqrt(np.maximum(rss, 0) / eqs[0].N), link_regions(rob))
-
-
 def fit(ds, method: str, rob, name: str):
     """The model of ``method`` (``METHODS``, ``REGRESSOR_FILTERED`` or ``EXTRA_METHODS``) fitted on ``ds``."""
-    if method == REGRESSOR_FILTERED:
-        return regressor_filtered_fit(ds, rob)
+    if method == REGRESSOR_FILTERED:  # the physical pipeline with regressor-level filtering
+        return mfid.identify(ds, "physical", robot=rob, filtering="regressor", **FIT_OPTIONS["physical"])
     if method in EXTRA_METHODS:
         return mfid.identify(ds, method, robot=rob, **EXTRA_METHODS[method])
     kw = {"robot": rob} if method == "physical" else {"basis": BASIS[name]}
