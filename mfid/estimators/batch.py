@@ -37,8 +37,9 @@ import numpy as np
 
 from mfid.errors import ModelError, SolverError
 from mfid.estimators.conic import solve_conic
+from mfid.regressors.dynamics_informed import NormalEquations
 
-__all__ = ["LMI", "ConstrainedLeastSquares", "least_squares", "compress", "spectrum"]
+__all__ = ["LMI", "ConstrainedLeastSquares", "SquareRootNormalEquations", "least_squares", "compress", "spectrum"]
 
 #: relative eigenvalue threshold of A below which a direction counts as unexcited
 RANK_RTOL = 1e-10
@@ -77,24 +78,82 @@ def spectrum(A) -> tuple[np.ndarray, np.ndarray]:
     return lam[::-1], V[:, ::-1]
 
 
+@dataclass
+class SquareRootNormalEquations(NormalEquations):
+    """Normal equations that also carry a square root of the data: ``root = [R | z]`` (k, p + 1) with
+    ``A = R^T R``, ``b = R^T z``, ``c = ||z||^2`` (for example the R factor of ``[Y | tau]`` by TSQR;
+    R need not be square or triangular).  :func:`compress`, :func:`least_squares` and
+    :class:`ConstrainedLeastSquares` then work from the SVD of R: a direction excited at ``sigma_i``
+    is resolved to ``eps sigma_1 / sigma_i`` instead of the ``eps (sigma_1 / sigma_i)^2`` of the
+    eigen-decomposition of A (cond(A) = cond(Y)^2).  Build with :meth:`from_root`.
+    """
+
+    root: np.ndarray | None = None
+
+    @classmethod
+    def from_root(cls, root, N: int, n: int) -> "SquareRootNormalEquations":
+        """Statistics of ``root`` (k, p + 1) = [R | z] over N samples of n joints (A, b, c formed from it).
+
+        Raises ModelError for a root that is not a 2-D array with at least two columns."""
+        root = np.asarray(root, dtype=float)
+        if root.ndim != 2 or root.shape[1] < 2:
+            raise ModelError(f"root must be (k, p + 1) = [R | z], got shape {root.shape}")
+        R, z = root[:, :-1], root[:, -1]
+        A = R.T @ R
+        return cls(0.5 * (A + A.T), R.T @ z, float(z @ z), int(N), int(n), root)
+
+    def rss(self, theta) -> float:
+        """Residual sum of squares ``||R theta - z||^2`` at theta (p,), without the cancellation of
+        ``c - 2 b.theta + theta^T A theta``."""
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape != (self.p,):
+            raise ModelError(f"theta has shape {theta.shape}, expected ({self.p},)")
+        r = self.root[:, :-1] @ theta - self.root[:, -1]
+        return float(r @ r)
+
+    def restricted(self, Z) -> "SquareRootNormalEquations":
+        """The statistics of theta = Z z: root ``[R Z | z]``."""
+        return type(self).from_root(np.hstack([self.root[:, :-1] @ Z, self.root[:, -1:]]), self.N, self.n)
+
+
+def _decomposition(stats):
+    """lam (p,) descending eigenvalues of A/N, V (p, p) eigenvectors, e (p,) the data in that basis:
+    ``V^T b / N = sqrt(lam) e``.  From the SVD of R when ``stats`` carries a root, else from A."""
+    root = getattr(stats, "root", None)
+    p = stats.p
+    if root is None:
+        lam, V = spectrum(stats.A / stats.N)
+        g = V.T @ (stats.b / stats.N)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e = np.where(lam > 0, g / np.sqrt(np.where(lam > 0, lam, 1.0)), 0.0)
+        return lam, V, e
+    scale = 1.0 / np.sqrt(stats.N)
+    U, sv, Wt = np.linalg.svd(root[:, :-1] * scale, full_matrices=True)
+    lam, e = np.zeros(p), np.zeros(p)
+    lam[: sv.size] = sv**2
+    e[: sv.size] = (U.T @ (root[:, -1] * scale))[: sv.size]
+    return lam, Wt.T, e
+
+
 def compress(stats, rtol: float = RANK_RTOL):
     """R (r, p), d (r,), rank r, condition number of Y (sqrt of A's) and the eigen-decomposition.
 
     R^T R = A / N and R^T d = b / N restricted to the excited directions (lambda > rtol lambda_max).
 
-    stats : normal equations with ``A`` (p, p), ``b`` (p,), ``N`` (samples); weights already inside.
+    stats : normal equations with ``A`` (p, p), ``b`` (p,), ``N`` (samples); weights already inside
+    (a :class:`SquareRootNormalEquations` is decomposed from its root: more accurate on weak directions).
     rtol : relative eigenvalue threshold below which a direction counts as unexcited.
     Raises ModelError when ``stats`` has no sample or a zero regressor."""
     if stats.N < 1:
         raise ModelError("no samples in the normal equations: nothing to fit")
-    lam, V = spectrum(stats.A / stats.N)
+    lam, V, e = _decomposition(stats)
     if not lam[0] > 0:
         raise ModelError("the regressor is zero on every sample: the data do not excite the model")
     keep = lam > rtol * lam[0]
     r = int(np.sum(keep))
     s = np.sqrt(lam[keep])
     R = s[:, None] * V[:, keep].T
-    d = (V[:, keep].T @ (stats.b / stats.N)) / s
+    d = e[keep]
     cond = float(np.sqrt(lam[0] / lam[keep][-1]))
     return R, d, r, cond, (lam, V)
 
@@ -102,21 +161,31 @@ def compress(stats, rtol: float = RANK_RTOL):
 def least_squares(stats, ridge: float = 0.0, rtol: float = RANK_RTOL) -> np.ndarray:
     """Minimum-norm (or ridge-regularised) least-squares theta (p,) from the normal equations.
 
-    stats : normal equations with ``A`` (p, p), ``b`` (p,), ``N`` (samples).
+    stats : normal equations with ``A`` (p, p), ``b`` (p,), ``N`` (samples) (or a
+        :class:`SquareRootNormalEquations`, solved from its root).
     ridge : > 0 solves ``(A/N + ridge I) theta = b/N``; 0 (default) the minimum-norm solution
         on the directions with eigenvalue > ``rtol`` times the largest."""
-    lam, V = spectrum(stats.A / stats.N)
-    g = V.T @ (stats.b / stats.N)
+    if getattr(stats, "root", None) is None:  # the eigen-decomposition of A, as formed
+        lam, V = spectrum(stats.A / stats.N)
+        g = V.T @ (stats.b / stats.N)
+        if ridge > 0:
+            return V @ (g / (lam + ridge))
+        keep = lam > rtol * lam[0]
+        return V[:, keep] @ (g[keep] / lam[keep])
+    lam, V, e = _decomposition(stats)
+    s = np.sqrt(lam)
     if ridge > 0:
-        return V @ (g / (lam + ridge))
+        return V @ (s * e / (lam + ridge))
     keep = lam > rtol * lam[0]
-    return V[:, keep] @ (g[keep] / lam[keep])
+    return V[:, keep] @ (e[keep] / s[keep])
 
 
 def _reduced_least_squares(stats, Z, ridge):
     """argmin over theta = Z z (Z None: all theta) of the least-squares objective."""
     if Z is None:
         return least_squares(stats, ridge=ridge)
+    if getattr(stats, "root", None) is not None:
+        return Z @ least_squares(stats.restricted(Z), ridge=ridge)
     reduced = type(stats)(Z.T @ stats.A @ Z, Z.T @ stats.b, stats.c, stats.N, stats.n)
     return Z @ least_squares(reduced, ridge=ridge)
 
@@ -173,10 +242,10 @@ class ConstrainedLeastSquares:
             self.solver_ = "closed-form" + (" (constraints inactive)" if lmis else "")
         else:
             # scale so that the data term is O(1): cvxpy solvers work in absolute tolerances
-            scale = 1.0 / max(float(d @ d), 1e-300)
+            weight = cp.Parameter(nonneg=True, value=1.0 / max(float(d @ d), 1e-300))
             z = cp.Variable(p if Z is None else Z.shape[1])
             theta_v = z if Z is None else Z @ z
-            objective = scale * (cp.sum_squares(R @ theta_v - d) + ridge * cp.sum_squares(z))
+            objective = weight * (cp.sum_squares(R @ theta_v - d) + ridge * cp.sum_squares(z))
             cons = []
             for lmi in lmis:
                 k, m = lmi.B.shape[0], lmi.B.shape[1]
@@ -190,15 +259,25 @@ class ConstrainedLeastSquares:
             problem = cp.Problem(cp.Minimize(objective), cons)
             options = {"SCS": {"eps": self.scs_eps, "max_iters": 200_000},
                        "CLARABEL": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}}
-            sol = solve_conic(problem, [z], [self.solver, self.fallback], options, verbose=self.verbose,
-                              what="constrained least squares",
-                              hint="The constraints may be infeasible (lower eps, or check that the data excite the model)")
-            zv = np.array(z.value)
-            self.refined_ = False
-            if self.refine:
-                polished = _refine(R if Z is None else R @ Z, d, ridge, _blocks(lmis, Z), zv)
+            Rz, blocks = (R if Z is None else R @ Z), (_blocks(lmis, Z) if self.refine else None)
+            for attempt in range(2):
+                sol = solve_conic(problem, [z], [self.solver, self.fallback], options, verbose=self.verbose,
+                                  what="constrained least squares",
+                                  hint="The constraints may be infeasible (lower eps, or check that the data excite the model)")
+                zv = np.array(z.value)
+                self.refined_ = False
+                if not self.refine:
+                    break
+                polished = _refine(Rz, d, ridge, blocks, zv)
                 if polished is not None:
                     zv, self.refined_ = polished, True
+                    break
+                # the compressed objective (no residual outside the span of R) can sit far below ||d||^2: then the
+                # absolute tolerances resolved the optimum only roughly; solve once more with it scaled to 1
+                value = float(np.sum((Rz @ zv - d) ** 2) + ridge * zv @ zv)
+                if attempt or not 0 < value * weight.value < RESCALE_BELOW:
+                    break
+                weight.value = 1.0 / value
             theta = zv if Z is None else Z @ zv
             self.status_, self.solver_ = sol.status, sol.solver
         self.solve_time_ = time.perf_counter() - t0
@@ -212,8 +291,14 @@ class ConstrainedLeastSquares:
 #: refinement: an LMI starts active when its margin is below this relative to its matrix scale; the smallest
 #: eigenvalue of an active LMI must be separated from the next by this (relative) to be a smooth constraint
 ACTIVE_RTOL, EIGEN_GAP_RTOL = 1e-6, 1e-8
-#: refinement: Newton stops after a full step whose decrement is below this relative to the objective
-DECREMENT_RTOL, ACTIVE_ROUNDS, NEWTON_STEPS = 1e-15, 20, 30
+#: refinement: an active LMI whose eigenvalues all lie within this (relative) of eps at the solver's point starts as
+#: the whole matrix at eps (X = eps I: linear rows); interior-point points resolve such clusters only to ~1e-6
+CLUSTER_RTOL = 1e-4
+#: refinement failed and the solver's scaled objective is below this: solve again with the objective scaled to 1
+RESCALE_BELOW = 1e-3
+#: refinement: Newton stops after CONVERGED_STEPS consecutive full steps whose decrement is below DECREMENT_RTOL
+#: relative to the objective
+DECREMENT_RTOL, CONVERGED_STEPS, ACTIVE_ROUNDS, NEWTON_STEPS = 1e-15, 2, 20, 30
 
 
 def _blocks(lmis, Z):
@@ -237,24 +322,24 @@ def _eig(block, z):
     return lam, U, 1.0 + float(np.abs(X).max())
 
 
-def _block_rows(block, z):
-    """Equality rows of an active LMI at z: a simple smallest eigenvalue gives one smooth row ``lambda_min = eps``
-    (gradient, value, Hessian); a matrix with all eigenvalues at eps gives the linear rows ``X_ij = eps delta_ij``
-    (i <= j; Hessian 0); None for a partly repeated smallest eigenvalue (not smooth)."""
+def _block_rows(block, z, full):
+    """Equality rows of an active LMI at z.  ``full``: the whole matrix at eps, the linear rows ``X_ij = eps delta_ij``
+    (i <= j; G None: no curvature).  Else its simple smallest eigenvalue, one smooth row ``lambda_min = eps``
+    (gradient, value, and G (m - 1, q) with Hessian ``-2 G^T G``: rows ``u^T B_k u_j / sqrt(lambda_j - lambda_min)``),
+    or None when that eigenvalue is repeated (not smooth)."""
     Bs, c, eps = block
-    lam, U, scale = _eig(block, z)
-    m = lam.size
-    cluster = int(np.sum(lam - lam[0] <= EIGEN_GAP_RTOL * scale))
-    if cluster == 1:
-        u = U[:, 0]
-        W = np.einsum("i,ijk,jl->lk", u, Bs, U[:, 1:])  # (m - 1, q): u^T B_k u_j
-        curvature = 2.0 * (W.T / (lam[0] - lam[1:])) @ W
-        return np.einsum("i,ijk,j->k", u, Bs, u)[None], np.array([lam[0] - eps]), curvature
-    if cluster == m:
+    if full:
+        m = Bs.shape[0]
         iu = np.triu_indices(m)
         X = np.einsum("ijk,k->ij", Bs, z) + c
         return Bs[iu], (X - eps * np.eye(m))[iu], None
-    return None
+    lam, U, scale = _eig(block, z)
+    if lam.size > 1 and lam[1] - lam[0] <= EIGEN_GAP_RTOL * scale:
+        return None
+    u = U[:, 0]
+    W = np.einsum("i,ijk,jl->lk", u, Bs, U[:, 1:])  # (m - 1, q): u^T B_k u_j
+    G = W / np.sqrt(lam[1:] - lam[0])[:, None]
+    return np.einsum("i,ijk,j->k", u, Bs, u)[None], np.array([lam[0] - eps]), G
 
 
 def _multiplier_sign(mu, m_rows, m):
@@ -269,56 +354,104 @@ def _multiplier_sign(mu, m_rows, m):
 
 
 def _active_step(Rz, d, ridge, blocks, active, z, mu):
-    """One Newton step on the KKT system of the active LMIs (module docstring): (dz, multipliers per active
-    block, decrement) or None."""
+    """One Newton step on the KKT system of the active LMIs (module docstring), solved in least-squares form:
+    the Lagrangian's Hessian is ``2 J^T J`` with ``J = [Rz; sqrt(ridge) I; sqrt(mu_k) G_k]`` (G_k of
+    :func:`_block_rows`, for mu_k > 0), so the step minimises ``||J dz + r||`` (``r = [Rz z - d; sqrt(ridge) z; 0]``)
+    subject to the linearised active constraints ``a dz = -h``, by a null-space basis of a and an SVD least-squares
+    solve.  Accuracy ``eps cond(J)`` (``eps cond(J)^2`` for the normal equations of the KKT matrix: the weak
+    directions of a nearly rank-deficient regressor would move by round-off times 1e9).
+
+    Returns (dz, multipliers per active block, decrement ``dz^T H dz``) or None (a non-smooth active LMI)."""
     q = z.size
-    H = 2.0 * (Rz.T @ Rz + ridge * np.eye(q))
-    g = 2.0 * (Rz.T @ (Rz @ z - d) + ridge * z)
+    J = [Rz, np.sqrt(ridge) * np.eye(q)]
+    r = [Rz @ z - d, np.sqrt(ridge) * z]
     rows, h, sizes = [], [], []
-    for k, i in enumerate(active):
-        got = _block_rows(blocks[i], z)
+    for k, (i, full) in enumerate(active):
+        got = _block_rows(blocks[i], z, full)
         if got is None:
             return None
-        a, v, curvature = got
-        if curvature is not None and mu[k] is not None:
-            H -= float(mu[k][0]) * curvature
+        a, v, G = got
+        if G is not None and mu[k] is not None and float(mu[k][0]) > 0:
+            J.append(np.sqrt(float(mu[k][0])) * G)  # curvature of the Lagrangian: convergence rate only
+            r.append(np.zeros(G.shape[0]))
         rows.append(a)
         h.append(v)
         sizes.append(a.shape[0])
-    A = np.concatenate(rows) if rows else np.zeros((0, q))
-    m = A.shape[0]
-    K = np.block([[H, -A.T], [A, np.zeros((m, m))]])
-    sol = np.linalg.lstsq(K, np.concatenate([-g, -np.concatenate(h) if h else np.zeros(0)]), rcond=None)[0]
-    dz = sol[:q]
-    split = np.split(sol[q:], np.cumsum(sizes)[:-1]) if sizes else []
-    return dz, list(split), float(dz @ H @ dz)
+    J, r = np.vstack(J), np.concatenate(r)
+    if rows:
+        A, hv = np.concatenate(rows), np.concatenate(h)
+        Ua, sa, Vta = np.linalg.svd(A, full_matrices=True)
+        ra = int(np.sum(sa > 1e-12 * sa[0])) if sa.size and sa[0] > 0 else 0
+        dz0 = -Vta[:ra].T @ ((Ua[:, :ra].T @ hv) / sa[:ra])  # minimum-norm solution of A dz = -h
+        N = Vta[ra:].T
+    else:
+        A, dz0, N = np.zeros((0, q)), np.zeros(q), np.eye(q)
+    w = np.linalg.lstsq(J @ N, -(r + J @ dz0), rcond=None)[0] if N.shape[1] else np.zeros(0)
+    dz = dz0 + N @ w
+    Jdz = J @ dz
+    # multipliers: A^T mu = gradient of the quadratic model at the step, 2 J^T (J dz + r)
+    mu_all = np.linalg.lstsq(A.T, 2.0 * (J.T @ (Jdz + r)), rcond=None)[0] if rows else np.zeros(0)
+    split = np.split(mu_all, np.cumsum(sizes)[:-1]) if sizes else []
+    return dz, list(split), 2.0 * float(Jdz @ Jdz)
+
+
+def _multipliers(Rz, d, ridge, blocks, active, z):
+    """Least-squares multipliers of the active blocks at z (``A^T mu = gradient of the objective``): the
+    Lagrangian's curvature from the first Newton step on; None for a non-smooth active LMI."""
+    rows = [_block_rows(blocks[i], z, full) for i, full in active]
+    if any(r is None for r in rows):
+        return None
+    if not rows:
+        return []
+    A = np.concatenate([r[0] for r in rows])
+    mu = np.linalg.lstsq(A.T, 2.0 * (Rz.T @ (Rz @ z - d) + ridge * z), rcond=None)[0]
+    return list(np.split(mu, np.cumsum([r[0].shape[0] for r in rows])[:-1]))
 
 
 def _refine(Rz, d, ridge, blocks, z0):
-    """The exact optimum near the solver's point z0 (module docstring), or None."""
-    margin = lambda b, z: (lambda e: (e[0][0] - b[2]) / e[2])(_eig(b, z))  # noqa: E731
-    active = [i for i, b in enumerate(blocks) if margin(b, z0) <= ACTIVE_RTOL]
+    """The exact optimum near the solver's point z0 (module docstring), or None.
+
+    The active set holds (block, full): full for a block whose eigenvalues all sit at eps (:data:`CLUSTER_RTOL`),
+    else its smallest eigenvalue.  After Newton converges on it: a violated inactive block joins; an active block with
+    a negative multiplier leaves, or, when full, keeps only its smallest eigenvalue."""
+    def margins(b, z):
+        lam, _, scale = _eig(b, z)
+        return (lam - b[2]) / scale
+
+    start = [margins(b, z0) for b in blocks]
+    active = [(i, bool(np.all(m <= CLUSTER_RTOL)) and m.size > 1) for i, m in enumerate(start) if m[0] <= ACTIVE_RTOL]
     for _ in range(ACTIVE_ROUNDS):
-        z, mu = z0.copy(), [None] * len(active)
+        z, mu = z0.copy(), _multipliers(Rz, d, ridge, blocks, active, z0)
+        if mu is None:
+            return None
+        small = 0
         for _ in range(NEWTON_STEPS):
             step = _active_step(Rz, d, ridge, blocks, active, z, mu)
             if step is None:
                 return None
             dz, mu, dec = step
             z = z + dz
-            if dec <= DECREMENT_RTOL * max(float(np.sum((Rz @ z - d) ** 2) + ridge * z @ z), 1e-300):
+            # converged after CONVERGED_STEPS consecutive negligible steps: a step taken with the multipliers (so the
+            # Lagrangian's curvature) of a point far from the optimum can look negligible and is not the end
+            small = small + 1 if dec <= DECREMENT_RTOL * max(float(np.sum((Rz @ z - d) ** 2) + ridge * z @ z),
+                                                             1e-300) else 0
+            if small >= CONVERGED_STEPS:
                 break
         else:
             return None
-        margins = np.array([margin(b, z) for b in blocks])
-        inactive = np.setdiff1d(np.arange(len(blocks)), active)
-        violated = inactive[margins[inactive] < -1e-12] if inactive.size else inactive
-        signs = [_multiplier_sign(mu[k], mu[k].size, blocks[i][0].shape[0]) for k, i in enumerate(active)]
+        now = np.array([margins(b, z)[0] for b in blocks])
+        inactive = np.setdiff1d(np.arange(len(blocks)), [i for i, _ in active])
+        violated = inactive[now[inactive] < -1e-12] if inactive.size else inactive
+        signs = [_multiplier_sign(mu[k], mu[k].size, blocks[i][0].shape[0]) for k, (i, _) in enumerate(active)]
         scale = max([1.0] + [float(np.abs(x).max()) for x in mu if x.size])
         if violated.size:
-            active.append(int(violated[np.argmin(margins[violated])]))
+            active.append((int(violated[np.argmin(now[violated])]), False))
         elif signs and min(signs) < -1e-12 * scale:
-            active.pop(int(np.argmin(signs)))
+            k = int(np.argmin(signs))
+            if active[k][1]:
+                active[k] = (active[k][0], False)
+            else:
+                active.pop(k)
         else:
             return z
     return None

@@ -60,7 +60,6 @@ from mfid.models.base import ValidityRegion
 from mfid.models.physical import PhysicalModel
 from mfid.regressors import base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
-from mfid.regressors.physical import sum_normal_equations
 from mfid.robots.geometry import link_regions
 from mfid.signals import QDD_CUTOFF_HZ
 from mfid.streaming.executors import executor_for
@@ -326,7 +325,7 @@ def _batch(job, method, o):
     full = merge_all([r.train for r in results if r.train is not None])
     moments = merge_all([r.moments for r in results])
     t0 = time.perf_counter()
-    stats = sum_normal_equations(full.normal_equations())
+    stats = full.pooled()  # the square root: weak directions resolved to eps cond(Y), not eps cond(Y)^2
     _, _, rank, cond, _ = compress(stats)
     q, qd = _sampled(results, total, n)
     info = FitInfo(method=method, basis=reg.basis.spec, samples=int(full.N), parameters=reg.p, rank=rank,

@@ -34,6 +34,7 @@ import numpy as np
 import scipy.linalg
 
 from mfid.errors import ModelError
+from mfid.estimators.batch import SquareRootNormalEquations
 from mfid.regressors import NormalEquations
 
 __all__ = ["SquareRootStatistics", "StateMoments", "probe_scales", "chunk_statistics", "merge_all"]
@@ -98,6 +99,15 @@ class SquareRootStatistics:
         b = np.einsum("jkp,jk->jp", B, z)
         c = np.einsum("jk,jk->j", z, z)
         return [NormalEquations(A[j], b[j], float(c[j]), self.N, 1) for j in range(self.n)]
+
+    def pooled(self) -> SquareRootNormalEquations:
+        """The joints pooled into one problem (a parameter vector shared by every joint, as the
+        kinematics-free regressors): root ``qr([R_1; ...; R_n])`` with the column scales undone (exact:
+        powers of two), A, b, c the sums of the joints' (``sum_normal_equations`` of
+        :meth:`normal_equations`, up to round-off); N samples, n joints."""
+        R = np.linalg.qr(self.R.reshape(-1, self.p + 1), mode="r")
+        root = np.hstack([R[:, : self.p] / self.scale, R[:, self.p:]])
+        return SquareRootNormalEquations.from_root(root, self.N, self.n)
 
     def rss(self, x) -> np.ndarray:
         """Per-joint residual sums of squares ||tau_j - Y_j x||^2 (n,) [N^2 m^2] at parameters x (p,),
