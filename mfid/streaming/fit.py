@@ -60,20 +60,17 @@ from mfid.models.base import ValidityRegion
 from mfid.models.physical import PhysicalModel
 from mfid.regressors import base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
-from mfid.robots.geometry import link_regions
 from mfid.signals import QDD_CUTOFF_HZ
 from mfid.streaming.executors import executor_for
-from mfid.streaming.sources import expand_inputs, prepare_run
-from mfid.streaming.statistics import merge_all, probe_scales
-from mfid.streaming.tasks import FileTask, RegressorSpec, count_file, file_statistics, regressor_of, regressor_rows
+from mfid.streaming.sources import expand_inputs, reference_of
+from mfid.streaming.statistics import merge_all
+from mfid.streaming.tasks import PROBE_ROWS, FileTask, RegressorSpec, count_file, file_statistics, regressor_of
 
 __all__ = ["identify_streamed", "STREAMED_METHODS", "DEFAULT_CHUNK_ROWS", "PROBE_ROWS", "SampledStates"]
 
 STREAMED_METHODS = ("ols", "wls", "physical", "batch", "batch-free-c")
 #: prepared samples per chunk (a 7-DoF physical regressor chunk is then about 50 MB)
 DEFAULT_CHUNK_ROWS = 8192
-#: rows of the first file whose regressor fixes the column scales
-PROBE_ROWS = 512
 #: WLS: relative floor of the per-joint noise std (WeightedLeastSquares' default)
 WLS_SIGMA_FLOOR = 1e-6
 
@@ -166,7 +163,7 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
         raise MfidError(f"chunk_rows must be a positive integer, got {chunk_rows!r}")
     files = expand_inputs(inputs)
     prep = dict(qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
-    first = prepare_run(files[0], **prep)
+    first = reference_of(files[0])  # read, not prepared: the workers prepare every file (the parent's serial part)
     ex = executor if executor is not None else executor_for(workers, scheduler, client)
     job = SimpleNamespace(files=files, prep=prep, first=first, ex=ex, chunk_rows=int(chunk_rows), progress=progress)
     try:
@@ -180,26 +177,20 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
             ex.close()
 
 
-def _tasks(job, spec, scale, units, offsets=None, split_at=None, gather=None):
+def _tasks(job, spec, units, offsets=None, split_at=None, gather=None, geometry=False):
     ref = (job.first.meta, job.first.n)
-    return [FileTask(path, spec, job.prep, ref, job.chunk_rows, scale, None if offsets is None else int(offsets[i]),
-                     split_at, gather, units) for i, path in enumerate(job.files)]
+    return [FileTask(path, spec, job.prep, ref, job.chunk_rows, None, None if offsets is None else int(offsets[i]),
+                     split_at, gather, units, geometry and i == 0) for i, path in enumerate(job.files)]
 
 
 def _count(job, spec, units):
-    counts = job.ex.run(count_file, _tasks(job, spec, None, units), [str(p) for p in job.files], job.progress, "count")
+    counts = job.ex.run(count_file, _tasks(job, spec, units), [str(p) for p in job.files], job.progress, "count")
     sizes = np.array([c.samples for c in counts], dtype=int)
     return np.concatenate([[0], np.cumsum(sizes)[:-1]]), int(sizes.sum())
 
 
 def _statistics(job, tasks, meanwhile=None):
     return job.ex.run(file_statistics, tasks, [str(p) for p in job.files], job.progress, "statistics", meanwhile)
-
-
-def _scale(job, reg):
-    k = min(job.first.N, PROBE_ROWS)
-    f = job.first
-    return probe_scales(regressor_rows(reg, f.q[:k], f.qd[:k], f.qdd[:k]))
 
 
 def _notes(job, results) -> dict:
@@ -246,11 +237,14 @@ def _physical(job, method, robot, o):
     if auto:
         offsets, total = _count(job, spec, units)
         split_at = int(round(total * (1.0 - PRIOR_VALIDATION_FRACTION)))
-    regions = []  # the link geometry (plausibility, centre-of-mass boxes) is read while the workers run
-    results = _statistics(job, _tasks(job, spec, _scale(job, reg), units, offsets, split_at),
-                          meanwhile=lambda: regions.extend(link_regions(rob)))
+    # the base parameters are computed here while the workers run; the link geometry (plausibility,
+    # centre-of-mass boxes, read from the meshes) on a worker beside the first file
+    base = []
+    results = _statistics(job, _tasks(job, spec, units, offsets, split_at, geometry=True),
+                          meanwhile=lambda: base.append(base_parameters(reg, n_states=o["base_states"], seed=o["seed"])))
     t0 = time.perf_counter()
-    base = base_parameters(reg, n_states=o["base_states"], seed=o["seed"])
+    base = base[0]
+    regions = results[0].regions
     parts = [r.train for r in results if r.train is not None], [r.held for r in results if r.held is not None]
     full = merge_all(parts[0] + parts[1])
     if auto:
@@ -321,7 +315,7 @@ def _batch(job, method, o):
     S = o["n_constraint_states"]
     gather = np.union1d(np.linspace(0, total - 1, min(S, total)).round().astype(int),
                         np.linspace(0, total - 1, min(total, CHECK_STATES)).round().astype(int))
-    results = _statistics(job, _tasks(job, spec, _scale(job, reg), False, offsets, None, gather))
+    results = _statistics(job, _tasks(job, spec, False, offsets, None, gather))
     full = merge_all([r.train for r in results if r.train is not None])
     moments = merge_all([r.moments for r in results])
     t0 = time.perf_counter()

@@ -28,7 +28,7 @@ from mfid.io import SEGMENT_COLUMN, SUFFIXES, Dataset, read_dataset
 from mfid.signals import prepare
 
 __all__ = ["expand_inputs", "PreparedRun", "prepare_run", "check_agreement", "concatenate_runs",
-           "AGREEMENT_KEYS", "chunk_slices"]
+           "AGREEMENT_KEYS", "chunk_slices", "Reference", "reference_of"]
 
 #: metadata keys every file of one fit must agree on (when a file states them)
 AGREEMENT_KEYS = ("robot", "tau_hold", "units")
@@ -121,6 +121,21 @@ def prepare_run(path, *, qdd_cutoff_hz: float, dt: float | None = None, decimate
         text = str(exc)
         raise DatasetError(text if str(path) in text else f"{path}: {text}") from None
     return PreparedRun(path, q, qd, qdd, tau, notes, ds.N, dict(ds.meta), len(ds.segments()))
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What every file of a fit is checked against: the first file's metadata ``meta`` and joint count ``n``."""
+
+    meta: dict
+    n: int
+
+
+def reference_of(path) -> Reference:
+    """The :class:`Reference` of the dataset file ``path`` (read, not prepared).  Raises DatasetError naming
+    the file when it cannot be read."""
+    ds = read_dataset(path)
+    return Reference(dict(ds.meta), ds.n)
 
 
 def check_agreement(reference: dict, n_reference: int, path, meta: dict, n: int) -> None:

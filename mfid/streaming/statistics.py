@@ -75,15 +75,20 @@ class SquareRootStatistics:
         return int(self.R.shape[-1] - 1)
 
     def merge(self, other: "SquareRootStatistics") -> "SquareRootStatistics":
-        """Statistics of both sample sets: ``R = qr([R_a; R_b])`` per joint, N added.
+        """Statistics of both sample sets: ``R = qr([R_a; R_b S_b^-1 S_a])`` per joint (other's columns brought to
+        this one's scales: power-of-two ratios, exact), N added.
 
-        Raises ModelError when the joint count, parameter count or column scales differ."""
+        Raises ModelError when the joint or parameter count differs."""
         if not isinstance(other, SquareRootStatistics):
             raise ModelError(f"can only merge SquareRootStatistics, got {type(other).__name__}")
-        if other.R.shape != self.R.shape or not np.array_equal(other.scale, self.scale):
-            raise ModelError(f"cannot merge statistics of shape {other.R.shape} into {self.R.shape} (or with other "
-                             "column scales): they come from different regressors or probes")
-        R = np.linalg.qr(np.concatenate([self.R, other.R], axis=1), mode="r")
+        if other.R.shape != self.R.shape:
+            raise ModelError(f"cannot merge statistics of shape {other.R.shape} into {self.R.shape}: they come from "
+                             "different regressors")
+        theirs = other.R
+        if not np.array_equal(other.scale, self.scale):  # R_b S_b^-1 S_a: power-of-two ratios, exact
+            theirs = theirs.copy()
+            theirs[:, :, : self.p] *= self.scale / other.scale
+        R = np.linalg.qr(np.concatenate([self.R, theirs], axis=1), mode="r")
         return SquareRootStatistics(R, self.scale, self.N + other.N)
 
     __add__ = merge

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mfid.errors import MfidError
-from mfid.simulation import collect
 from mfid.streaming.executors import executor_for
 
 __all__ = ["collect_sweep", "parse_seeds", "SweepTask", "run_sweep_task"]
@@ -57,6 +56,8 @@ def run_sweep_task(task: SweepTask) -> Path:
 
     ``task``: the run's :class:`SweepTask`. Raises collect's errors and DatasetError when the file cannot be
     written."""
+    from mfid.simulation import collect  # lazy: the simulators load only in sweeps, not in every streamed fit
+
     ds, _ = collect(seed=task.seed, **dict(task.options))
     return ds.write(task.path)
 

@@ -22,10 +22,14 @@ from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
 from mfid.robots import load_robot
 from mfid.streaming.sources import chunk_slices, check_agreement, prepare_run
-from mfid.streaming.statistics import StateMoments, chunk_statistics, merge_all
+from mfid.robots.geometry import link_regions
+from mfid.streaming.statistics import StateMoments, chunk_statistics, merge_all, probe_scales
 
 __all__ = ["RegressorSpec", "FileTask", "FileCount", "FileResult", "count_file", "file_statistics",
-           "regressor_of"]
+           "regressor_of", "PROBE_ROWS"]
+
+#: prepared rows at the start of each file whose regressor fixes that file's column scales
+PROBE_ROWS = 512
 
 
 @dataclass(frozen=True)
@@ -70,10 +74,12 @@ class FileTask:
     """One file's work.  path : the dataset file.  spec : the :class:`RegressorSpec` rebuilt in the worker.
     chunk_rows : prepared rows per chunk of statistics.  prep : preprocessing options of
     :func:`mfid.signals.prepare`; reference :
-    (metadata, n) of the first file; scale : column scales (p,); offset : global index of the file's
+    (metadata, n) of the first file; scale : column scales (p,), or None: the file's own, from its first
+    PROBE_ROWS rows (the merge reconciles power-of-two scales exactly); offset : global index of the file's
     first prepared row (None when unknown); split_at : global row where the held-out part starts (or
     None); gather : sorted global rows whose (q, qd) are returned; units : check units against the
-    robot's effort limits (physical fits)."""
+    robot's effort limits (physical fits); geometry : also return the robot's link regions
+    (:func:`mfid.robots.geometry.link_regions`, read from its meshes: done on a worker, beside the files)."""
 
     path: Path
     spec: RegressorSpec
@@ -85,6 +91,7 @@ class FileTask:
     split_at: int | None = None
     gather: np.ndarray | None = None
     units: bool = False
+    geometry: bool = False
 
 
 @dataclass
@@ -109,7 +116,8 @@ class FileResult:
     path : the dataset file.  samples : prepared row count.  train, held : SquareRootStatistics (or None
     for an empty part).  moments : StateMoments of q.  notes : preprocessing notes.  runs : number of runs.
     gathered : {global row: (q (n,) [rad], qd (n,) [rad/s])}.  q_min, q_max : per joint j, the tuple
-    (q_j [rad], global row, q (n,) [rad], qd (n,) [rad/s]) at that joint's smallest / largest position."""
+    (q_j [rad], global row, q (n,) [rad], qd (n,) [rad/s]) at that joint's smallest / largest position.
+    regions : the robot's link regions when ``task.geometry`` (else None)."""
 
     path: Path
     samples: int
@@ -121,6 +129,7 @@ class FileResult:
     gathered: dict = field(default_factory=dict)
     q_min: tuple = ()
     q_max: tuple = ()
+    regions: list | None = None
 
 
 def _prepared(task: FileTask):
@@ -154,12 +163,16 @@ def file_statistics(task: FileTask) -> FileResult:
         cut = int(np.clip(task.split_at - offset, 0, N))
     else:
         cut = N
+    scale = task.scale
+    if scale is None:
+        k = min(N, PROBE_ROWS)
+        scale = probe_scales(regressor_rows(reg, run.q[:k], run.qd[:k], run.qdd[:k]))
     parts = ([], [])
     for which, (a, b) in enumerate(((0, cut), (cut, N))):
         for sl in chunk_slices(b - a, task.chunk_rows):
             s = slice(a + sl.start, a + sl.stop)
             Y = regressor_rows(reg, run.q[s], run.qd[s], run.qdd[s])
-            parts[which].append(chunk_statistics(Y, run.tau[s], task.scale))
+            parts[which].append(chunk_statistics(Y, run.tau[s], scale))
     gathered = {}
     if task.gather is not None and task.offset is not None:
         local = task.gather[(task.gather >= offset) & (task.gather < offset + N)] - offset
@@ -170,4 +183,4 @@ def file_statistics(task: FileTask) -> FileResult:
                       for j, k in zip(cols, ks)) for ks in (lo, hi)]
     return FileResult(task.path, N, merge_all(parts[0]) if parts[0] else None,
                       merge_all(parts[1]) if parts[1] else None, StateMoments.of(run.q), run.notes, run.runs,
-                      gathered, extremes[0], extremes[1])
+                      gathered, extremes[0], extremes[1], link_regions(reg.robot) if task.geometry else None)

@@ -19,7 +19,7 @@ import numpy as np
 
 from mfid.models import load_model
 from mfid.streaming.executors import executor_for
-from mfid.streaming.sources import chunk_slices, check_agreement, expand_inputs, prepare_run
+from mfid.streaming.sources import chunk_slices, check_agreement, expand_inputs, prepare_run, reference_of
 
 __all__ = ["validate_streamed", "ValidationTask", "ErrorSums", "file_errors"]
 
@@ -99,7 +99,7 @@ def validate_streamed(model_path, inputs, *, workers: int | None = None, schedul
     load_model(model_path)  # fail early, here, on a bad model file
     files = expand_inputs(inputs)
     prep = dict(qdd_cutoff_hz=QDD_CUTOFF_HZ if qdd_cutoff_hz is None else qdd_cutoff_hz, dt=dt, decimate=decimate)
-    first = prepare_run(files[0], **prep)
+    first = reference_of(files[0])
     tasks = [ValidationTask(Path(model_path), p, prep, (first.meta, first.n), int(chunk_rows)) for p in files]
     ex = executor if executor is not None else executor_for(workers, scheduler, client)
     try:
