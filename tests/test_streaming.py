@@ -4,6 +4,7 @@ and merge order do not matter; bad input fails the whole fit naming the file; ex
 from __future__ import annotations
 
 import os
+import warnings
 from types import SimpleNamespace
 
 import numpy as np
@@ -83,6 +84,39 @@ def test_chunks_do_not_change_the_statistics(planar_logs):
     many = identify_streamed(paths[:1], "wls", robot=robot, chunk_rows=37)
     assert bench.relative(many.parameters, one.parameters) < EQUAL_RTOL
     assert bench.relative(many.info["noise_sigma"], one.info["noise_sigma"]) < EQUAL_RTOL
+
+
+@pytest.mark.parametrize("method", ["batch", "batch-free-c"])
+def test_one_file_in_many_chunks_equals_one_chunk_constrained_batch(planar_logs, method):
+    """One 2.5-s planar2 run excites some directions at 1e-9 of the strongest (cond(Y) 4e4): the constrained
+    batch fit works from the SVD of the TSQR factor (eps cond(Y), not eps cond(Y)^2) and refines to the exact
+    optimum, so 101-row chunks and one chunk give theta to round-off (was 1e-8 through normal equations)."""
+    _, paths = planar_logs
+    one = identify_streamed(paths[:1], method, chunk_rows=10**7)
+    many = identify_streamed(paths[:1], method, chunk_rows=101)
+    assert one.info["condition_number"] > 5e3  # the ill-conditioned case this guards
+    assert bench.relative(many.theta, one.theta) < CONIC_RTOL
+
+
+def test_square_root_statistics_resolve_weak_directions():
+    """Known answer: tau = Y theta exactly with cond(Y) = 1e6.  From the root (SVD of R) theta is recovered to
+    eps cond(Y); from the normal equations A = Y^T Y (cond 1e12) to about eps cond(Y)^2."""
+    from mfid.estimators.batch import SquareRootNormalEquations, least_squares
+    from mfid.regressors import NormalEquations
+
+    rng = np.random.default_rng(3)
+    U, _ = np.linalg.qr(rng.normal(size=(400, 6)))
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    Y = U @ np.diag(np.logspace(0, -6, 6)) @ V.T
+    theta = rng.normal(size=6)
+    tau = Y @ theta
+    root = np.linalg.qr(np.column_stack([Y, tau]), mode="r")
+    st = SquareRootNormalEquations.from_root(root, 400, 1)
+    gram = NormalEquations(Y.T @ Y, Y.T @ tau, float(tau @ tau), 400, 1)
+    assert bench.relative(least_squares(st, rtol=1e-14), theta) < 1e-9
+    assert bench.relative(least_squares(gram, rtol=1e-14), theta) > 1e-7
+    np.testing.assert_allclose(st.A, gram.A, rtol=1e-12, atol=1e-15)
+    assert st.rss(theta) < 1e-20 and abs(st.rss(np.zeros(6)) - tau @ tau) < 1e-12 * (tau @ tau)
 
 
 def test_merge_is_associative_and_rss_is_the_residual():
@@ -236,3 +270,67 @@ def test_refined_conic_fits_agree_across_chunkings(planar_logs, method):
         assert min(a.margins_.values()) < 1e-12  # M(q) >= eps I is active: the refinement kept it
     assert bench.relative(value(a), value(b)) < CONIC_RTOL
     assert a.objective_ <= raw.objective_ * (1 + 1e-9)  # objective_ itself carries c - 2 b.x + x^T A x round-off
+
+
+def _constant_joint_log(robot, seed, path):
+    ds = bench.synthetic_log(robot, 1500, seed)
+    q, qd = ds.q.copy(), ds.qd.copy()
+    q[:, 1], qd[:, 1] = 0.3, 0.0
+    return mfid.io.Dataset.from_arrays(q=q, qd=qd, tau=ds.tau, t=ds.t, meta=ds.meta).write(path)
+
+
+@pytest.mark.parametrize("method", ["wls", "batch"])
+def test_streamed_excitation_check_refuses_as_in_memory(tmp_path, method):
+    """A joint that moves in no file: the streamed fit refuses with the in-memory message (from the merged raw
+    moments, no second read); a joint that moves in one file only is excited for the whole log."""
+    from mfid.errors import ExcitationError
+
+    robot = mfid.load_robot("planar2")
+    paths = [_constant_joint_log(robot, s, tmp_path / f"c{s}.parquet") for s in range(2)]
+    kw = {} if method == "batch" else {"robot": robot}
+    with pytest.raises(ExcitationError) as mem:
+        mfid.identify(concatenate_runs(paths), method, **kw)
+    with pytest.raises(ExcitationError) as got:
+        identify_streamed(paths, method, **kw)
+    assert str(got.value).split(": ", 1)[1] == str(mem.value).split(": ", 1)[1]
+    assert got.value.joints == mem.value.joints == [1] and "2 files" in str(got.value)
+    moving = bench.write_logs(robot, tmp_path / "moving", 1, 1500)
+    accept = {"accept_run_disagreement": True} if method == "wls" else {}  # the runs differ: not this test's point
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        identify_streamed([*paths, *moving], method, **kw, **accept)  # joint 2 moves in the third file: no refusal
+
+
+def _payload_log(robot, seed, path, mass):
+    """A synthetic run whose last link carries ``mass`` [kg] more at its joint origin (torques of the physical
+    regressor's last-link columns)."""
+    from mfid.identification.physical import physical_regressor_for
+    from mfid.regressors.friction import DEFAULT_FRICTION_SPEC
+
+    ds = bench.synthetic_log(robot, 2500, seed)
+    reg = physical_regressor_for(robot, DEFAULT_FRICTION_SPEC)
+    q, qd, qdd, _, _ = mfid.signals.prepare(ds)
+    k = 10 * (reg.n_links - 1)
+    dpi = np.zeros(reg.p)
+    dpi[k], dpi[k + 1], dpi[k + 4], dpi[k + 6], dpi[k + 9] = mass, 0.1 * mass, 0.02 * mass, 0.02 * mass, 0.02 * mass
+    qdd_raw = np.gradient(ds.qd, ds.t, axis=0)
+    tau = ds.tau + reg.regressor(ds.q, ds.qd, qdd_raw) @ dpi
+    return mfid.io.Dataset.from_arrays(q=ds.q, qd=ds.qd, tau=tau, t=ds.t, meta=ds.meta).write(path)
+
+
+def test_streamed_run_agreement_refuses_as_in_memory(tmp_path):
+    robot = mfid.load_robot("planar2")
+    paths = [_payload_log(robot, s, tmp_path / f"run{s}.parquet", 0.0 if s < 2 else 1.0) for s in range(3)]
+    with pytest.raises(DatasetError, match="runs disagree"):
+        mfid.identify(concatenate_runs(paths), "wls", robot=robot)
+    with pytest.raises(DatasetError, match=r"3 files: the runs disagree: run 'run2\.parquet'"):
+        identify_streamed(paths, "wls", robot=robot)
+    with pytest.warns(UserWarning, match="runs disagree"):
+        ref = mfid.identify(concatenate_runs(paths), "wls", robot=robot, accept_run_disagreement=True)
+    with pytest.warns(UserWarning, match="runs disagree"):
+        got = identify_streamed(paths, "wls", robot=robot, accept_run_disagreement=True)
+    a, b = got.info["run_agreement"], ref.info["run_agreement"]
+    assert a["groups"] == [["run0.parquet", "run1.parquet"], ["run2.parquet"]] and b["groups"] == [["0", "1"], ["2"]]
+    np.testing.assert_allclose([a["statistic"], a["excess"]], [b["statistic"], b["excess"]], rtol=1e-8)
+    agree = identify_streamed(paths[:2], "wls", robot=robot)
+    assert agree.info["run_agreement"]["agree"]

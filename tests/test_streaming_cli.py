@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import mfid
+import mfid.signals
 import mfid.streaming.fit as streaming_fit
 from mfid.cli import main
 from mfid.streaming import identify_streamed, validate_streamed
@@ -142,3 +143,44 @@ def test_dask_local_cluster_of_two_worker_processes(logs, tmp_path, capsys):
     assert bench.relative(mfid.load_model(out).parameters, serial.parameters) < EXECUTOR_RTOL
     assert got.info["streaming"]["executor"] == "DaskExecutor"
     assert all(os.getpid() != int(w.rsplit(":", 1)[1]) for w in got.info["streaming"]["worker_cpu_s"])
+
+
+def test_progress_lines_are_bounded_and_report_throughput():
+    """Long fits: on a pipe at most PROGRESS_LINES lines per pass (every k-th file and the last), each with files
+    done / total and samples per second; a terminal redraws one line in place; --json / --quiet switch it off."""
+    import io
+
+    from mfid.cli.streamed import PROGRESS_LINES, StreamProgress
+    from mfid.streaming import Progress
+
+    out = io.StringIO()
+    show = StreamProgress(True, out)
+    for k in range(1, 101):
+        show(Progress("statistics", k, 100, 1000 * k, 0.5 * k))
+    lines = out.getvalue().splitlines()
+    assert len(lines) == PROGRESS_LINES
+    assert lines[-1] == "mfid: statistics 100/100 files, 100000 samples, 2e+03 samples/s, 50.0 s"
+    tty = io.StringIO()
+    tty.isatty = lambda: True
+    live = StreamProgress(True, tty)
+    for k in (1, 2):
+        live(Progress("count", k, 2, 10 * k, 1.0))
+    assert tty.getvalue() == "\rmfid: count 1/2 files, 10 samples, 10 samples/s, 1.0 s\rmfid: count 2/2 files, 20 samples, 20 samples/s, 1.0 s\n"
+    quiet = io.StringIO()
+    StreamProgress(False, quiet)(Progress("count", 1, 1, 1, 1.0))
+    assert quiet.getvalue() == ""
+
+
+def test_progress_on_worker_processes_counts_every_file(logs):
+    from mfid.streaming import ProcessExecutor
+
+    _, paths = logs
+    seen = []
+    with_pool = ProcessExecutor(2)
+    try:
+        identify_streamed(paths, "ols", robot="planar2", executor=with_pool, progress=seen.append)
+    finally:
+        with_pool.close()
+    assert [p.files_done for p in seen] == list(range(1, len(paths) + 1))
+    assert seen[-1].samples_done == sum(mfid.signals.prepare(mfid.read_dataset(p))[0].shape[0] for p in paths)
+    assert seen[-1].samples_per_s == pytest.approx(seen[-1].samples_done / seen[-1].elapsed_s)

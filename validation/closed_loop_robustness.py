@@ -6,7 +6,10 @@
   Pinocchio plant engine (the reference: the compiled engine must equal it and be faster): real-time factor
   at dt = 1 ms.
 
-Run:  python validation/closed_loop_robustness.py [--quick]   (with --write: rewrites validation/results/closed_loop_robustness.md)
+The seeds run on the sweep executor of :mod:`mfid.streaming` (``--workers N``: N local processes; each seed the
+same run as in one process).
+
+Run:  python validation/closed_loop_robustness.py [--quick] [--workers N]   (with --write: rewrites validation/results/closed_loop_robustness.md)
 """
 
 from __future__ import annotations
@@ -14,20 +17,46 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
+
 from mfid.simulation import benchmark_closed_loop, seed_sweep
+from mfid.streaming import executor_for
 
 from _common import add_output_arguments, markdown_table, output_name, parse_args, write_result
 
 
+def _one_seed(task):
+    """One seed of paper-b under MF-CTC (a sweep task: module level, picklable): seed_sweep's lists for it."""
+    seed, options = task
+    return seed_sweep("paper-b", "mfctc", seeds=[seed], **dict(options))
+
+
+def sweep(seeds, workers=None, **options) -> dict:
+    """seed_sweep("paper-b", "mfctc", seeds, **options) with the seeds on :func:`mfid.streaming.executor_for`'s
+    executor: {"seeds", "diverged", "rmse_after_warmup", "max_error", "n_diverged", "median_rmse_after_warmup",
+    "worst_rmse_after_warmup"}."""
+    ex = executor_for(workers)
+    try:
+        parts = ex.run(_one_seed, [(int(s), tuple(options.items())) for s in seeds], [f"seed {s}" for s in seeds],
+                       stage="seeds")
+    finally:
+        getattr(ex, "close", lambda: None)()
+    out = {k: [v for part in parts for v in part[k]] for k in ("seeds", "diverged", "rmse_after_warmup", "max_error")}
+    ok = [r for r, d in zip(out["rmse_after_warmup"], out["diverged"]) if not d and r is not None]
+    return dict(out, n_diverged=int(sum(out["diverged"])), median_rmse_after_warmup=float(np.median(ok)) if ok else None,
+                worst_rmse_after_warmup=max(ok) if ok else None)
+
+
 def main(argv=None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=None, help="run the seeds on N local processes (default 1)")
     add_output_arguments(parser)  # --quick: 3 seeds, 1 s benchmark runs
     args = parse_args(parser, argv)
     seeds = range(3) if args.quick else range(50)
     t0 = time.perf_counter()
     rows = []
     for label, opts in (("noise", {}), ("noise + 50 % payload at 5 s", {"payload": (5.0, 0.5)})):
-        s = seed_sweep("paper-b", "mfctc", seeds=seeds, **opts)
+        s = sweep(seeds, args.workers, **opts)
         rows.append([label, len(s["seeds"]), s["n_diverged"], 1e3 * s["median_rmse_after_warmup"],
                      1e3 * s["worst_rmse_after_warmup"], 1e3 * max(s["max_error"])])
         print(rows[-1], flush=True)

@@ -22,7 +22,10 @@ The reference bound: CRB = (sum_j W_j^T W_j / sigma_tau_j^2)^-1 with W at the *t
 only removes information, so this is a lower bound of the errors-in-variables bound; an efficiency near 1
 means the position noise costs (almost) nothing.
 
-Run: ``python3 validation/errors_in_variables.py [--quick] [--runs N] [--arm ur5] [--write]``
+The noisy logs are collected by :func:`mfid.streaming.collect_sweep` (one Parquet file per seed, written
+atomically; ``--workers N`` runs them on N local processes), then read back and fitted.
+
+Run: ``python3 validation/errors_in_variables.py [--quick] [--runs N] [--arm ur5] [--workers N] [--write]``
 (``--write`` rewrites validation/results/errors_in_variables.md).
 """
 
@@ -30,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -43,7 +47,9 @@ from mfid.identification.physical import physical_regressor_for
 from mfid.regressors import base_parameters
 from mfid.robots import load_robot
 from mfid.signals import prepare_rows
+from mfid.io import read_dataset
 from mfid.simulation import collect
+from mfid.streaming import collect_sweep
 
 FRICTION = "viscous,coulomb,offset"
 #: measurement noise std: q [rad], qd [rad/s] (both fed back by the PID), tau [N m] (per robot)
@@ -62,10 +68,9 @@ ESTIMATORS = ("OLS", "WLS", "WLS, parallel filtering + decimation", "WLS, qd and
               "DIDIM")
 
 
-def one_run(rob, reg, base, traj, duration: float, seed: int) -> dict:
-    """Fit one noisy log by every estimator: name -> (beta (r,), {covariance kind: predicted std (r,)}, seconds)."""
-    ds, _ = collect(rob, duration=duration, noise_q=NOISE_Q, noise_qd=NOISE_QD, noise_tau=NOISE_TAU[rob.name],
-                    seed=seed, trajectory=traj)
+def one_run(rob, reg, base, ds) -> dict:
+    """Fit one noisy log ``ds`` by every estimator: name -> (beta (r,), {covariance kind: predicted std (r,)},
+    seconds)."""
     data = ds.with_columns(qdd=None)
     out = {}
     q, qd, qdd, tau, _, rows = prepare_rows(data, qdd_cutoff_hz=QDD_CUTOFF)
@@ -104,7 +109,7 @@ def one_run(rob, reg, base, traj, duration: float, seed: int) -> dict:
     return out
 
 
-def study(name: str, duration: float, runs: int) -> dict:
+def study(name: str, duration: float, runs: int, workers: int | None = None) -> dict:
     rob = load_robot(name)
     reg = physical_regressor_for(rob, FRICTION)
     base = base_parameters(reg, n_states=500, seed=0)
@@ -113,8 +118,13 @@ def study(name: str, duration: float, runs: int) -> dict:
     traj = FourierTrajectory.from_dict(ds0.meta["trajectory"])
     res, crbs, sims = {k: [] for k in ESTIMATORS}, [], {"IDIM-IV": [], "DIDIM": []}
     t0 = time.perf_counter()
-    for seed in range(runs):
-        out = one_run(rob, reg, base, traj, duration, seed)
+    with tempfile.TemporaryDirectory() as folder:  # the noisy runs, one file per seed (the sweep executor)
+        paths = collect_sweep(range(runs), folder, workers=workers, robot=rob.reload_name, duration=duration,
+                              noise_q=NOISE_Q, noise_qd=NOISE_QD, noise_tau=NOISE_TAU[rob.name], trajectory=traj)
+        logs = [read_dataset(p) for p in paths]
+    collect_s = time.perf_counter() - t0
+    for seed, ds in enumerate(logs):
+        out = one_run(rob, reg, base, ds)
         crbs.append(out.pop("crb"))
         for k, v in out.items():
             res[k].append(v)
@@ -124,7 +134,8 @@ def study(name: str, duration: float, runs: int) -> dict:
               + ", ".join(f"{k} {np.linalg.norm(v[0] - truth) / np.linalg.norm(truth):.2e}" for k, v in out.items()),
               flush=True)
     return {"robot": rob, "base": base, "truth": truth, "res": res, "crb": np.mean(crbs, axis=0), "sims": sims,
-            "duration": duration, "runs": runs, "seconds": time.perf_counter() - t0, "tracking": first.tracking_rmse}
+            "duration": duration, "runs": runs, "seconds": time.perf_counter() - t0, "tracking": first.tracking_rmse,
+            "collect_s": collect_s, "workers": workers or 1}
 
 
 def summarize(s: dict) -> list[str]:
@@ -170,7 +181,8 @@ def summarize(s: dict) -> list[str]:
             f"Noise: q {NOISE_Q} rad, qd {NOISE_QD} rad/s (fed back by the joint PID), tau {NOISE_TAU[rob.name]} N m; "
             f"{s['base'].rank} base parameters; qdd through a {QDD_CUTOFF:g} Hz zero-phase filter; one fixed excitation "
             f"(PID tracking RMSE of the noise-free run {np.round(s['tracking'], 4).tolist()} rad). Simulations per fit: "
-            f"IDIM-IV {sims['IDIM-IV']:.1f}, DIDIM {sims['DIDIM']:.1f}. Study time {s['seconds']:.0f} s.", "",
+            f"IDIM-IV {sims['IDIM-IV']:.1f}, DIDIM {sims['DIDIM']:.1f}. Study time {s['seconds']:.0f} s (collecting the "
+            f"runs through mfid.streaming.collect_sweep on {s['workers']} worker(s): {s['collect_s']:.0f} s).", "",
             markdown_table(["estimator", "mean rel. error", "||mean error|| / ||beta|| (bias)",
                             "median |bias_i| / std_i", "median efficiency CRB_ii/MSE_i", "min efficiency",
                             "trace ratio tr(CRB)/sum MSE", "fit time [s]"], rows), "",
@@ -188,6 +200,7 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per robot (default per robot)")
     parser.add_argument("--arm", choices=("none", "ur5"), default="none",
                         help="also run the study on a 6-DoF arm (slow: several minutes)")
+    parser.add_argument("--workers", type=int, default=None, help="collect the runs on N local processes (default 1)")
     add_output_arguments(parser)
     args = parse_args(parser, argv)
     t0 = time.perf_counter()
@@ -200,7 +213,7 @@ def main(argv=None) -> int:
     with blas_threads(1):
         for name in robots:
             duration, runs = QUICK if args.quick else SETTINGS[name]
-            lines += summarize(study(name, duration, args.runs or runs))
+            lines += summarize(study(name, duration, args.runs or runs, args.workers))
     end = footer("errors_in_variables", args.quick, t0)
     if args.arm != "none":
         end = end.replace(".py", f".py --arm {args.arm}", 1)

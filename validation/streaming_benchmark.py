@@ -186,8 +186,13 @@ EQUALITY_NOTE = (
     "solve the same problem to round-off. Physical fits are compared on the base parameters K pi: the data fix "
     "only those; the standard parameters along the directions only the weak prior (1e-3) fixes have a Hessian "
     "condition number near 1e11 and move by round-off times that (column 'standard / theta'). Chunking is compared "
-    "on the same quantity and on the predicted torques over the file: one 2.5-s planar2 run leaves directions "
-    "excited at 1e-9 of the strongest (cond(Y) 4e4), where the batch theta moves by round-off x 1e9.")
+    "on the same quantity and on the predicted torques over the file. One 2.5-s planar2 run leaves directions "
+    "excited at 5e-10 of the strongest eigenvalue of Y^T Y (cond(Y) 4e4): through the normal equations (eigen-"
+    "decomposition of A = Y^T Y, cond(Y)^2) round-off moved the batch theta by 1e-8 between chunkings. The streamed "
+    "batch fits therefore start from the square root (SVD of the merged TSQR factor: eps cond(Y)) and refine in "
+    "least-squares form (mfid.estimators.batch.SquareRootNormalEquations); theta itself is compared. Last column: "
+    "the in-memory batch fit of that one file (it still forms A = Y^T Y) against the one-chunk square-root fit: "
+    "the in-memory path's own round-off on the weak directions, not a difference of the problems.")
 
 
 def equality_rows(tmp: Path, quick: bool) -> list[list]:
@@ -204,21 +209,23 @@ def equality_rows(tmp: Path, quick: bool) -> list[list]:
         q1, qd1, qdd1, _, _ = prepare(concatenate_runs(paths[:1]))
         methods = [("ols", {}), ("wls", {}), ("physical", {"prior_weight": 1e-3})]
         if name == "planar2":
-            methods.append(("batch", {}))
+            methods += [("batch", {}), ("batch-free-c", {})]
         for method, extra in methods:
-            kw = dict(extra, robot=rob) if method != "batch" else extra
+            batch = method.startswith("batch")
+            kw = extra if batch else dict(extra, robot=rob)
             ref = mfid.identify(ds, method, **kw)
             got = identify_streamed(paths, method, chunk_rows=997, **kw)
             one = identify_streamed(paths[:1], method, chunk_rows=10**7, **kw)
             many = identify_streamed(paths[:1], method, chunk_rows=101, **kw)
-            full = [m.theta if method == "batch" else m.parameters for m in (ref, got, one, many)]
+            full = [m.theta if batch else m.parameters for m in (ref, got, one, many)]
             K = np.asarray(ref.base["K"]) if method == "physical" else np.eye(full[0].size)
             p, q, p1, pm = (K @ x for x in full)
             torque = relative(many.inverse_dynamics(q1, qd1, qdd1), one.inverse_dynamics(q1, qd1, qdd1))
+            memory_one = relative(mfid.identify(concatenate_runs(paths[:1]), method, **kw).theta, one.theta) if batch else ""
             rows.append([name, method, f"{files} x {samples}", relative(q, p), relative(full[1], full[0]),
                          relative(got.info["training_rmse"], ref.info["training_rmse"]), relative(pm, p1), torque,
-                         "base parameters K pi" if method == "physical" else
-                         ("theta" if method == "batch" else "standard parameters")])
+                         "base parameters K pi" if method == "physical" else ("theta" if batch else "standard parameters"),
+                         memory_one])
     return rows
 
 
@@ -380,7 +387,7 @@ def main(argv=None) -> Path:
                           markdown_table(["robot", "method", "files x samples", "rel. diff (compared)",
                                           "rel. diff standard / theta", "rel. diff training RMSE",
                                           "101-row chunks vs 1 chunk (compared)", "101 vs 1: predicted torques",
-                                          "compared"], eq),
+                                          "compared", "1 file: in memory (normal equations) vs 1 chunk"], eq),
                           "", f"({time.perf_counter() - t:.0f} s)", ""]
             write_logs(mfid.load_robot("panda"), tmp / "fleet", args.speedup_files, args.speedup_samples)
             lines += executor_section(tmp / "fleet", args.speedup_files, args.speedup_samples, args.repeats,

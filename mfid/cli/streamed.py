@@ -26,7 +26,8 @@ __all__ = ["add_stream_arguments", "is_streamed", "StreamProgress", "cmd_identif
 STREAM_OPTIONS = {"workers": "--workers", "scheduler": "--scheduler", "chunk_rows": "--chunk-rows"}
 #: identify keywords a streamed fit takes (mfid.streaming.identify_streamed); others must be unset
 STREAMED_KEYWORDS = frozenset({"robot", "friction", "prior_weight", "mass_ratio", "com_bounds", "mass_bounds",
-                               "prior_tolerance", "basis", "damping", "stiffness", "coulomb", "eps"})
+                               "prior_tolerance", "basis", "damping", "stiffness", "coulomb", "eps",
+                               "accept_run_disagreement"})
 #: at most this many progress lines per pass when stderr is not a terminal
 PROGRESS_LINES = 20
 

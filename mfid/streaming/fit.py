@@ -47,6 +47,7 @@ from mfid.identification.physical import (
     PHYSICAL_METHODS,
     PRIOR_VALIDATION_FRACTION,
     anchored_standard_parameters,
+    check_runs,
     com_regions_for,
     fit_record,
     mass_bounds_for,
@@ -61,6 +62,7 @@ from mfid.models.physical import PhysicalModel
 from mfid.regressors import base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.signals import QDD_CUTOFF_HZ
+from mfid.streaming.checks import RUN_AGREEMENT_MAX_RUNS, require_streamed_excitation
 from mfid.streaming.executors import executor_for
 from mfid.streaming.sources import expand_inputs, reference_of
 from mfid.streaming.statistics import merge_all
@@ -114,7 +116,8 @@ class SampledStates:
 def _physical_options(options: dict) -> dict:
     defaults = dict(friction=DEFAULT_FRICTION_SPEC, prior_weight="auto", prior_grid=DEFAULT_PRIOR_GRID,
                     prior_tolerance=DEFAULT_PRIOR_TOLERANCE, mass_bounds=None, mass_ratio=None, com_bounds="box",
-                    base_states=500, seed=0, eps=1e-8, solver_options=None, check_units_against_limits=True)
+                    base_states=500, seed=0, eps=1e-8, solver_options=None, check_units_against_limits=True,
+                    accept_run_disagreement=False)
     return _merge_options(defaults, options, "physical")
 
 
@@ -177,16 +180,41 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
             ex.close()
 
 
-def _tasks(job, spec, units, offsets=None, split_at=None, gather=None, geometry=False):
+def _tasks(job, spec, units, offsets=None, split_at=None, gather=None, geometry=False, per_run=False):
     ref = (job.first.meta, job.first.n)
     return [FileTask(path, spec, job.prep, ref, job.chunk_rows, None, None if offsets is None else int(offsets[i]),
-                     split_at, gather, units, geometry and i == 0) for i, path in enumerate(job.files)]
+                     split_at, gather, units, geometry and i == 0, per_run) for i, path in enumerate(job.files)]
+
+
+def _excitation(job, results, method) -> None:
+    """The in-memory path's excitation check on the whole log, from the files' raw summaries."""
+    require_streamed_excitation([r.raw for r in results], job.first.meta, job.files, f"method {method}")
+
+
+def _run_agreement(job, results, base, reg, accept):
+    """The in-memory multi-run check (:func:`mfid.identification.physical.check_runs`) on the runs of every file
+    (module :mod:`mfid.streaming.checks`): its RunAgreement, None for one run, or a dict saying why it was not
+    tested.  Raises DatasetError naming the disagreeing runs unless ``accept``."""
+    runs = sum(r.runs for r in results)
+    if runs < 2:
+        return None
+    if results[0].run_stats is None or runs > RUN_AGREEMENT_MAX_RUNS:
+        return {"tested": False, "runs": int(runs), "message": (
+            f"run agreement not tested: {runs} runs (the test runs for at most {RUN_AGREEMENT_MAX_RUNS}: its cost "
+            "grows faster than the cube of the run count); fit subsets of the files to test them")}
+    labels, eqs = [], []
+    for r in results:
+        for label, st in r.run_stats:
+            labels.append(r.path.name if label == "all" else f"{r.path.name}:{label}")
+            eqs.append(None if st is None else st.normal_equations())
+    what = str(job.files[0]) if len(job.files) == 1 else f"{len(job.files)} files"
+    return check_runs(eqs, base, labels, accept, what, vary=np.arange(10 * (reg.n_links - 1), 10 * reg.n_links))
 
 
 def _count(job, spec, units):
     counts = job.ex.run(count_file, _tasks(job, spec, units), [str(p) for p in job.files], job.progress, "count")
     sizes = np.array([c.samples for c in counts], dtype=int)
-    return np.concatenate([[0], np.cumsum(sizes)[:-1]]), int(sizes.sum())
+    return np.concatenate([[0], np.cumsum(sizes)[:-1]]), int(sizes.sum()), counts
 
 
 def _statistics(job, tasks, meanwhile=None):
@@ -235,16 +263,21 @@ def _physical(job, method, robot, o):
     units = bool(o["check_units_against_limits"])
     offsets, split_at = None, None
     if auto:
-        offsets, total = _count(job, spec, units)
+        offsets, total, counts = _count(job, spec, units)
+        _excitation(job, counts, method)
         split_at = int(round(total * (1.0 - PRIOR_VALIDATION_FRACTION)))
     # the base parameters are computed here while the workers run; the link geometry (plausibility,
     # centre-of-mass boxes, read from the meshes) on a worker beside the first file
     base = []
-    results = _statistics(job, _tasks(job, spec, units, offsets, split_at, geometry=True),
+    results = _statistics(job, _tasks(job, spec, units, offsets, split_at, geometry=True,
+                                      per_run=len(job.files) <= RUN_AGREEMENT_MAX_RUNS),
                           meanwhile=lambda: base.append(base_parameters(reg, n_states=o["base_states"], seed=o["seed"])))
+    if not auto:
+        _excitation(job, results, method)
     t0 = time.perf_counter()
     base = base[0]
     regions = results[0].regions
+    agreement = _run_agreement(job, results, base, reg, bool(o["accept_run_disagreement"]))
     parts = [r.train for r in results if r.train is not None], [r.held for r in results if r.held is not None]
     full = merge_all(parts[0] + parts[1])
     if auto:
@@ -285,6 +318,8 @@ def _physical(job, method, robot, o):
         "dataset": str(job.files[0]) if len(job.files) == 1 else None, "source": meta.get("source"),
         "urdf_role": reference_role(SimpleNamespace(meta=meta)), **_notes(job, results),
     }
+    if agreement is not None:
+        info["run_agreement"] = agreement if isinstance(agreement, dict) else agreement.to_dict()
     base_info = fit_record(info, est, base, physical=physical, prior_weight=prior_weight, prior_note=prior_note,
                            options=options if physical else None, com_bounds=o["com_bounds"], selection=selection)
     model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name,
@@ -311,7 +346,8 @@ def _batch(job, method, o):
     n = job.first.n
     spec = RegressorSpec(method, n=n, basis=o["basis"], flags=(o["damping"], o["stiffness"], o["coulomb"], o["offset"]))
     reg = regressor_of(spec)
-    offsets, total = _count(job, spec, False)
+    offsets, total, counts = _count(job, spec, False)
+    _excitation(job, counts, method)
     S = o["n_constraint_states"]
     gather = np.union1d(np.linspace(0, total - 1, min(S, total)).round().astype(int),
                         np.linspace(0, total - 1, min(total, CHECK_STATES)).round().astype(int))

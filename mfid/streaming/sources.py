@@ -25,7 +25,9 @@ import pandas as pd
 
 from mfid.errors import DatasetError
 from mfid.io import SEGMENT_COLUMN, SUFFIXES, Dataset, read_dataset
-from mfid.signals import prepare
+from mfid.identification.run_agreement import run_bounds, run_labels
+from mfid.signals import prepare_rows
+from mfid.streaming.checks import RawSummary
 
 __all__ = ["expand_inputs", "PreparedRun", "prepare_run", "check_agreement", "concatenate_runs",
            "AGREEMENT_KEYS", "chunk_slices", "Reference", "reference_of"]
@@ -82,7 +84,9 @@ class PreparedRun:
 
     path : the dataset file.  q, qd, qdd, tau : (N, n) prepared arrays [rad, rad/s, rad/s^2, N m].
     notes : preprocessing notes (dict).  raw_samples : rows in the file before preprocessing.
-    meta : the file's metadata.  runs : number of runs (trajectories)."""
+    meta : the file's metadata.  runs : number of runs (trajectories).  raw : the
+    :class:`~mfid.streaming.checks.RawSummary` of the raw q and qd (the excitation check).  bounds : per run, the
+    range [a, b) of its prepared rows; labels : the runs' labels (:func:`mfid.identification.run_agreement.run_labels`)."""
 
     path: Path
     q: np.ndarray
@@ -93,6 +97,9 @@ class PreparedRun:
     raw_samples: int
     meta: dict = field(default_factory=dict)
     runs: int = 1
+    raw: RawSummary | None = None
+    bounds: list = field(default_factory=list)
+    labels: list = field(default_factory=list)
 
     @property
     def N(self) -> int:
@@ -104,7 +111,8 @@ class PreparedRun:
 
 
 def prepare_run(path, *, qdd_cutoff_hz: float, dt: float | None = None, decimate=None) -> PreparedRun:
-    """Read ``path`` and prepare it whole (:func:`mfid.signals.prepare`, same options).
+    """Read ``path`` and prepare it whole (:func:`mfid.signals.prepare_rows`, same options; ``rows`` the dataset
+    row of each prepared sample).
 
     Parameters
     ----------
@@ -116,11 +124,12 @@ def prepare_run(path, *, qdd_cutoff_hz: float, dt: float | None = None, decimate
     path = Path(path)
     ds = read_dataset(path)
     try:
-        q, qd, qdd, tau, notes = prepare(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
+        q, qd, qdd, tau, notes, rows = prepare_rows(ds, qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
     except DatasetError as exc:
         text = str(exc)
         raise DatasetError(text if str(path) in text else f"{path}: {text}") from None
-    return PreparedRun(path, q, qd, qdd, tau, notes, ds.N, dict(ds.meta), len(ds.segments()))
+    return PreparedRun(path, q, qd, qdd, tau, notes, ds.N, dict(ds.meta), len(ds.segments()), RawSummary.of(ds),
+                       run_bounds(ds, rows), run_labels(ds))
 
 
 @dataclass(frozen=True)

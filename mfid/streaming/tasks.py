@@ -21,6 +21,8 @@ from mfid.io.units_check import require_units
 from mfid.regressors import DynamicsInformedRegressor
 from mfid.regressors.free_coriolis import FreeCoriolisRegressor
 from mfid.robots import load_robot
+from mfid.identification.run_agreement import split_bounds
+from mfid.streaming.checks import RawSummary
 from mfid.streaming.sources import chunk_slices, check_agreement, prepare_run
 from mfid.robots.geometry import link_regions
 from mfid.streaming.statistics import StateMoments, chunk_statistics, merge_all, probe_scales
@@ -79,7 +81,8 @@ class FileTask:
     first prepared row (None when unknown); split_at : global row where the held-out part starts (or
     None); gather : sorted global rows whose (q, qd) are returned; units : check units against the
     robot's effort limits (physical fits); geometry : also return the robot's link regions
-    (:func:`mfid.robots.geometry.link_regions`, read from its meshes: done on a worker, beside the files)."""
+    (:func:`mfid.robots.geometry.link_regions`, read from its meshes: done on a worker, beside the files);
+    per_run : also return the statistics of every run (the run-agreement test)."""
 
     path: Path
     spec: RegressorSpec
@@ -92,6 +95,7 @@ class FileTask:
     gather: np.ndarray | None = None
     units: bool = False
     geometry: bool = False
+    per_run: bool = False
 
 
 @dataclass
@@ -105,6 +109,7 @@ class FileCount:
     samples: int
     notes: dict
     runs: int
+    raw: RawSummary | None = None
 
 
 @dataclass
@@ -117,7 +122,9 @@ class FileResult:
     for an empty part).  moments : StateMoments of q.  notes : preprocessing notes.  runs : number of runs.
     gathered : {global row: (q (n,) [rad], qd (n,) [rad/s])}.  q_min, q_max : per joint j, the tuple
     (q_j [rad], global row, q (n,) [rad], qd (n,) [rad/s]) at that joint's smallest / largest position.
-    regions : the robot's link regions when ``task.geometry`` (else None)."""
+    regions : the robot's link regions when ``task.geometry`` (else None).  raw : the RawSummary of the raw q, qd.
+    run_stats : with ``task.per_run``, per run of the file (label, SquareRootStatistics or None for a run with no
+    prepared row), the run-agreement test's input; else None."""
 
     path: Path
     samples: int
@@ -130,6 +137,8 @@ class FileResult:
     q_min: tuple = ()
     q_max: tuple = ()
     regions: list | None = None
+    raw: RawSummary | None = None
+    run_stats: list | None = None
 
 
 def _prepared(task: FileTask):
@@ -147,7 +156,7 @@ def count_file(task: FileTask) -> FileCount:
     ``task``: the file's :class:`FileTask`. Raises DatasetError for an unreadable file, metadata or joint
     count that disagrees with the first file's, or (``task.units``) implausible units."""
     run = _prepared(task)
-    return FileCount(task.path, run.N, run.notes, run.runs)
+    return FileCount(task.path, run.N, run.notes, run.runs, run.raw)
 
 
 @single_threaded_blas
@@ -167,12 +176,15 @@ def file_statistics(task: FileTask) -> FileResult:
     if scale is None:
         k = min(N, PROBE_ROWS)
         scale = probe_scales(regressor_rows(reg, run.q[:k], run.qd[:k], run.qdd[:k]))
-    parts = ([], [])
-    for which, (a, b) in enumerate(((0, cut), (cut, N))):
-        for sl in chunk_slices(b - a, task.chunk_rows):
-            s = slice(a + sl.start, a + sl.stop)
-            Y = regressor_rows(reg, run.q[s], run.qd[s], run.qdd[s])
-            parts[which].append(chunk_statistics(Y, run.tau[s], scale))
+    pieces, owner = split_bounds(run.bounds, cut)  # runs cut at the held-out row: chunks never straddle either
+    parts, per_run = ([], []), [[] for _ in run.bounds]
+    for (a, b), r in zip(pieces, owner):
+        stats = [chunk_statistics(regressor_rows(reg, run.q[s], run.qd[s], run.qdd[s]), run.tau[s], scale)
+                 for s in (slice(a + sl.start, a + sl.stop) for sl in chunk_slices(b - a, task.chunk_rows))]
+        piece = merge_all(stats)
+        parts[0 if a < cut else 1].append(piece)
+        per_run[r].append(piece)
+    runs = [(label, merge_all(st) if st else None) for label, st in zip(run.labels, per_run)] if task.per_run else None
     gathered = {}
     if task.gather is not None and task.offset is not None:
         local = task.gather[(task.gather >= offset) & (task.gather < offset + N)] - offset
@@ -183,4 +195,5 @@ def file_statistics(task: FileTask) -> FileResult:
                       for j, k in zip(cols, ks)) for ks in (lo, hi)]
     return FileResult(task.path, N, merge_all(parts[0]) if parts[0] else None,
                       merge_all(parts[1]) if parts[1] else None, StateMoments.of(run.q), run.notes, run.runs,
-                      gathered, extremes[0], extremes[1], link_regions(reg.robot) if task.geometry else None)
+                      gathered, extremes[0], extremes[1], link_regions(reg.robot) if task.geometry else None,
+                      run.raw, runs)
