@@ -116,6 +116,8 @@ def test_square_root_statistics_resolve_weak_directions():
     assert bench.relative(least_squares(st, rtol=1e-14), theta) < 1e-9
     assert bench.relative(least_squares(gram, rtol=1e-14), theta) > 1e-7
     np.testing.assert_allclose(st.A, gram.A, rtol=1e-12, atol=1e-15)
+    chunked = SquareRootNormalEquations.from_data(Y[:, None, :], tau[:, None], chunk_rows=37)  # TSQR, in memory
+    assert bench.relative(least_squares(chunked, rtol=1e-14), theta) < 1e-9
     assert st.rss(theta) < 1e-20 and abs(st.rss(np.zeros(6)) - tau @ tau) < 1e-12 * (tau @ tau)
 
 
@@ -135,6 +137,11 @@ def test_merge_is_associative_and_rss_is_the_residual():
     direct = np.sum((tau - Y @ x) ** 2, axis=0)
     np.testing.assert_allclose(left.rss(x), direct, rtol=1e-12)
     assert np.all(np.log2(s) == np.round(np.log2(s)))  # powers of two: scaling is exact
+    other = chunk_statistics(Y[120:], tau[120:], s * np.ldexp(1.0, rng.integers(-3, 4, size=5)))  # its own probe
+    mixed = (parts[0] + parts[1]) + other
+    for e, w in zip(mixed.normal_equations(), whole.normal_equations()):
+        np.testing.assert_allclose(e.A, w.A, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(mixed.rss(x), direct, rtol=1e-12)
 
 
 def test_inputs_expand_globs_and_directories(planar_logs, tmp_path):

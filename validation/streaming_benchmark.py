@@ -275,8 +275,13 @@ def executor_section(folder: Path, files: int, samples: int, repeats: int, markd
         w2 = _run_child("streamed", folder, files, 2)
         workers = sorted(w2["worker_cpu_s"].values())
         critical = w2["cpu_self"] + (workers[-1] if workers else 0.0)
+        # the same tasks cost more CPU seconds on a loaded machine (shared caches and cores): scale the busiest
+        # worker by serial task CPU / the 2 workers' task CPU
+        inflation = sum(workers) / max(sum(w1["worker_cpu_s"].values()), 1e-9)
+        normalized = w2["cpu_self"] + (workers[-1] / inflation if workers else 0.0)
         rows.append([attempt, load, _load(), w1["seconds"], w2["seconds"], w1["seconds"] / w2["seconds"],
-                     w1["cpu_self"] / critical, relative(w2["parameters"], w1["parameters"])])
+                     w1["cpu_self"] / critical, inflation, w1["cpu_self"] / normalized,
+                     relative(w2["parameters"], w1["parameters"])])
         cpu_rows.append([attempt, w1["cpu_self"], sum(w1["worker_cpu_s"].values()), w2["cpu_self"],
                          " / ".join(f"{c:.1f}" for c in workers), w2["start_method"]])
     try:
@@ -292,9 +297,13 @@ def executor_section(folder: Path, files: int, samples: int, repeats: int, markd
         "under contention every session (each agent, and this script) gets one fair share of the CPUs however many "
         "processes it runs, so the wall-clock speed-up tends to 1 when the load average is well above 2. The "
         "CPU-bound speed-up is what the wall speed-up is on 2 free cores: serial CPU / (parent CPU + the busiest "
-        "worker's CPU) of the 2-worker fit.", "",
+        "worker's CPU) of the 2-worker fit. On a loaded machine the same per-file tasks also cost more CPU seconds in "
+        "the 2 workers than in the serial run (other agents share the caches and cores; on an idle machine the ratio "
+        "at load about 1, in the previous committed run, it was 0.95 and 1.09): 'task CPU ratio' is the 2 workers' task CPU over the serial run's, and the normalized "
+        "speed-up divides the busiest worker's CPU by it.", "",
         markdown_table(["attempt", "load before", "load after", "workers=1 [s]", "workers=2 [s]", "wall speed-up",
-                        "CPU-bound speed-up", "rel. diff parameters"], rows), "",
+                        "CPU-bound speed-up", "task CPU ratio (2 workers / serial)", "CPU-bound, normalized",
+                        "rel. diff parameters"], rows), "",
         "CPU seconds per process (tasks: CPU of the per-file tasks, measured in the process that ran them; parent: "
         "the whole fitting process, for workers=1 tasks included):", "",
         markdown_table(["attempt", "workers=1 process", "workers=1 tasks", "workers=2 parent", "workers=2 workers (tasks)",

@@ -102,6 +102,24 @@ class SquareRootNormalEquations(NormalEquations):
         A = R.T @ R
         return cls(0.5 * (A + A.T), R.T @ z, float(z @ z), int(N), int(n), root)
 
+    @classmethod
+    def from_data(cls, Y, tau, weights=None, chunk_rows: int = 4096) -> "SquareRootNormalEquations":
+        """Statistics of the pooled rows ``[Y | tau]`` (every joint's rows, weighted by sqrt(w_j)), the root being
+        their R factor built chunk by chunk (TSQR; memory of one chunk).
+
+        Y : (N, n, p) regressor; tau : (N, n) [N m]; weights : (n,) per-joint weights w_j or None (1).
+        Raises ModelError on inconsistent shapes."""
+        Y, tau = np.asarray(Y, dtype=float), np.asarray(tau, dtype=float)
+        if Y.ndim != 3 or tau.shape != Y.shape[:2]:
+            raise ModelError(f"from_data needs Y (N, n, p) and tau (N, n), got {Y.shape} and {tau.shape}")
+        N, n, p = Y.shape
+        w = np.ones(n) if weights is None else np.sqrt(np.asarray(weights, dtype=float))
+        R = np.zeros((0, p + 1))
+        for a in range(0, N, max(1, int(chunk_rows))):
+            X = np.concatenate([Y[a:a + chunk_rows] * w[:, None], (tau[a:a + chunk_rows] * w)[..., None]], axis=2)
+            R = np.linalg.qr(np.vstack([R, X.reshape(-1, p + 1)]), mode="r")
+        return cls.from_root(R, N, n)
+
     def rss(self, theta) -> float:
         """Residual sum of squares ``||R theta - z||^2`` at theta (p,), without the cancellation of
         ``c - 2 b.theta + theta^T A theta``."""
