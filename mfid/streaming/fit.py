@@ -9,7 +9,13 @@ Passes over the files (each on the executor, file by file):
    prepared rows per file, so that global row positions are known (the held-out last
    ``PRIOR_VALIDATION_FRACTION`` of the samples; the evenly spaced constraint and check states).
 2. *statistics*: per file, per chunk of ``chunk_rows`` prepared rows, the TSQR factors of
-   :mod:`mfid.streaming.statistics`, merged per file on the worker and across files here.
+   :mod:`mfid.streaming.statistics` (column scales probed per file, reconciled exactly in the merge), merged per
+   file on the worker and across files here.
+
+The parent only reads the first file's metadata; every file is prepared on the executor, the link geometry
+(meshes) is read there beside the first file, and the base parameters are computed here while the workers run.
+Before any estimate: the in-memory path's excitation check and, for the physical methods, its run-agreement
+check, from the merged statistics (:mod:`mfid.streaming.checks`).
 
 Then every estimator starts from the merged statistics: OLS, WLS (per-joint variances from the
 residual sums of squares ``||R_j [x; -1]||^2`` at the OLS solution: the merged residual pass needs no
@@ -155,8 +161,11 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
     progress : callable receiving :class:`mfid.streaming.Progress` after each file.
     qdd_cutoff_hz, dt, decimate : preprocessing, as :func:`mfid.signals.prepare`.
 
-    Raises DatasetError naming the file (missing, corrupt, other joint count or robot, too short),
-    WorkerError (a worker died; exit 1 at the CLI), ExcitationError, SolverError, ModelError, MfidError
+    The physical methods also take ``accept_run_disagreement`` (fit runs that disagree, with a warning).
+
+    Raises DatasetError naming the file (missing, corrupt, other joint count or robot, too short) or the runs
+    that disagree (:mod:`mfid.streaming.checks`), ExcitationError naming the joints that move in no file,
+    WorkerError (a worker died; exit 1 at the CLI), SolverError, ModelError, MfidError
     for an unknown or sequential method, TypeError for unknown options.
     """
     if method not in STREAMED_METHODS:
