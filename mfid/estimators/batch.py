@@ -22,10 +22,20 @@ Refinement (``refine=True``, default): the solver's point is accurate to its tol
 two fits of statistics that differ by round-off (streamed and in-memory) differ at that level.  Near the
 optimum each active LMI whose smallest eigenvalue is simple is the smooth equality
 ``lambda_min(X_s(theta)) = eps_s`` (gradient ``u^T B_k u``, Hessian ``2 sum_j (u^T B_k u_j)(u^T B_l u_j) /
-(lambda_min - lambda_j)``); Newton steps on the KKT system of the active set, with an active-set check
-(add a violated LMI, drop one with a negative multiplier), reach the exact optimum to round-off.  The
-refined point is kept only when every LMI holds and the multipliers are non-negative; otherwise (a
-repeated smallest eigenvalue at an active LMI, no convergence) the solver's point stays (``refined_``).
+(lambda_min - lambda_j)``), and one whose eigenvalues all sit at eps the linear rows ``X_s = eps_s I``; Newton steps
+on the KKT system of the active set, with an active-set check (add a violated LMI, drop one with a negative
+multiplier, or keep only the smallest eigenvalue of a whole-matrix one), reach the exact optimum to round-off.
+Each step is solved in least-squares form (``min ||J dz + r||`` on the null space of the active rows, J the square
+root of the Lagrangian's Hessian), not through the normal equations of the KKT matrix, and Newton stops after two
+consecutive negligible steps.  The refined point is kept only when every LMI holds and the multipliers are
+non-negative; otherwise (a repeated smallest eigenvalue at an active LMI, no convergence) the problem is solved
+once more with its objective scaled to 1 (the compressed objective carries no residual outside the span of R and
+can sit far below ``||d||^2``, where the absolute tolerances resolve the optimum only roughly) and refined again;
+failing that the solver's point stays (``refined_``).
+
+Square-root statistics: a :class:`SquareRootNormalEquations` (e.g. the merged TSQR factor of a streamed fit)
+is decomposed from its root's SVD, so the directions a nearly rank-deficient regressor excites weakly are
+resolved to ``eps cond(Y)`` rather than the ``eps cond(Y)^2`` of the eigen-decomposition of ``A = Y^T Y``.
 """
 
 from __future__ import annotations
