@@ -186,8 +186,13 @@ EQUALITY_NOTE = (
     "solve the same problem to round-off. Physical fits are compared on the base parameters K pi: the data fix "
     "only those; the standard parameters along the directions only the weak prior (1e-3) fixes have a Hessian "
     "condition number near 1e11 and move by round-off times that (column 'standard / theta'). Chunking is compared "
-    "on the same quantity and on the predicted torques over the file: one 2.5-s planar2 run leaves directions "
-    "excited at 1e-9 of the strongest (cond(Y) 4e4), where the batch theta moves by round-off x 1e9.")
+    "on the same quantity and on the predicted torques over the file. One 2.5-s planar2 run leaves directions "
+    "excited at 5e-10 of the strongest eigenvalue of Y^T Y (cond(Y) 4e4): through the normal equations (eigen-"
+    "decomposition of A = Y^T Y, cond(Y)^2) round-off moved the batch theta by 1e-8 between chunkings. The streamed "
+    "batch fits therefore start from the square root (SVD of the merged TSQR factor: eps cond(Y)) and refine in "
+    "least-squares form (mfid.estimators.batch.SquareRootNormalEquations); theta itself is compared. Last column: "
+    "the in-memory batch fit of that one file (it still forms A = Y^T Y) against the one-chunk square-root fit: "
+    "the in-memory path's own round-off on the weak directions, not a difference of the problems.")
 
 
 def equality_rows(tmp: Path, quick: bool) -> list[list]:
@@ -204,21 +209,23 @@ def equality_rows(tmp: Path, quick: bool) -> list[list]:
         q1, qd1, qdd1, _, _ = prepare(concatenate_runs(paths[:1]))
         methods = [("ols", {}), ("wls", {}), ("physical", {"prior_weight": 1e-3})]
         if name == "planar2":
-            methods.append(("batch", {}))
+            methods += [("batch", {}), ("batch-free-c", {})]
         for method, extra in methods:
-            kw = dict(extra, robot=rob) if method != "batch" else extra
+            batch = method.startswith("batch")
+            kw = extra if batch else dict(extra, robot=rob)
             ref = mfid.identify(ds, method, **kw)
             got = identify_streamed(paths, method, chunk_rows=997, **kw)
             one = identify_streamed(paths[:1], method, chunk_rows=10**7, **kw)
             many = identify_streamed(paths[:1], method, chunk_rows=101, **kw)
-            full = [m.theta if method == "batch" else m.parameters for m in (ref, got, one, many)]
+            full = [m.theta if batch else m.parameters for m in (ref, got, one, many)]
             K = np.asarray(ref.base["K"]) if method == "physical" else np.eye(full[0].size)
             p, q, p1, pm = (K @ x for x in full)
             torque = relative(many.inverse_dynamics(q1, qd1, qdd1), one.inverse_dynamics(q1, qd1, qdd1))
+            memory_one = relative(mfid.identify(concatenate_runs(paths[:1]), method, **kw).theta, one.theta) if batch else ""
             rows.append([name, method, f"{files} x {samples}", relative(q, p), relative(full[1], full[0]),
                          relative(got.info["training_rmse"], ref.info["training_rmse"]), relative(pm, p1), torque,
-                         "base parameters K pi" if method == "physical" else
-                         ("theta" if method == "batch" else "standard parameters")])
+                         "base parameters K pi" if method == "physical" else ("theta" if batch else "standard parameters"),
+                         memory_one])
     return rows
 
 
@@ -268,8 +275,13 @@ def executor_section(folder: Path, files: int, samples: int, repeats: int, markd
         w2 = _run_child("streamed", folder, files, 2)
         workers = sorted(w2["worker_cpu_s"].values())
         critical = w2["cpu_self"] + (workers[-1] if workers else 0.0)
+        # the same tasks cost more CPU seconds on a loaded machine (shared caches and cores): scale the busiest
+        # worker by serial task CPU / the 2 workers' task CPU
+        inflation = sum(workers) / max(sum(w1["worker_cpu_s"].values()), 1e-9)
+        normalized = w2["cpu_self"] + (workers[-1] / inflation if workers else 0.0)
         rows.append([attempt, load, _load(), w1["seconds"], w2["seconds"], w1["seconds"] / w2["seconds"],
-                     w1["cpu_self"] / critical, relative(w2["parameters"], w1["parameters"])])
+                     w1["cpu_self"] / critical, inflation, w1["cpu_self"] / normalized,
+                     relative(w2["parameters"], w1["parameters"])])
         cpu_rows.append([attempt, w1["cpu_self"], sum(w1["worker_cpu_s"].values()), w2["cpu_self"],
                          " / ".join(f"{c:.1f}" for c in workers), w2["start_method"]])
     try:
@@ -285,9 +297,13 @@ def executor_section(folder: Path, files: int, samples: int, repeats: int, markd
         "under contention every session (each agent, and this script) gets one fair share of the CPUs however many "
         "processes it runs, so the wall-clock speed-up tends to 1 when the load average is well above 2. The "
         "CPU-bound speed-up is what the wall speed-up is on 2 free cores: serial CPU / (parent CPU + the busiest "
-        "worker's CPU) of the 2-worker fit.", "",
+        "worker's CPU) of the 2-worker fit. On a loaded machine the same per-file tasks also cost more CPU seconds in "
+        "the 2 workers than in the serial run (other agents share the caches and cores; on an idle machine the ratio "
+        "at load about 1, in the previous committed run, it was 0.95 and 1.09): 'task CPU ratio' is the 2 workers' task CPU over the serial run's, and the normalized "
+        "speed-up divides the busiest worker's CPU by it.", "",
         markdown_table(["attempt", "load before", "load after", "workers=1 [s]", "workers=2 [s]", "wall speed-up",
-                        "CPU-bound speed-up", "rel. diff parameters"], rows), "",
+                        "CPU-bound speed-up", "task CPU ratio (2 workers / serial)", "CPU-bound, normalized",
+                        "rel. diff parameters"], rows), "",
         "CPU seconds per process (tasks: CPU of the per-file tasks, measured in the process that ran them; parent: "
         "the whole fitting process, for workers=1 tasks included):", "",
         markdown_table(["attempt", "workers=1 process", "workers=1 tasks", "workers=2 parent", "workers=2 workers (tasks)",
@@ -380,7 +396,7 @@ def main(argv=None) -> Path:
                           markdown_table(["robot", "method", "files x samples", "rel. diff (compared)",
                                           "rel. diff standard / theta", "rel. diff training RMSE",
                                           "101-row chunks vs 1 chunk (compared)", "101 vs 1: predicted torques",
-                                          "compared"], eq),
+                                          "compared", "1 file: in memory (normal equations) vs 1 chunk"], eq),
                           "", f"({time.perf_counter() - t:.0f} s)", ""]
             write_logs(mfid.load_robot("panda"), tmp / "fleet", args.speedup_files, args.speedup_samples)
             lines += executor_section(tmp / "fleet", args.speedup_files, args.speedup_samples, args.repeats,

@@ -9,7 +9,13 @@ Passes over the files (each on the executor, file by file):
    prepared rows per file, so that global row positions are known (the held-out last
    ``PRIOR_VALIDATION_FRACTION`` of the samples; the evenly spaced constraint and check states).
 2. *statistics*: per file, per chunk of ``chunk_rows`` prepared rows, the TSQR factors of
-   :mod:`mfid.streaming.statistics`, merged per file on the worker and across files here.
+   :mod:`mfid.streaming.statistics` (column scales probed per file, reconciled exactly in the merge), merged per
+   file on the worker and across files here.
+
+The parent only reads the first file's metadata; every file is prepared on the executor, the link geometry
+(meshes) is read there beside the first file, and the base parameters are computed here while the workers run.
+Before any estimate: the in-memory path's excitation check and, for the physical methods, its run-agreement
+check, from the merged statistics (:mod:`mfid.streaming.checks`).
 
 Then every estimator starts from the merged statistics: OLS, WLS (per-joint variances from the
 residual sums of squares ``||R_j [x; -1]||^2`` at the OLS solution: the merged residual pass needs no
@@ -47,6 +53,7 @@ from mfid.identification.physical import (
     PHYSICAL_METHODS,
     PRIOR_VALIDATION_FRACTION,
     anchored_standard_parameters,
+    check_runs,
     com_regions_for,
     fit_record,
     mass_bounds_for,
@@ -60,21 +67,18 @@ from mfid.models.base import ValidityRegion
 from mfid.models.physical import PhysicalModel
 from mfid.regressors import base_parameters
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
-from mfid.regressors.physical import sum_normal_equations
-from mfid.robots.geometry import link_regions
 from mfid.signals import QDD_CUTOFF_HZ
+from mfid.streaming.checks import RUN_AGREEMENT_MAX_RUNS, require_streamed_excitation
 from mfid.streaming.executors import executor_for
-from mfid.streaming.sources import expand_inputs, prepare_run
-from mfid.streaming.statistics import merge_all, probe_scales
-from mfid.streaming.tasks import FileTask, RegressorSpec, count_file, file_statistics, regressor_of, regressor_rows
+from mfid.streaming.sources import expand_inputs, reference_of
+from mfid.streaming.statistics import merge_all
+from mfid.streaming.tasks import PROBE_ROWS, FileTask, RegressorSpec, count_file, file_statistics, regressor_of
 
 __all__ = ["identify_streamed", "STREAMED_METHODS", "DEFAULT_CHUNK_ROWS", "PROBE_ROWS", "SampledStates"]
 
 STREAMED_METHODS = ("ols", "wls", "physical", "batch", "batch-free-c")
 #: prepared samples per chunk (a 7-DoF physical regressor chunk is then about 50 MB)
 DEFAULT_CHUNK_ROWS = 8192
-#: rows of the first file whose regressor fixes the column scales
-PROBE_ROWS = 512
 #: WLS: relative floor of the per-joint noise std (WeightedLeastSquares' default)
 WLS_SIGMA_FLOOR = 1e-6
 
@@ -118,7 +122,8 @@ class SampledStates:
 def _physical_options(options: dict) -> dict:
     defaults = dict(friction=DEFAULT_FRICTION_SPEC, prior_weight="auto", prior_grid=DEFAULT_PRIOR_GRID,
                     prior_tolerance=DEFAULT_PRIOR_TOLERANCE, mass_bounds=None, mass_ratio=None, com_bounds="box",
-                    base_states=500, seed=0, eps=1e-8, solver_options=None, check_units_against_limits=True)
+                    base_states=500, seed=0, eps=1e-8, solver_options=None, check_units_against_limits=True,
+                    accept_run_disagreement=False)
     return _merge_options(defaults, options, "physical")
 
 
@@ -156,8 +161,11 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
     progress : callable receiving :class:`mfid.streaming.Progress` after each file.
     qdd_cutoff_hz, dt, decimate : preprocessing, as :func:`mfid.signals.prepare`.
 
-    Raises DatasetError naming the file (missing, corrupt, other joint count or robot, too short),
-    WorkerError (a worker died; exit 1 at the CLI), ExcitationError, SolverError, ModelError, MfidError
+    The physical methods also take ``accept_run_disagreement`` (fit runs that disagree, with a warning).
+
+    Raises DatasetError naming the file (missing, corrupt, other joint count or robot, too short) or the runs
+    that disagree (:mod:`mfid.streaming.checks`), ExcitationError naming the joints that move in no file,
+    WorkerError (a worker died; exit 1 at the CLI), SolverError, ModelError, MfidError
     for an unknown or sequential method, TypeError for unknown options.
     """
     if method not in STREAMED_METHODS:
@@ -167,7 +175,7 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
         raise MfidError(f"chunk_rows must be a positive integer, got {chunk_rows!r}")
     files = expand_inputs(inputs)
     prep = dict(qdd_cutoff_hz=qdd_cutoff_hz, dt=dt, decimate=decimate)
-    first = prepare_run(files[0], **prep)
+    first = reference_of(files[0])  # read, not prepared: the workers prepare every file (the parent's serial part)
     ex = executor if executor is not None else executor_for(workers, scheduler, client)
     job = SimpleNamespace(files=files, prep=prep, first=first, ex=ex, chunk_rows=int(chunk_rows), progress=progress)
     try:
@@ -181,26 +189,45 @@ def identify_streamed(inputs, method: str = "wls", *, robot=None, workers: int |
             ex.close()
 
 
-def _tasks(job, spec, scale, units, offsets=None, split_at=None, gather=None):
+def _tasks(job, spec, units, offsets=None, split_at=None, gather=None, geometry=False, per_run=False):
     ref = (job.first.meta, job.first.n)
-    return [FileTask(path, spec, job.prep, ref, job.chunk_rows, scale, None if offsets is None else int(offsets[i]),
-                     split_at, gather, units) for i, path in enumerate(job.files)]
+    return [FileTask(path, spec, job.prep, ref, job.chunk_rows, None, None if offsets is None else int(offsets[i]),
+                     split_at, gather, units, geometry and i == 0, per_run) for i, path in enumerate(job.files)]
+
+
+def _excitation(job, results, method) -> None:
+    """The in-memory path's excitation check on the whole log, from the files' raw summaries."""
+    require_streamed_excitation([r.raw for r in results], job.first.meta, job.files, f"method {method}")
+
+
+def _run_agreement(job, results, base, reg, accept):
+    """The in-memory multi-run check (:func:`mfid.identification.physical.check_runs`) on the runs of every file
+    (module :mod:`mfid.streaming.checks`): its RunAgreement, None for one run, or a dict saying why it was not
+    tested.  Raises DatasetError naming the disagreeing runs unless ``accept``."""
+    runs = sum(r.runs for r in results)
+    if runs < 2:
+        return None
+    if results[0].run_stats is None or runs > RUN_AGREEMENT_MAX_RUNS:
+        return {"tested": False, "runs": int(runs), "message": (
+            f"run agreement not tested: {runs} runs (the test runs for at most {RUN_AGREEMENT_MAX_RUNS}: its cost "
+            "grows faster than the cube of the run count); fit subsets of the files to test them")}
+    labels, eqs = [], []
+    for r in results:
+        for label, st in r.run_stats:
+            labels.append(r.path.name if label == "all" else f"{r.path.name}:{label}")
+            eqs.append(None if st is None else st.normal_equations())
+    what = str(job.files[0]) if len(job.files) == 1 else f"{len(job.files)} files"
+    return check_runs(eqs, base, labels, accept, what, vary=np.arange(10 * (reg.n_links - 1), 10 * reg.n_links))
 
 
 def _count(job, spec, units):
-    counts = job.ex.run(count_file, _tasks(job, spec, None, units), [str(p) for p in job.files], job.progress, "count")
+    counts = job.ex.run(count_file, _tasks(job, spec, units), [str(p) for p in job.files], job.progress, "count")
     sizes = np.array([c.samples for c in counts], dtype=int)
-    return np.concatenate([[0], np.cumsum(sizes)[:-1]]), int(sizes.sum())
+    return np.concatenate([[0], np.cumsum(sizes)[:-1]]), int(sizes.sum()), counts
 
 
 def _statistics(job, tasks, meanwhile=None):
     return job.ex.run(file_statistics, tasks, [str(p) for p in job.files], job.progress, "statistics", meanwhile)
-
-
-def _scale(job, reg):
-    k = min(job.first.N, PROBE_ROWS)
-    f = job.first
-    return probe_scales(regressor_rows(reg, f.q[:k], f.qd[:k], f.qdd[:k]))
 
 
 def _notes(job, results) -> dict:
@@ -245,13 +272,21 @@ def _physical(job, method, robot, o):
     units = bool(o["check_units_against_limits"])
     offsets, split_at = None, None
     if auto:
-        offsets, total = _count(job, spec, units)
+        offsets, total, counts = _count(job, spec, units)
+        _excitation(job, counts, method)
         split_at = int(round(total * (1.0 - PRIOR_VALIDATION_FRACTION)))
-    regions = []  # the link geometry (plausibility, centre-of-mass boxes) is read while the workers run
-    results = _statistics(job, _tasks(job, spec, _scale(job, reg), units, offsets, split_at),
-                          meanwhile=lambda: regions.extend(link_regions(rob)))
+    # the base parameters are computed here while the workers run; the link geometry (plausibility,
+    # centre-of-mass boxes, read from the meshes) on a worker beside the first file
+    base = []
+    results = _statistics(job, _tasks(job, spec, units, offsets, split_at, geometry=True,
+                                      per_run=len(job.files) <= RUN_AGREEMENT_MAX_RUNS),
+                          meanwhile=lambda: base.append(base_parameters(reg, n_states=o["base_states"], seed=o["seed"])))
+    if not auto:
+        _excitation(job, results, method)
     t0 = time.perf_counter()
-    base = base_parameters(reg, n_states=o["base_states"], seed=o["seed"])
+    base = base[0]
+    regions = results[0].regions
+    agreement = _run_agreement(job, results, base, reg, bool(o["accept_run_disagreement"]))
     parts = [r.train for r in results if r.train is not None], [r.held for r in results if r.held is not None]
     full = merge_all(parts[0] + parts[1])
     if auto:
@@ -292,6 +327,8 @@ def _physical(job, method, robot, o):
         "dataset": str(job.files[0]) if len(job.files) == 1 else None, "source": meta.get("source"),
         "urdf_role": reference_role(SimpleNamespace(meta=meta)), **_notes(job, results),
     }
+    if agreement is not None:
+        info["run_agreement"] = agreement if isinstance(agreement, dict) else agreement.to_dict()
     base_info = fit_record(info, est, base, physical=physical, prior_weight=prior_weight, prior_note=prior_note,
                            options=options if physical else None, com_bounds=o["com_bounds"], selection=selection)
     model = PhysicalModel(rob, pi, reg.parameter_names, robot_spec={"name": rob.reload_name,
@@ -318,15 +355,16 @@ def _batch(job, method, o):
     n = job.first.n
     spec = RegressorSpec(method, n=n, basis=o["basis"], flags=(o["damping"], o["stiffness"], o["coulomb"], o["offset"]))
     reg = regressor_of(spec)
-    offsets, total = _count(job, spec, False)
+    offsets, total, counts = _count(job, spec, False)
+    _excitation(job, counts, method)
     S = o["n_constraint_states"]
     gather = np.union1d(np.linspace(0, total - 1, min(S, total)).round().astype(int),
                         np.linspace(0, total - 1, min(total, CHECK_STATES)).round().astype(int))
-    results = _statistics(job, _tasks(job, spec, _scale(job, reg), False, offsets, None, gather))
+    results = _statistics(job, _tasks(job, spec, False, offsets, None, gather))
     full = merge_all([r.train for r in results if r.train is not None])
     moments = merge_all([r.moments for r in results])
     t0 = time.perf_counter()
-    stats = sum_normal_equations(full.normal_equations())
+    stats = full.pooled()  # the square root: weak directions resolved to eps cond(Y), not eps cond(Y)^2
     _, _, rank, cond, _ = compress(stats)
     q, qd = _sampled(results, total, n)
     info = FitInfo(method=method, basis=reg.basis.spec, samples=int(full.N), parameters=reg.p, rank=rank,

@@ -34,6 +34,7 @@ import numpy as np
 import scipy.linalg
 
 from mfid.errors import ModelError
+from mfid.estimators.batch import SquareRootNormalEquations
 from mfid.regressors import NormalEquations
 
 __all__ = ["SquareRootStatistics", "StateMoments", "probe_scales", "chunk_statistics", "merge_all"]
@@ -74,15 +75,20 @@ class SquareRootStatistics:
         return int(self.R.shape[-1] - 1)
 
     def merge(self, other: "SquareRootStatistics") -> "SquareRootStatistics":
-        """Statistics of both sample sets: ``R = qr([R_a; R_b])`` per joint, N added.
+        """Statistics of both sample sets: ``R = qr([R_a; R_b S_b^-1 S_a])`` per joint (other's columns brought to
+        this one's scales: power-of-two ratios, exact), N added.
 
-        Raises ModelError when the joint count, parameter count or column scales differ."""
+        Raises ModelError when the joint or parameter count differs."""
         if not isinstance(other, SquareRootStatistics):
             raise ModelError(f"can only merge SquareRootStatistics, got {type(other).__name__}")
-        if other.R.shape != self.R.shape or not np.array_equal(other.scale, self.scale):
-            raise ModelError(f"cannot merge statistics of shape {other.R.shape} into {self.R.shape} (or with other "
-                             "column scales): they come from different regressors or probes")
-        R = np.linalg.qr(np.concatenate([self.R, other.R], axis=1), mode="r")
+        if other.R.shape != self.R.shape:
+            raise ModelError(f"cannot merge statistics of shape {other.R.shape} into {self.R.shape}: they come from "
+                             "different regressors")
+        theirs = other.R
+        if not np.array_equal(other.scale, self.scale):  # R_b S_b^-1 S_a: power-of-two ratios, exact
+            theirs = theirs.copy()
+            theirs[:, :, : self.p] *= self.scale / other.scale
+        R = np.linalg.qr(np.concatenate([self.R, theirs], axis=1), mode="r")
         return SquareRootStatistics(R, self.scale, self.N + other.N)
 
     __add__ = merge
@@ -98,6 +104,15 @@ class SquareRootStatistics:
         b = np.einsum("jkp,jk->jp", B, z)
         c = np.einsum("jk,jk->j", z, z)
         return [NormalEquations(A[j], b[j], float(c[j]), self.N, 1) for j in range(self.n)]
+
+    def pooled(self) -> SquareRootNormalEquations:
+        """The joints pooled into one problem (a parameter vector shared by every joint, as the
+        kinematics-free regressors): root ``qr([R_1; ...; R_n])`` with the column scales undone (exact:
+        powers of two), A, b, c the sums of the joints' (``sum_normal_equations`` of
+        :meth:`normal_equations`, up to round-off); N samples, n joints."""
+        R = np.linalg.qr(self.R.reshape(-1, self.p + 1), mode="r")
+        root = np.hstack([R[:, : self.p] / self.scale, R[:, self.p:]])
+        return SquareRootNormalEquations.from_root(root, self.N, self.n)
 
     def rss(self, x) -> np.ndarray:
         """Per-joint residual sums of squares ||tau_j - Y_j x||^2 (n,) [N^2 m^2] at parameters x (p,),
