@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from mfid.errors import DatasetError, ExcitationError, MfidError
-from mfid.estimators.batch import LMI, ConstrainedLeastSquares, compress
+from mfid.estimators.batch import LMI, ConstrainedLeastSquares, SquareRootNormalEquations, compress
 from mfid.evaluation import torque_rmse
 from mfid.identification.results import BatchDiagnostics, FitInfo, Preprocessing, RLSDiagnostics
 from mfid.io import Dataset
@@ -98,6 +98,19 @@ def _lmis(reg, q_s, eps, mass_symmetric=True):
     return lmis
 
 
+def _square_root_statistics(reg, q, qd, qdd, tau, weights, chunk_rows: int = 2048) -> SquareRootNormalEquations:
+    """The batch fits' statistics with their square root [R | z] (TSQR over chunks of ``chunk_rows`` samples, the
+    memory of one chunk's regressor): the constrained fit then resolves weak directions to eps cond(Y), not
+    eps cond(Y)^2, and equals the streamed fit (which merges the same roots) to rounding."""
+    N = q.shape[0]
+    root = np.zeros((0, reg.p + 1))
+    for a in range(0, N, chunk_rows):
+        part = SquareRootNormalEquations.from_data(reg.regressor(q[a:a + chunk_rows], qd[a:a + chunk_rows],
+                                                                 qdd[a:a + chunk_rows]), tau[a:a + chunk_rows], weights)
+        root = np.linalg.qr(np.vstack([root, part.root]), mode="r")
+    return SquareRootNormalEquations.from_root(root, N, q.shape[1])
+
+
 def identify_kinematics_free(
     ds: Dataset,
     method: str = "rls",
@@ -165,7 +178,8 @@ def identify_kinematics_free(
     n = q.shape[1]
     reg = _regressor_for(method, n, basis, damping, stiffness, coulomb, offset)
     t0 = time.perf_counter()
-    stats = reg.normal_equations(q, qd, qdd, tau, weights=weights)
+    stats = (reg.normal_equations(q, qd, qdd, tau, weights=weights) if method == "rls"
+             else _square_root_statistics(reg, q, qd, qdd, tau, weights))
     _, _, rank, cond, (lam_A, V) = compress(stats)
     info = FitInfo(method=method, basis=reg.basis.spec, samples=int(q.shape[0]), parameters=reg.p, rank=rank,
                    condition_number=cond, dropped_blocks=[{"block": b, "reason": r} for b, r in reg.dropped],
