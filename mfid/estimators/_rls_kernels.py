@@ -391,79 +391,73 @@ def sqrt_info_step(R, z, theta, Y, tau, settings, counters, e, W):
     theta minimises the weighted cost exactly as the Kalman form does; Q is a product of one Householder
     reflection per column (the n + 1 entries R[j, j], sqrt(sigma) Y[:, j]), which makes the update
     backward stable (the QR factorization of the weighted stacked rows, one sample at a time: its error is
-    bounded like a batch QR solve, not by cond(P) eps as the Kalman covariance update).  sigma > 1e8 is
-    folded into R and z.  R (p, p) upper triangular (the strict lower triangle stays zero), z, theta (p,),
-    Y (n, p), tau, e (n,), W (n + 2, p) scratch; settings, counters as :func:`rls_step` (lam only; no floor, no
-    recall).  (n + 1) p^2 multiply-adds, on the upper triangle of R.  Returns STEP_UPDATED or
-    STEP_NON_FINITE (nothing changes)."""
+    bounded like a batch QR solve, not by cond(P) eps as the Kalman covariance update).  For n <= 7 the
+    reflections are applied four at a time (:func:`sqrt_info_update`).  sigma > 1e8 is folded into R and z.
+    R (p, p) upper triangular (the strict lower triangle stays zero), z, theta (p,), Y (n, p), tau, e (n,),
+    W scratch of shape :func:`sqrt_info_work`; settings, counters as :func:`rls_step` (lam only; no floor,
+    no recall).  (n + 1/2) p^2 multiply-adds on the upper triangle of R, and p^2 / 2 for theta.  Returns
+    STEP_UPDATED or STEP_NON_FINITE (nothing changes).  Sizes that do not match raise ModelError."""
+    code = _sqrt_sample(R, z, theta, Y, tau, settings, counters, e, W, False)
+    if code == STEP_UPDATED:
+        sqrt_info_theta(R, z, theta)
+    return code
+
+
+@njit
+def sqrt_info_fit(R, z, theta, Y, tau, settings, counters, err, flags, W):
+    """:func:`sqrt_info_step` over a log: Y (N, n, p), tau (N, n); err (N, n) a-priori errors, flags (N,) True.
+
+    theta = R^-1 z is solved once, after the last sample (or before returning at a bad sample): the a-priori
+    error of each sample comes from the update itself (:func:`sqrt_info_update` with the block (Q^T)_22,
+    then :func:`sqrt_info_apriori`), equal to ``tau_k - Y_k theta_(k-1)`` up to the rounding of that
+    residual.  Returns (code, k) as :func:`rls_fit`."""
+    for k in range(Y.shape[0]):
+        code = _sqrt_sample(R, z, theta, Y[k], tau[k], settings, counters, err[k], W, True)
+        if code < 0:
+            sqrt_info_theta(R, z, theta)
+            return code, k
+        flags[k] = True
+    sqrt_info_theta(R, z, theta)
+    return STEP_UPDATED, Y.shape[0]
+
+
+#: rows of the register-blocked update (n <= _SQ_ROWS: the weighted rows padded with zero rows), reflections per block
+_SQ_ROWS, _SQ_BLOCK = 7, 4
+_SQ_TOP = _SQ_ROWS  # work rows _SQ_TOP.._SQ_TOP + 3: a block's top rows over the extra columns
+_SQ_CONST = _SQ_ROWS + 4  # work row of a block's constants: V (4, 8) at 0, V Tm^T (4, 8) at 32, Tm (4, 4) at 64, h at 80
+
+
+def sqrt_info_work(n: int, p: int) -> tuple:
+    """Shape of the scratch W of :func:`sqrt_info_step` / :func:`sqrt_info_fit` for Y (n, p): the weighted rows
+    (columns :p), the right-hand side (column p), the (n, n) block (Q^T)_22 (columns p + 1 : p + 1 + n), and
+    the block rows and constants of :func:`sqrt_info_update` (or, for n > 7, two rows of
+    :func:`_sqrt_columns`)."""
+    return (max(n + 2, _SQ_ROWS + 5), max(p + 1 + n, 96))
+
+
+@njit_fma
+def _sqrt_sample(R, z, theta, Y, tau, settings, counters, e, W, from_q):
+    """The update of one sample of :func:`sqrt_info_step`, theta not solved: checks the sizes and the sample,
+    writes the a-priori error e (n,) (from_q: from the update, :func:`sqrt_info_apriori`; else tau - Y theta
+    with the current theta), updates R, z, sigma (folded above 1e8) and the counters.  Returns STEP_UPDATED
+    or STEP_NON_FINITE (nothing is written)."""
     n, p = Y.shape
     if (R.shape[0] != p or R.shape[1] != p or z.shape[0] != p or theta.shape[0] != p or tau.shape[0] != n
-            or e.shape[0] != n or W.shape[0] != n + 2 or W.shape[1] != p):
+            or e.shape[0] != n or W.shape[0] < max(n + 2, _SQ_ROWS + 5) or W.shape[1] < max(p + 1 + n, 96)):
         raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
     if not finite_sample(Y, tau):
         return STEP_NON_FINITE
-    for k in range(n):
-        s = 0.0
-        for j in range(p):
-            s += Y[k, j] * theta[j]
-        e[k] = tau[k] - s
+    if not from_q:
+        for k in range(n):
+            s = 0.0
+            for j in range(p):
+                s += Y[k, j] * theta[j]
+            e[k] = tau[k] - s
     sig = counters[0] / settings[0]
     g = math.sqrt(sig)
-    w = W[:n]  # the weighted rows sqrt(sigma) Y, eliminated column by column
-    sv = W[n]  # the reflection's row products
-    wt = W[n + 1]  # the weighted right-hand side (first n entries)
-    for k in range(n):
-        for j in range(p):
-            w[k, j] = g * Y[k, j]
-        wt[k] = g * tau[k]
-    v = np.empty(n)
-    for j in range(p):
-        sq = 0.0
-        for k in range(n):
-            sq += w[k, j] * w[k, j]
-        if sq == 0.0:
-            continue
-        a = R[j, j]
-        beta = -math.copysign(math.sqrt(a * a + sq), a)
-        d = a - beta
-        th = (beta - a) / beta  # H = I - th u u^T, u = [1, w[:, j] / d]
-        for k in range(n):
-            v[k] = w[k, j] / d
-        m = p - j - 1
-        c = j + 1
-        for t in range(m):
-            sv[t] = R[j, c + t]
-        k = 0  # sv += w[:, c:]^T v, rows four (then two, one) at a time
-        while k + 4 <= n:
-            v0, v1, v2, v3 = v[k], v[k + 1], v[k + 2], v[k + 3]
-            for t in range(m):
-                sv[t] += v0 * w[k, c + t] + v1 * w[k + 1, c + t] + v2 * w[k + 2, c + t] + v3 * w[k + 3, c + t]
-            k += 4
-        if k + 2 <= n:
-            v0, v1 = v[k], v[k + 1]
-            for t in range(m):
-                sv[t] += v0 * w[k, c + t] + v1 * w[k + 1, c + t]
-            k += 2
-        if k < n:
-            v0 = v[k]
-            for t in range(m):
-                sv[t] += v0 * w[k, c + t]
-        for t in range(m):
-            sv[t] *= th
-            R[j, c + t] -= sv[t]
-        for k in range(n):
-            vk = v[k]
-            if vk != 0.0:
-                for t in range(m):
-                    w[k, c + t] -= vk * sv[t]
-            w[k, j] = 0.0
-        s = z[j]
-        for k in range(n):
-            s += v[k] * wt[k]
-        z[j] -= th * s
-        for k in range(n):
-            wt[k] -= th * v[k] * s
-        R[j, j] = beta
+    sqrt_info_update(R, z, Y, tau, g, W, from_q)
+    if from_q:
+        sqrt_info_apriori(W, n, p, g, e)
     if sig > _FOLD:
         f = 1.0 / math.sqrt(sig)
         for i in range(p):
@@ -472,34 +466,302 @@ def sqrt_info_step(R, z, theta, Y, tau, settings, counters, e, W):
                 R[i, i + t] *= f
         sig = 1.0
     counters[0] = sig
-    for i in range(p - 1, -1, -1):  # theta = R^-1 z, four partial sums per row
-        s0 = s1 = s2 = s3 = 0.0
-        m = p - i - 1
-        t = 0
-        while t + 4 <= m:
-            c = i + 1 + t
-            s0 += R[i, c] * theta[c]
-            s1 += R[i, c + 1] * theta[c + 1]
-            s2 += R[i, c + 2] * theta[c + 2]
-            s3 += R[i, c + 3] * theta[c + 3]
-            t += 4
-        while t < m:
-            c = i + 1 + t
-            s0 += R[i, c] * theta[c]
-            t += 1
-        theta[i] = (z[i] - ((s0 + s1) + (s2 + s3))) / R[i, i]
     counters[2] += 1
     counters[3] += 1
     return STEP_UPDATED
 
 
-@njit
-def sqrt_info_fit(R, z, theta, Y, tau, settings, counters, err, flags, W):
-    """:func:`sqrt_info_step` over a log: Y (N, n, p), tau (N, n); err (N, n) a-priori errors, flags (N,) True.
-    Returns (code, k) as :func:`rls_fit`."""
-    for k in range(Y.shape[0]):
-        code = sqrt_info_step(R, z, theta, Y[k], tau[k], settings, counters, err[k], W)
-        if code < 0:
-            return code, k
-        flags[k] = True
-    return STEP_UPDATED, Y.shape[0]
+@njit_fma
+def sqrt_info_update(R, z, Y, tau, g, W, track):
+    """[R; 0] <- Q^T [R; g Y] and [z; xi] <- Q^T [z; g tau] (Householder reflections, one per column of R).
+
+    W (:func:`sqrt_info_work`) is written: W[:n, p] = xi (n,) and, with ``track``, W[:n, p + 1:p + 1 + n] =
+    (Q^T)_22, the (n, n) lower-right block of Q^T (Q^T applied to [0; I_n]).  For n <= 7 the weighted rows are
+    padded to 7 with zero rows, the reflections are formed four columns at a time (:func:`_sqrt_panel`) and
+    applied to the remaining columns of R, and to the right-hand side and (Q^T)_22, as one block
+    I - U Tm^T U^T (compact WY, :func:`_sqrt_block_factor`, :func:`_sqrt_apply_block`: the 7 weighted rows of
+    each column stay in registers while four reflections act on them).  For n > 7 one reflection at a time
+    (:func:`_sqrt_columns`).  R (p, p) upper triangular, z (p,), Y (n, p), tau (n,), g = sqrt(sigma)."""
+    n, p = Y.shape
+    rows = max(n, _SQ_ROWS)
+    ext = 1 + n if track else 1  # extra columns: the right-hand side, then (Q^T)_22
+    for k in range(rows):
+        if k < n:
+            for j in range(p):
+                W[k, j] = g * Y[k, j]
+            W[k, p] = g * tau[k]
+        else:
+            for j in range(p + 1):
+                W[k, j] = 0.0
+        for c in range(1, ext):
+            W[k, p + c] = 1.0 if c == k + 1 else 0.0
+    if n > _SQ_ROWS:
+        _sqrt_columns(R, z, W, n, p, ext)
+        return
+    C = W[_SQ_CONST]
+    for j0 in range(0, p, _SQ_BLOCK):
+        j1 = min(j0 + _SQ_BLOCK, p)
+        if not _sqrt_panel(R, W, j0, j1, C):
+            continue  # four identity reflections (the weighted rows are zero in these columns)
+        _sqrt_block_factor(C)
+        if j1 < p:
+            _sqrt_apply_block(R, j0, j1, W, j1, p - j1, C)
+        for i in range(_SQ_BLOCK):  # top rows over the extra columns: z[j0 + i], then zeros ((Q^T)_12)
+            W[_SQ_TOP + i, 0] = z[j0 + i] if j0 + i < p else 0.0
+            for c in range(1, ext):
+                W[_SQ_TOP + i, c] = 0.0
+        _sqrt_apply_block(W, _SQ_TOP, 0, W, p, ext, C)
+        for i in range(j1 - j0):
+            z[j0 + i] = W[_SQ_TOP + i, 0]
+
+
+@njit_fma
+def _sqrt_panel(R, W, j0, j1, C):
+    """The reflections of columns j0..j1 - 1 (j1 - j0 <= 4) of [R; W[:7]], each applied to the later columns of
+    the panel: reflection i (column j = j0 + i) is H = I - h u u^T, u = [1; v] on the entries R[j, j], W[:7, j],
+    with beta = -sign(a) sqrt(a^2 + |w|^2) (a = R[j, j]), v = w / (a - beta), h = (beta - a) / beta; R[j, j] =
+    beta.  Stores v in C[8 i : 8 i + 7] and h in C[80 + i] (zeros where the weighted column is zero or
+    j >= j1: the identity).  W[:7, j] is left as it was (not read again).  Returns whether any reflection
+    is not the identity."""
+    hit = False
+    for i in range(_SQ_BLOCK):
+        ci = 8 * i
+        j = j0 + i
+        s0 = s1 = 0.0
+        if j < j1:
+            for k in range(0, _SQ_ROWS - 1, 2):
+                s0 += W[k, j] * W[k, j]
+                s1 += W[k + 1, j] * W[k + 1, j]
+            s0 += W[_SQ_ROWS - 1, j] * W[_SQ_ROWS - 1, j]
+        sq = s0 + s1
+        if sq == 0.0:
+            for k in range(8):
+                C[ci + k] = 0.0
+            C[80 + i] = 0.0
+            continue
+        hit = True
+        a = R[j, j]
+        beta = -math.copysign(math.sqrt(a * a + sq), a)
+        d = a - beta
+        r = 1.0 / d
+        for k in range(_SQ_ROWS):
+            C[ci + k] = W[k, j] * r
+        C[ci + 7] = 0.0
+        h = d / -beta
+        C[80 + i] = h
+        R[j, j] = beta
+        for t in range(j + 1, j1):
+            s0 = R[j, t]
+            s1 = 0.0
+            for k in range(0, _SQ_ROWS - 1, 2):
+                s0 += C[ci + k] * W[k, t]
+                s1 += C[ci + k + 1] * W[k + 1, t]
+            s = h * (s0 + s1 + C[ci + _SQ_ROWS - 1] * W[_SQ_ROWS - 1, t])
+            R[j, t] -= s
+            for k in range(_SQ_ROWS):
+                W[k, t] -= C[ci + k] * s
+    return hit
+
+
+@njit_fma
+def _sqrt_block_factor(C):
+    """The block form of the panel's four reflections (C as :func:`_sqrt_panel` left it): H_0 H_1 H_2 H_3 =
+    I - U Tm U^T with U = [I_4; V] (the reflections' unit top entries sit on four different rows) and Tm (4, 4)
+    upper triangular (LAPACK dlarft, forward: Tm[i, i] = h_i, Tm[:i, i] = -h_i Tm[:i, :i] V_:i^T v_i),
+    written to C[64:80]; and V Tm^T, its column i at C[32 + 8 i : 32 + 8 i + 7]."""
+    g01 = g02 = g03 = g12 = g13 = g23 = 0.0
+    for k in range(_SQ_ROWS):
+        v0, v1, v2, v3 = C[k], C[8 + k], C[16 + k], C[24 + k]
+        g01 += v0 * v1
+        g02 += v0 * v2
+        g03 += v0 * v3
+        g12 += v1 * v2
+        g13 += v1 * v3
+        g23 += v2 * v3
+    h0, h1, h2, h3 = C[80], C[81], C[82], C[83]
+    t01 = -h1 * (h0 * g01)
+    t12 = -h2 * (h1 * g12)
+    t02 = -h2 * (h0 * g02 + t01 * g12)
+    t23 = -h3 * (h2 * g23)
+    t13 = -h3 * (h1 * g13 + t12 * g23)
+    t03 = -h3 * (h0 * g03 + t01 * g13 + t02 * g23)
+    tm = (h0, t01, t02, t03, 0.0, h1, t12, t13, 0.0, 0.0, h2, t23, 0.0, 0.0, 0.0, h3)
+    for k in range(16):
+        C[64 + k] = tm[k]
+    for k in range(8):
+        v0, v1, v2, v3 = C[k], C[8 + k], C[16 + k], C[24 + k]
+        C[32 + k] = v0 * h0 + v1 * t01 + v2 * t02 + v3 * t03
+        C[40 + k] = v1 * h1 + v2 * t12 + v3 * t13
+        C[48 + k] = v2 * h2 + v3 * t23
+        C[56 + k] = v3 * h3
+
+
+@njit_fma
+def _sqrt_apply_block(T, r0, tc0, W, wc0, m, C):
+    """x <- (I - U Tm^T U^T) x for the m columns x = [T[r0:r0 + 4, tc0 + t]; W[:7, wc0 + t]] (t < m), the
+    constants of :func:`_sqrt_block_factor`::
+
+        a = T[r0:r0 + 4, c] + V^T w        T[r0:r0 + 4, c] -= Tm^T a        w -= (V Tm^T) a
+
+    (the four reflections H_3 H_2 H_1 H_0 in one pass; the 7 entries of w are held in registers, the loop
+    over columns is vectorized).  T and W may be the same array (disjoint rows)."""
+    v00, v01, v02, v03, v04, v05, v06 = C[0], C[1], C[2], C[3], C[4], C[5], C[6]
+    v10, v11, v12, v13, v14, v15, v16 = C[8], C[9], C[10], C[11], C[12], C[13], C[14]
+    v20, v21, v22, v23, v24, v25, v26 = C[16], C[17], C[18], C[19], C[20], C[21], C[22]
+    v30, v31, v32, v33, v34, v35, v36 = C[24], C[25], C[26], C[27], C[28], C[29], C[30]
+    q00, q01, q02, q03, q04, q05, q06 = C[32], C[33], C[34], C[35], C[36], C[37], C[38]
+    q10, q11, q12, q13, q14, q15, q16 = C[40], C[41], C[42], C[43], C[44], C[45], C[46]
+    q20, q21, q22, q23, q24, q25, q26 = C[48], C[49], C[50], C[51], C[52], C[53], C[54]
+    q30, q31, q32, q33, q34, q35, q36 = C[56], C[57], C[58], C[59], C[60], C[61], C[62]
+    t00, t01, t02, t03, t11, t12, t13, t22, t23, t33 = C[64], C[65], C[66], C[67], C[69], C[70], C[71], C[74], C[75], C[79]
+    T0, T1, T2, T3 = T[r0, tc0:tc0 + m], T[r0 + 1, tc0:tc0 + m], T[r0 + 2, tc0:tc0 + m], T[r0 + 3, tc0:tc0 + m]
+    W0, W1, W2, W3 = W[0, wc0:wc0 + m], W[1, wc0:wc0 + m], W[2, wc0:wc0 + m], W[3, wc0:wc0 + m]
+    W4, W5, W6 = W[4, wc0:wc0 + m], W[5, wc0:wc0 + m], W[6, wc0:wc0 + m]
+    for t in range(m):
+        w0, w1, w2, w3, w4, w5, w6 = W0[t], W1[t], W2[t], W3[t], W4[t], W5[t], W6[t]
+        a0 = (T0[t] + v00 * w0 + v01 * w1 + v02 * w2) + (v03 * w3 + v04 * w4 + v05 * w5 + v06 * w6)
+        a1 = (T1[t] + v10 * w0 + v11 * w1 + v12 * w2) + (v13 * w3 + v14 * w4 + v15 * w5 + v16 * w6)
+        a2 = (T2[t] + v20 * w0 + v21 * w1 + v22 * w2) + (v23 * w3 + v24 * w4 + v25 * w5 + v26 * w6)
+        a3 = (T3[t] + v30 * w0 + v31 * w1 + v32 * w2) + (v33 * w3 + v34 * w4 + v35 * w5 + v36 * w6)
+        T0[t] -= t00 * a0
+        T1[t] -= t01 * a0 + t11 * a1
+        T2[t] -= t02 * a0 + t12 * a1 + t22 * a2
+        T3[t] -= t03 * a0 + t13 * a1 + t23 * a2 + t33 * a3
+        W0[t] = w0 - q00 * a0 - q10 * a1 - q20 * a2 - q30 * a3
+        W1[t] = w1 - q01 * a0 - q11 * a1 - q21 * a2 - q31 * a3
+        W2[t] = w2 - q02 * a0 - q12 * a1 - q22 * a2 - q32 * a3
+        W3[t] = w3 - q03 * a0 - q13 * a1 - q23 * a2 - q33 * a3
+        W4[t] = w4 - q04 * a0 - q14 * a1 - q24 * a2 - q34 * a3
+        W5[t] = w5 - q05 * a0 - q15 * a1 - q25 * a2 - q35 * a3
+        W6[t] = w6 - q06 * a0 - q16 * a1 - q26 * a2 - q36 * a3
+
+
+@njit_fma
+def _sqrt_columns(R, z, W, n, p, ext):
+    """:func:`sqrt_info_update` for any n, one reflection at a time: column j's reflection (as
+    :func:`_sqrt_panel`) applied to R[j, j + 1:] over W[:n, j + 1:p], then to the ``ext`` extra columns
+    W[:n, p:p + ext] with the top entries z[j], 0, ... (W row n + 1)."""
+    v = np.empty(n)
+    top = W[n + 1]
+    for j in range(p):
+        sq = 0.0
+        for k in range(n):
+            sq += W[k, j] * W[k, j]
+        if sq == 0.0:
+            continue
+        a = R[j, j]
+        beta = -math.copysign(math.sqrt(a * a + sq), a)
+        d = a - beta
+        h = (beta - a) / beta
+        for k in range(n):
+            v[k] = W[k, j] / d
+        _sqrt_reflect(R, j, j + 1, W, j + 1, p - j - 1, v, h, W[n])
+        top[0] = z[j]
+        for c in range(1, ext):
+            top[c] = 0.0
+        _sqrt_reflect(W, n + 1, 0, W, p, ext, v, h, W[n])
+        z[j] = top[0]
+        R[j, j] = beta
+
+
+@njit_fma
+def _sqrt_reflect(T, r, tc0, W, wc0, m, v, h, sv):
+    """x <- (I - h u u^T) x, u = [1; v], for the m columns x = [T[r, tc0 + t]; W[:n, wc0 + t]] (t < m): sv = h (T
+    row + W^T v) (sv (m,) scratch, rows of W four, then two, one at a time), T row -= sv, W rows -= v sv."""
+    n = v.shape[0]
+    Tr = T[r, tc0:tc0 + m]
+    for t in range(m):
+        sv[t] = Tr[t]
+    k = 0
+    while k + 4 <= n:
+        v0, v1, v2, v3 = v[k], v[k + 1], v[k + 2], v[k + 3]
+        A0, A1, A2, A3 = W[k, wc0:wc0 + m], W[k + 1, wc0:wc0 + m], W[k + 2, wc0:wc0 + m], W[k + 3, wc0:wc0 + m]
+        for t in range(m):
+            sv[t] += v0 * A0[t] + v1 * A1[t] + v2 * A2[t] + v3 * A3[t]
+        k += 4
+    if k + 2 <= n:
+        v0, v1 = v[k], v[k + 1]
+        A0, A1 = W[k, wc0:wc0 + m], W[k + 1, wc0:wc0 + m]
+        for t in range(m):
+            sv[t] += v0 * A0[t] + v1 * A1[t]
+        k += 2
+    if k < n:
+        v0 = v[k]
+        A0 = W[k, wc0:wc0 + m]
+        for t in range(m):
+            sv[t] += v0 * A0[t]
+    for t in range(m):
+        sv[t] *= h
+        Tr[t] -= sv[t]
+    for k in range(n):
+        vk = v[k]
+        if vk != 0.0:
+            Ak = W[k, wc0:wc0 + m]
+            for t in range(m):
+                Ak[t] -= vk * sv[t]
+
+
+@njit_fma
+def sqrt_info_apriori(W, n, p, g, e):
+    """The a-priori error of the sample :func:`sqrt_info_update` (track) just took, from the update itself.
+
+    With Q^T [R z; g Y g tau] = [R' z'; 0 xi] and M = (Q^T)_22 (both in W), ``xi = g M e`` for the error
+    ``e = tau - Y theta`` of the estimate before the sample (theta = R^-1 z; M = Q_22^T is invertible when R is),
+    so ``e = M^-1 xi / g``: Gaussian elimination with partial pivoting on W[:n, p:p + 1 + n] (overwritten).
+    e (n,) is written."""
+    for c in range(n):
+        piv = c
+        for r in range(c + 1, n):
+            if abs(W[r, p + 1 + c]) > abs(W[piv, p + 1 + c]):
+                piv = r
+        if piv != c:
+            for cc in range(p, p + 1 + n):
+                W[c, cc], W[piv, cc] = W[piv, cc], W[c, cc]
+        d = W[c, p + 1 + c]
+        for r in range(c + 1, n):
+            f = W[r, p + 1 + c] / d
+            W[r, p] -= f * W[c, p]
+            for cc in range(p + 2 + c, p + 1 + n):
+                W[r, cc] -= f * W[c, cc]
+    for c in range(n - 1, -1, -1):
+        s = W[c, p]
+        for cc in range(c + 1, n):
+            s -= W[c, p + 1 + cc] * e[cc]
+        e[c] = s / W[c, p + 1 + c]
+    for c in range(n):
+        e[c] /= g
+
+
+@njit_fma
+def sqrt_info_theta(R, z, theta):
+    """theta = R^-1 z (back substitution; R (p, p) upper triangular, z, theta (p,)), each row's sum in sixteen
+    partial sums (lane l: the entries t = l mod 16 after the diagonal), added pairwise."""
+    p = R.shape[0]
+    for i in range(p - 1, -1, -1):
+        a = R[i, i + 1:]
+        b = theta[i + 1:]
+        m = p - i - 1
+        s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
+        s8 = s9 = s10 = s11 = s12 = s13 = s14 = s15 = 0.0
+        for u in range(m // 16):
+            t = 16 * u
+            s0 += a[t] * b[t]
+            s1 += a[t + 1] * b[t + 1]
+            s2 += a[t + 2] * b[t + 2]
+            s3 += a[t + 3] * b[t + 3]
+            s4 += a[t + 4] * b[t + 4]
+            s5 += a[t + 5] * b[t + 5]
+            s6 += a[t + 6] * b[t + 6]
+            s7 += a[t + 7] * b[t + 7]
+            s8 += a[t + 8] * b[t + 8]
+            s9 += a[t + 9] * b[t + 9]
+            s10 += a[t + 10] * b[t + 10]
+            s11 += a[t + 11] * b[t + 11]
+            s12 += a[t + 12] * b[t + 12]
+            s13 += a[t + 13] * b[t + 13]
+            s14 += a[t + 14] * b[t + 14]
+            s15 += a[t + 15] * b[t + 15]
+        for t in range(16 * (m // 16), m):
+            s0 += a[t] * b[t]
+        s = (((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))) + (((s8 + s9) + (s10 + s11)) + ((s12 + s13) + (s14 + s15)))
+        theta[i] = (z[i] - s) / R[i, i]

@@ -46,8 +46,10 @@ Both need ``lam < 1`` and a finite ``p_max``; ``n_bounded_`` counts the floor st
 
 Square-root information form (``form``).  The same estimate propagated as ``R theta = z`` with ``R^T R``
 the weighted information matrix (times sigma): each sample is one QR update of ``[R; sqrt(sigma) Y]`` by
-Householder reflections (:func:`mfid.estimators._rls_kernels.sqrt_info_step`, (n + 1) p^2 multiply-adds)
-and a back-substitution for theta.  It is backward stable: on an ill-conditioned problem its estimate keeps
+Householder reflections (:func:`mfid.estimators._rls_kernels.sqrt_info_step`, about (n + 1/2) p^2
+multiply-adds, four reflections per pass over R for n <= 7) and a back-substitution for theta (per sample
+in ``update``; once per call in ``fit``/``partial_fit``, which take each a-priori error from the update
+itself, :func:`mfid.estimators._rls_kernels.sqrt_info_apriori`).  It is backward stable: on an ill-conditioned problem its estimate keeps
 the accuracy of a batch QR solve, where the Kalman covariance update loses up to cond(P) eps
 (validation/bench_rls.py measures both against the exact minimiser).  It carries neither the information
 floor nor adaptive recall (both need P), so ``form="auto"`` uses it only without them (lam = 1, the
@@ -232,7 +234,8 @@ class RLSKernelState(NamedTuple):
 class RLSSqrtState(NamedTuple):
     """The state of the square-root information form (:func:`mfid.estimators._rls_kernels.sqrt_info_step`):
     R (p, p) upper triangular with ``R^T R = sigma H`` (H the weighted information matrix, P = sigma R^-1 R^-T),
-    z (p,) = R theta, theta (p,), settings and counters as :class:`RLSKernelState`, error (n,), work (n + 2, p)."""
+    z (p,) = R theta, theta (p,), settings and counters as :class:`RLSKernelState`, error (n,), work (scratch,
+    shape :func:`mfid.estimators._rls_kernels.sqrt_info_work`)."""
 
     R: np.ndarray
     z: np.ndarray
@@ -417,7 +420,8 @@ class RecursiveLeastSquares:
             # R^T R = P0^-1 (upper Cholesky factor of the prior information), z = R theta0
             R = np.linalg.cholesky(np.linalg.inv(P)).T if self.P0 is not None else np.eye(p) / math.sqrt(self.alpha)
             R = np.ascontiguousarray(np.triu(R))
-            self._state = RLSSqrtState(R, R @ theta, theta, settings, counters, np.empty(n), np.zeros((n + 2, p)))
+            self._state = RLSSqrtState(R, R @ theta, theta, settings, counters, np.empty(n),
+                                       np.zeros(_k.sqrt_info_work(n, p)))
         else:
             self._state = RLSKernelState(np.array(P, dtype=float), theta, settings, counters, np.empty(n),
                                          np.zeros((rows, p)))
