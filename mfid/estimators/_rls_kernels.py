@@ -504,13 +504,11 @@ def sqrt_info_update(R, z, Y, tau, g, W, track):
         if not _sqrt_panel(R, W, j0, j1, C):
             continue  # four identity reflections (the weighted rows are zero in these columns)
         _sqrt_block_factor(C)
-        if j1 < p:
-            _sqrt_apply_block(R, j0, j1, W, j1, p - j1, C)
         for i in range(_SQ_BLOCK):  # top rows over the extra columns: z[j0 + i], then zeros ((Q^T)_12)
             W[_SQ_TOP + i, 0] = z[j0 + i] if j0 + i < p else 0.0
             for c in range(1, ext):
                 W[_SQ_TOP + i, c] = 0.0
-        _sqrt_apply_block(W, _SQ_TOP, 0, W, p, ext, C)
+        _sqrt_apply_block(R, j0, W, p, ext, C)
         for i in range(j1 - j0):
             z[j0 + i] = W[_SQ_TOP + i, 0]
 
@@ -597,14 +595,15 @@ def _sqrt_block_factor(C):
 
 
 @njit_fma
-def _sqrt_apply_block(T, r0, tc0, W, wc0, m, C):
-    """x <- (I - U Tm^T U^T) x for the m columns x = [T[r0:r0 + 4, tc0 + t]; W[:7, wc0 + t]] (t < m), the
-    constants of :func:`_sqrt_block_factor`::
+def _sqrt_apply_block(R, j0, W, p, ext, C):
+    """x <- (I - U Tm^T U^T) x with the constants of :func:`_sqrt_block_factor`, for the columns x = [T; w] of
+    two segments: R[j0:j0 + 4, c] over W[:7, c] for j0 + 4 <= c < p, then the block's top rows
+    W[7:11, c] over W[:7, p + c] for c < ext (the extra columns of :func:`sqrt_info_update`)::
 
-        a = T[r0:r0 + 4, c] + V^T w        T[r0:r0 + 4, c] -= Tm^T a        w -= (V Tm^T) a
+        a = T + V^T w        T -= Tm^T a        w -= (V Tm^T) a
 
     (the four reflections H_3 H_2 H_1 H_0 in one pass; the 7 entries of w are held in registers, the loop
-    over columns is vectorized).  T and W may be the same array (disjoint rows)."""
+    over columns is vectorized)."""
     v00, v01, v02, v03, v04, v05, v06 = C[0], C[1], C[2], C[3], C[4], C[5], C[6]
     v10, v11, v12, v13, v14, v15, v16 = C[8], C[9], C[10], C[11], C[12], C[13], C[14]
     v20, v21, v22, v23, v24, v25, v26 = C[16], C[17], C[18], C[19], C[20], C[21], C[22]
@@ -614,26 +613,31 @@ def _sqrt_apply_block(T, r0, tc0, W, wc0, m, C):
     q20, q21, q22, q23, q24, q25, q26 = C[48], C[49], C[50], C[51], C[52], C[53], C[54]
     q30, q31, q32, q33, q34, q35, q36 = C[56], C[57], C[58], C[59], C[60], C[61], C[62]
     t00, t01, t02, t03, t11, t12, t13, t22, t23, t33 = C[64], C[65], C[66], C[67], C[69], C[70], C[71], C[74], C[75], C[79]
-    T0, T1, T2, T3 = T[r0, tc0:tc0 + m], T[r0 + 1, tc0:tc0 + m], T[r0 + 2, tc0:tc0 + m], T[r0 + 3, tc0:tc0 + m]
-    W0, W1, W2, W3 = W[0, wc0:wc0 + m], W[1, wc0:wc0 + m], W[2, wc0:wc0 + m], W[3, wc0:wc0 + m]
-    W4, W5, W6 = W[4, wc0:wc0 + m], W[5, wc0:wc0 + m], W[6, wc0:wc0 + m]
-    for t in range(m):
-        w0, w1, w2, w3, w4, w5, w6 = W0[t], W1[t], W2[t], W3[t], W4[t], W5[t], W6[t]
-        a0 = (T0[t] + v00 * w0 + v01 * w1 + v02 * w2) + (v03 * w3 + v04 * w4 + v05 * w5 + v06 * w6)
-        a1 = (T1[t] + v10 * w0 + v11 * w1 + v12 * w2) + (v13 * w3 + v14 * w4 + v15 * w5 + v16 * w6)
-        a2 = (T2[t] + v20 * w0 + v21 * w1 + v22 * w2) + (v23 * w3 + v24 * w4 + v25 * w5 + v26 * w6)
-        a3 = (T3[t] + v30 * w0 + v31 * w1 + v32 * w2) + (v33 * w3 + v34 * w4 + v35 * w5 + v36 * w6)
-        T0[t] -= t00 * a0
-        T1[t] -= t01 * a0 + t11 * a1
-        T2[t] -= t02 * a0 + t12 * a1 + t22 * a2
-        T3[t] -= t03 * a0 + t13 * a1 + t23 * a2 + t33 * a3
-        W0[t] = w0 - q00 * a0 - q10 * a1 - q20 * a2 - q30 * a3
-        W1[t] = w1 - q01 * a0 - q11 * a1 - q21 * a2 - q31 * a3
-        W2[t] = w2 - q02 * a0 - q12 * a1 - q22 * a2 - q32 * a3
-        W3[t] = w3 - q03 * a0 - q13 * a1 - q23 * a2 - q33 * a3
-        W4[t] = w4 - q04 * a0 - q14 * a1 - q24 * a2 - q34 * a3
-        W5[t] = w5 - q05 * a0 - q15 * a1 - q25 * a2 - q35 * a3
-        W6[t] = w6 - q06 * a0 - q16 * a1 - q26 * a2 - q36 * a3
+    for seg in range(2):
+        if seg == 0:
+            T, r0, tc0, wc0, m = R, j0, j0 + _SQ_BLOCK, j0 + _SQ_BLOCK, max(p - j0 - _SQ_BLOCK, 0)
+        else:
+            T, r0, tc0, wc0, m = W, _SQ_TOP, 0, p, ext
+        T0, T1, T2, T3 = T[r0, tc0:tc0 + m], T[r0 + 1, tc0:tc0 + m], T[r0 + 2, tc0:tc0 + m], T[r0 + 3, tc0:tc0 + m]
+        W0, W1, W2, W3 = W[0, wc0:wc0 + m], W[1, wc0:wc0 + m], W[2, wc0:wc0 + m], W[3, wc0:wc0 + m]
+        W4, W5, W6 = W[4, wc0:wc0 + m], W[5, wc0:wc0 + m], W[6, wc0:wc0 + m]
+        for t in range(m):
+            w0, w1, w2, w3, w4, w5, w6 = W0[t], W1[t], W2[t], W3[t], W4[t], W5[t], W6[t]
+            a0 = (T0[t] + v00 * w0 + v01 * w1 + v02 * w2) + (v03 * w3 + v04 * w4 + v05 * w5 + v06 * w6)
+            a1 = (T1[t] + v10 * w0 + v11 * w1 + v12 * w2) + (v13 * w3 + v14 * w4 + v15 * w5 + v16 * w6)
+            a2 = (T2[t] + v20 * w0 + v21 * w1 + v22 * w2) + (v23 * w3 + v24 * w4 + v25 * w5 + v26 * w6)
+            a3 = (T3[t] + v30 * w0 + v31 * w1 + v32 * w2) + (v33 * w3 + v34 * w4 + v35 * w5 + v36 * w6)
+            T0[t] -= t00 * a0
+            T1[t] -= t01 * a0 + t11 * a1
+            T2[t] -= t02 * a0 + t12 * a1 + t22 * a2
+            T3[t] -= t03 * a0 + t13 * a1 + t23 * a2 + t33 * a3
+            W0[t] = w0 - q00 * a0 - q10 * a1 - q20 * a2 - q30 * a3
+            W1[t] = w1 - q01 * a0 - q11 * a1 - q21 * a2 - q31 * a3
+            W2[t] = w2 - q02 * a0 - q12 * a1 - q22 * a2 - q32 * a3
+            W3[t] = w3 - q03 * a0 - q13 * a1 - q23 * a2 - q33 * a3
+            W4[t] = w4 - q04 * a0 - q14 * a1 - q24 * a2 - q34 * a3
+            W5[t] = w5 - q05 * a0 - q15 * a1 - q25 * a2 - q35 * a3
+            W6[t] = w6 - q06 * a0 - q16 * a1 - q26 * a2 - q36 * a3
 
 
 @njit_fma
