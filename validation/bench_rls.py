@@ -6,14 +6,18 @@ built from q, qd of ``panda_gaz2019_exciting.csv.gz`` and qdd from central diffe
 10 Hz zero-phase low-pass.  Printed side by side, single-threaded BLAS (threadpoolctl), CPU time of
 this thread (robust against other processes on a shared machine), median over interleaved repeats:
 
-* ``RecursiveLeastSquares.partial_fit`` (lam = 1, the identify default; and lam = 0.98 with each floor
-  policy: ``floor_every="spread"``, ``"auto"`` and ``None``, where the floor acts on every step once
-  reached),
+* ``RecursiveLeastSquares.partial_fit`` (lam = 1, the identify default, in square-root information form:
+  four Householder reflections per pass over R, theta = R^-1 z solved once at the end, each a-priori error
+  taken from the update itself; and lam = 0.98 with each floor policy: ``floor_every="spread"``, ``"auto"``
+  and ``None``, where the floor acts on every step once reached),
+* ``RecursiveLeastSquares.update`` called per sample from Python (lam = 1, square-root form: theta solved
+  every sample),
 * a plain numpy implementation of the paper's pseudocode (Kalman form, written below),
 * one ``dgemm`` of the same flop count as a rank-n covariance update, ``2 n p^2``
   ((p, n) x (n, p), accumulated into a (p, p) matrix),
 
-and the accuracy of the estimates against the exact answer.  At lam = 1 from ``P0 = alpha I`` the RLS estimate
+and the accuracy of the estimates against the exact answer, and of the a-priori errors ``partial_fit`` takes
+from the update against ``tau_k - Y_k theta_(k-1)`` with the per-sample estimates of ``update``.  At lam = 1 from ``P0 = alpha I`` the RLS estimate
 is, by definition, the minimiser of ``||b - A theta||`` with A the stacked regressor rows above the prior rows
 ``I / sqrt(alpha)`` (:func:`mfid.estimators.exponentially_weighted_lstsq`).  Two implementations in double
 precision can differ from each other by their rounding alone, so the reference is that minimiser computed
@@ -112,6 +116,27 @@ def exact_minimiser(Y, tau, alpha=ALPHA, iterations=3):
     return theta, H, kappa, rho, step
 
 
+def online(Y, tau):
+    """RecursiveLeastSquares (lam = 1, square-root form) fed one sample at a time through ``update``."""
+    rls = RecursiveLeastSquares(1.0, alpha=ALPHA)
+    for Yk, tk in zip(Y, tau):
+        rls.update(Yk, tk)
+    return rls
+
+
+def apriori_gap(Y, tau, err):
+    """max over samples and outputs of |err_k - (tau_k - Y_k theta_(k-1))| / (|Y_k| |theta_(k-1)| + |tau_k|),
+    theta_(k-1) the estimate of ``update`` before sample k (theta_(-1) = 0, the prior mean)."""
+    rls = RecursiveLeastSquares(1.0, alpha=ALPHA)
+    theta, gap = np.zeros(Y.shape[2]), 0.0
+    for Yk, tk, ek in zip(Y, tau, err):
+        scale = np.abs(Yk) @ np.abs(theta) + np.abs(tk)
+        gap = max(gap, float(np.max(np.abs(ek - (tk - Yk @ theta)) / scale)))
+        rls.update(Yk, tk)
+        theta = rls.theta_
+    return gap
+
+
 def _cpu(fn):
     a = time.thread_time()
     out = fn()
@@ -136,7 +161,8 @@ def run(quick: bool, folder: Path) -> str:
         'RecursiveLeastSquares, lam = 0.98, floor_every="auto"': dict(lam=0.98, floor_every="auto"),
         "RecursiveLeastSquares, lam = 0.98, floor_every=None": dict(lam=0.98, floor_every=None),
     }
-    times = {k: [] for k in (*variants, "numpy pseudocode (Kalman form), lam = 1", "dgemm 2 n p^2")}
+    ONLINE = "RecursiveLeastSquares.update per sample, lam = 1 (square-root form, theta every sample)"
+    times = {k: [] for k in (*variants, ONLINE, "numpy pseudocode (Kalman form), lam = 1", "dgemm 2 n p^2")}
     est, loads = {}, []
     with threadpool_limits(limits=1, user_api="blas"):
         for _ in range(repeats):
@@ -146,6 +172,8 @@ def run(quick: bool, folder: Path) -> str:
                                                             form=kw.get("form", "auto")).fit(Y, tau))
                 times[name].append(sec / N)
                 est[name] = r
+            sec, _ = _cpu(lambda: online(Y, tau))
+            times[ONLINE].append(sec / N)
             sec, ref = _cpu(lambda: numpy_pseudocode(Y, tau))
             times["numpy pseudocode (Kalman form), lam = 1"].append(sec / N)
             sec, _ = _cpu(lambda: [dgemm(1.0, A, B, beta=1.0, c=C, overwrite_c=1) for _ in range(N)])
@@ -153,6 +181,7 @@ def run(quick: bool, folder: Path) -> str:
     med = {k: statistics.median(v) for k, v in times.items()}
     t_np, t_gemm = med["numpy pseudocode (Kalman form), lam = 1"], med["dgemm 2 n p^2"]
     ours = est["RecursiveLeastSquares, lam = 1 (square-root form, the default)"]
+    gap = apriori_gap(Y, tau, ours.apriori_error_)
     kalman = est['RecursiveLeastSquares, lam = 1, form="kalman"']
     theta_np, P_np = ref
     theta_qr, P_qr = exponentially_weighted_lstsq(Y, tau, 1.0, P0=ALPHA * np.eye(p))  # QR in double precision
@@ -217,6 +246,10 @@ def run(quick: bool, folder: Path) -> str:
         f"or as the numpy pseudocode ({d_np:.1e}), is not backward stable: {d_kal / bound_stable:.0f}x the stable bound "
         f"(within its own bound cond(P) eps, {d_kal / bound_kalman:.0e}x).  The library's P equals the QR minimiser's "
         f"to {d_P:.1e} (max |d P_ij| / max |P_ij|); exactly symmetric and positive definite: {spd}.",
+        "",
+        f"A-priori errors: partial_fit takes each from the update (theta is solved once, after the log); they equal "
+        f"tau_k - Y_k theta_(k-1), with theta_(k-1) from update() per sample, to {gap:.1e} of |Y_k| |theta_(k-1)| + "
+        "|tau_k| (the rounding of that residual) at worst over the log.",
     ]
     return "\n".join(lines) + "\n"
 
