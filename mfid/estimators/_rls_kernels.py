@@ -380,12 +380,12 @@ def rls_fit(Ps, theta, Y, tau, settings, counters, err, flags, pending):
 
 # ----------------------------------------------------------------------------- square-root information form
 @njit_fma
-def sqrt_info_step(R, z, theta, Y, tau, settings, counters, e, W):
+def sqrt_info_step(R, z, theta, Y, tau, settings, counters, e, W, replay):
     """One exponentially weighted RLS sample in square-root information form (QR-RLS)::
 
         e = tau - Y theta                                    (the a-priori error, written to e)
         sigma <- sigma / lam;   [R; 0] <- Q^T [R; sqrt(sigma) Y],   [z; .] <- Q^T [z; sqrt(sigma) tau]
-        theta = R^-1 z
+        theta = R^-1 z                                       (not with replay)
 
     The information matrix is H = R^T R / sigma (P = sigma R^-1 R^-T, never formed here) and R theta = z, so
     theta minimises the weighted cost exactly as the Kalman form does; Q is a product of one Householder
@@ -393,26 +393,57 @@ def sqrt_info_step(R, z, theta, Y, tau, settings, counters, e, W):
     backward stable (the QR factorization of the weighted stacked rows, one sample at a time: its error is
     bounded like a batch QR solve, not by cond(P) eps as the Kalman covariance update).  For n <= 7 the
     reflections are applied four at a time (:func:`sqrt_info_update`).  sigma > 1e8 is folded into R and z.
+
+    ``replay`` (a log, :func:`sqrt_info_fit`): theta is neither read nor solved (the caller solves it with
+    :func:`sqrt_info_theta` when it is needed) and e comes from the update itself
+    (:func:`sqrt_info_apriori`): the same a-priori error, up to the rounding of the residual.
+
     R (p, p) upper triangular (the strict lower triangle stays zero), z, theta (p,), Y (n, p), tau, e (n,),
     W scratch of shape :func:`sqrt_info_work`; settings, counters as :func:`rls_step` (lam only; no floor,
-    no recall).  (n + 1/2) p^2 multiply-adds on the upper triangle of R, and p^2 / 2 for theta.  Returns
-    STEP_UPDATED or STEP_NON_FINITE (nothing changes).  Sizes that do not match raise ModelError."""
-    code = _sqrt_sample(R, z, theta, Y, tau, settings, counters, e, W, False)
-    if code == STEP_UPDATED:
+    no recall).  About (max(n, 7) + 5/4) p^2 multiply-adds on the upper triangle of R (n <= 7: the weighted
+    rows are padded to 7), and p^2 / 2 for theta.  Returns STEP_UPDATED or STEP_NON_FINITE (nothing
+    changes).  Sizes that do not match raise ModelError."""
+    n, p = Y.shape
+    if (R.shape[0] != p or R.shape[1] != p or z.shape[0] != p or theta.shape[0] != p or tau.shape[0] != n
+            or e.shape[0] != n or W.shape[0] < max(n + 2, _SQ_ROWS + 5) or W.shape[1] < max(p + 1 + n, 96)):
+        raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
+    if not finite_sample(Y, tau):
+        return STEP_NON_FINITE
+    if not replay:
+        for k in range(n):
+            s = 0.0
+            for j in range(p):
+                s += Y[k, j] * theta[j]
+            e[k] = tau[k] - s
+    sig = counters[0] / settings[0]
+    g = math.sqrt(sig)
+    sqrt_info_update(R, z, Y, tau, g, W, replay)
+    if replay:
+        sqrt_info_apriori(W, n, p, g, e)
+    if sig > _FOLD:
+        f = 1.0 / math.sqrt(sig)
+        for i in range(p):
+            z[i] *= f
+            for t in range(p - i):
+                R[i, i + t] *= f
+        sig = 1.0
+    counters[0] = sig
+    counters[2] += 1
+    counters[3] += 1
+    if not replay:
         sqrt_info_theta(R, z, theta)
-    return code
+    return STEP_UPDATED
 
 
 @njit
 def sqrt_info_fit(R, z, theta, Y, tau, settings, counters, err, flags, W):
-    """:func:`sqrt_info_step` over a log: Y (N, n, p), tau (N, n); err (N, n) a-priori errors, flags (N,) True.
-
-    theta = R^-1 z is solved once, after the last sample (or before returning at a bad sample): the a-priori
-    error of each sample comes from the update itself (:func:`sqrt_info_update` with the block (Q^T)_22,
-    then :func:`sqrt_info_apriori`), equal to ``tau_k - Y_k theta_(k-1)`` up to the rounding of that
-    residual.  Returns (code, k) as :func:`rls_fit`."""
+    """:func:`sqrt_info_step` (replay) over a log: Y (N, n, p), tau (N, n); err (N, n) a-priori errors
+    ``tau_k - Y_k theta_(k-1)`` (taken from each update, to the rounding of that residual), flags (N,) True.
+    theta = R^-1 z is solved once, after the last sample (or before returning at a bad sample).  Returns
+    (code, k) as :func:`rls_fit`."""
+    replay = Y.shape[0] >= 0  # True, as a run-time bool (not a literal): update() calls this same compiled step
     for k in range(Y.shape[0]):
-        code = _sqrt_sample(R, z, theta, Y[k], tau[k], settings, counters, err[k], W, True)
+        code = sqrt_info_step(R, z, theta, Y[k], tau[k], settings, counters, err[k], W, replay)
         if code < 0:
             sqrt_info_theta(R, z, theta)
             return code, k
@@ -433,42 +464,6 @@ def sqrt_info_work(n: int, p: int) -> tuple:
     the block rows and constants of :func:`sqrt_info_update` (or, for n > 7, two rows of
     :func:`_sqrt_columns`)."""
     return (max(n + 2, _SQ_ROWS + 5), max(p + 1 + n, 96))
-
-
-@njit_fma
-def _sqrt_sample(R, z, theta, Y, tau, settings, counters, e, W, from_q):
-    """The update of one sample of :func:`sqrt_info_step`, theta not solved: checks the sizes and the sample,
-    writes the a-priori error e (n,) (from_q: from the update, :func:`sqrt_info_apriori`; else tau - Y theta
-    with the current theta), updates R, z, sigma (folded above 1e8) and the counters.  Returns STEP_UPDATED
-    or STEP_NON_FINITE (nothing is written)."""
-    n, p = Y.shape
-    if (R.shape[0] != p or R.shape[1] != p or z.shape[0] != p or theta.shape[0] != p or tau.shape[0] != n
-            or e.shape[0] != n or W.shape[0] < max(n + 2, _SQ_ROWS + 5) or W.shape[1] < max(p + 1 + n, 96)):
-        raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
-    if not finite_sample(Y, tau):
-        return STEP_NON_FINITE
-    if not from_q:
-        for k in range(n):
-            s = 0.0
-            for j in range(p):
-                s += Y[k, j] * theta[j]
-            e[k] = tau[k] - s
-    sig = counters[0] / settings[0]
-    g = math.sqrt(sig)
-    sqrt_info_update(R, z, Y, tau, g, W, from_q)
-    if from_q:
-        sqrt_info_apriori(W, n, p, g, e)
-    if sig > _FOLD:
-        f = 1.0 / math.sqrt(sig)
-        for i in range(p):
-            z[i] *= f
-            for t in range(p - i):
-                R[i, i + t] *= f
-        sig = 1.0
-    counters[0] = sig
-    counters[2] += 1
-    counters[3] += 1
-    return STEP_UPDATED
 
 
 @njit_fma
@@ -671,33 +666,19 @@ def _sqrt_columns(R, z, W, n, p, ext):
 @njit_fma
 def _sqrt_reflect(T, r, tc0, W, wc0, m, v, h, sv):
     """x <- (I - h u u^T) x, u = [1; v], for the m columns x = [T[r, tc0 + t]; W[:n, wc0 + t]] (t < m): sv = h (T
-    row + W^T v) (sv (m,) scratch, rows of W four, then two, one at a time), T row -= sv, W rows -= v sv."""
-    n = v.shape[0]
+    row + W^T v) (sv (m,) scratch, summed row by row), T row -= sv, W rows -= v sv."""
     Tr = T[r, tc0:tc0 + m]
     for t in range(m):
         sv[t] = Tr[t]
-    k = 0
-    while k + 4 <= n:
-        v0, v1, v2, v3 = v[k], v[k + 1], v[k + 2], v[k + 3]
-        A0, A1, A2, A3 = W[k, wc0:wc0 + m], W[k + 1, wc0:wc0 + m], W[k + 2, wc0:wc0 + m], W[k + 3, wc0:wc0 + m]
+    for k in range(v.shape[0]):
+        vk = v[k]
+        Ak = W[k, wc0:wc0 + m]
         for t in range(m):
-            sv[t] += v0 * A0[t] + v1 * A1[t] + v2 * A2[t] + v3 * A3[t]
-        k += 4
-    if k + 2 <= n:
-        v0, v1 = v[k], v[k + 1]
-        A0, A1 = W[k, wc0:wc0 + m], W[k + 1, wc0:wc0 + m]
-        for t in range(m):
-            sv[t] += v0 * A0[t] + v1 * A1[t]
-        k += 2
-    if k < n:
-        v0 = v[k]
-        A0 = W[k, wc0:wc0 + m]
-        for t in range(m):
-            sv[t] += v0 * A0[t]
+            sv[t] += vk * Ak[t]
     for t in range(m):
         sv[t] *= h
         Tr[t] -= sv[t]
-    for k in range(n):
+    for k in range(v.shape[0]):
         vk = v[k]
         if vk != 0.0:
             Ak = W[k, wc0:wc0 + m]

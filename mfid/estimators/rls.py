@@ -46,11 +46,12 @@ Both need ``lam < 1`` and a finite ``p_max``; ``n_bounded_`` counts the floor st
 
 Square-root information form (``form``).  The same estimate propagated as ``R theta = z`` with ``R^T R``
 the weighted information matrix (times sigma): each sample is one QR update of ``[R; sqrt(sigma) Y]`` by
-Householder reflections (:func:`mfid.estimators._rls_kernels.sqrt_info_step`, about (n + 1/2) p^2
+Householder reflections (:func:`mfid.estimators._rls_kernels.sqrt_info_step`, about (n + 5/4) p^2
 multiply-adds, four reflections per pass over R for n <= 7) and a back-substitution for theta (per sample
 in ``update``; once per call in ``fit``/``partial_fit``, which take each a-priori error from the update
-itself, :func:`mfid.estimators._rls_kernels.sqrt_info_apriori`).  It is backward stable: on an ill-conditioned problem its estimate keeps
-the accuracy of a batch QR solve, where the Kalman covariance update loses up to cond(P) eps
+itself, :func:`mfid.estimators._rls_kernels.sqrt_info_apriori`).  It is backward stable: on an
+ill-conditioned problem its estimate keeps the accuracy of a batch QR solve, where the Kalman covariance
+update loses up to cond(P) eps
 (validation/bench_rls.py measures both against the exact minimiser).  It carries neither the information
 floor nor adaptive recall (both need P), so ``form="auto"`` uses it only without them (lam = 1, the
 identification default, or ``p_max=inf``); ``P_`` is then formed on demand, ``R^-1 R^-T`` (O(p^3)).
@@ -450,7 +451,8 @@ class RecursiveLeastSquares:
         if st is None or Y.shape != (st.error.shape[0], st.theta.shape[0]):
             st = self._get_state(*Y.shape, sqrt=self._sqrt_form())  # creates the state, or raises with the sizes
         if isinstance(st, RLSSqrtState):
-            code = _k.sqrt_info_step(st.R, st.z, st.theta, Y, tau, st.settings, st.counters, st.error, st.work)
+            code = _k.sqrt_info_step(st.R, st.z, st.theta, Y, tau, st.settings, st.counters, st.error, st.work,
+                                      False)
         else:
             code = _k.rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error, st.pending)
         if code < 0:
