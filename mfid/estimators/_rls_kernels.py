@@ -452,10 +452,11 @@ def sqrt_info_fit(R, z, theta, Y, tau, settings, counters, err, flags, W):
     return STEP_UPDATED, Y.shape[0]
 
 
-#: rows of the register-blocked update (n <= _SQ_ROWS: the weighted rows padded with zero rows), reflections per block
+#: rows of the register-blocked update (n <= _SQ_ROWS: the weighted rows padded with zero rows), and the
+#: reflections per block
 _SQ_ROWS, _SQ_BLOCK = 7, 4
 _SQ_TOP = _SQ_ROWS  # work rows _SQ_TOP.._SQ_TOP + 3: a block's top rows over the extra columns
-_SQ_CONST = _SQ_ROWS + 4  # work row of a block's constants: V (4, 8) at 0, V Tm^T (4, 8) at 32, Tm (4, 4) at 64, h at 80
+_SQ_CONST = _SQ_ROWS + 4  # work row of a block's constants: V (4, 8) at 0, V Tm^T (4, 8) at 32, Tm at 64, h at 80
 
 
 def sqrt_info_work(n: int, p: int) -> tuple:
@@ -607,7 +608,8 @@ def _sqrt_apply_block(R, j0, W, p, ext, C):
     q10, q11, q12, q13, q14, q15, q16 = C[40], C[41], C[42], C[43], C[44], C[45], C[46]
     q20, q21, q22, q23, q24, q25, q26 = C[48], C[49], C[50], C[51], C[52], C[53], C[54]
     q30, q31, q32, q33, q34, q35, q36 = C[56], C[57], C[58], C[59], C[60], C[61], C[62]
-    t00, t01, t02, t03, t11, t12, t13, t22, t23, t33 = C[64], C[65], C[66], C[67], C[69], C[70], C[71], C[74], C[75], C[79]
+    t00, t01, t02, t03, t11, t12, t13 = C[64], C[65], C[66], C[67], C[69], C[70], C[71]
+    t22, t23, t33 = C[74], C[75], C[79]
     for seg in range(2):
         if seg == 0:
             T, r0, tc0, wc0, m = R, j0, j0 + _SQ_BLOCK, j0 + _SQ_BLOCK, max(p - j0 - _SQ_BLOCK, 0)
@@ -719,34 +721,26 @@ def sqrt_info_apriori(W, n, p, g, e):
 
 @njit_fma
 def sqrt_info_theta(R, z, theta):
-    """theta = R^-1 z (back substitution; R (p, p) upper triangular, z, theta (p,)), each row's sum in sixteen
-    partial sums (lane l: the entries t = l mod 16 after the diagonal), added pairwise."""
+    """theta = R^-1 z (R (p, p) upper triangular, z, theta (p,)), eight rows at a time from the bottom: the
+    block's triangle by back substitution, then its eight columns leave the right-hand side of every row above
+    (theta[:i0] sees z[:i0] - R[:i0, i0:i0 + 8] theta[i0:i0 + 8]; one pass over each row of R, no dependent
+    sum along a row).  theta holds the updated right-hand side until each entry is solved."""
     p = R.shape[0]
-    for i in range(p - 1, -1, -1):
-        a = R[i, i + 1:]
-        b = theta[i + 1:]
-        m = p - i - 1
-        s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
-        s8 = s9 = s10 = s11 = s12 = s13 = s14 = s15 = 0.0
-        for u in range(m // 16):
-            t = 16 * u
-            s0 += a[t] * b[t]
-            s1 += a[t + 1] * b[t + 1]
-            s2 += a[t + 2] * b[t + 2]
-            s3 += a[t + 3] * b[t + 3]
-            s4 += a[t + 4] * b[t + 4]
-            s5 += a[t + 5] * b[t + 5]
-            s6 += a[t + 6] * b[t + 6]
-            s7 += a[t + 7] * b[t + 7]
-            s8 += a[t + 8] * b[t + 8]
-            s9 += a[t + 9] * b[t + 9]
-            s10 += a[t + 10] * b[t + 10]
-            s11 += a[t + 11] * b[t + 11]
-            s12 += a[t + 12] * b[t + 12]
-            s13 += a[t + 13] * b[t + 13]
-            s14 += a[t + 14] * b[t + 14]
-            s15 += a[t + 15] * b[t + 15]
-        for t in range(16 * (m // 16), m):
-            s0 += a[t] * b[t]
-        s = (((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))) + (((s8 + s9) + (s10 + s11)) + ((s12 + s13) + (s14 + s15)))
-        theta[i] = (z[i] - s) / R[i, i]
+    for r in range(p):
+        theta[r] = z[r]
+    i1 = p
+    while i1 > 0:
+        i0 = max(i1 - 8, 0)
+        for i in range(i1 - 1, i0 - 1, -1):
+            s = theta[i]
+            for c in range(i + 1, i1):
+                s -= R[i, c] * theta[c]
+            theta[i] = s / R[i, i]
+        if i1 - i0 == 8:
+            t0, t1, t2, t3 = theta[i0], theta[i0 + 1], theta[i0 + 2], theta[i0 + 3]
+            t4, t5, t6, t7 = theta[i0 + 4], theta[i0 + 5], theta[i0 + 6], theta[i0 + 7]
+            for r in range(i0):
+                a = R[r, i0:i1]
+                theta[r] -= (((a[0] * t0 + a[1] * t1) + (a[2] * t2 + a[3] * t3))
+                             + ((a[4] * t4 + a[5] * t5) + (a[6] * t6 + a[7] * t7)))
+        i1 = i0
