@@ -129,50 +129,69 @@ def rls_innovation(S_s, e, lam, sig, Linv, z, m):
 
 
 @njit_fma
-def sym_downdate(Ps, B, Yn, An):
-    """P_s (p, p) -= B^T B for B (n, p), rows of B taken four (then two, one) at a time in one pass over
-    each row of P_s.  Entry (i, j) and entry (j, i) sum the same products in the same order, so a
-    symmetric P_s stays exactly symmetric.  With Yn (m, p), m > 0 (the next sample of a replay), the same
-    pass accumulates An (m, p) += Yn[:, i] x (new row i), i.e. An = Yn P_s' as :func:`_y_times_p` sums it
-    (bitwise), while the row is in cache; An must be zero on entry.  B is not changed."""
+def _downdate_pair(r0, r1, B, c, d):
+    """r0 (p,) -= B[:, c]^T B and r1 (p,) -= B[:, d]^T B, rows of B (n, p) four (then two, one) at a time:
+    each load of B[k, j] serves both rows.  Entry j of r0 sums B[k, c] B[k, j] over k in the order of the
+    groups, so the row c and column c of a symmetric matrix receive the same sums (exact symmetry)."""
     n, p = B.shape
-    for i in range(p):
-        k = 0
-        while k + 4 <= n:
-            c0, c1, c2, c3 = B[k, i], B[k + 1, i], B[k + 2, i], B[k + 3, i]
-            for j in range(p):
-                Ps[i, j] -= c0 * B[k, j] + c1 * B[k + 1, j] + c2 * B[k + 2, j] + c3 * B[k + 3, j]
-            k += 4
-        if k + 2 <= n:
-            c0, c1 = B[k, i], B[k + 1, i]
-            for j in range(p):
-                Ps[i, j] -= c0 * B[k, j] + c1 * B[k + 1, j]
-            k += 2
-        if k < n:
-            c0 = B[k, i]
-            for j in range(p):
-                Ps[i, j] -= c0 * B[k, j]
-        _add_column_times_row(An, Yn, i, Ps)
+    k = 0
+    while k + 4 <= n:
+        b0, b1, b2, b3 = B[k], B[k + 1], B[k + 2], B[k + 3]
+        c0, c1, c2, c3 = b0[c], b1[c], b2[c], b3[c]
+        d0, d1, d2, d3 = b0[d], b1[d], b2[d], b3[d]
+        for j in range(p):
+            x0, x1, x2, x3 = b0[j], b1[j], b2[j], b3[j]
+            r0[j] -= c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3
+            r1[j] -= d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3
+        k += 4
+    if k + 2 <= n:
+        b0, b1 = B[k], B[k + 1]
+        c0, c1, d0, d1 = b0[c], b1[c], b0[d], b1[d]
+        for j in range(p):
+            x0, x1 = b0[j], b1[j]
+            r0[j] -= c0 * x0 + c1 * x1
+            r1[j] -= d0 * x0 + d1 * x1
+        k += 2
+    if k < n:
+        b0 = B[k]
+        c0, d0 = b0[c], b0[d]
+        for j in range(p):
+            r0[j] -= c0 * b0[j]
+            r1[j] -= d0 * b0[j]
 
 
 @njit_fma
-def _add_column_times_row(A, Y, j, Ps):
-    """A (m, p) += Y[:, j] (m,) x Ps[j] (p,), skipping the zero entries of Y[:, j]: the one accumulation
-    of ``Y P_s`` that :func:`sym_downdate` and :func:`_y_times_p` share (same order, so bitwise equal)."""
-    for k in range(Y.shape[0]):
-        y = Y[k, j]
-        if y != 0.0:
-            for i in range(Ps.shape[1]):
-                A[k, i] += y * Ps[j, i]
+def sym_downdate(Ps, B, Yn, An):
+    """P_s (p, p) -= B^T B for B (n, p): rows of P_s two at a time (:func:`_downdate_pair`, one pass over
+    both rows per group of four rows of B).  Entry (i, j) and entry (j, i) sum the same products in the same
+    order, so a symmetric P_s stays exactly symmetric.  With Yn (m, p), m > 0 (the next sample), then
+    An (m, p) = Yn P_s' (:func:`_y_times_p`; a second pass: fused into the downdate's pass, the rows of B,
+    An and P_s together overflow the L1 cache).  B is not changed."""
+    n, p = B.shape
+    i = 0
+    while i + 2 <= p:
+        _downdate_pair(Ps[i], Ps[i + 1], B, i, i + 1)
+        i += 2
+    if i < p:  # odd p: the last row, paired with a scratch row
+        _downdate_pair(Ps[i], np.empty(p), B, i, i)
+    if Yn.shape[0] > 0:
+        _y_times_p(Ps, Yn, An)
 
 
 @njit_fma
 def _y_times_p(Ps, Y, At):
-    """At (n, p) = Y P_s for a symmetric P_s (row j = column j), using only the non-zero entries of Y
-    (rows of P_s in order, as :func:`sym_downdate` accumulates them)."""
+    """At (n, p) = Y P_s for a symmetric P_s (row j = column j): At[k] += Y[k, j] P_s[j] over the non-zero
+    entries of Y, rows of P_s in order (each entry of At sums over j ascending)."""
     At[:, :] = 0.0
-    for j in range(Y.shape[1]):
-        _add_column_times_row(At, Y, j, Ps)
+    n, p = Y.shape
+    for j in range(p):
+        row = Ps[j]
+        for k in range(n):
+            y = Y[k, j]
+            if y != 0.0:
+                a = At[k]
+                for i in range(p):
+                    a[i] += y * row[i]
 
 
 @njit
