@@ -21,6 +21,7 @@ from mfid.estimators import (
     lam_to_memory,
     memory_to_lam,
 )
+from mfid.estimators.rls import spread_floor_rows
 
 THETA_RTOL = 1e-6  # RLS theta vs batch minimiser (relative 2-norm)
 P_RTOL = 1e-8  # RLS P vs inverse weighted information matrix (relative Frobenius); measured ~1e-13
@@ -309,7 +310,7 @@ def test_symmetric_positive_definite_after_1e5_unexcited_samples(floor_every, ga
     np.testing.assert_allclose(Y0 @ rls.theta_, Y0 @ theta, atol=1e-6)
 
 
-SPREAD_RTOL = 1e-10  # engine vs the information-form reference of the spread floor (well conditioned)
+SPREAD_RTOL = 1e-9  # engine vs the information-form reference of the spread floor; measured <= 2e-10 (p = 230, cond(P) 1.8e3)
 
 
 def information_form_spread(Y, tau, lam, alpha):
@@ -317,7 +318,7 @@ def information_form_spread(Y, tau, lam, alpha):
     H^-1 Y^T (tau - Y theta), the m = ceil(p / K) directions of slot s = cycle position taken in turn
     (cycle of C = ceil(p / m) updates), w^2 = (1 - lam^C) / p_max, p_max = p alpha.  Returns (theta, P)."""
     N, n, p = Y.shape
-    m = -(-p // floor_period(p))
+    m = spread_floor_rows(p)
     C = -(-p // m)
     H, theta, slot = np.eye(p) / alpha, np.zeros(p), 0
     for Yk, tk in zip(Y, tau):
@@ -329,7 +330,7 @@ def information_form_spread(Y, tau, lam, alpha):
     return theta, np.linalg.inv(H)
 
 
-@pytest.mark.parametrize("p", [12, 160])  # m = 1 and m = 2 floor directions per update (floor_period 50, 100)
+@pytest.mark.parametrize("p", [12, 160, 230])  # m = 1 (C = 12, 160) and m = 2 (C = 115) floor directions per update
 def test_spread_floor_equals_the_information_form(p):
     """floor_every="spread" (the floor as extra rows of each update) equals the information-form recursion with
     the floor added to its directions in turn, across a stretch of zero regressors where only the floor acts;
@@ -341,8 +342,9 @@ def test_spread_floor_equals_the_information_form(p):
     rls = RecursiveLeastSquares(0.95, alpha=1.0, floor_every="spread").fit(Y, tau)
     theta, P = information_form_spread(Y, tau, 0.95, 1.0)
     assert _rel(rls.theta_, theta) < SPREAD_RTOL and _rel(rls.P_, P) < SPREAD_RTOL
-    m = -(-p // floor_period(p))
+    m = spread_floor_rows(p)
     C = -(-p // m)
+    assert m == {12: 1, 160: 1, 230: 2}[p] and floor_period(p) <= C < 2 * floor_period(p) or p < floor_period(p)
     assert rls.kernel_state(3, p).pending.shape == (3 + m, p) and rls.n_bounded_ == 500 // C
     assert np.array_equal(rls.P_, rls.P_.T) and np.linalg.eigvalsh(rls.P_).max() <= 0.95**-C * p
 

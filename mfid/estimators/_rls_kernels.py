@@ -38,7 +38,7 @@ RLS_SETTINGS = ("lam", "recall", "threshold", "max_interval", "uncertainty", "fl
 RLS_COUNTERS = ("sigma", "since", "n_seen", "n_updates", "n_bounded", "pending", "cycle")
 #: floor policies (settings entry "floor"): none, the floor step whenever trace(P / lam) would pass
 #: p_max, the catch-up floor every ``period`` updates, the same floor spread over the updates (``period``
-#: = K: each update carries it in m = ceil(p / K) coordinate directions, :func:`floor_rows`)
+#: = K: each update carries it in m coordinate directions, :func:`mfid.estimators.rls.spread_floor_rows`)
 FLOOR_OFF, FLOOR_WHEN_REACHED, FLOOR_PERIODIC, FLOOR_SPREAD = 0, 1, 2, 3
 #: rls_step return codes
 STEP_SKIPPED, STEP_UPDATED, STEP_NON_FINITE, STEP_NOT_PD = 0, 1, -1, -2
@@ -180,18 +180,34 @@ def sym_downdate(Ps, B, Yn, An):
 
 @njit_fma
 def _y_times_p(Ps, Y, At):
-    """At (n, p) = Y P_s for a symmetric P_s (row j = column j): At[k] += Y[k, j] P_s[j] over the non-zero
-    entries of Y, rows of P_s in order (each entry of At sums over j ascending)."""
-    At[:, :] = 0.0
+    """At (n, p) = Y P_s for a symmetric P_s (row j = column j), over the non-zero entries of Y only:
+    row k of At sums y_j P_s[j] for the non-zero y_j = Y[k, j], four rows of P_s at a time (one load and
+    store of At[k] per four rows; j ascending, the four summed pairwise before they are added)."""
     n, p = Y.shape
-    for j in range(p):
-        row = Ps[j]
-        for k in range(n):
-            y = Y[k, j]
-            if y != 0.0:
-                a = At[k]
-                for i in range(p):
-                    a[i] += y * row[i]
+    nz = np.empty(p, dtype=np.int64)
+    for k in range(n):
+        yk = Y[k]
+        m = 0
+        for j in range(p):
+            if yk[j] != 0.0:
+                nz[m] = j
+                m += 1
+        a = At[k]
+        a[:] = 0.0
+        g = 0
+        while g + 4 <= m:
+            j0, j1, j2, j3 = nz[g], nz[g + 1], nz[g + 2], nz[g + 3]
+            y0, y1, y2, y3 = yk[j0], yk[j1], yk[j2], yk[j3]
+            r0, r1, r2, r3 = Ps[j0], Ps[j1], Ps[j2], Ps[j3]
+            for i in range(p):
+                a[i] += (y0 * r0[i] + y1 * r1[i]) + (y2 * r2[i] + y3 * r3[i])
+            g += 4
+        while g < m:
+            j0 = nz[g]
+            y0, r0 = yk[j0], Ps[j0]
+            for i in range(p):
+                a[i] += y0 * r0[i]
+            g += 1
 
 
 @njit
@@ -230,7 +246,7 @@ def spread_rows(p, m, cycle, out):
 def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     """One exponentially weighted RLS sample, Kalman form, on the state P = sigma (P_s - B_p^T B_p)::
 
-        P_s <- P_s - B_p^T B_p   (the previous update's downdate, if pending), in the same pass as
+        P_s <- P_s - B_p^T B_p   (the previous update's downdate, if pending), then
         A^T = Y P_s (n, p; only the non-zero entries of Y are used)
         S = lam I + sigma Y A = L L^T,  e = tau - Y theta   (written to e, (n,): the a-priori error)
         skip if adaptive recall is on and :func:`recall_gate` says so (nothing else changes)
@@ -247,9 +263,8 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     updates, at the cost of m more rows in the same update (no O(p^3) step).  S, L, B and the theta update
     run over all n + m rows; the recall statistic uses the n rows of the sample only.
 
-    Deferring the downdate lets one pass over P_s both finish the last update and start this one (the
-    cost is bound by reading P_s).  Ps (p, p) symmetric, theta (p,), Y (n, p), tau (n,), e (n,),
-    pending (n, p) = B_p; settings = RLS_SETTINGS, counters = RLS_COUNTERS (written; "pending" is 1 while
+    Deferring the downdate lets one call finish the last update and start this one.  Ps (p, p) symmetric,
+    theta (p,), Y (n, p), tau (n,), e (n,), pending (n, p) = B_p; settings = RLS_SETTINGS, counters = RLS_COUNTERS (written; "pending" is 1 while
     B_p is pending, see :func:`rls_flush`).  Floor policies: FLOOR_WHEN_REACHED replaces the division
     by lam with the floor step whenever trace(P / lam) would exceed p_max; FLOOR_PERIODIC applies the
     catch-up floor every ``period`` updates.  Returns STEP_UPDATED, STEP_SKIPPED, STEP_NON_FINITE (Y or

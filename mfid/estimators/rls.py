@@ -17,9 +17,11 @@ Engine.  Every sample is one call of the compiled :func:`mfid.estimators._rls_ke
 downdate is the symmetric rank-n product ``P_s - B^T B`` with ``B = sqrt(sigma) L^-1 Y P_s``,
 ``S = L L^T``: P stays exactly symmetric every step.  ``Y P_s`` uses only the non-zero entries of Y
 (the dynamics-informed regressor is about two-thirds zeros), so a sample costs about
-``2 nnz(Y) p + 2 n p^2`` flops, and the downdate of one sample is applied in the same pass over
-``P_s`` as the next sample's ``Y P_s`` (one read of P per sample: the update is bound by memory
-traffic for large p).
+``2 nnz(Y) p + 2 n p^2`` flops; the downdate of one sample is deferred to the start of the next (one
+call runs the downdate, two rows of P_s at a time, then ``Y P_s``, and the rest of the update is
+O((n + nnz(Y)) p)).  Kept as a full matrix: ``Y P_s`` reads whole rows, which an upper-triangle store
+would have to assemble from a row and a column of the triangle at about the cost of the half downdate
+it saves.
 
 Bounded covariance (information floor).  Without excitation ``P`` grows like ``lam^-k`` (at lam = 0.95
 and 1 kHz it overflows in about 14 s).  The floor of Salgado, Goodwin and Middleton (1988) keeps
@@ -35,12 +37,15 @@ ones keep forgetting at lam), default ``p_max = trace(P_0)``.  ``floor_every`` c
   (``P <- P (I + (1 - lam^K) P / p_max)^-1``), O(p^3) / K per update; eigenvalues stay below about
   ``lam^-K p_max``.
 * ``"auto"``: K = :func:`floor_period` (50 below 150 parameters, else 100).
-* ``"spread"``: the catch-up floor of K = :func:`floor_period` updates spread over every update, without an
-  O(p^3) step: each update also carries ``m = ceil(p / K)`` floor rows ``w e_i^T`` with zero innovation
-  (``H <- lam H + Y^T Y + w^2 sum_i e_i e_i^T``), the coordinate directions i taken in turn, so that every
-  direction receives ``w^2 = (1 - lam^C) / p_max`` once per cycle of ``C = ceil(p / m) <= K`` updates:
-  the same bound as the periodic floor of period C, at the cost of ``m`` more rows in each update
-  (cost per update even, for a control loop).
+* ``"spread"``: the catch-up floor spread over every update, without an O(p^3) step: each update also
+  carries ``m = max(1, floor(p / K))`` floor rows ``w e_i^T`` (K = :func:`floor_period`,
+  :func:`spread_floor_rows`) with zero innovation (``H <- lam H + Y^T Y + w^2 sum_i e_i e_i^T``), the
+  coordinate directions i taken in turn, so that every direction receives ``w^2 = (1 - lam^C) / p_max``
+  once per cycle of ``C = ceil(p / m)`` updates (``K <= C < 2 K`` for p >= K, C = p below): the bound
+  of the periodic floor of period C, eigenvalues below about ``lam^-C p_max`` (p = 308: m = 3, C = 103,
+  8.0x at lam = 0.98, against 7.5x for the period K = 100), at the cost of ``m`` more rows in each
+  update (cost per update even, for a control loop).  Fewer rows make the cycle longer and the bound
+  weaker in proportion in the exponent (m = 1 at p = 308: C = 308, 504x).
 
 Both need ``lam < 1`` and a finite ``p_max``; ``n_bounded_`` counts the floor steps.
 
@@ -86,6 +91,7 @@ __all__ = [
     "RLSSqrtState",
     "exponentially_weighted_lstsq",
     "floor_period",
+    "spread_floor_rows",
     "memory_to_lam",
     "lam_to_memory",
 ]
@@ -97,6 +103,13 @@ def floor_period(p: int) -> int:
     """The floor period K of ``floor_every="auto"`` for p parameters: 50 below 150, else 100 (the floor's
     O(p^3) solve every K updates; at lam = 0.98 the growth between floors is bounded by 2.7x and 7.5x)."""
     return 50 if p < 150 else 100
+
+
+def spread_floor_rows(p: int) -> int:
+    """The floor rows m per update of ``floor_every="spread"`` for p parameters: ``max(1, p // K)``,
+    K = :func:`floor_period` (p // K, not ceil(p / K): one group of rows fewer per update for a cycle of
+    C = ceil(p / m) < 2 K updates instead of C <= K; module docstring)."""
+    return max(1, p // floor_period(p))
 
 
 # --------------------------------------------------------------------------------------------
@@ -402,7 +415,7 @@ class RecursiveLeastSquares:
         else:
             floor = _k.FLOOR_PERIODIC
             period = floor_period(p) if self.floor_every == "auto" else self.floor_every
-        rows = n + (-(-p // period) if floor == _k.FLOOR_SPREAD else 0)  # m = ceil(p / K) floor rows
+        rows = n + (spread_floor_rows(p) if floor == _k.FLOOR_SPREAD else 0)
         settings = np.array([
             self.lam, self.recall_threshold is not None,
             0.0 if self.recall_threshold is None else self.recall_threshold,
