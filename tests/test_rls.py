@@ -330,22 +330,25 @@ def information_form_spread(Y, tau, lam, alpha):
     return theta, np.linalg.inv(H)
 
 
-@pytest.mark.parametrize("p", [12, 160, 230])  # m = 1 (C = 12, 160) and m = 2 (C = 115) floor directions per update
-def test_spread_floor_equals_the_information_form(p):
+# m = 1 (C = 12, 160, 61) and m = 2 (C = 115) floor rows per update; n = 6 with a fixed 30 % sparsity
+# pattern (a regressor's structural zeros) and odd p: 7 rows of the downdate (groups of 4, 2, 1), an odd last row
+@pytest.mark.parametrize("p, n, density", [(12, 3, 1.0), (160, 3, 1.0), (230, 3, 1.0), (61, 6, 0.3)])
+def test_spread_floor_equals_the_information_form(p, n, density):
     """floor_every="spread" (the floor as extra rows of each update) equals the information-form recursion with
     the floor added to its directions in turn, across a stretch of zero regressors where only the floor acts;
     P exactly symmetric and below lam^-C p_max."""
     rng = np.random.default_rng(40 + p)
-    Y = rng.normal(size=(500, 3, p))
+    Y = rng.normal(size=(500, n, p)) * (rng.random((n, p)) < density)
     Y[150:400] = 0.0
-    tau = rng.normal(size=(500, 3))
+    tau = rng.normal(size=(500, n))
     rls = RecursiveLeastSquares(0.95, alpha=1.0, floor_every="spread").fit(Y, tau)
     theta, P = information_form_spread(Y, tau, 0.95, 1.0)
     assert _rel(rls.theta_, theta) < SPREAD_RTOL and _rel(rls.P_, P) < SPREAD_RTOL
     m = spread_floor_rows(p)
     C = -(-p // m)
-    assert m == {12: 1, 160: 1, 230: 2}[p] and floor_period(p) <= C < 2 * floor_period(p) or p < floor_period(p)
-    assert rls.kernel_state(3, p).pending.shape == (3 + m, p) and rls.n_bounded_ == 500 // C
+    K = floor_period(p)
+    assert m == {12: 1, 160: 1, 230: 2, 61: 1}[p] and (C == p if p < K else K <= C < 2 * K)
+    assert rls.kernel_state(n, p).pending.shape == (n + m, p) and rls.n_bounded_ == 500 // C
     assert np.array_equal(rls.P_, rls.P_.T) and np.linalg.eigvalsh(rls.P_).max() <= 0.95**-C * p
 
 

@@ -12,6 +12,9 @@ reported apart, as the first call's time):
 * ``pid-jac`` -- the same task-space PID with the estimated Jacobian, without the learned model,
 * ``JointPID`` -- a joint-space PID holding the start posture (the cheapest per-step reference),
 * the bare RLS sample of the controller and a dgemm of the same flop count (2 n p^2), for scale,
+* the controller's estimates against a float64 numpy reference of the same Kalman recursion (textbook
+  gain and covariance update, the spread floor's rows included) replayed on the samples the controller
+  learned from in a closed-loop run of ``CHECK_STEPS`` steps (largest relative difference of theta and P),
 
 as median, 99th percentile and maximum of this thread's CPU time per step (robust against other processes on
 a shared machine), the share of steps over 1 ms, and the closed loop (controller + plant) as real-time factor =
@@ -37,6 +40,7 @@ from scipy.linalg.blas import dgemm
 from mfid.control import JointPID
 from mfid.estimators import RecursiveLeastSquares
 from mfid.estimators._rls_kernels import rls_step
+from mfid.estimators.rls import spread_floor_rows
 from mfid.control.scenarios import get_scenario, make_controller
 from mfid.plant import Plant
 from mfid.robots import load_robot
@@ -47,6 +51,7 @@ SCENARIO = "panda-task"
 WARMUP = 100
 TARGET_US = 100.0
 TARGET_RTF = 5.0
+CHECK_STEPS = 2000
 
 
 def _setup(kind: str, **options):
@@ -123,7 +128,65 @@ def time_references(steps: int, n: int = 7) -> dict:
         gemm_t[k] = clock() - a
     rls_t, gemm_t = rls_t * 1e-9, gemm_t * 1e-9
     return dict(rls_median=float(np.median(rls_t)), rls_p99=float(np.percentile(rls_t, 99)),
-                gemm_median=float(np.median(gemm_t)), gemm_p99=float(np.percentile(gemm_t, 99)), p=p)
+                gemm_median=float(np.median(gemm_t)), gemm_p99=float(np.percentile(gemm_t, 99)), p=p,
+                m=st.pending.shape[0] - n)
+
+
+class _Recorder:
+    """An estimator for ModelFreeCTC (``update(Y, tau) -> bool``, ``theta_``) that runs a
+    RecursiveLeastSquares and keeps the samples (the controller's unfused path, same rls_step)."""
+
+    def __init__(self, rls):
+        self.rls, self.samples = rls, []
+
+    def update(self, Y, tau):
+        self.samples.append((np.array(Y, dtype=float), np.array(tau, dtype=float)))
+        return self.rls.update(Y, tau)
+
+    @property
+    def theta_(self):
+        return self.rls.theta_
+
+
+def reference_kalman(samples, lam: float, alpha: float, p_max: float, m: int):
+    """theta, P of the exponentially weighted Kalman RLS with the spread floor, in numpy (dense)::
+
+        Z = [Y; w E_i^T]  (the m floor rows of the cycle position, zero innovation), S = lam I + Z P Z^T
+        theta += P Z^T S^-1 [e; 0],   P <- (P - P Z^T S^-1 Z P) / lam,   w^2 = (1 - lam^C) / p_max"""
+    n, p = samples[0][0].shape
+    C = -(-p // m)
+    w = np.sqrt((1.0 - lam**C) / p_max)
+    P, theta = alpha * np.eye(p), np.zeros(p)
+    for k, (Y, tau) in enumerate(samples):
+        rows = np.arange((k % C) * m, min((k % C) * m + m, p))
+        Z = np.vstack([Y, w * np.eye(p)[rows]])
+        e = np.concatenate([tau - Y @ theta, np.zeros(len(rows))])
+        PZ = P @ Z.T
+        S = lam * np.eye(len(e)) + Z @ PZ
+        theta = theta + PZ @ np.linalg.solve(S, e)
+        P = (P - PZ @ np.linalg.solve(S, PZ.T)) / lam
+        P = 0.5 * (P + P.T)
+    return theta, P
+
+
+def check_estimates(steps: int) -> dict:
+    """The MF-CTC's estimates after a closed-loop run against :func:`reference_kalman` on its samples."""
+    _, _, probe = _setup("mfctc")
+    r = probe.rls  # the controller's settings, a fresh state
+    rls = RecursiveLeastSquares(r.lam, alpha=r.alpha, p_max=r.p_max, floor_every=r.floor_every,
+                                recall_threshold=r.recall_threshold, form="kalman")
+    if rls.recall_threshold is not None or rls.floor_every != "spread":
+        raise RuntimeError("reference_kalman covers the spread floor without adaptive recall only")
+    rec = _Recorder(rls)
+    _, plant, ctrl = _setup("mfctc", estimator=rec)
+    meas = plant.measure()
+    for _ in range(steps):
+        meas = plant.step(ctrl.command(meas))
+    p = ctrl.regressor.p
+    p_max = rls.p_max if rls.p_max is not None else rls.alpha * p
+    theta, P = reference_kalman(rec.samples, rls.lam, rls.alpha, p_max, spread_floor_rows(p))
+    rel = lambda a, b: float(np.linalg.norm(a - b) / np.linalg.norm(b))  # noqa: E731
+    return dict(theta=rel(rls.theta_, theta), P=rel(rls.P_, P), n=len(rec.samples), cond=float(np.linalg.cond(P)))
 
 
 def run(quick: bool, folder=None) -> str:
@@ -141,6 +204,7 @@ def run(quick: bool, folder=None) -> str:
                 runs[label].append(time_controller(kind, steps, **opts))
         runs[slow[2]].append(time_controller(slow[0], 1000, **slow[1]))
         ref = time_references(steps)
+    chk = check_estimates(300 if quick else CHECK_STEPS)
     res = {label: _summary(rs) for label, rs in runs.items()}
     for label, r in res.items():
         rtf = r["dt"] / r["loop"]
@@ -148,7 +212,7 @@ def run(quick: bool, folder=None) -> str:
                     f"{100 * r['over_1ms']:.2f} | {1e6 * r['mean']:.1f} | {1e6 * r['plant']:.1f} | {rtf:.1f} | "
                     f"{1e3 * r['first']:.0f} | {', '.join(f'{x:.1f}' for x in r['loads'])} |")
     load = os.getloadavg()[0]
-    rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, spread floor) | "
+    rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, spread floor: {ref['m']} floor rows) | "
                 f"{1e6 * ref['rls_median']:.1f} | {1e6 * ref['rls_p99']:.1f} | | | | | | | {load:.1f} |")
     rows.append(f"| dgemm of 2 n p^2 flops (reference) | {1e6 * ref['gemm_median']:.1f} | {1e6 * ref['gemm_p99']:.1f} "
                 f"| | | | | | | {load:.1f} |")
@@ -175,6 +239,11 @@ def run(quick: bool, folder=None) -> str:
         f"Information floor: spread over the updates, {100 * mf['over_1ms']:.2f} % of the steps take over 1 ms "
         f"(max {1e6 * mf['max']:.0f} us); as one O(p^3) step every 100 updates, {100 * per['over_1ms']:.2f} % "
         f"(max {1e6 * per['max']:.0f} us).  Mean step {1e6 * mf['mean']:.1f} us against {1e6 * per['mean']:.1f} us.",
+        "",
+        f"Estimates: after {chk['n']} learning samples of the closed loop, theta and P of the compiled RLS differ from "
+        f"the float64 numpy reference Kalman recursion on the same samples by {chk['theta']:.1e} and {chk['P']:.1e} "
+        f"(relative 2-norm / Frobenius norm; cond(P) {chk['cond']:.1e}, so differences of rounding amplified by about "
+        "cond(P) eps).",
     ]
     return "\n".join(lines) + "\n"
 
