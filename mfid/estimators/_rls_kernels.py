@@ -188,10 +188,9 @@ def _y_times_p(Ps, Y, At):
     for k in range(n):
         yk = Y[k]
         m = 0
-        for j in range(p):
-            if yk[j] != 0.0:
-                nz[m] = j
-                m += 1
+        for j in range(p):  # the non-zero columns, without a branch per entry
+            nz[m] = j
+            m += yk[j] != 0.0
         a = At[k]
         a[:] = 0.0
         g = 0
@@ -208,6 +207,43 @@ def _y_times_p(Ps, Y, At):
             for i in range(p):
                 a[i] += y0 * r0[i]
             g += 1
+
+
+@njit_fma
+def _add_combination(c, At, r, out):
+    """out (p,) += sum_{m < r} c[m] At[m] (At (>= r, p)), four rows of At at a time (summed pairwise)."""
+    p = out.shape[0]
+    m = 0
+    while m + 4 <= r:
+        c0, c1, c2, c3 = c[m], c[m + 1], c[m + 2], c[m + 3]
+        a0, a1, a2, a3 = At[m], At[m + 1], At[m + 2], At[m + 3]
+        for i in range(p):
+            out[i] += (c0 * a0[i] + c1 * a1[i]) + (c2 * a2[i] + c3 * a3[i])
+        m += 4
+    while m < r:
+        cm, am = c[m], At[m]
+        for i in range(p):
+            out[i] += cm * am[i]
+        m += 1
+
+
+@njit(fastmath={"contract", "reassoc"})
+def _sample_products(Y, At, theta, S_s, yt):
+    """yt (n,) = Y theta and the lower triangle of S_s[:n, :n] = Y At[:n]^T (Y (n, p), At (>= n, p)): dense
+    dot products, summed in any order (vectorized; the entries are read once, by the Cholesky of S)."""
+    n, p = Y.shape
+    for k in range(n):
+        yk = Y[k]
+        s = 0.0
+        for j in range(p):
+            s += yk[j] * theta[j]
+        yt[k] = s
+        for m in range(k + 1):
+            am = At[m]
+            s = 0.0
+            for j in range(p):
+                s += yk[j] * am[j]
+            S_s[k, m] = s
 
 
 @njit
@@ -284,16 +320,9 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
         counters[5] = 0
     else:
         _y_times_p(Ps, Y, At[:n])
-    S_s = np.zeros((nr, nr))  # lower triangle of Y P_s Y^T, and e, over the non-zero entries of Y
-    yt = np.zeros(n)
-    for j in range(p):
-        t = theta[j]
-        for k in range(n):
-            y = Y[k, j]
-            if y != 0.0:
-                yt[k] += y * t
-                for m in range(k + 1):
-                    S_s[k, m] += y * At[m, j]
+    S_s = np.zeros((nr, nr))  # lower triangle of Y P_s Y^T, then the floor rows'
+    yt = np.empty(n)
+    _sample_products(Y, At, theta, S_s, yt)
     for k in range(n):
         e[k] = tau[k] - yt[k]
     ea = np.zeros(nr)  # the floor rows' innovation is zero: they add information at the current estimate
@@ -331,21 +360,12 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
             return STEP_SKIPPED
     v = np.empty(nr)  # L^-T z
     matvec(Linv, z, v, True)
-    for k in range(nr):
-        c = sig * v[k]
-        Ak = At[k]
-        for i in range(p):
-            theta[i] += c * Ak[i]
+    _add_combination(sig * v, At, nr, theta)
     B = pending
     B[:, :] = 0.0
-    sq = math.sqrt(sig)
+    Ls = math.sqrt(sig) * Linv
     for k in range(nr):
-        Bk = B[k]
-        for m in range(k + 1):
-            c = sq * Linv[k, m]
-            Am = At[m]
-            for i in range(p):
-                Bk[i] += c * Am[i]
+        _add_combination(Ls[k], At, k + 1, B[k])
     counters[3] += 1
     floor = settings[5]
     if nr > n:
