@@ -361,6 +361,17 @@ def midpoint_sample(prev, q, qd, mid, inv_dt):
         prev[1, i] = qd[i]
 
 
+@njit(fastmath={"contract", "reassoc"})
+def _rows_dot(Y, theta, out):
+    """out (n,) = Y theta for Y (n, p): one dot product per row, summed in any order (vectorized)."""
+    for i in range(Y.shape[0]):
+        yi = Y[i]
+        s = 0.0
+        for j in range(Y.shape[1]):
+            s += yi[j] * theta[j]
+        out[i] = s
+
+
 #: dynamics_regressor: positions in the header of ``idx``
 REG_N, REG_PB, REG_NU, REG_N1, REG_N2, REG_M0, REG_M1, REG_LINEAR, REG_COULOMB, REG_HEADER = range(10)
 
@@ -433,7 +444,7 @@ def dynamics_regressor(q, qd, qdd, phi, dphi, idx, src, Y, width, theta, out):
                 for k in range(pb):
                     Y[i, m0 + u * pb + k] += src[o_w + u] * dphi[k, i]
     if theta.shape[0] == p:
-        _matvec(Y, theta, out, False)
+        _rows_dot(Y, theta, out)
 
 
 @njit
