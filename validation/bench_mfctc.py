@@ -218,6 +218,7 @@ def run(quick: bool, folder=None) -> str:
                 f"| | | | | | | {load:.1f} |")
     mf = res['MF-CTC, floor_every="spread" (default)']
     per = res['MF-CTC, floor_every="auto" (periodic O(p^3) floor)']
+    pid = res["PID with estimated Jacobian"]
     ok = mf["median"] <= TARGET_US * 1e-6 and mf["p99"] <= TARGET_US * 1e-6 and mf["dt"] / mf["loop"] >= TARGET_RTF
     lines = [
         "# Panda MF-CTC step time",
@@ -234,7 +235,10 @@ def run(quick: bool, folder=None) -> str:
         "",
         f"Default MF-CTC: median {1e6 * mf['median']:.1f} us, p99 {1e6 * mf['p99']:.1f} us (target <= "
         f"{TARGET_US:g} us), closed loop {mf['dt'] / mf['loop']:.1f}x real time (target >= {TARGET_RTF:g}x): "
-        f"{'met' if ok else 'NOT met'}.  'first call' includes loading (or compiling) the cached kernels.",
+        f"{'met' if ok else 'NOT met'}.  'first call' includes loading (or compiling) the cached kernels.  In-run "
+        f"ratios (robust to the machine's load): MF-CTC median / PID median {mf['median'] / pid['median']:.1f}, "
+        f"RLS sample / dgemm {ref['rls_median'] / ref['gemm_median']:.2f}, MF-CTC median / dgemm "
+        f"{mf['median'] / ref['gemm_median']:.2f}.",
         "",
         f"Information floor: spread over the updates, {100 * mf['over_1ms']:.2f} % of the steps take over 1 ms "
         f"(max {1e6 * mf['max']:.0f} us); as one O(p^3) step every 100 updates, {100 * per['over_1ms']:.2f} % "
