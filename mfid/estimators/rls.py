@@ -107,8 +107,8 @@ def floor_period(p: int) -> int:
 
 def spread_floor_rows(p: int) -> int:
     """The floor rows m per update of ``floor_every="spread"`` for p parameters: ``max(1, p // K)``,
-    K = :func:`floor_period` (p // K, not ceil(p / K): one group of rows fewer per update for a cycle of
-    C = ceil(p / m) < 2 K updates instead of C <= K; module docstring)."""
+    K = :func:`floor_period`: p // K rather than ceil(p / K), i.e. fewer rows per update (p = 308: 3, not 4)
+    for a cycle of C = ceil(p / m) updates with K <= C < 2 K (p >= K) instead of C <= K; module docstring."""
     return max(1, p // floor_period(p))
 
 
