@@ -11,8 +11,8 @@ same gains as the PID baselines.
 
 The RLS is :class:`~mfid.estimators.rls.RecursiveLeastSquares` (exponential forgetting with the
 information floor of Salgado, Goodwin and Middleton); the controller's default ``floor_every="spread"``
-carries the floor of K updates in a few coordinate directions of every update (the same cost every step,
-no O(p^3) step), ``"auto"`` applies it as one O(p^3) step every K updates, ``floor_every=None`` on every
+carries the floor of a cycle of C updates (K <= C < 2 K) in a few coordinate directions of every update
+(:func:`~mfid.estimators.rls.spread_floor_rows`; the same cost every step, no O(p^3) step), ``"auto"`` applies it as one O(p^3) step every K updates, ``floor_every=None`` on every
 step once reached (an O(p^3) solve per step at lam = 0.98; :mod:`mfid.estimators.rls`).
 
 Regression data (what a real robot has): at step k the plant reports q_k, qd_k and the torque
@@ -207,8 +207,8 @@ class ModelFreeCTC(TaskSpacePID):
     basis, damping, stiffness, coulomb : the dynamics-informed regressor (default "linear" with the
         damping and stiffness blocks, no Coulomb block).
     floor_every : the RLS floor policy (:class:`~mfid.estimators.rls.RecursiveLeastSquares`): "spread"
-        (default: the floor of K updates, K from the size, carried in a few coordinate directions by every
-        update, so every step costs the same), "auto" (the same floor as one O(p^3) step every K updates),
+        (default: the floor of a cycle of about K updates, K from the size, carried in a few coordinate
+        directions by every update, so every step costs the same), "auto" (the same floor as one O(p^3) step every K updates),
         an integer K, or None (the floor step on every step once unexcited directions reach p_max: an
         O(p^3) solve per step at lam = 0.98); validation/bench_mfctc.py measures them.
     alpha_rls : initial covariance P0 = alpha_rls I.  p_max : floor level (default trace(P0)).
