@@ -11,7 +11,9 @@ reported apart, as the first call's time):
   100 updates; ``None``: the floor step on every step once reached),
 * ``pid-jac`` -- the same task-space PID with the estimated Jacobian, without the learned model,
 * ``JointPID`` -- a joint-space PID holding the start posture (the cheapest per-step reference),
-* the bare RLS sample of the controller and a dgemm of the same flop count (2 n p^2), for scale,
+* the bare RLS sample of the controller (also with ``ALT_FLOOR_ROWS`` spread-floor rows per update: fewer
+  rows, a longer floor cycle C and a weaker bound lam^-C p_max) and a dgemm of the same flop count (2 n p^2),
+  for scale, interleaved call by call,
 * the controller's estimates against a float64 numpy reference of the same Kalman recursion (textbook
   gain and covariance update, the spread floor's rows included) replayed on the samples the controller
   learned from in a closed-loop run of ``CHECK_STEPS`` steps (largest relative difference of theta and P),
@@ -52,6 +54,9 @@ WARMUP = 100
 TARGET_US = 100.0
 TARGET_RTF = 5.0
 CHECK_STEPS = 2000
+#: the RLS sample is also timed with these numbers of spread-floor rows per update (1: the shortest
+#: update, a cycle of p updates; 4: ceil(p / K), the rule before spread_floor_rows)
+ALT_FLOOR_ROWS = (1, 4)
 
 
 def _setup(kind: str, **options):
@@ -103,7 +108,9 @@ def _summary(runs: list[dict]) -> dict:
 
 def time_references(steps: int, n: int = 7) -> dict:
     """Per-call CPU times [s] of the bare RLS sample (rls_step on the controller's settings, Y with the
-    regressor's sparsity from a real MF-CTC regressor) and of a dgemm of 2 n p^2 flops, same run."""
+    regressor's sparsity from a real MF-CTC regressor) with the default spread floor and with
+    ``ALT_FLOOR_ROWS`` floor rows per update (the same kernel on a state with that many pending rows: cycle
+    C = ceil(p / m)), and of a dgemm of 2 n p^2 flops, interleaved call by call in the same run."""
     sc, plant, ctrl = _setup("mfctc")
     rng = np.random.default_rng(0)
     p = ctrl.regressor.p
@@ -111,25 +118,29 @@ def time_references(steps: int, n: int = 7) -> dict:
     for _ in range(64):
         Ys.append(ctrl.fast(rng.uniform(-1, 1, n), rng.normal(size=n), rng.normal(size=n)).copy())
     st = RecursiveLeastSquares(0.98, floor_every="spread").kernel_state(n, p)
+    m0 = st.pending.shape[0] - n
+    states = {m0: st}
+    for m in ALT_FLOOR_ROWS:
+        alt = RecursiveLeastSquares(0.98, floor_every="spread").kernel_state(n, p)
+        states.setdefault(m, alt._replace(pending=np.zeros((n + m, p))))
     tau = np.zeros(n)
-    clock = time.thread_time_ns
-    rls_t = np.empty(steps)
-    for k in range(steps):
-        Y = Ys[k % 64]
-        a = clock()
-        rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error, st.pending)
-        rls_t[k] = clock() - a
     A, B = np.asfortranarray(rng.random((p, n))), np.asfortranarray(rng.random((n, p)))
     C = np.asfortranarray(np.zeros((p, p)))
+    clock = time.thread_time_ns
+    rls_t = {m: np.empty(steps) for m in states}
     gemm_t = np.empty(steps)
     for k in range(steps):
+        Y = Ys[k % 64]
+        for m, s in states.items():
+            a = clock()
+            rls_step(s.P_s, s.theta, Y, tau, s.settings, s.counters, s.error, s.pending)
+            rls_t[m][k] = clock() - a
         a = clock()
         dgemm(1.0, A, B, beta=1.0, c=C, overwrite_c=1)
         gemm_t[k] = clock() - a
-    rls_t, gemm_t = rls_t * 1e-9, gemm_t * 1e-9
-    return dict(rls_median=float(np.median(rls_t)), rls_p99=float(np.percentile(rls_t, 99)),
-                gemm_median=float(np.median(gemm_t)), gemm_p99=float(np.percentile(gemm_t, 99)), p=p,
-                m=st.pending.shape[0] - n)
+    rls = {m: (float(np.median(t)) * 1e-9, float(np.percentile(t, 99)) * 1e-9) for m, t in rls_t.items()}
+    return dict(rls=rls, m=m0, rls_median=rls[m0][0], rls_p99=rls[m0][1], gemm_median=float(np.median(gemm_t)) * 1e-9,
+                gemm_p99=float(np.percentile(gemm_t, 99)) * 1e-9, p=p)
 
 
 class _Recorder:
@@ -212,8 +223,11 @@ def run(quick: bool, folder=None) -> str:
                     f"{100 * r['over_1ms']:.2f} | {1e6 * r['mean']:.1f} | {1e6 * r['plant']:.1f} | {rtf:.1f} | "
                     f"{1e3 * r['first']:.0f} | {', '.join(f'{x:.1f}' for x in r['loads'])} |")
     load = os.getloadavg()[0]
-    rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, spread floor: {ref['m']} floor rows) | "
-                f"{1e6 * ref['rls_median']:.1f} | {1e6 * ref['rls_p99']:.1f} | | | | | | | {load:.1f} |")
+    for m, (med, p99) in ref["rls"].items():
+        C = -(-ref["p"] // m)
+        what = "default" if m == ref["m"] else "for comparison"
+        rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, spread floor: {m} floor rows, cycle {C}, "
+                    f"bound 0.98^-C = {0.98 ** -C:.1f}; {what}) | {1e6 * med:.1f} | {1e6 * p99:.1f} | | | | | | | {load:.1f} |")
     rows.append(f"| dgemm of 2 n p^2 flops (reference) | {1e6 * ref['gemm_median']:.1f} | {1e6 * ref['gemm_p99']:.1f} "
                 f"| | | | | | | {load:.1f} |")
     mf = res['MF-CTC, floor_every="spread" (default)']
