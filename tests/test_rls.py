@@ -21,6 +21,7 @@ from mfid.estimators import (
     lam_to_memory,
     memory_to_lam,
 )
+from mfid.estimators.rls import spread_floor_rows
 
 THETA_RTOL = 1e-6  # RLS theta vs batch minimiser (relative 2-norm)
 P_RTOL = 1e-8  # RLS P vs inverse weighted information matrix (relative Frobenius); measured ~1e-13
@@ -309,7 +310,7 @@ def test_symmetric_positive_definite_after_1e5_unexcited_samples(floor_every, ga
     np.testing.assert_allclose(Y0 @ rls.theta_, Y0 @ theta, atol=1e-6)
 
 
-SPREAD_RTOL = 1e-10  # engine vs the information-form reference of the spread floor (well conditioned)
+SPREAD_RTOL = 1e-9  # engine vs the information-form reference of the spread floor; measured <= 2e-10 (p = 230, cond(P) 1.8e3)
 
 
 def information_form_spread(Y, tau, lam, alpha):
@@ -317,7 +318,7 @@ def information_form_spread(Y, tau, lam, alpha):
     H^-1 Y^T (tau - Y theta), the m = ceil(p / K) directions of slot s = cycle position taken in turn
     (cycle of C = ceil(p / m) updates), w^2 = (1 - lam^C) / p_max, p_max = p alpha.  Returns (theta, P)."""
     N, n, p = Y.shape
-    m = -(-p // floor_period(p))
+    m = spread_floor_rows(p)
     C = -(-p // m)
     H, theta, slot = np.eye(p) / alpha, np.zeros(p), 0
     for Yk, tk in zip(Y, tau):
@@ -329,21 +330,25 @@ def information_form_spread(Y, tau, lam, alpha):
     return theta, np.linalg.inv(H)
 
 
-@pytest.mark.parametrize("p", [12, 160])  # m = 1 and m = 2 floor directions per update (floor_period 50, 100)
-def test_spread_floor_equals_the_information_form(p):
+# m = 1 (C = 12, 160, 61) and m = 2 (C = 115) floor rows per update; n = 6 with a fixed 30 % sparsity
+# pattern (a regressor's structural zeros) and odd p: 7 rows of the downdate (groups of 4, 2, 1), an odd last row
+@pytest.mark.parametrize("p, n, density", [(12, 3, 1.0), (160, 3, 1.0), (230, 3, 1.0), (61, 6, 0.3)])
+def test_spread_floor_equals_the_information_form(p, n, density):
     """floor_every="spread" (the floor as extra rows of each update) equals the information-form recursion with
     the floor added to its directions in turn, across a stretch of zero regressors where only the floor acts;
     P exactly symmetric and below lam^-C p_max."""
     rng = np.random.default_rng(40 + p)
-    Y = rng.normal(size=(500, 3, p))
+    Y = rng.normal(size=(500, n, p)) * (rng.random((n, p)) < density)
     Y[150:400] = 0.0
-    tau = rng.normal(size=(500, 3))
+    tau = rng.normal(size=(500, n))
     rls = RecursiveLeastSquares(0.95, alpha=1.0, floor_every="spread").fit(Y, tau)
     theta, P = information_form_spread(Y, tau, 0.95, 1.0)
     assert _rel(rls.theta_, theta) < SPREAD_RTOL and _rel(rls.P_, P) < SPREAD_RTOL
-    m = -(-p // floor_period(p))
+    m = spread_floor_rows(p)
     C = -(-p // m)
-    assert rls.kernel_state(3, p).pending.shape == (3 + m, p) and rls.n_bounded_ == 500 // C
+    K = floor_period(p)
+    assert m == {12: 1, 160: 1, 230: 2, 61: 1}[p] and (C == p if p < K else K <= C < 2 * K)
+    assert rls.kernel_state(n, p).pending.shape == (n + m, p) and rls.n_bounded_ == 500 // C
     assert np.array_equal(rls.P_, rls.P_.T) and np.linalg.eigvalsh(rls.P_).max() <= 0.95**-C * p
 
 

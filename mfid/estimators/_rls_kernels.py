@@ -38,7 +38,7 @@ RLS_SETTINGS = ("lam", "recall", "threshold", "max_interval", "uncertainty", "fl
 RLS_COUNTERS = ("sigma", "since", "n_seen", "n_updates", "n_bounded", "pending", "cycle")
 #: floor policies (settings entry "floor"): none, the floor step whenever trace(P / lam) would pass
 #: p_max, the catch-up floor every ``period`` updates, the same floor spread over the updates (``period``
-#: = K: each update carries it in m = ceil(p / K) coordinate directions, :func:`floor_rows`)
+#: = K: each update carries it in m coordinate directions, :func:`mfid.estimators.rls.spread_floor_rows`)
 FLOOR_OFF, FLOOR_WHEN_REACHED, FLOOR_PERIODIC, FLOOR_SPREAD = 0, 1, 2, 3
 #: rls_step return codes
 STEP_SKIPPED, STEP_UPDATED, STEP_NON_FINITE, STEP_NOT_PD = 0, 1, -1, -2
@@ -129,50 +129,121 @@ def rls_innovation(S_s, e, lam, sig, Linv, z, m):
 
 
 @njit_fma
-def sym_downdate(Ps, B, Yn, An):
-    """P_s (p, p) -= B^T B for B (n, p), rows of B taken four (then two, one) at a time in one pass over
-    each row of P_s.  Entry (i, j) and entry (j, i) sum the same products in the same order, so a
-    symmetric P_s stays exactly symmetric.  With Yn (m, p), m > 0 (the next sample of a replay), the same
-    pass accumulates An (m, p) += Yn[:, i] x (new row i), i.e. An = Yn P_s' as :func:`_y_times_p` sums it
-    (bitwise), while the row is in cache; An must be zero on entry.  B is not changed."""
+def _downdate_pair(r0, r1, B, c, d):
+    """r0 (p,) -= B[:, c]^T B and r1 (p,) -= B[:, d]^T B, rows of B (n, p) four (then two, one) at a time:
+    each load of B[k, j] serves both rows.  Entry j of r0 sums B[k, c] B[k, j] over k in the order of the
+    groups, so the row c and column c of a symmetric matrix receive the same sums (exact symmetry)."""
     n, p = B.shape
-    for i in range(p):
-        k = 0
-        while k + 4 <= n:
-            c0, c1, c2, c3 = B[k, i], B[k + 1, i], B[k + 2, i], B[k + 3, i]
-            for j in range(p):
-                Ps[i, j] -= c0 * B[k, j] + c1 * B[k + 1, j] + c2 * B[k + 2, j] + c3 * B[k + 3, j]
-            k += 4
-        if k + 2 <= n:
-            c0, c1 = B[k, i], B[k + 1, i]
-            for j in range(p):
-                Ps[i, j] -= c0 * B[k, j] + c1 * B[k + 1, j]
-            k += 2
-        if k < n:
-            c0 = B[k, i]
-            for j in range(p):
-                Ps[i, j] -= c0 * B[k, j]
-        _add_column_times_row(An, Yn, i, Ps)
+    k = 0
+    while k + 4 <= n:
+        b0, b1, b2, b3 = B[k], B[k + 1], B[k + 2], B[k + 3]
+        c0, c1, c2, c3 = b0[c], b1[c], b2[c], b3[c]
+        d0, d1, d2, d3 = b0[d], b1[d], b2[d], b3[d]
+        for j in range(p):
+            x0, x1, x2, x3 = b0[j], b1[j], b2[j], b3[j]
+            r0[j] -= c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3
+            r1[j] -= d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3
+        k += 4
+    if k + 2 <= n:
+        b0, b1 = B[k], B[k + 1]
+        c0, c1, d0, d1 = b0[c], b1[c], b0[d], b1[d]
+        for j in range(p):
+            x0, x1 = b0[j], b1[j]
+            r0[j] -= c0 * x0 + c1 * x1
+            r1[j] -= d0 * x0 + d1 * x1
+        k += 2
+    if k < n:
+        b0 = B[k]
+        c0, d0 = b0[c], b0[d]
+        for j in range(p):
+            r0[j] -= c0 * b0[j]
+            r1[j] -= d0 * b0[j]
 
 
 @njit_fma
-def _add_column_times_row(A, Y, j, Ps):
-    """A (m, p) += Y[:, j] (m,) x Ps[j] (p,), skipping the zero entries of Y[:, j]: the one accumulation
-    of ``Y P_s`` that :func:`sym_downdate` and :func:`_y_times_p` share (same order, so bitwise equal)."""
-    for k in range(Y.shape[0]):
-        y = Y[k, j]
-        if y != 0.0:
-            for i in range(Ps.shape[1]):
-                A[k, i] += y * Ps[j, i]
+def sym_downdate(Ps, B, Yn, An):
+    """P_s (p, p) -= B^T B for B (n, p): rows of P_s two at a time (:func:`_downdate_pair`, one pass over
+    both rows per group of four rows of B).  Entry (i, j) and entry (j, i) sum the same products in the same
+    order, so a symmetric P_s stays exactly symmetric.  With Yn (m, p), m > 0 (the next sample), then
+    An (m, p) = Yn P_s' (:func:`_y_times_p`; a second pass: fused into the downdate's pass, the rows of B,
+    An and P_s together overflow the L1 cache).  B is not changed."""
+    n, p = B.shape
+    i = 0
+    while i + 2 <= p:
+        _downdate_pair(Ps[i], Ps[i + 1], B, i, i + 1)
+        i += 2
+    if i < p:  # odd p: the last row, paired with a scratch row
+        _downdate_pair(Ps[i], np.empty(p), B, i, i)
+    if Yn.shape[0] > 0:
+        _y_times_p(Ps, Yn, An)
 
 
 @njit_fma
 def _y_times_p(Ps, Y, At):
-    """At (n, p) = Y P_s for a symmetric P_s (row j = column j), using only the non-zero entries of Y
-    (rows of P_s in order, as :func:`sym_downdate` accumulates them)."""
-    At[:, :] = 0.0
-    for j in range(Y.shape[1]):
-        _add_column_times_row(At, Y, j, Ps)
+    """At (n, p) = Y P_s for a symmetric P_s (row j = column j), over the non-zero entries of Y only:
+    row k of At sums y_j P_s[j] for the non-zero y_j = Y[k, j], four rows of P_s at a time (one load and
+    store of At[k] per four rows; j ascending, the four summed pairwise before they are added)."""
+    n, p = Y.shape
+    nz = np.empty(p, dtype=np.int64)
+    for k in range(n):
+        yk = Y[k]
+        m = 0
+        for j in range(p):  # the non-zero columns, without a branch per entry
+            nz[m] = j
+            m += yk[j] != 0.0
+        a = At[k]
+        a[:] = 0.0
+        g = 0
+        while g + 4 <= m:
+            j0, j1, j2, j3 = nz[g], nz[g + 1], nz[g + 2], nz[g + 3]
+            y0, y1, y2, y3 = yk[j0], yk[j1], yk[j2], yk[j3]
+            r0, r1, r2, r3 = Ps[j0], Ps[j1], Ps[j2], Ps[j3]
+            for i in range(p):
+                a[i] += (y0 * r0[i] + y1 * r1[i]) + (y2 * r2[i] + y3 * r3[i])
+            g += 4
+        while g < m:
+            j0 = nz[g]
+            y0, r0 = yk[j0], Ps[j0]
+            for i in range(p):
+                a[i] += y0 * r0[i]
+            g += 1
+
+
+@njit_fma
+def _add_combination(c, At, r, out):
+    """out (p,) += sum_{m < r} c[m] At[m] (At (>= r, p)), four rows of At at a time (summed pairwise)."""
+    p = out.shape[0]
+    m = 0
+    while m + 4 <= r:
+        c0, c1, c2, c3 = c[m], c[m + 1], c[m + 2], c[m + 3]
+        a0, a1, a2, a3 = At[m], At[m + 1], At[m + 2], At[m + 3]
+        for i in range(p):
+            out[i] += (c0 * a0[i] + c1 * a1[i]) + (c2 * a2[i] + c3 * a3[i])
+        m += 4
+    while m < r:
+        cm, am = c[m], At[m]
+        for i in range(p):
+            out[i] += cm * am[i]
+        m += 1
+
+
+@njit(fastmath={"contract", "reassoc"})
+def _sample_products(Y, At, theta, S_s, yt):
+    """yt (n,) = Y theta and the lower triangle of S_s[:n, :n] = Y At[:n]^T (Y (n, p), At (>= n, p)): dense
+    dot products, summed in any order (vectorized; the entries are read once, by the Cholesky of S)."""
+    n, p = Y.shape
+    for k in range(n):
+        yk = Y[k]
+        s = 0.0
+        for j in range(p):
+            s += yk[j] * theta[j]
+        yt[k] = s
+        for m in range(k + 1):
+            am = At[m]
+            s = 0.0
+            for j in range(p):
+                s += yk[j] * am[j]
+            S_s[k, m] = s
 
 
 @njit
@@ -211,7 +282,7 @@ def spread_rows(p, m, cycle, out):
 def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     """One exponentially weighted RLS sample, Kalman form, on the state P = sigma (P_s - B_p^T B_p)::
 
-        P_s <- P_s - B_p^T B_p   (the previous update's downdate, if pending), in the same pass as
+        P_s <- P_s - B_p^T B_p   (the previous update's downdate, if pending), then
         A^T = Y P_s (n, p; only the non-zero entries of Y are used)
         S = lam I + sigma Y A = L L^T,  e = tau - Y theta   (written to e, (n,): the a-priori error)
         skip if adaptive recall is on and :func:`recall_gate` says so (nothing else changes)
@@ -228,9 +299,8 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     updates, at the cost of m more rows in the same update (no O(p^3) step).  S, L, B and the theta update
     run over all n + m rows; the recall statistic uses the n rows of the sample only.
 
-    Deferring the downdate lets one pass over P_s both finish the last update and start this one (the
-    cost is bound by reading P_s).  Ps (p, p) symmetric, theta (p,), Y (n, p), tau (n,), e (n,),
-    pending (n, p) = B_p; settings = RLS_SETTINGS, counters = RLS_COUNTERS (written; "pending" is 1 while
+    Deferring the downdate lets one call finish the last update and start this one.  Ps (p, p) symmetric,
+    theta (p,), Y (n, p), tau (n,), e (n,), pending (n, p) = B_p; settings = RLS_SETTINGS, counters = RLS_COUNTERS (written; "pending" is 1 while
     B_p is pending, see :func:`rls_flush`).  Floor policies: FLOOR_WHEN_REACHED replaces the division
     by lam with the floor step whenever trace(P / lam) would exceed p_max; FLOOR_PERIODIC applies the
     catch-up floor every ``period`` updates.  Returns STEP_UPDATED, STEP_SKIPPED, STEP_NON_FINITE (Y or
@@ -250,16 +320,9 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
         counters[5] = 0
     else:
         _y_times_p(Ps, Y, At[:n])
-    S_s = np.zeros((nr, nr))  # lower triangle of Y P_s Y^T, and e, over the non-zero entries of Y
-    yt = np.zeros(n)
-    for j in range(p):
-        t = theta[j]
-        for k in range(n):
-            y = Y[k, j]
-            if y != 0.0:
-                yt[k] += y * t
-                for m in range(k + 1):
-                    S_s[k, m] += y * At[m, j]
+    S_s = np.zeros((nr, nr))  # lower triangle of Y P_s Y^T, then the floor rows'
+    yt = np.empty(n)
+    _sample_products(Y, At, theta, S_s, yt)
     for k in range(n):
         e[k] = tau[k] - yt[k]
     ea = np.zeros(nr)  # the floor rows' innovation is zero: they add information at the current estimate
@@ -297,21 +360,12 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
             return STEP_SKIPPED
     v = np.empty(nr)  # L^-T z
     matvec(Linv, z, v, True)
-    for k in range(nr):
-        c = sig * v[k]
-        Ak = At[k]
-        for i in range(p):
-            theta[i] += c * Ak[i]
+    _add_combination(sig * v, At, nr, theta)
     B = pending
     B[:, :] = 0.0
-    sq = math.sqrt(sig)
+    Ls = math.sqrt(sig) * Linv
     for k in range(nr):
-        Bk = B[k]
-        for m in range(k + 1):
-            c = sq * Linv[k, m]
-            Am = At[m]
-            for i in range(p):
-                Bk[i] += c * Am[i]
+        _add_combination(Ls[k], At, k + 1, B[k])
     counters[3] += 1
     floor = settings[5]
     if nr > n:
