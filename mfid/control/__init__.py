@@ -1,30 +1,11 @@
 """Controllers and reference trajectories (model-free: they see measurements only).
 
 The model-based baselines (:class:`AnalyticCTC`, :class:`SlotineLiAdaptive`) are the exception:
-the harness hands them the true robot explicitly.
+the harness hands them the true robot explicitly.  The names below are imported on first use
+(:mod:`mfid._lazy`).
 """
 
-from mfid.control.baselines import AnalyticCTC, SlotineLiAdaptive, basic_adaptive_pid, estimated_jacobian_pid
-from mfid.control.excitation import FourierTrajectory, random_fourier_trajectory
-from mfid.control.jacobian import (
-    BroydenJacobianEstimator,
-    ControlError,
-    PerturbationTorque,
-    WindowedJacobianEstimator,
-    jacobian_relative_error,
-)
-from mfid.control.joint_pid import JointPID, gains_from_inertia
-from mfid.control.mfctc import FastRegressor, ModelFreeCTC
-from mfid.estimators.forgetting_rls import ForgettingRLS  # deprecated re-export for old callers
-from mfid.control.scenarios import (
-    CONTROLLER_KINDS,
-    SCENARIOS,
-    Scenario,
-    get_scenario,
-    make_controller,
-    scenario_names,
-)
-from mfid.control.task_pid import TaskSpacePID, saturate
+from mfid._lazy import lazy_attributes
 
 __all__ = [
     "FourierTrajectory",
@@ -52,3 +33,16 @@ __all__ = [
     "make_controller",
     "scenario_names",
 ]
+
+__getattr__, __dir__ = lazy_attributes(__name__, {
+    "baselines": ("AnalyticCTC", "SlotineLiAdaptive", "basic_adaptive_pid", "estimated_jacobian_pid"),
+    "excitation": ("FourierTrajectory", "random_fourier_trajectory"),
+    "jacobian": ("BroydenJacobianEstimator", "PerturbationTorque", "WindowedJacobianEstimator",
+                 "jacobian_relative_error"),
+    "mfid.errors": ("ControlError",),
+    "joint_pid": ("JointPID", "gains_from_inertia"),
+    "mfctc": ("FastRegressor", "ModelFreeCTC"),
+    "mfid.estimators.forgetting_rls": ("ForgettingRLS",),  # deprecated re-export for old callers
+    "scenarios": ("CONTROLLER_KINDS", "SCENARIOS", "Scenario", "get_scenario", "make_controller", "scenario_names"),
+    "task_pid": ("TaskSpacePID", "saturate"),
+})

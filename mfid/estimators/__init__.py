@@ -1,25 +1,13 @@
 """Estimators: arrays in, parameters out (no Pinocchio, no files).
 
-The recursive estimators (:mod:`mfid.estimators.rls`, compiled with numba) are imported on first use
-(PEP 562), so that the batch and physical fits do not pay for loading numba.
+The names below are imported on first use (:mod:`mfid._lazy`), so that the batch and physical fits do
+not pay for loading numba (the recursive estimators of :mod:`mfid.estimators.rls`) and a compiled kernel
+module such as :mod:`mfid.estimators._rls_kernels` does not load cvxpy.
 """
 
-from importlib import import_module
-
-from .batch import LMI, ConstrainedLeastSquares, least_squares
-from .didim import DirectInverseDynamics
-from .instrumental import InstrumentalVariables
-from .least_squares import OrdinaryLeastSquares, WeightedLeastSquares
-from .lmi import PhysicallyConsistentLeastSquares
-from .monte_carlo import MonteCarloResult, monte_carlo_efficiency
-from .prior_weight import PriorWeightSelection, select_prior_weight
-from .pseudo_inertia import (
-    ellipsoid_matrix,
-    logdet_divergence,
-    parameters_from_pseudo_inertia,
-    pseudo_inertia,
-    pseudo_inertia_eigenvalues,
-)
+from mfid._lazy import lazy_attributes
+from mfid.estimators import pseudo_inertia as _pseudo_inertia_module  # noqa: F401  (the submodule, bound first,
+from mfid.estimators.pseudo_inertia import pseudo_inertia  # so that the function keeps the name, as it always had)
 
 __all__ = [
     "LMI",
@@ -48,19 +36,19 @@ __all__ = [
     "ellipsoid_matrix",
 ]
 
-#: names served on first use, and the submodule that holds each
-_LAZY = {"ForgettingRLS": "forgetting_rls", **{name: "rls" for name in (
-    "RecursiveLeastSquares", "RLSKernelState", "exponentially_weighted_lstsq", "floor_period", "lam_to_memory",
-    "memory_to_lam")}}
-
-
-def __getattr__(name):
-    if name in _LAZY:
-        value = getattr(import_module(f"{__name__}.{_LAZY[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(__name__, {
+    # "least_squares" of __all__ is the submodule mfid.estimators.least_squares, which shadows the function
+    # mfid.estimators.batch.least_squares (as it always did): import the function from batch
+    "batch": ("LMI", "ConstrainedLeastSquares"),
+    "didim": ("DirectInverseDynamics",),
+    "instrumental": ("InstrumentalVariables",),
+    "least_squares": ("OrdinaryLeastSquares", "WeightedLeastSquares"),
+    "lmi": ("PhysicallyConsistentLeastSquares",),
+    "monte_carlo": ("MonteCarloResult", "monte_carlo_efficiency"),
+    "prior_weight": ("PriorWeightSelection", "select_prior_weight"),
+    "pseudo_inertia": ("ellipsoid_matrix", "logdet_divergence", "parameters_from_pseudo_inertia",
+                       "pseudo_inertia_eigenvalues"),
+    "forgetting_rls": ("ForgettingRLS",),
+    "rls": ("RecursiveLeastSquares", "RLSKernelState", "exponentially_weighted_lstsq", "floor_period", "lam_to_memory",
+            "memory_to_lam"),
+})

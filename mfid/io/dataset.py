@@ -12,10 +12,9 @@ import copy
 import os
 import re
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
-import pandas as pd
 
 from mfid._version import __version__
 from mfid.errors import DatasetError
@@ -32,8 +31,12 @@ from mfid.io.schema import (
     layout,
     to_float,
     validate,
+    validate_columns,
     validate_frame,
 )
+
+if TYPE_CHECKING:  # pandas is imported when a table needs it: from_arrays and write to Parquet do not
+    import pandas as pd
 
 __all__ = [
     "BLOCKS",
@@ -75,7 +78,8 @@ class Dataset:
     """A validated log of ``N`` samples of an ``n``-joint arm.
 
     Build one with :meth:`from_arrays` or :func:`read_dataset`; ``Dataset(frame, meta)``
-    validates a DataFrame.  Array properties return fresh float64 copies, time-major:
+    validates a DataFrame.  A dataset built from numeric arrays keeps them as columns and builds its
+    DataFrame (``frame``, importing pandas) only when first needed.  Array properties return fresh float64 copies, time-major:
     ``t`` ``(N,)`` [s]; ``q``, ``q_des`` ``(N, n)`` [rad]; ``qd`` [rad/s]; ``qdd``
     [rad/s^2]; ``tau`` [N m]; ``x``, ``x_des`` ``(N, m)`` [m].  Optional ones are
     ``None`` when absent.  Column ``q_1`` is array column ``q[:, 0]``.
@@ -108,9 +112,22 @@ class Dataset:
     ):
         self._path = Path(path) if path is not None else None
         self._source = source or (str(self._path) if self._path else "dataset")
-        self._frame, self._layout = validate(frame, self._source)
+        self._table, self._layout = validate(frame, self._source)
+        self._arrays = None
+        self._set_meta(meta, _resampled)
+
+    def _set_meta(self, meta, resampled: bool) -> None:
         self._meta = clean_meta(meta, self._source)
-        check_meta(self._meta, self._source, n=self.n, t=None if _resampled else self.t)
+        check_meta(self._meta, self._source, n=self.n, t=None if resampled else self.t)
+
+    @property
+    def _frame(self) -> pd.DataFrame:
+        """The validated table (not a copy), built from the numeric columns on first use."""
+        if self._table is None:
+            import pandas as pd  # lazy (start-up)
+
+            self._table = pd.DataFrame(self._arrays)
+        return self._table
 
     @classmethod
     def from_arrays(
@@ -162,7 +179,16 @@ class Dataset:
                 raise DatasetError(f"{source}: extra column {name!r} is a standard column; "
                                    f"pass it as its own argument")
             columns.update(_column_block(name, values, N, source))
-        return cls(pd.DataFrame(columns), meta, source=source)
+        checked = validate_columns(columns, source)
+        if checked is None:  # text, object or label columns: pandas' checks
+            import pandas as pd  # lazy (start-up)
+
+            return cls(pd.DataFrame(columns), meta, source=source)
+        ds = cls.__new__(cls)
+        ds._path, ds._source, ds._table = None, source, None
+        ds._arrays, ds._layout = checked
+        ds._set_meta(meta, False)
+        return ds
 
     # -- sizes and metadata
     @property
@@ -173,7 +199,7 @@ class Dataset:
     @property
     def N(self) -> int:
         """Number of samples."""
-        return len(self._frame)
+        return len(self._table) if self._arrays is None else len(self._arrays[next(iter(self._arrays))])
 
     @property
     def m(self) -> int:
@@ -186,7 +212,7 @@ class Dataset:
     @property
     def columns(self) -> list[str]:
         """All column names, in file order."""
-        return list(self._frame.columns)
+        return list(self._table.columns) if self._arrays is None else list(self._arrays)
 
     @property
     def meta(self) -> dict[str, Any]:
@@ -213,12 +239,18 @@ class Dataset:
         cols = self._layout.get(name)
         if cols is None:
             return None
+        if self._arrays is not None:
+            return np.column_stack([self._arrays[c] for c in cols])
         return self._frame[cols].to_numpy(dtype=np.float64, copy=True)
 
     @property
     def t(self) -> np.ndarray | None:
         """Time stamps ``(N,)`` [s], or None."""
-        return self._frame["t"].to_numpy(dtype=np.float64, copy=True) if "t" in self._layout else None
+        if "t" not in self._layout:
+            return None
+        if self._arrays is not None:
+            return self._arrays["t"].copy()
+        return self._frame["t"].to_numpy(dtype=np.float64, copy=True)
 
     q = property(lambda self: self._block("q"), doc="Joint positions (N, n) [rad].")
     qd = property(lambda self: self._block("qd"), doc="Joint velocities (N, n) [rad/s].")
@@ -231,7 +263,7 @@ class Dataset:
     def segments(self) -> list[tuple[int, int]]:
         """Row ranges [start, stop) of the runs of the ``trajectory`` label (in file order), or the
         whole log as one run when the column is absent."""
-        if SEGMENT_COLUMN not in self._frame.columns:
+        if SEGMENT_COLUMN not in self.columns:
             return [(0, self.N)]
         label = self._frame[SEGMENT_COLUMN]
         starts = np.flatnonzero(label.ne(label.shift()).to_numpy())
@@ -244,7 +276,7 @@ class Dataset:
         name, True if a column of that name is present (``"true_J_err"``, ``"trajectory"``)."""
         if name == "t" or name in BLOCKS:
             return name in self._layout
-        return name in self._frame.columns
+        return name in self.columns
 
     def true(self, name: str) -> np.ndarray:
         """Ground truth ``true_<name>_1..k`` as ``(N, k)``, or the single column
@@ -338,7 +370,8 @@ class Dataset:
         meta = {**self._meta}
         meta.setdefault("mfid_version", __version__)
         try:
-            write_table(self._frame, json_text(meta, indent=2) + "\n", path)
+            table = self._frame if self._arrays is None else self._arrays
+            write_table(table, json_text(meta, indent=2) + "\n", path)
         except OSError as exc:
             raise DatasetError(f"cannot write {path}: {exc.strerror or exc}") from None
         return path

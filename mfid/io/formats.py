@@ -28,15 +28,18 @@ import os
 import warnings
 import zlib
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO, Mapping
 
-import pandas as pd
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mfid.errors import DatasetError
 from mfid.io.files import folder_lock, staged_write
 from mfid.io.schema import EXPECTED, SEGMENT_COLUMN
+
+if TYPE_CHECKING:  # pandas is imported where a table needs it: Parquet from numeric columns does not
+    import pandas as pd
 
 __all__ = ["SUFFIXES", "META_KEY", "file_format", "sidecar_path", "write_table", "read_table"]
 
@@ -76,16 +79,50 @@ def _write_sidecar(tmp: Path, text: str) -> None:
         f.write(text)
 
 
-def write_table(frame: pd.DataFrame, meta_text: str, path: Path) -> None:
+def _pandas_version() -> str:
+    from importlib.metadata import version
+
+    return version("pandas")
+
+
+def _arrow_array(values: np.ndarray) -> pa.Array:
+    """A contiguous native-order numeric numpy column as an Arrow array, built from its buffer (``pa.array``
+    would import pandas to check the argument's type)."""
+    if values.dtype.kind == "b":
+        return pa.Array.from_buffers(pa.bool_(), len(values), [None, pa.py_buffer(np.packbits(values, bitorder="little"))])
+    return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values), [None, pa.py_buffer(values)])
+
+
+def _table_of_columns(columns: Mapping[str, np.ndarray]) -> pa.Table:
+    """The Arrow table ``pa.Table.from_pandas(pandas.DataFrame(columns), preserve_index=False)`` makes, schema
+    metadata ``pandas`` included, for numeric 1-D numpy columns (:func:`mfid.io.schema.validate_columns`),
+    without pandas."""
+    arrays = [_arrow_array(values) for values in columns.values()]
+    table = pa.Table.from_arrays(arrays, names=list(columns))
+    described = [{"name": name, "field_name": name, "pandas_type": str(values.dtype), "numpy_type": str(values.dtype),
+                  "metadata": None} for name, values in columns.items()]
+    pandas_meta = {"index_columns": [], "column_indexes": [], "columns": described, "attributes": {},
+                   "creator": {"library": "pyarrow", "version": pa.__version__}, "pandas_version": _pandas_version()}
+    return table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode("utf8")})
+
+
+def write_table(frame: pd.DataFrame | Mapping[str, np.ndarray], meta_text: str, path: Path) -> None:
     """Write ``frame`` and its metadata JSON text to ``path`` (format from the suffix).
 
+    ``frame``: a pandas DataFrame, or the numeric columns of a dataset built from arrays (name -> ``(N,)``
+    numpy array, checked by :func:`mfid.io.schema.validate_columns`): the same file either way.
     ``meta_text``: the metadata as JSON text, written to the CSV sidecar (:func:`sidecar_path`) or to the
     Parquet schema key ``mfid``; both files of a CSV are replaced together (staged_write).
     Raises DatasetError when Parquet cannot hold a column (mixed value types in it).
 
     Raises OSError from the file system (the caller names the file in its own error).
     """
+    columns = frame if isinstance(frame, Mapping) else None
     if file_format(path) == "csv":
+        if columns is not None:
+            import pandas as pd  # lazy (start-up): pandas writes the shortest round-trip floats
+
+            frame = pd.DataFrame(columns)
         compression = "gzip" if path.name.lower().endswith(".gz") else None
         meta_path = sidecar_path(path)
         with staged_write(meta_path, path) as (tmp_meta, tmp_data):
@@ -93,7 +130,7 @@ def write_table(frame: pd.DataFrame, meta_text: str, path: Path) -> None:
             frame.to_csv(tmp_data, index=False, compression=compression)
         return
     try:
-        table = pa.Table.from_pandas(frame, preserve_index=False)
+        table = _table_of_columns(columns) if columns is not None else pa.Table.from_pandas(frame, preserve_index=False)
     except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
         raise DatasetError(f"cannot write {path}: {_first_line(exc)}; Parquet holds one value type per column: "
                            f"make that column all strings or all numbers, or write CSV") from None
@@ -132,6 +169,8 @@ def _csv_text(path: Path, raw: bytes) -> str:
 
 
 def _parse_csv(path: Path, text: str) -> pd.DataFrame:
+    import pandas as pd  # lazy (start-up)
+
     header: list[str] = []
     for line in io.StringIO(text, newline=""):
         if line.strip():

@@ -38,13 +38,15 @@ from __future__ import annotations
 import json
 import math
 import re
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
-import pandas as pd
 
 from mfid.errors import DatasetError
 from mfid.io.files import jsonable
+
+if TYPE_CHECKING:  # pandas is imported where a table needs it (CLI start-up: collect writes arrays)
+    import pandas as pd
 
 __all__ = [
     "BLOCKS",
@@ -63,6 +65,7 @@ __all__ = [
     "to_float",
     "validate",
     "validate_frame",
+    "validate_columns",
     "clean_meta",
     "check_meta",
 ]
@@ -162,6 +165,8 @@ def to_float(col: pd.Series, name: str, source: str, finite: bool = True) -> np.
     ``col``: the column, any dtype (text is parsed as numbers); ``name``: the column name and ``source``
     the table's name, both for messages. Raises DatasetError for bool or complex dtypes, a non-numeric
     cell, and (``finite=True``) NaN, an empty cell, inf or a magnitude above MAX_MAGNITUDE."""
+    import pandas as pd  # lazy (start-up)
+
     if pd.api.types.is_bool_dtype(col) or pd.api.types.is_complex_dtype(col):
         raise DatasetError(f"{source}: column {name} has dtype {col.dtype}; expected real numbers")
     if not pd.api.types.is_numeric_dtype(col):
@@ -176,28 +181,34 @@ def to_float(col: pd.Series, name: str, source: str, finite: bool = True) -> np.
         col = numeric
     values = col.to_numpy(dtype=np.float64, na_value=np.nan, copy=True)
     if finite:
-        bad = np.flatnonzero(~(np.abs(values) <= MAX_MAGNITUDE))
-        if bad.size:
-            i = int(bad[0])
-            if np.isnan(values[i]):
-                what, fix = "NaN (or an empty cell)", "fill or drop the bad rows"
-            elif np.isinf(values[i]):
-                what, fix = f"{values[i]}", "fill or drop the bad rows"
-            else:
-                what = f"{values[i]:.6g}, beyond +-{MAX_MAGNITUDE:g}"
-                fix = "no arm reaches such a value in SI units: fix the units or drop the row"
-            raise DatasetError(
-                f"{source}: column {name} has {what} at row {i} (0-based); "
-                f"expected finite numbers: {fix}"
-            )
+        _check_finite(values, name, source)
     return values
 
 
-def _check_time(t: np.ndarray, frame: pd.DataFrame, source: str) -> None:
-    """``t`` strictly increasing, except where the ``trajectory`` label changes."""
+def _check_finite(values: np.ndarray, name: str, source: str) -> None:
+    """Raise naming the first NaN, inf or out-of-range (``|value| > MAX_MAGNITUDE``) row of a float column."""
+    bad = np.flatnonzero(~(np.abs(values) <= MAX_MAGNITUDE))
+    if not bad.size:
+        return
+    i = int(bad[0])
+    if np.isnan(values[i]):
+        what, fix = "NaN (or an empty cell)", "fill or drop the bad rows"
+    elif np.isinf(values[i]):
+        what, fix = f"{values[i]}", "fill or drop the bad rows"
+    else:
+        what = f"{values[i]:.6g}, beyond +-{MAX_MAGNITUDE:g}"
+        fix = "no arm reaches such a value in SI units: fix the units or drop the row"
+    raise DatasetError(
+        f"{source}: column {name} has {what} at row {i} (0-based); "
+        f"expected finite numbers: {fix}"
+    )
+
+
+def _check_time(t: np.ndarray, frame: pd.DataFrame | None, source: str) -> None:
+    """``t`` strictly increasing, except where the ``trajectory`` label of ``frame`` changes (None: no label)."""
     dt = np.diff(t)
     bad = dt <= 0
-    if SEGMENT_COLUMN in frame.columns:
+    if frame is not None and SEGMENT_COLUMN in frame.columns:
         label = frame[SEGMENT_COLUMN]
         bad &= ~label.ne(label.shift()).to_numpy()[1:]
     rows = np.flatnonzero(bad)
@@ -229,6 +240,8 @@ def validate(frame: Any, source: str) -> tuple[pd.DataFrame, dict[str, list[str]
     ``frame``: a pandas DataFrame (anything else raises DatasetError); ``source``: how messages name it.
     The layout maps ``"t"`` and each block to its columns (:func:`layout`). Raises DatasetError as
     listed in :func:`validate_frame`."""
+    import pandas as pd  # lazy (start-up)
+
     if not isinstance(frame, pd.DataFrame):
         raise DatasetError(f"{source}: expected a pandas DataFrame, got {type(frame).__name__}")
     columns = [str(c) for c in frame.columns]
@@ -276,6 +289,40 @@ def validate_frame(frame: pd.DataFrame, source: str = "frame") -> pd.DataFrame:
         strictly increasing, an empty ``trajectory`` label.
     """
     return validate(frame, source)[0]
+
+
+def validate_columns(columns: Mapping[str, np.ndarray], source: str) -> tuple[dict, dict] | None:
+    """``(checked columns, layout)`` of a table given as numeric numpy columns, the checks of :func:`validate`
+    without pandas; None when the table needs pandas' checks (then call :func:`validate` on a DataFrame).
+
+    ``columns``: column name -> ``(N,)`` array, in table order; ``source``: how messages name the table.
+    Only tables of real, integer or boolean 1-D numpy arrays of one length, without a run label column, and
+    with real-valued block columns, are checked here.  The checked copy has ``t`` and every block column
+    as contiguous float64 and the other columns as contiguous native-order copies of their own dtype (the
+    values ``validate(pandas.DataFrame(columns))`` holds).  Raises DatasetError as listed in :func:`validate_frame`.
+    """
+    arrays = list(columns.values())
+    if (not arrays or SEGMENT_COLUMN in columns or any(not isinstance(a, np.ndarray) or a.ndim != 1
+                                                       or a.dtype.kind not in "fiub" for a in arrays)
+            or len({a.shape[0] for a in arrays}) != 1):
+        return None
+    names = [str(c) for c in columns]
+    found = layout(names, source)
+    if any(columns[c].dtype.kind == "b" for cols in found.values() for c in cols):
+        return None  # validate names the bool block column
+    if arrays[0].shape[0] == 0:
+        raise DatasetError(
+            f"{source}: empty table: a header but no data rows; expected one row per sample"
+        )
+    standard = {c for cols in found.values() for c in cols}
+    out = {name: np.array(values, dtype=np.float64 if name in standard else values.dtype.newbyteorder("="), order="C")
+           for name, values in zip(names, arrays)}
+    for cols in found.values():  # in validate's order: the same column is named first
+        for col in cols:
+            _check_finite(out[col], col, source)
+    if "t" in found:
+        _check_time(out["t"], None, source)
+    return out, found
 
 
 def clean_meta(meta: Mapping[str, Any] | None, source: str) -> dict[str, Any]:

@@ -6,24 +6,11 @@
   (symmetric M on a basis, C from M by Christoffel symbols, constant D and K, G on the basis,
   optional Coulomb friction and offset), normal equations for long logs, collinearity check.
 
-Pure numpy: nothing here solves, reads files or imports Pinocchio.
+Pure numpy: nothing here solves, reads files or imports Pinocchio.  The names below are imported on
+first use (:mod:`mfid._lazy`).
 """
 
-from mfid.regressors.bases import (
-    BASIS_FAMILIES,
-    Basis,
-    LinearBasis,
-    PolynomialBasis,
-    TrigonometricBasis,
-    make_basis,
-)
-from mfid.regressors.dynamics_informed import (
-    BLOCK_ORDER,
-    DynamicsInformedRegressor,
-    NormalEquations,
-    collinear_blocks,
-)
-from mfid.regressors.physical import BaseProjection, PhysicalRegressor, base_parameters
+from mfid._lazy import lazy_attributes
 
 __all__ = [
     "BASIS_FAMILIES",
@@ -40,3 +27,9 @@ __all__ = [
     "BaseProjection",
     "base_parameters",
 ]
+
+__getattr__, __dir__ = lazy_attributes(__name__, {
+    "bases": ("BASIS_FAMILIES", "Basis", "LinearBasis", "PolynomialBasis", "TrigonometricBasis", "make_basis"),
+    "dynamics_informed": ("BLOCK_ORDER", "DynamicsInformedRegressor", "NormalEquations", "collinear_blocks"),
+    "physical": ("BaseProjection", "PhysicalRegressor", "base_parameters"),
+})

@@ -6,13 +6,11 @@
 - :mod:`mfid.simulation.kinematics`: inverse kinematics for start postures;
 - :mod:`mfid.simulation.datasets`: :func:`collect` (``mfid collect``): a run turned into a Dataset;
 - :mod:`mfid.simulation.benchmarks`: seed sweeps and closed-loop timing of the validation scripts.
+
+The names below are imported on first use (:mod:`mfid._lazy`).
 """
 
-from mfid.simulation.benchmarks import NOISY, NOISY_MFCTC_OPTIONS, benchmark_closed_loop, seed_sweep
-from mfid.simulation.datasets import CONTROLLERS, DEFAULT_SCENARIO, Collection, collect
-from mfid.simulation.kinematics import inverse_kinematics
-from mfid.simulation.loop import LoopRun, simulate
-from mfid.simulation.runs import DIVERGED_ERROR, ExcitationRun, ScenarioRun, run_excitation, run_scenario
+from mfid._lazy import lazy_attributes
 
 __all__ = [
     "collect",
@@ -32,3 +30,11 @@ __all__ = [
     "NOISY",
     "NOISY_MFCTC_OPTIONS",
 ]
+
+__getattr__, __dir__ = lazy_attributes(__name__, {
+    "benchmarks": ("NOISY", "NOISY_MFCTC_OPTIONS", "benchmark_closed_loop", "seed_sweep"),
+    "datasets": ("CONTROLLERS", "DEFAULT_SCENARIO", "Collection", "collect"),
+    "kinematics": ("inverse_kinematics",),
+    "loop": ("LoopRun", "simulate"),
+    "runs": ("DIVERGED_ERROR", "ExcitationRun", "ScenarioRun", "run_excitation", "run_scenario"),
+})
