@@ -16,7 +16,6 @@ import numpy as np
 from mfid._version import __version__
 from mfid.control.scenarios import CONTROLLER_KINDS, get_scenario, scenario_names
 from mfid.errors import ControlError, MfidError
-from mfid.excitation_design import optimize_excitation
 from mfid.io import Dataset
 from mfid.io.dataset import TAU_HOLD_META
 from mfid.plant import Noise
@@ -148,6 +147,8 @@ def collect(
     rob = robot if isinstance(robot, Robot) else load_robot(robot)
     design = None
     if optimize:
+        from mfid.excitation_design import optimize_excitation  # lazy (start-up): the regressors and SLSQP
+
         traj, design = optimize_excitation(rob, seed=seed, starts=2, max_iter=30)
         excitation_kwargs["trajectory"] = traj
     run = run_excitation(rob, duration=duration, dt=dt, noise=noise, seed=seed, **excitation_kwargs)

@@ -22,7 +22,7 @@ from mfid.control.scenarios import Scenario, get_scenario, make_controller
 from mfid.errors import ControlError, MfidError
 from mfid.plant import Noise, Plant
 from mfid.robots import Robot, load_robot
-from mfid.simulation.kinematics import inverse_kinematics
+from mfid.simulation.kinematics import end_effector_jacobians, inverse_kinematics
 from mfid.simulation.loop import CLOCKS, simulate
 
 __all__ = ["run_excitation", "ExcitationRun", "run_scenario", "ScenarioRun", "PostureSchedule", "scenario_description", "DIVERGED_ERROR", "check_positive"]
@@ -277,11 +277,13 @@ def run_scenario(
     Js = log.pop("J", None)
     if "rls_updated" in log:
         log["rls_updated"] = log["rls_updated"].astype(bool)
+    if steps and ("true_x" not in log or Js is not None):  # ground truth of the whole run at once
+        x_true, J_true = end_effector_jacobians(rob, log["true_q"])
+        log.setdefault("true_x", x_true)
     if "true_x" not in log:
-        log["true_x"] = rob.end_effector(log["true_q"]) if steps else np.zeros((0, rob.m))
+        log["true_x"] = np.zeros((0, rob.m))
     log["error"] = log["target"] - (log["true_x"] if sc.space == "task" else log["true_q"])
     if Js is not None and steps:
-        J_true = rob.jacobian(log["true_q"])
         log["true_J_err"] = np.linalg.norm(Js - J_true, axis=(1, 2)) / np.linalg.norm(J_true, axis=(1, 2))
     summary = _scenario_summary(sc, controller, log, rob, steps, N, run.controller_seconds, run.plant_seconds,
                                 run.failure, seed, noise, pay, ctrl)
