@@ -1,7 +1,7 @@
 """Filtering and numerical differentiation of logs (no robot model here).
 
-- `lowpass`: zero-phase Butterworth (scipy.signal.butter + sosfiltfilt), order 4 by default:
-  the magnitude response is squared, the phase is zero.
+- `lowpass`: zero-phase Butterworth (:mod:`mfid.signals.butterworth`: scipy.signal's butter + sosfiltfilt in
+  numpy), order 4 by default: the magnitude response is squared, the phase is zero.
 - `decimate`: anti-aliasing filter and downsampling, the same for torques and regressor columns.
 - `differentiate`: central differences d x / d t (second order inside, one-sided at the ends),
   on uniform or non-uniform time stamps (numpy.gradient).
@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from mfid.errors import DatasetError
+from mfid.signals.butterworth import butter_lowpass_sos, sosfiltfilt
 
 __all__ = ["lowpass", "differentiate", "accelerations", "decimate"]
 
@@ -32,13 +33,11 @@ def lowpass(x, dt: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
     nyquist = 0.5 / dt
     if not 0 < cutoff_hz < nyquist:
         raise DatasetError(f"filter cutoff must be in (0, {nyquist:g}) Hz (the Nyquist rate), got {cutoff_hz} Hz")
-    from scipy import signal  # lazy: importing scipy.signal costs more than a collect run
-
-    sos = signal.butter(order, cutoff_hz / nyquist, output="sos")
+    sos = butter_lowpass_sos(order, cutoff_hz / nyquist)
     padlen = 3 * (2 * len(sos) + 1)
     if x.shape[0] <= padlen:
         raise DatasetError(f"cannot filter {x.shape[0]} samples: need more than {padlen}")
-    return signal.sosfiltfilt(sos, x, axis=0)
+    return sosfiltfilt(sos, x)
 
 
 def differentiate(x, t) -> np.ndarray:
@@ -96,6 +95,6 @@ def decimate(x, factor: int) -> np.ndarray:
         return x.copy()
     if x.shape[0] < 27 * factor:
         raise DatasetError(f"cannot decimate {x.shape[0]} samples by {factor}: need at least {27 * factor}")
-    from scipy import signal  # lazy, as in lowpass
+    from scipy import signal  # lazy: importing scipy.signal costs more than filtering a long log
 
     return signal.decimate(x, int(factor), axis=0, zero_phase=True)

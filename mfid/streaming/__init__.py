@@ -6,15 +6,21 @@
 - :mod:`mfid.streaming.tasks`: the per-file tasks; :mod:`mfid.streaming.fit`: OLS, WLS, physical and
   kinematics-free batch fits from the merged statistics; :mod:`mfid.streaming.sweeps`: many seeds of
   ``collect``, each written atomically.
+
+The names below are imported on first use (:mod:`mfid._lazy`): the fits do not load the simulator.
 """
 
-from mfid.streaming.executors import DaskExecutor, ProcessExecutor, Progress, SerialExecutor, WorkerError, executor_for
-from mfid.streaming.fit import DEFAULT_CHUNK_ROWS, STREAMED_METHODS, identify_streamed
-from mfid.streaming.sources import concatenate_runs, expand_inputs
-from mfid.streaming.validation import validate_streamed
-from mfid.streaming.sweeps import collect_sweep, parse_seeds
-from mfid.streaming.statistics import SquareRootStatistics, StateMoments, chunk_statistics, merge_all, probe_scales
+from mfid._lazy import lazy_attributes
 
 __all__ = ["identify_streamed", "STREAMED_METHODS", "DEFAULT_CHUNK_ROWS", "expand_inputs", "concatenate_runs",
            "SquareRootStatistics", "StateMoments", "chunk_statistics", "merge_all", "probe_scales",
            "validate_streamed", "collect_sweep", "parse_seeds", "Progress", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "WorkerError", "executor_for"]
+
+__getattr__, __dir__ = lazy_attributes(__name__, {
+    "executors": ("DaskExecutor", "ProcessExecutor", "Progress", "SerialExecutor", "WorkerError", "executor_for"),
+    "fit": ("DEFAULT_CHUNK_ROWS", "STREAMED_METHODS", "identify_streamed"),
+    "sources": ("concatenate_runs", "expand_inputs"),
+    "validation": ("validate_streamed",),
+    "sweeps": ("collect_sweep", "parse_seeds"),
+    "statistics": ("SquareRootStatistics", "StateMoments", "chunk_statistics", "merge_all", "probe_scales"),
+})
