@@ -92,11 +92,16 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
     meas = plant.measure()
     t_ctrl = t_plant = t_first = 0.0
     done, failure, error = steps, None, None
+    # the logs as local names: a row copy per channel and step, no dictionary look-up in the loop
+    q_log, qd_log, x_log, tq_log, tqd_log = (log[c] for c in ("q", "qd", "x", "true_q", "true_qd"))
+    target_log, tau_log, ttau_log, tqdd_log = (log[c] for c in ("target", "tau", "true_tau", "true_qdd"))
+    probe_logs = [(log[name], fn) for name, (_, fn) in probes.items()]
+    command = controller.command
     for k in range(steps):
-        log["q"][k], log["qd"][k], log["x"][k] = meas.q, meas.qd, meas.x
-        log["true_q"][k], log["true_qd"][k] = gt.q, gt.qd
+        q_log[k], qd_log[k], x_log[k] = meas.q, meas.qd, meas.x
+        tq_log[k], tqd_log[k] = gt.q, gt.qd
         a = pc()
-        tau = controller.command(meas)
+        tau = command(meas)
         b = pc()
         try:
             meas = plant.step(tau)
@@ -108,12 +113,12 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
         else:
             t_plant += pc() - b
             t_ctrl += b - a
-        log["target"][k] = getattr(controller, aim)
-        log["tau"][k] = meas.tau
-        log["true_tau"][k] = gt.tau_applied
-        log["true_qdd"][k] = gt.qdd
-        for name, (_, fn) in probes.items():
-            log[name][k] = fn(controller)
+        target_log[k] = getattr(controller, aim)
+        tau_log[k] = meas.tau
+        ttau_log[k] = gt.tau_applied
+        tqdd_log[k] = gt.qdd
+        for values, fn in probe_logs:
+            values[k] = fn(controller)
         if stop is not None and k % 100 == 0:
             reason = stop(k, controller)
             if reason:
