@@ -22,6 +22,9 @@ with mode 0700.  Candidates, in order:
 
 A damaged cache (truncated or garbage index or data files) is not an error: the kernel is
 compiled again and the cache entry rewritten.
+
+:func:`compile_seconds` is a clock of the time numba has spent compiling kernels or loading them from the
+cache in this process, so that timings of compiled loops can leave those steps out.
 """
 
 from __future__ import annotations
@@ -31,13 +34,15 @@ import hashlib
 import os
 import stat
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
 import numba
+from numba.core import event
 from numba.core.caching import FunctionCache
 
-__all__ = ["njit", "KERNEL_MODULES", "cache_dir", "trusted_folder"]
+__all__ = ["njit", "KERNEL_MODULES", "cache_dir", "trusted_folder", "compile_seconds"]
 
 _ROOT = Path(__file__).resolve().parent
 #: every module that defines numba kernels (paths relative to the package)
@@ -139,6 +144,35 @@ class _RecoveringCache(FunctionCache):
             except OSError:
                 self.disable()
             return None
+
+
+class _CompileClock(event.Listener):
+    """Total wall time [s] numba holds its global compiler lock (nested holds counted once): every compilation
+    and every load of a kernel from the cache takes it; calling a kernel already loaded does not."""
+
+    def __init__(self):
+        self.depth, self.since, self.total = 0, 0.0, 0.0
+
+    def on_start(self, ev):
+        if self.depth == 0:
+            self.since = time.perf_counter()
+        self.depth += 1
+
+    def on_end(self, ev):
+        self.depth -= 1
+        if self.depth == 0:
+            self.total += time.perf_counter() - self.since
+
+
+_COMPILE_CLOCK = _CompileClock()
+event.register("numba:compiler_lock", _COMPILE_CLOCK)
+
+
+def compile_seconds() -> float:
+    """Seconds numba has spent in this process so far compiling kernels or loading them from the cache (wall
+    time of its compiler lock).  Unchanged across a call that compiled nothing: a timing loop reads it around
+    a step to tell a compiling step from a steady one."""
+    return _COMPILE_CLOCK.total
 
 
 _CACHE = cache_dir()

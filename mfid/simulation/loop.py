@@ -4,8 +4,9 @@ Sample k holds the state measured at t_k and the torque applied over [t_k, t_k +
 q, qd, x (measured), tau (measured applied torque), true_q, true_qd, true_qdd, true_tau (ground truth)
 ``true_x`` when x is measured without noise, and ``target`` (the controller's reference at t_k: ``q_des`` for joint control, ``x_des`` in task space).
 Controller and plant time are measured apart (logging excluded); the first step, which compiles or
-loads the compiled kernels, is timed on its own (``first_step_seconds``) and left out of the per-step
-figures.
+loads the compiled kernels, and any later step during which numba compiled or loaded a kernel (a code path
+first taken there: :func:`mfid._jit.compile_seconds` advanced) are timed apart (``first_step_seconds``,
+``compile_steps``) and left out of the per-step figures.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from mfid._jit import compile_seconds
 from mfid.errors import MfidError
 from mfid.plant import Plant
 
@@ -38,8 +40,11 @@ class LoopRun:
     failure : why the run stopped early, or None.
     error : the MfidError the plant raised, or None.
     controller_seconds, plant_seconds : time in ``controller.command`` and ``plant.step`` [s] over the
-        steps after the first.
-    first_step_seconds : controller plus plant time of the first step [s] (compilation or cache loading).
+        steps after the first that compiled nothing.
+    first_step_seconds : controller plus plant time [s] of the first step and of the later steps during which
+        numba compiled or loaded a kernel (compilation or cache loading).
+    compile_steps : how many steps ``first_step_seconds`` holds (1 when only the first step compiled; 0 for a
+        run of no step).
     """
 
     log: dict
@@ -49,11 +54,12 @@ class LoopRun:
     controller_seconds: float
     plant_seconds: float
     first_step_seconds: float = 0.0
+    compile_steps: int = 1
 
     @property
     def timed_steps(self) -> int:
-        """Steps in ``controller_seconds`` and ``plant_seconds`` (all but the first)."""
-        return max(self.steps - 1, 0)
+        """Steps in ``controller_seconds`` and ``plant_seconds`` (all but the first and the compiling ones)."""
+        return max(self.steps - self.compile_steps, 0)
 
 
 def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], probes: dict | None = None,
@@ -97,6 +103,7 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
     target_log, tau_log, ttau_log, tqdd_log = (log[c] for c in ("target", "tau", "true_tau", "true_qdd"))
     probe_logs = [(log[name], fn) for name, (_, fn) in probes.items()]
     command = controller.command
+    compiled, compiling = compile_seconds(), 0
     for k in range(steps):
         q_log[k], qd_log[k], x_log[k] = meas.q, meas.qd, meas.x
         tq_log[k], tqd_log[k] = gt.q, gt.qd
@@ -108,10 +115,12 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
         except MfidError as exc:
             done, failure, error = k, str(exc), exc
             break
-        if k == 0:
-            t_first = pc() - a
+        c = pc()
+        if k == 0 or compile_seconds() != compiled:  # compiled or loaded a kernel: timed apart
+            t_first += c - a
+            compiled, compiling = compile_seconds(), compiling + 1
         else:
-            t_plant += pc() - b
+            t_plant += c - b
             t_ctrl += b - a
         target_log[k] = getattr(controller, aim)
         tau_log[k] = meas.tau
@@ -132,4 +141,4 @@ def simulate(plant: Plant, controller, steps: int, *, target: tuple[str, int], p
     if not plant.noise.x:  # the measured x is the true one: log it as true_x (no kinematics afterwards)
         log["true_x"] = log["x"].copy()
     log["t"] = np.arange(done) * plant.dt
-    return LoopRun(log, done, failure, error, t_ctrl, t_plant, t_first)
+    return LoopRun(log, done, failure, error, t_ctrl, t_plant, t_first, compiling)

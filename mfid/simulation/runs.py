@@ -225,8 +225,9 @@ def run_scenario(
     that makes the plant state non-finite, or whose error exceeds ``DIVERGED_ERROR``, is
     reported with ``summary["diverged"] = True`` (the log is cut where the plant failed).
     Timing: ``controller_seconds_per_step`` (command() alone), ``plant_seconds_per_step``
-    (plant.step alone) and their sum ``seconds_per_step``, over the steps after the first; the first
-    step (compiling or loading the compiled kernels) is ``first_step_seconds``; logging is excluded.  ``clock="cpu"``
+    (plant.step alone) and their sum ``seconds_per_step``, over the steps after the first that compiled
+    nothing; the first step and any later one during which numba compiled or loaded a kernel (a code path first
+    taken there) are ``first_step_seconds`` (``compile_steps`` of them); logging is excluded.  ``clock="cpu"``
     (default) measures this thread's CPU time (``time.thread_time``, so
     other processes on a shared machine do not inflate the figures); ``"wall"`` uses
     ``time.perf_counter``.
@@ -285,20 +286,21 @@ def run_scenario(
     log["error"] = log["target"] - (log["true_x"] if sc.space == "task" else log["true_q"])
     if Js is not None and steps:
         log["true_J_err"] = np.linalg.norm(Js - J_true, axis=(1, 2)) / np.linalg.norm(J_true, axis=(1, 2))
-    summary = _scenario_summary(sc, controller, log, rob, steps, N, run.controller_seconds, run.plant_seconds,
-                                run.failure, seed, noise, pay, ctrl)
+    summary = _scenario_summary(sc, controller, log, rob, steps, run.timed_steps, run.controller_seconds,
+                                run.plant_seconds, run.failure, seed, noise, pay, ctrl)
     summary["scenario_description"] = scenario_description(sc.replace(payload=pay, disturbance=dist))
     summary["first_step_seconds"] = run.first_step_seconds
+    summary["compile_steps"] = run.compile_steps
     summary["timing_clock"] = "thread CPU time" if clock == "cpu" else "wall time"
     summary["plant_engine"] = plant.engine
     return ScenarioRun(sc, controller, log, summary, ctrl, plant)
 
 
-def _scenario_summary(sc, kind, log, rob, steps, N, t_ctrl, t_plant, failure, seed, noise, payload, ctrl) -> dict:
+def _scenario_summary(sc, kind, log, rob, steps, timed, t_ctrl, t_plant, failure, seed, noise, payload, ctrl) -> dict:
     err = log["error"]
     e_norm = np.linalg.norm(err, axis=1)
     warm = log["t"] >= sc.warmup
-    steps_timed = max(steps - 1, 1)  # the first step (compilation) is timed apart
+    steps_timed = max(timed, 1)  # the first step and any compiling one are timed apart
     diverged = failure is not None or (steps > 0 and float(e_norm.max()) > DIVERGED_ERROR)
     limit = np.broadcast_to(np.asarray(sc.torque_limit if sc.torque_limit is not None else rob.effort_limit,
                                        float), (rob.n,))
