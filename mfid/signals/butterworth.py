@@ -58,7 +58,8 @@ def butter_lowpass_sos(order: int, wn: float) -> np.ndarray:
 
 
 def pad_length(sos: np.ndarray) -> int:
-    """Samples of odd extension at each end (scipy's default: 3 (2 S + 1), less 3 per first-order section)."""
+    """Samples of odd extension at each end of a filtering by ``sos`` (S, 6) (scipy's default: 3 (2 S + 1),
+    less 3 when a section is of first order)."""
     taps = 2 * len(sos) + 1 - min(int(np.sum(sos[:, 2] == 0)), int(np.sum(sos[:, 5] == 0)))
     return 3 * taps
 

@@ -14,8 +14,8 @@ __all__ = ["inverse_kinematics", "end_effector_jacobians"]
 
 
 def end_effector_jacobians(robot: Robot, q) -> tuple[np.ndarray, np.ndarray]:
-    """End-effector positions x (N, m) [m] and position Jacobians J = dx/dq (N, m, n) [m/rad] at every row of
-    q (N, n) [rad], vectorised over the rows: ``robot.end_effector(q)`` and ``robot.jacobian(q)`` (Pinocchio,
+    """End-effector positions x (N, m) [m] and position Jacobians J = dx/dq (N, m, n) [m/rad] of ``robot`` at
+    every row of q (N, n) [rad], vectorised over the rows: ``robot.end_effector(q)`` and ``robot.jacobian(q)`` (Pinocchio,
     LOCAL_WORLD_ALIGNED) to round-off.
 
     World placement of body k with parent p: R_k = R_p R0_k E_k(q_k), o_k = o_p + R_p t0_k (plus z_k q_k for a
