@@ -6,6 +6,7 @@ share folder (``cmeel.prefix/share/example-robot-data/robots``).
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -127,8 +128,10 @@ CATALOG: dict[str, RobotSpec] = {
 }
 
 
+@functools.cache
 def example_robot_data_dir() -> Path:
-    """Folder holding example-robot-data's robot descriptions (raises RobotError if not installed)."""
+    """Folder holding example-robot-data's robot descriptions (raises RobotError if not installed); looked up
+    once per process (the package metadata search costs milliseconds per robot)."""
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError as exc:  # pragma: no cover - install problem
