@@ -14,7 +14,6 @@ the same way.  Unknown names raise AttributeError as usual.
 from __future__ import annotations
 
 import sys
-from importlib import import_module
 from importlib.util import find_spec
 from typing import Callable, Mapping, Sequence
 
@@ -30,6 +29,10 @@ def lazy_attributes(package: str, table: Mapping[str, Sequence[str]]) -> tuple[C
     """
     owner = {name: module if "." in module else f"{package}.{module}"
              for module, names in table.items() for name in names}
+
+    def import_module(name: str):  # the import statement's machinery, which ``python -X importtime`` reports
+        __import__(name)
+        return sys.modules[name]
 
     def __getattr__(name: str):
         module = owner.get(name)
