@@ -12,6 +12,7 @@ the command table and the entry point.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 import traceback
@@ -73,13 +74,30 @@ def _run(args) -> int:
 def main(argv=None) -> int:
     """Run ``mfid`` on ``argv`` (the arguments after the program name; None: ``sys.argv[1:]``). Returns the
     exit status: 0 done, 2 a user error (MfidError, one line on stderr; argparse usage errors exit 2 too),
-    130 interrupted, 1 an internal error (traceback with MFID_DEBUG=1)."""
+    130 interrupted, 1 an internal error (traceback with MFID_DEBUG=1).
+
+    Called as the program (``argv`` None: the ``mfid`` script, ``python -m mfid``), the objects that exist once
+    the command's modules are imported, and those left at the end, are frozen out of the garbage collector
+    (``gc.freeze``): modules, numba's and Pinocchio's types are never garbage, and the collections that
+    would scan them again (the last one at exit among them) cost a CLI run tenths of a second."""
     from mfid.io.files import install_signal_cleanup
 
+    program = argv is None
     install_signal_cleanup()  # SIGTERM runs the finally blocks: no temporary file left behind
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     args = build_parser(command).parse_args(argv)
+    if program:
+        gc.freeze()
+    try:
+        return _exit_status(args)
+    finally:
+        if program:
+            gc.freeze()
+
+
+def _exit_status(args) -> int:
+    """The exit status of the parsed command line ``args`` (:func:`main`): errors become one line on stderr."""
     try:
         return _run(args)
     except MfidError as exc:
