@@ -149,6 +149,7 @@ def run(quick: bool, folder: Path) -> str:
     robots_wall = [r["wall"] for r in rec["robots"]]
     ratio_i = [r["wall"] / r["fit"] for r in rec["identify"]]
     outside = [r["wall"] - r["fit"] for r in rec["identify"]]
+    per_run = ", ".join(f"{r['wall']:.2f} / {r['fit']:.2f} = {q:.2f}" for r, q in zip(rec["identify"], ratio_i))
     startup = [r["wall"] - r["loop"] for r in rec["collect"]]
     ok_c = min(c_wall) <= TARGET_COLLECT_S
     ok_i = statistics.median(ratio_i) <= TARGET_IDENTIFY_RATIO
@@ -171,7 +172,8 @@ def run(quick: bool, folder: Path) -> str:
         f"wall outside the control loop {statistics.median(startup):.2f} s median.",
         f"- identify (physical, {'the first 6 s of ' if quick else ''}the shared Panda log): wall / fit time "
         f"{statistics.median(ratio_i):.2f} median, {min(ratio_i):.2f} minimum (target <= {TARGET_IDENTIFY_RATIO:g}: "
-        f"{'met' if ok_i else 'NOT met'}); wall outside the fit {statistics.median(outside):.2f} s median.  Fit time: "
+        f"{'met' if ok_i else 'NOT met'}); wall outside the fit {statistics.median(outside):.2f} s median; per run "
+        f"(wall / fit [s] = ratio): {per_run}.  Fit time: "
         f"the model's `training.fit_time_s` (wall clock of the fit, from the end of preprocessing and the unit "
         f"check to the fitted parameters); everything else the command does is outside it.",
         f"- load average at the end: {load[0]:.1f}, {load[1]:.1f}, {load[2]:.1f} (1, 5, 15 min).",
