@@ -79,7 +79,8 @@ def main(argv=None) -> int:
     Called as the program (``argv`` None: the ``mfid`` script, ``python -m mfid``), the objects that exist once
     the command's modules are imported, and those left at the end, are frozen out of the garbage collector
     (``gc.freeze``): modules, numba's and Pinocchio's types are never garbage, and the collections that
-    would scan them again (the last one at exit among them) cost a CLI run tenths of a second."""
+    would scan them again (the last one at exit among them) are a large part of a short command's run time
+    (validation/bench_cli.py)."""
     from mfid.io.files import install_signal_cleanup
 
     program = argv is None

@@ -131,7 +131,7 @@ CATALOG: dict[str, RobotSpec] = {
 @functools.cache
 def example_robot_data_dir() -> Path:
     """Folder holding example-robot-data's robot descriptions (raises RobotError if not installed); looked up
-    once per process (the package metadata search costs milliseconds per robot)."""
+    once per process (a search of the installed packages' metadata)."""
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError as exc:  # pragma: no cover - install problem
