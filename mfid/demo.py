@@ -109,7 +109,7 @@ def _closing_lines(physical_info: dict, control: dict, collection) -> str:
                  + ("" if jerr is None else f", controller's Jacobian error median {100 * jerr:.1f} %") + ")")
     first = [f"{label} {sm['first_step_seconds']:.2f} s" for label, sm in control.items()]
     first.append(f"excite-task log {sc['first_step_seconds']:.2f} s")
-    lines.append("first control step (numba compile or cache load; not in the per-step figures): " + ", ".join(first))
+    lines.append("steps that compiled or loaded kernels (numba; not in the per-step figures): " + ", ".join(first))
     return "\n".join(lines)
 
 

@@ -158,7 +158,9 @@ def args_collect(p) -> None:
                         "(estimated Jacobian), mfctc (model-free CTC), ctc (analytic CTC, ground truth), "
                         "adaptive (Slotine-Li): closed-loop runs of --scenario")
     p.add_argument("--scenario", default=None,
-                   help=f"closed-loop scenario: {', '.join(scenario_names())} (default per robot: {defaults})")
+                   help=f"closed-loop scenario: {', '.join(scenario_names())}, or excite-task (any robot: the "
+                        "end-effector path of a band-limited joint multi-sine inside the limits, the identification "
+                        f"experiment for MF-CTC) (default per robot: {defaults})")
     p.add_argument("--duration", type=float, default=10.0, help="seconds to simulate [s]")
     p.add_argument("--dt", type=float, default=1e-3, help="integration and logging step [s]")
     p.add_argument("--noise-q", type=float, default=0.0, help="std of position noise [rad]")

@@ -26,11 +26,11 @@ PHYSICAL_OPTIONS = {"robot": "--robot", "friction": "--friction", "prior_weight"
                     "mass_ratio": "--mass-ratio", "com_bounds": "--com-bounds", "transmission": "--transmission",
                     "fixed_gain": "--fixed-gain", "nominal_gains": "--nominal-gains", "mass_bounds": "--mass-bounds",
                     "prior_tolerance": "--prior-tolerance", "frame": "--frame", "base_model": "--base-model",
-                    "accept_run_disagreement": "--accept-run-disagreement"}
+                    "accept_run_disagreement": "--accept-run-disagreement", "filtering": "--filtering"}
 #: options of one method only (dest -> methods)
 _ONLY_FOR = {"forgetting": ("rls",), "memory": ("rls",), "recall": ("rls",), "floor_every": ("rls",),
              "eps": ("batch", "batch-free-c"), "prior_weight": ("physical",), "mass_ratio": ("physical",),
-             "com_bounds": ("physical",), "prior_tolerance": ("physical",), "mass_bounds": ("physical", "payload"),
+             "com_bounds": ("physical",), "prior_tolerance": ("physical",), "filtering": ("ols", "wls", "physical"), "mass_bounds": ("physical", "payload"),
              "frame": ("payload",), "base_model": ("payload",), "friction": ("ols", "wls", "physical", "iv", "didim"),
              **{d: ("ols", "wls", "physical") for d in ("transmission", "fixed_gain", "nominal_gains")}}
 
@@ -108,6 +108,8 @@ def method_options(args) -> dict:
                               estimate_gains=False if args.nominal_gains else "auto")
             if args.accept_run_disagreement:
                 kwargs["accept_run_disagreement"] = True
+            if args.filtering is not None:
+                kwargs["filtering"] = args.filtering
         if args.method == "physical":
             pairs = args.mass_bounds
             kwargs.update(prior_weight=args.prior_weight, mass_ratio=args.mass_ratio,
@@ -310,6 +312,11 @@ def args_identify(p) -> None:
     p.add_argument("--base-model", default=None, metavar="M.json",
                    help="payload only: the known robot as a model from `mfid identify --method physical` "
                         "(default: the URDF of --robot)")
+    p.add_argument("--filtering", choices=("states", "regressor"), default=None,
+                   help="ols, wls, physical: 'states' (default) filters q, qd, tau and builds the regressor from "
+                        "them; 'regressor' builds each sample's (hold interval's) equation from the raw samples and "
+                        "filters regressor and torque together, exact for any torque (closed-loop logs with torque "
+                        "chatter, e.g. MF-CTC with an estimated Jacobian); decimated ('auto') unless --decimate")
     p.add_argument("--accept-run-disagreement", action="store_true",
                    help="ols, wls, physical, payload: fit one model to a multi-run log whose runs disagree (a "
                         "payload or tool change) instead of refusing it; a warning names the runs")

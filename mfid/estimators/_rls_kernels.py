@@ -8,6 +8,12 @@ information-floor step (:func:`floor_step`), the symmetric downdate (:func:`sym_
 in, and the state lives in three arrays owned by the estimator (see :func:`rls_step`), so a fused
 kernel (the model-free CTC's learning step) runs the same sample without Python in between.
 
+The square-root information form (QR-RLS, the default of identification): one sample :func:`sqrt_info_step`
+and a replay :func:`sqrt_info_fit` over the blocked Householder update :func:`sqrt_info_update` (four
+reflections per pass over R), the a-priori error taken from the update (:func:`sqrt_info_apriori`, from the
+block (Q^T)_22, so a replay solves theta once, :func:`sqrt_info_theta`) and the scratch shape
+:func:`sqrt_info_work`.
+
 Compiled with :data:`mfid._jit.njit`, whose cache is keyed by the sources of all kernel modules; the two
 loops over P_s (:func:`sym_downdate`, :func:`_y_times_p`) with the same cache and fused multiply-adds.
 """
@@ -29,7 +35,8 @@ __all__ = [
     "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC", "FLOOR_SPREAD",
     "STEP_SKIPPED", "STEP_UPDATED", "STEP_NON_FINITE", "STEP_NOT_PD",
     "matvec", "matmul_nt", "finite_sample", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "spread_rows", "rls_step", "rls_flush",
-    "rls_fit", "sqrt_info_step", "sqrt_info_fit",
+    "rls_fit", "sqrt_info_step", "sqrt_info_fit", "sqrt_info_work", "sqrt_info_update", "sqrt_info_apriori",
+    "sqrt_info_theta",
 ]
 
 #: rls_step: the entries of ``settings`` (max_interval inf: none; uncertainty < 0: none)

@@ -38,7 +38,6 @@ from typing import Callable
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg
 
 from mfid.errors import MfidError
 from mfid.plant.compiled import NEWTON_ITER as _NEWTON_ITER
@@ -224,6 +223,8 @@ class Plant:
         if not self._has_motor:
             return
         S = self._Nm.T @ ((self._fm[0] + self._fm[1] / self._wm)[:, None] * self._Nm)
+        import scipy.linalg  # lazy: scipy.linalg's import costs a collect run's start-up
+
         lam = float(np.max(scipy.linalg.eigh(S, self._robot.mass_matrix(q) + self._A, eigvals_only=True)))
         h = self.dt / self.substeps
         if h * lam > 0.5:
