@@ -25,7 +25,7 @@ def test_quick_run_prints_the_comparison(tmp_path, monkeypatch):
     assert (tmp_path / "mfctc_identification_quick.md").read_text().strip() == text.strip()
     assert "controller's Jacobian error" in text and "inside the joint limits: yes" in text
     rows = [line for line in text.splitlines() if line.startswith(("| MF-CTC | physical", "| PID | physical"))]
-    assert len(rows) == 4 and all("masses x" in r and "URDF" in r for r in rows)  # physical, physical-rf
+    assert len(rows) == 4 and all("masses x" in r and "URDF" in r for r in rows)  # physical, physical-states
     assert "elbow changes sign" in text and "Floor (the true parameters'" in text
     ratios = [line for line in text.splitlines() if line.startswith("| planar2 |")]
     assert len(ratios) == 8  # 4 methods x 2 test logs
@@ -47,6 +47,7 @@ def test_regressor_filtered_fit_recovers_the_truth_from_a_chattering_mfctc_log(m
     rob = mfid.load_robot("planar2")
     ds, _ = collect("planar2", "mfctc", scenario="excite-task", duration=4.0, seed=1)
     assert module.chatter_fraction(rob, ds) > 0
-    model = module.fit(ds, module.REGRESSOR_FILTERED, rob, "planar2")  # the pipeline, filtering="regressor"
+    model = module.fit(ds, "physical", rob, "planar2")  # the pipeline: filtering="auto" is "regressor" here
+    assert model.info["filtering"].startswith("regressor")
     assert parameter_error(model, ds, rob).relative_error < RF_TOL
     assert model.info["plausibility"]["plausible"]

@@ -15,9 +15,11 @@ The physical fits use a fixed small prior (``prior_weight=1e-4``, centre-of-mass
 the auto weight's grid): the simulation's URDF is its truth, so a strong prior toward it would hide what the
 log leaves undetermined, and none at all leaves those directions implausible.  Fits and scores after
 parallel filtering and decimation (``decimate="auto"``), as the pipelines do; the robots run in parallel
-processes (``--workers``).  The row ``physical-rf`` is the same pipeline with ``filtering="regressor"``
-(``mfid identify --filtering regressor``: the zero-order-hold equations from the raw samples, the regressor and
-the torque filtered together, :mod:`mfid.identification.regressor_filtering`): on panda the estimated-Jacobian controller's
+processes (``--workers``).  The physical pipeline's default ``filtering="auto"`` takes the MF-CTC logs
+(controller ``mfctc``) at the regressor level (``mfid identify --filtering regressor``: the zero-order-hold
+equations from the raw samples, the regressor and the torque filtered together,
+:mod:`mfid.identification.regressor_filtering`) and the PID logs as filtered states; the row ``physical-states``
+is the same pipeline with ``filtering="states"`` on both: the estimated-Jacobian controller's
 torque chatters at the Nyquist rate in a few per cent of the steps, and filtering q, qd and tau before building
 the (nonlinear) regressor leaves an equation error that biases the pipeline's fit (printed per log: the chatter
 fraction and the true parameters' RMSE after the table's preprocessing, the floor of every fit on that log).
@@ -59,16 +61,16 @@ from mfid.simulation.excite import JointPathReference, excite_task_scenario
 NOISE = dict(noise_q=1e-5, noise_qd=1e-4, noise_tau=0.01)
 #: kinematics-free basis per robot (trig:2 represents planar2 exactly)
 BASIS = {"planar2": "trig:2", "ur5": "linear", "panda": "linear"}
-METHODS = ("physical", "physical-rf", "batch", "rls")
+METHODS = ("physical", "physical-states", "batch", "rls")
 #: options of each method's fit (physical: a fixed small log-det prior toward the URDF, one solve instead of the
 #: auto weight's grid; it settles the directions the log leaves undetermined and moves the base parameters little)
 FIT_OPTIONS = {"physical": {"prior_weight": 1e-4}, "batch": {}, "rls": {}}
 #: extra physical rows (``--methods``): the closed-loop estimators of :mod:`mfid.identification.closed_loop`
 #: (they replay the log's experiment; their own zero-phase qdd filter, no decimation)
 EXTRA_METHODS = {"iv": {}, "didim": {}}
-#: the physical pipeline with ``filtering="regressor"`` (:mod:`mfid.identification.regressor_filtering`: the
-#: zero-order-hold equations from the raw samples, regressor and torque filtered together), in the default set
-REGRESSOR_FILTERED = "physical-rf"
+#: the physical pipeline with ``filtering="states"`` (q, qd and tau filtered before the regressor is built) on every
+#: log, beside the default "auto" (regressor-level filtering for the MF-CTC logs), in the default set
+STATES_FILTERED = "physical-states"
 #: parallel filtering and decimation for every fit and score (both kinds of log): the MF-CTC torques carry
 #: the controller's high-frequency Jacobian-probing perturbation, which a low-passed qdd cannot follow
 DECIMATE = "auto"
@@ -152,18 +154,18 @@ READING = [
     "reference's, the task does not define it; tracking RMSE above).",
     "- The MF-CTC test column: every fit, the true parameters included ('Floor'), meets the same floor on the MF-CTC "
     "test log, so its ratios are near 1 by construction; the PID test column is the one that tells fits apart.",
-    "- physical vs physical-rf: the estimated-Jacobian controller's torque chatters at the Nyquist rate in a few per "
+    "- physical vs physical-states: the estimated-Jacobian controller's torque chatters at the Nyquist rate in a few per "
     "cent of the steps ('Torque chatter' above; none on the PID logs). Through the nonlinear regressor, filtering "
     "q, qd and tau before building it (the pipelines' parallel filtering, also decimate=None with central "
     "differences) leaves an equation error correlated with the regressor: the 'Floor' on the MF-CTC training log, "
-    "far above the PID log's. That error biases the pipeline's physical fit; it is deterministic (it stays without "
+    "far above the PID log's. That error biases the states-filtered physical fit; it is deterministic (it stays without "
     "noise: mfctc_identification_noise_free.md), so it is not the closed-loop noise feedback an instrumental-variable "
-    "estimator removes. physical-rf (the same pipeline, LMI fit and prior with filtering='regressor': the per-sample "
-    "zero-order-hold equations from the raw samples, filtered at the regressor level) removes it.",
+    "estimator removes. The pipeline's default filtering='auto' (regressor level for logs of an estimated-Jacobian "
+    "controller: the per-sample zero-order-hold equations from the raw samples, regressor and torque filtered "
+    "together) removes it: the physical rows.",
     "- ur5: its excite-task radii were raised to 1.8 rad at 2.5 rad/s (from 1.5 rad at 2 rad/s: batch ratio 2.03 on the "
     "PID test, physical 1.14): the wider joint range brings the kinematics-free fit within 2x, while the larger "
-    "motion makes the controller chatter more, so the pipeline's physical fit is biased as on panda and physical-rf "
-    "is not.",
+    "motion makes the controller chatter more, so physical-states is biased as on panda and physical is not.",
     "- iv / didim (--methods iv,didim): their replay runs the log's controller on the model; on the panda MF-CTC log "
     "the replay of the least-squares start fails (SolverError), so they are not in the default set.",
 ]
@@ -207,9 +209,9 @@ def logs(name: str, duration: float, test_duration: float, noise: dict = NOISE, 
 
 
 def fit(ds, method: str, rob, name: str):
-    """The model of ``method`` (``METHODS``, ``REGRESSOR_FILTERED`` or ``EXTRA_METHODS``) fitted on ``ds``."""
-    if method == REGRESSOR_FILTERED:  # the physical pipeline with regressor-level filtering
-        return mfid.identify(ds, "physical", robot=rob, filtering="regressor", **FIT_OPTIONS["physical"])
+    """The model of ``method`` (``METHODS``, ``STATES_FILTERED`` or ``EXTRA_METHODS``) fitted on ``ds``."""
+    if method == STATES_FILTERED:  # the physical pipeline on filtered states, whatever the controller
+        return mfid.identify(ds, "physical", robot=rob, filtering="states", decimate=DECIMATE, **FIT_OPTIONS["physical"])
     if method in EXTRA_METHODS:
         return mfid.identify(ds, method, robot=rob, **EXTRA_METHODS[method])
     kw = {"robot": rob} if method == "physical" else {"basis": BASIS[name]}

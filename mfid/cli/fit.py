@@ -312,9 +312,9 @@ def args_identify(p) -> None:
     p.add_argument("--base-model", default=None, metavar="M.json",
                    help="payload only: the known robot as a model from `mfid identify --method physical` "
                         "(default: the URDF of --robot)")
-    p.add_argument("--filtering", choices=("states", "regressor"), default=None,
-                   help="ols, wls, physical: 'states' (default) filters q, qd, tau and builds the regressor from "
-                        "them; 'regressor' builds each sample's (hold interval's) equation from the raw samples and "
+    p.add_argument("--filtering", choices=("auto", "states", "regressor"), default=None,
+                   help="ols, wls, physical: 'states' filters q, qd, tau and builds the regressor from "
+                        "them; 'auto' (default) is 'regressor' for mfid logs of mfctc or pid-jac; 'regressor' builds each sample's (hold interval's) equation from the raw samples and "
                         "filters regressor and torque together, exact for any torque (closed-loop logs with torque "
                         "chatter, e.g. MF-CTC with an estimated Jacobian); decimated ('auto') unless --decimate")
     p.add_argument("--accept-run-disagreement", action="store_true",

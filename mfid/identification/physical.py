@@ -33,7 +33,9 @@ from mfid.estimators.lmi import check_prior_weight
 from mfid.estimators.prior_weight import DEFAULT_PRIOR_GRID, DEFAULT_PRIOR_TOLERANCE
 from mfid.evaluation import torque_rmse
 from mfid.identification.drives import drive_setup
-from mfid.identification.regressor_filtering import FILTERING, equations_from_regressor, regressor_filtered_rows
+from mfid.identification.regressor_filtering import (
+    FILTERING, equations_from_regressor, regressor_filtered_rows, resolve_filtering,
+)
 from mfid.io import Dataset
 from mfid.models.physical import PhysicalModel
 from mfid.plausibility import plausibility_report
@@ -212,7 +214,7 @@ def identify_physical(
     estimate_gains="auto",
     fixed_gain: int = 1,
     accept_run_disagreement: bool = False,
-    filtering: str = "states",
+    filtering: str = "auto",
 ) -> PhysicalModel:
     """Identify inertial and friction parameters of ``robot`` from the Dataset ``ds``.
 
@@ -250,8 +252,10 @@ def identify_physical(
     torques is fitted through the transmission's drive gains; estimate_gains ("auto": when currents are used,
     True, False) makes them parameters, with motor ``fixed_gain``'s gain held nominal to fix the scale
     (:mod:`mfid.identification.drives`; stated in ``info["drive_gains"]``).
-    filtering: "states" (default: q, qd, tau filtered, qdd differentiated, the regressor built from the filtered
-    states, :func:`mfid.signals.prepare_rows`) or "regressor" (each sample's or hold interval's equation built
+    filtering: "auto" (default: "regressor" for the zero-order-hold logs of an estimated-Jacobian controller, whose
+    torque chatters, else "states": :func:`~mfid.identification.regressor_filtering.resolve_filtering`, the choice
+    in ``info["filtering"]``), "states" (q, qd, tau filtered, qdd differentiated, the regressor built from the
+    filtered states, :func:`mfid.signals.prepare_rows`) or "regressor" (each sample's or hold interval's equation built
     from the raw samples, then the regressor and the torque filtered together at ``qdd_cutoff_hz`` and
     decimated, ``decimate`` default "auto": exact for any torque, e.g. the chatter of a closed loop with an
     estimated Jacobian, :mod:`mfid.identification.regressor_filtering`; torque logs only).
@@ -276,6 +280,7 @@ def identify_physical(
     drive = drive_setup(ds, rob, transmission, estimate_gains, fixed_gain)
     if filtering not in FILTERING:
         raise MfidError(f"unknown filtering {filtering!r}: expected one of {', '.join(FILTERING)}")
+    filtering, filtering_note = resolve_filtering(ds, filtering, drive.uses_currents)
     by_regressor = filtering == "regressor"
     if by_regressor and drive.uses_currents:
         raise MfidError("filtering='regressor' fits torque logs; this log gives motor currents: use filtering='states'")
@@ -359,6 +364,7 @@ def identify_physical(
         "source": ds.meta.get("source"),
         "urdf_role": reference_role(ds),
         **notes,
+        "filtering": filtering if filtering_note is None else f"{filtering} ({filtering_note})",
     }
     if agreement is not None:
         info["run_agreement"] = agreement.to_dict()

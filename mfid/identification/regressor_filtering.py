@@ -33,14 +33,33 @@ from mfid.signals.filters import differentiate, lowpass
 from mfid.io.dataset import TAU_HOLD_META
 from mfid.signals.preprocess import TRIM_TIME_CONSTANTS, decimation_factor, sample_time
 
-__all__ = ["FILTERING", "BLOCK_ROWS", "regressor_filtered_rows", "equations_from_regressor"]
+__all__ = ["FILTERING", "BLOCK_ROWS", "ESTIMATED_JACOBIAN_CONTROLLERS", "resolve_filtering", "regressor_filtered_rows",
+           "equations_from_regressor"]
 
-#: the filtering modes of the pipelines: filter the states (default), or the regressor and torque together
-FILTERING = ("states", "regressor")
+#: the filtering modes of the physical pipeline: "auto" (:func:`resolve_filtering`), filter the states, or the
+#: regressor and torque together
+FILTERING = ("auto", "states", "regressor")
+#: controllers (metadata ``controller`` of ``mfid collect`` logs) whose torque chatters: the task-space laws on an
+#: estimated Jacobian
+ESTIMATED_JACOBIAN_CONTROLLERS = ("mfctc", "pid-jac")
 #: rows per block of the blockwise filter (plus the overlap on each side)
 BLOCK_ROWS = 20000
 #: overlap of the blocks on each side, in time constants 1 / cutoff
 OVERLAP_TIME_CONSTANTS = 16.0
+
+
+def resolve_filtering(ds: Dataset, filtering: str, uses_currents: bool = False) -> tuple[str, str | None]:
+    """(mode, reason): "auto" is "regressor" for a zero-order-hold torque log of an estimated-Jacobian controller
+    (metadata ``controller`` in ESTIMATED_JACOBIAN_CONTROLLERS and ``tau_hold = "zoh"``: its torque chatters, which
+    biases the states-filtered fit), else "states"; a given mode is returned as is.  ds : the dataset.  filtering :
+    one of FILTERING.  uses_currents : the fit uses motor currents (then "auto" is "states")."""
+    if filtering != "auto":
+        return filtering, None
+    ctrl = ds.meta.get("controller")
+    if not uses_currents and ctrl in ESTIMATED_JACOBIAN_CONTROLLERS and ds.meta.get(TAU_HOLD_META) == "zoh":
+        return "regressor", (f"filtering='auto': regressor-level, the log's controller {ctrl!r} (estimated Jacobian) "
+                             "makes the torque chatter, which biases a fit on filtered states")
+    return "states", None
 
 
 def _equation_states(q, qd, t, zoh: bool, step: float):
