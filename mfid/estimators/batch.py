@@ -96,6 +96,8 @@ class SquareRootNormalEquations(NormalEquations):
     :class:`ConstrainedLeastSquares` then work from the SVD of R: a direction excited at ``sigma_i``
     is resolved to ``eps sigma_1 / sigma_i`` instead of the ``eps (sigma_1 / sigma_i)^2`` of the
     eigen-decomposition of A (cond(A) = cond(Y)^2).  Build with :meth:`from_root`.
+
+    Attributes: A (p, p), b (p,), c, N (samples), n (joints) as :class:`NormalEquations`; root (k, p + 1) = [R | z].
     """
 
     root: np.ndarray | None = None

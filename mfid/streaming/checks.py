@@ -28,8 +28,10 @@ RUN_AGREEMENT_MAX_RUNS = 8
 
 @dataclass
 class RawSummary:
-    """What the excitation check reads of one file's raw (unprepared) q and qd: moments of q, the extremes of
-    qd (n,) [rad/s], the first rows of q [rad] and qd [rad/s]."""
+    """What the excitation check reads of one file's raw (unprepared) q and qd.
+
+    q : moments of q (StateMoments).  qd_lower, qd_upper : the extremes of qd (n,) [rad/s].  q_first, qd_first :
+    the first rows of q [rad] and qd [rad/s]."""
 
     q: StateMoments
     qd_lower: np.ndarray
@@ -98,7 +100,9 @@ class _Columns:
 
 class LogSummary:
     """The concatenated log as the excitation check sees it: ``q``, ``qd`` (:class:`_Columns`), ``meta``, ``n``,
-    ``path`` (the label used in messages: the first file, or "<k> files")."""
+    ``path`` (the label used in messages: the first file, or "<k> files").
+
+    raw : the merged RawSummary of the files.  meta : the first file's metadata.  path : the label."""
 
     def __init__(self, raw: RawSummary, meta: dict, path):
         m = raw.q

@@ -103,7 +103,8 @@ class FileCount:
     """Prepared rows of one file (``samples``), its notes and number of runs.
 
     path : the dataset file.  samples : prepared row count.  notes : the preprocessing notes (dict).
-    runs : number of runs (trajectories) in the file."""
+    runs : number of runs (trajectories) in the file.  raw : the file's RawSummary for the excitation check, or
+    None."""
 
     path: Path
     samples: int
