@@ -51,3 +51,19 @@ def test_bad_filtering_inputs_raise(log):
                                      meta=dict(log.meta))
     with pytest.raises(MfidError, match="too short for filtering='regressor'"):
         mfid.identify(short, "physical", robot="planar2", filtering="regressor")
+
+
+def test_a_log_without_zero_order_hold_uses_its_own_accelerations():
+    """A torque log that is not zero-order hold (a simulated drive log with a coupled-wrist transmission and exact
+    qdd columns): the sample equations use the log's qdd, and the regressor-filtered fit recovers the motor-side
+    model as the states-filtered one does (central differences of qd at 2 ms would leave a 0.5 % equation error)."""
+    from test_transmissions import FRICTION, _base_error, coupled_wrist
+
+    from mfid.simulation.drives import simulate_drive_log
+
+    ur5, tr = mfid.load_robot("ur5"), coupled_wrist()
+    log = simulate_drive_log(ur5, tr, duration=4.0, dt=2e-3, seed=3)
+    assert log.meta.get("tau_hold") != "zoh" and log.qdd is not None
+    model = mfid.identify(log, method="ols", robot=ur5, transmission=tr, friction=FRICTION, filtering="regressor")
+    assert model.info["filtering"] == "regressor"
+    assert _base_error(model, tr, ur5) < RF_TOL

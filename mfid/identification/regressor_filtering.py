@@ -10,7 +10,8 @@ Butterworth (order 4, forward-backward), tau = Y pi gives F(tau) = F(Y) pi exact
 * zero-order-hold logs (metadata ``tau_hold = "zoh"``: tau_k applied over [t_k, t_(k+1)]): the equation of
   interval k is ``tau_k = Y((q_k + q_(k+1)) / 2, (qd_k + qd_(k+1)) / 2, (qd_(k+1) - qd_k) / dt) pi``
   (O(dt^2) whatever the torque does between samples);
-* other logs: ``tau_k = Y(q_k, qd_k, qdd_k) pi`` with qdd_k the central difference of the raw qd.
+* other logs: ``tau_k = Y(q_k, qd_k, qdd_k) pi`` with qdd_k the log's own qdd when it has one, else the
+  central difference of the raw qd.
 
 Then, per run, TRIM_TIME_CONSTANTS / cutoff seconds are dropped at both ends and every r-th row is kept
 (:func:`mfid.signals.preprocess.decimation_factor`, "auto": the kept rate is 2.5x the cutoff).  Runs are
@@ -62,12 +63,14 @@ def resolve_filtering(ds: Dataset, filtering: str, uses_currents: bool = False) 
     return "states", None
 
 
-def _equation_states(q, qd, t, zoh: bool, step: float):
-    """(q, qd, qdd) (M, n) of the M equations of one run and the rows of tau they pair with."""
+def _equation_states(q, qd, qdd, t, zoh: bool, step: float):
+    """(q, qd, qdd) (M, n) of the M equations of one run and the rows of tau they pair with (qdd: the log's, or
+    None)."""
     if zoh:
         qdd = np.diff(qd, axis=0) / np.diff(t)[:, None] if t is not None else np.diff(qd, axis=0) / step
         return 0.5 * (q[1:] + q[:-1]), 0.5 * (qd[1:] + qd[:-1]), qdd, slice(0, q.shape[0] - 1)
-    qdd = differentiate(qd, t if t is not None else np.arange(q.shape[0]) * step)
+    if qdd is None:
+        qdd = differentiate(qd, t if t is not None else np.arange(q.shape[0]) * step)
     return q, qd, qdd, slice(0, q.shape[0])
 
 
@@ -95,6 +98,7 @@ def regressor_filtered_rows(ds: Dataset, regressor, *, cutoff_hz: float = QDD_CU
     out_Y, out_tau, out_rows, dropped = [], [], [], 0
     for a, b in ds.segments():
         q, qd, tau = ds.q[a:b], ds.qd[a:b], ds.tau[a:b]
+        qdd = None if ds.qdd is None else ds.qdd[a:b]
         tt = None if t is None else t[a:b]
         M = b - a - (1 if zoh else 0)
         if M <= 2 * trim + 3 * 9:
@@ -108,6 +112,7 @@ def regressor_filtered_rows(ds: Dataset, regressor, *, cutoff_hz: float = QDD_CU
             lo, hi = max(0, s - overlap), min(M, s + BLOCK_ROWS + overlap)
             hi_sample = hi + (1 if zoh else 0)
             qs, qds, qdds, pair = _equation_states(q[lo:hi_sample], qd[lo:hi_sample],
+                                                   None if qdd is None else qdd[lo:hi_sample],
                                                    None if tt is None else tt[lo:hi_sample], zoh, step)
             Y = regressor(qs, qds, qdds)  # (m, n, p)
             m = Y.shape[0]
@@ -120,7 +125,8 @@ def regressor_filtered_rows(ds: Dataset, regressor, *, cutoff_hz: float = QDD_CU
         raise DatasetError(f"every run is too short for filtering='regressor' at {cutoff_hz:g} Hz: a run needs more "
                            f"than {2 * trim} samples ({2 * trim * step:g} s) to filter and trim")
     notes = {"filtering": "regressor",
-             "qdd": (f"regressor-level filtering: the equation of each {'hold interval (zero-order hold)' if zoh else 'sample'} "
+             "qdd": (f"regressor-level filtering: the equation of each "
+                     f"{'hold interval (zero-order hold)' if zoh else 'sample (qdd: ' + ('the log' + chr(39) + 's' if ds.qdd is not None else 'central differences of qd') + ')'} "
                      f"from the raw samples, regressor and torque through one zero-phase Butterworth at "
                      f"{cutoff_hz:g} Hz, {TRIM_TIME_CONSTANTS:g} time constants trimmed per run, every {r}th row kept"),
              "decimation": f"regressor-level filtering, every {r}th row kept", "trimmed_samples": ds.N - sum(map(len, out_rows))}
