@@ -33,13 +33,12 @@ from mfid.estimators.lmi import check_prior_weight
 from mfid.estimators.prior_weight import DEFAULT_PRIOR_GRID, DEFAULT_PRIOR_TOLERANCE
 from mfid.evaluation import torque_rmse
 from mfid.identification.drives import drive_setup
-from mfid.identification.regressor_filtering import (
-    FILTERING, equations_from_regressor, regressor_filtered_rows, resolve_filtering,
-)
+from mfid.identification.regressor_filtering import regressor_filtered_rows, resolve_filtering
 from mfid.io import Dataset
 from mfid.models.physical import PhysicalModel
 from mfid.plausibility import plausibility_report
 from mfid.regressors import PhysicalRegressor, base_parameters
+from mfid.regressors.physical import joint_equations
 from mfid.regressors.friction import DEFAULT_FRICTION_SPEC, parse_friction
 from mfid.robots import Robot, load_robot
 from mfid.robots.geometry import link_regions
@@ -278,12 +277,8 @@ def identify_physical(
         prior_weight = check_prior_weight(prior_weight)
     require_excitation(ds, f"method {method}")
     drive = drive_setup(ds, rob, transmission, estimate_gains, fixed_gain)
-    if filtering not in FILTERING:
-        raise MfidError(f"unknown filtering {filtering!r}: expected one of {', '.join(FILTERING)}")
     filtering, filtering_note = resolve_filtering(ds, filtering, drive.uses_currents)
     by_regressor = filtering == "regressor"
-    if by_regressor and drive.uses_currents:
-        raise MfidError("filtering='regressor' fits torque logs; this log gives motor currents: use filtering='states'")
     reg = physical_regressor_for(rob, friction, **drive.regressor_options())
     if by_regressor:
         Yf, tau, rows, notes = regressor_filtered_rows(drive.dataset, reg.regressor, cutoff_hz=qdd_cutoff_hz, dt=dt,
@@ -299,7 +294,7 @@ def identify_physical(
 
     def equations(rows):  # per-joint statistics of torques, or of currents when the gains are estimated
         if by_regressor:
-            return equations_from_regressor(Yf[rows], tau[rows])
+            return joint_equations(Yf[rows], tau[rows])
         return reg.joint_normal_equations(q[rows], qd[rows], qdd[rows], None if tau is None else tau[rows],
                                           currents=None if cur is None else cur[rows])
 

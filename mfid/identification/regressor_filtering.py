@@ -15,27 +15,24 @@ Butterworth (order 4, forward-backward), tau = Y pi gives F(tau) = F(Y) pi exact
 
 Then, per run, TRIM_TIME_CONSTANTS / cutoff seconds are dropped at both ends and every r-th row is kept
 (:func:`mfid.signals.preprocess.decimation_factor`, "auto": the kept rate is 2.5x the cutoff).  Runs are
-processed in blocks of BLOCK_ROWS rows with the trim length of overlap on each side, so memory is bounded by
-the block (about BLOCK_ROWS n p 8 bytes), not by the log.  The overlap is OVERLAP_TIME_CONSTANTS / cutoff
-seconds: the forward-backward filter's start-up transient at a block edge has decayed below 1e-10 of the
-signal there (it is about 1e-4 after the 4 time constants trimmed at the ends of a run), so the blocks give
-the rows of one block to rounding.
+processed in blocks of BLOCK_ROWS rows with an overlap of OVERLAP_TIME_CONSTANTS / cutoff seconds on each
+side, so memory is bounded by the block (about BLOCK_ROWS n p 8 bytes), not by the log.  Across the overlap
+the forward-backward filter's start-up transient at a block edge decays below 1e-10 of the signal (about 1e-4
+across the 4 time constants trimmed at the ends of a run), so the blocks give the rows of one block to rounding.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from mfid.errors import DatasetError
+from mfid.errors import DatasetError, MfidError
 from mfid.io import Dataset
-from mfid.regressors.dynamics_informed import NormalEquations
 from mfid.signals import QDD_CUTOFF_HZ
 from mfid.signals.filters import differentiate, lowpass
 from mfid.io.dataset import TAU_HOLD_META
 from mfid.signals.preprocess import TRIM_TIME_CONSTANTS, decimation_factor, sample_time
 
-__all__ = ["FILTERING", "BLOCK_ROWS", "ESTIMATED_JACOBIAN_CONTROLLERS", "resolve_filtering", "regressor_filtered_rows",
-           "equations_from_regressor"]
+__all__ = ["FILTERING", "BLOCK_ROWS", "ESTIMATED_JACOBIAN_CONTROLLERS", "resolve_filtering", "regressor_filtered_rows"]
 
 #: the filtering modes of the physical pipeline: "auto" (:func:`resolve_filtering`), filter the states, or the
 #: regressor and torque together
@@ -53,7 +50,12 @@ def resolve_filtering(ds: Dataset, filtering: str, uses_currents: bool = False) 
     """(mode, reason): "auto" is "regressor" for a zero-order-hold torque log of an estimated-Jacobian controller
     (metadata ``controller`` in ESTIMATED_JACOBIAN_CONTROLLERS and ``tau_hold = "zoh"``: its torque chatters, which
     biases the states-filtered fit), else "states"; a given mode is returned as is.  ds : the dataset.  filtering :
-    one of FILTERING.  uses_currents : the fit uses motor currents (then "auto" is "states")."""
+    one of FILTERING.  uses_currents : the fit uses motor currents (then "auto" is "states").  Raises MfidError for
+    another mode, or "regressor" with currents."""
+    if filtering not in FILTERING:
+        raise MfidError(f"unknown filtering {filtering!r}: expected one of {', '.join(FILTERING)}")
+    if filtering == "regressor" and uses_currents:
+        raise MfidError("filtering='regressor' fits torque logs; this log gives motor currents: use filtering='states'")
     if filtering != "auto":
         return filtering, None
     ctrl = ds.meta.get("controller")
@@ -101,10 +103,10 @@ def regressor_filtered_rows(ds: Dataset, regressor, *, cutoff_hz: float = QDD_CU
         qdd = None if ds.qdd is None else ds.qdd[a:b]
         tt = None if t is None else t[a:b]
         M = b - a - (1 if zoh else 0)
-        if M <= 2 * trim + 3 * 9:
+        keep = np.arange(trim, M - trim, r)  # equation indices kept in this run
+        if keep.size == 0:
             dropped += 1
             continue
-        keep = np.arange(trim, M - trim, r)  # equation indices kept in this run
         for s in range(0, M, BLOCK_ROWS):
             want = keep[(keep >= s) & (keep < s + BLOCK_ROWS)]
             if want.size == 0:
@@ -124,9 +126,10 @@ def regressor_filtered_rows(ds: Dataset, regressor, *, cutoff_hz: float = QDD_CU
     if not out_Y:
         raise DatasetError(f"every run is too short for filtering='regressor' at {cutoff_hz:g} Hz: a run needs more "
                            f"than {2 * trim} samples ({2 * trim * step:g} s) to filter and trim")
+    unit = ("hold interval (zero-order hold)" if zoh else
+            "sample (qdd: the log's)" if ds.qdd is not None else "sample (qdd: central differences of qd)")
     notes = {"filtering": "regressor",
-             "qdd": (f"regressor-level filtering: the equation of each "
-                     f"{'hold interval (zero-order hold)' if zoh else 'sample (qdd: ' + ('the log' + chr(39) + 's' if ds.qdd is not None else 'central differences of qd') + ')'} "
+             "qdd": (f"regressor-level filtering: the equation of each {unit} "
                      f"from the raw samples, regressor and torque through one zero-phase Butterworth at "
                      f"{cutoff_hz:g} Hz, {TRIM_TIME_CONSTANTS:g} time constants trimmed per run, every {r}th row kept"),
              "decimation": f"regressor-level filtering, every {r}th row kept", "trimmed_samples": ds.N - sum(map(len, out_rows))}
@@ -134,14 +137,3 @@ def regressor_filtered_rows(ds: Dataset, regressor, *, cutoff_hz: float = QDD_CU
         notes["trajectories_dropped_too_short"] = dropped
     return np.concatenate(out_Y), np.concatenate(out_tau), np.concatenate(out_rows), notes
 
-
-def equations_from_regressor(Y, tau) -> list:
-    """Per-joint :class:`~mfid.regressors.dynamics_informed.NormalEquations` of rows Y (N, n, p), tau (N, n)
-    (A_j = Y_j^T Y_j, b_j = Y_j^T tau_j, c_j = tau_j^T tau_j, as ``PhysicalRegressor.joint_normal_equations``)."""
-    Yj = np.ascontiguousarray(np.asarray(Y, dtype=float).transpose(1, 0, 2))  # (n, N, p)
-    tau = np.asarray(tau, dtype=float)
-    A = np.einsum("jkp,jkq->jpq", Yj, Yj, optimize=True)
-    A = 0.5 * (A + A.transpose(0, 2, 1))
-    b = np.einsum("jkp,kj->jp", Yj, tau)
-    c = np.einsum("kj,kj->j", tau, tau)
-    return [NormalEquations(A[j], b[j], float(c[j]), tau.shape[0], 1) for j in range(tau.shape[1])]

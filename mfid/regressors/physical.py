@@ -56,6 +56,7 @@ __all__ = [
     "BaseProjection",
     "base_parameters",
     "sum_normal_equations",
+    "joint_equations",
     "INERTIAL_NAMES",
 ]
 
@@ -70,6 +71,30 @@ def _pin():
     import pinocchio  # lazy: keeps `import mfid.regressors` free of Pinocchio
 
     return pinocchio
+
+
+def _joint_moments(Y, tau):
+    """Per-joint (A (n, p, p), b (n, p), c (n,)) = (Y_j^T Y_j, Y_j^T tau_j, tau_j^T tau_j) of rows Y (N, n, p),
+    tau (N, n), Y_j the regressor rows of joint j."""
+    Yj = np.ascontiguousarray(Y.transpose(1, 0, 2))  # (n, N, p)
+    return (np.einsum("jkp,jkq->jpq", Yj, Yj, optimize=True), np.einsum("jkp,kj->jp", Yj, tau),
+            np.einsum("kj,kj->j", tau, tau))
+
+
+def _per_joint(A, b, c, N: int) -> list[NormalEquations]:
+    """One NormalEquations (n = 1) per joint from the moments of :func:`_joint_moments`, A symmetrized."""
+    A = 0.5 * (A + A.transpose(0, 2, 1))
+    return [NormalEquations(A[j], b[j], float(c[j]), int(N), 1) for j in range(A.shape[0])]
+
+
+def joint_equations(Y, tau) -> list[NormalEquations]:
+    """The per-joint statistics of :meth:`PhysicalRegressor.joint_normal_equations` from regressor rows already
+    built: Y (N, n, p), tau (N, n) [N m] (e.g. the rows filtered at the regressor level,
+    :mod:`mfid.identification.regressor_filtering`)."""
+    Y, tau = np.asarray(Y, dtype=float), np.asarray(tau, dtype=float)
+    if Y.ndim != 3 or tau.shape != Y.shape[:2]:
+        raise ModelError(f"joint_equations needs Y (N, n, p) and tau (N, n), got {Y.shape} and {tau.shape}")
+    return _per_joint(*_joint_moments(Y, tau), tau.shape[0])
 
 
 class PhysicalRegressor:
@@ -315,12 +340,11 @@ class PhysicalRegressor:
             if W is not None:
                 r = np.sqrt(W[sl])
                 Y, t = Y * r[:, :, None], t * r
-            Yj = np.ascontiguousarray(Y.transpose(1, 0, 2))  # (n, Nc, p)
-            A += np.einsum("jkp,jkq->jpq", Yj, Yj, optimize=True)
-            b += np.einsum("jkp,kj->jp", Yj, t)
-            c += np.einsum("kj,kj->j", t, t)
-        A = 0.5 * (A + A.transpose(0, 2, 1))
-        return [NormalEquations(A[j], b[j], float(c[j]), N, 1) for j in range(n)]
+            dA, db, dc = _joint_moments(Y, t)
+            A += dA
+            b += db
+            c += dc
+        return _per_joint(A, b, c, N)
 
     def normal_equations(
         self, q, qd, qdd, tau, weights=None, *, chunk_size: int | None = None, currents=None
