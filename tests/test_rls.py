@@ -318,7 +318,7 @@ def information_form_spread(Y, tau, lam, alpha):
     H^-1 Y^T (tau - Y theta), the m = ceil(p / K) directions of slot s = cycle position taken in turn
     (cycle of C = ceil(p / m) updates), w^2 = (1 - lam^C) / p_max, p_max = p alpha.  Returns (theta, P)."""
     N, n, p = Y.shape
-    m = spread_floor_rows(p)
+    m = spread_floor_rows(p, lam)
     C = -(-p // m)
     H, theta, slot = np.eye(p) / alpha, np.zeros(p), 0
     for Yk, tk in zip(Y, tau):
@@ -330,13 +330,14 @@ def information_form_spread(Y, tau, lam, alpha):
     return theta, np.linalg.inv(H)
 
 
-# m = 1 (C = 12, 160, 61) and m = 2 (C = 115) floor rows per update; n = 6 with a fixed 30 % sparsity
-# pattern (a regressor's structural zeros) and odd p: 7 rows of the downdate (groups of 4, 2, 1), an odd last row
+# m = 1 (C = 12), 4 (C = 40), 5 (C = 46) and 3 (C = 21) floor rows per update at lam = 0.95; n = 6 with a fixed
+# 30 % sparsity pattern (a regressor's structural zeros) and odd p: 9 rows of the downdate (groups of 4, 4, 1)
 @pytest.mark.parametrize("p, n, density", [(12, 3, 1.0), (160, 3, 1.0), (230, 3, 1.0), (61, 6, 0.3)])
 def test_spread_floor_equals_the_information_form(p, n, density):
     """floor_every="spread" (the floor as extra rows of each update) equals the information-form recursion with
     the floor added to its directions in turn, across a stretch of zero regressors where only the floor acts;
-    P exactly symmetric and below lam^-C p_max."""
+    P exactly symmetric and below lam^-C p_max.  At lam = 0.95 the floor period is K(0.95) = 39 (p >= 150) or
+    20 (floor_period scales K(0.98) to the same bound lam^-K)."""
     rng = np.random.default_rng(40 + p)
     Y = rng.normal(size=(500, n, p)) * (rng.random((n, p)) < density)
     Y[150:400] = 0.0
@@ -344,10 +345,10 @@ def test_spread_floor_equals_the_information_form(p, n, density):
     rls = RecursiveLeastSquares(0.95, alpha=1.0, floor_every="spread").fit(Y, tau)
     theta, P = information_form_spread(Y, tau, 0.95, 1.0)
     assert _rel(rls.theta_, theta) < SPREAD_RTOL and _rel(rls.P_, P) < SPREAD_RTOL
-    m = spread_floor_rows(p)
+    m = spread_floor_rows(p, 0.95)
     C = -(-p // m)
-    K = floor_period(p)
-    assert m == {12: 1, 160: 1, 230: 2, 61: 1}[p] and (C == p if p < K else K <= C < 2 * K)
+    K = floor_period(p, 0.95)
+    assert m == {12: 1, 160: 4, 230: 5, 61: 3}[p] and (C == p if p < K else K <= C < 2 * K)
     assert rls.kernel_state(n, p).pending.shape == (n + m, p) and rls.n_bounded_ == 500 // C
     assert np.array_equal(rls.P_, rls.P_.T) and np.linalg.eigvalsh(rls.P_).max() <= 0.95**-C * p
 
@@ -656,3 +657,16 @@ def test_square_root_form_settings():
     with pytest.raises(ModelError, match="runs in square-root form"):
         RecursiveLeastSquares().fit(Y, tau).kernel_state(2, 4)
     assert RecursiveLeastSquares().kernel_state(2, 4).P_s.shape == (4, 4)  # a compiled caller fixes the Kalman form
+
+
+def test_floor_period_keeps_the_growth_bound_across_lam():
+    """floor_period(p, lam) scales the lam = 0.98 period to the same growth bound lam^-K (to the rounding of K),
+    and spread_floor_rows follows: slower forgetting, fewer floor rows (one when K >= p)."""
+    for p, K98 in ((21, 50), (308, 100)):
+        bound = 0.98 ** -K98
+        for lam in (0.9, 0.95, 0.99, 0.98 ** (1 / 7), 0.999):
+            K = floor_period(p, lam)
+            assert abs(math.log(lam ** -K) - math.log(bound)) <= -math.log(lam) / 2 + 1e-12
+    assert floor_period(308) == floor_period(308, 0.98) == 100 and floor_period(308, 1.0) == 100
+    assert spread_floor_rows(308) == 3 and spread_floor_rows(308, 0.98 ** (1 / 7)) == 1
+    assert spread_floor_rows(308, 0.95) == 7  # K = 39: faster forgetting needs more rows per update

@@ -36,7 +36,8 @@ ones keep forgetting at lam), default ``p_max = trace(P_0)``.  ``floor_every`` c
 * ``K`` (integer): every K updates the catch-up floor ``H <- H + (1 - lam^K) I / p_max``
   (``P <- P (I + (1 - lam^K) P / p_max)^-1``), O(p^3) / K per update; eigenvalues stay below about
   ``lam^-K p_max``.
-* ``"auto"``: K = :func:`floor_period` (50 below 150 parameters, else 100).
+* ``"auto"``: K = :func:`floor_period` (at lam = 0.98: 50 below 150 parameters, else 100; other lam scale K
+  to the same growth bound lam^-K).
 * ``"spread"``: the catch-up floor spread over every update, without an O(p^3) step: each update also
   carries ``m = max(1, floor(p / K))`` floor rows ``w e_i^T`` (K = :func:`floor_period`,
   :func:`spread_floor_rows`) with zero innovation (``H <- lam H + Y^T Y + w^2 sum_i e_i e_i^T``), the
@@ -45,7 +46,8 @@ ones keep forgetting at lam), default ``p_max = trace(P_0)``.  ``floor_every`` c
   of the periodic floor of period C, eigenvalues below about ``lam^-C p_max`` (p = 308: m = 3, C = 103,
   8.0x at lam = 0.98, against 7.5x for the period K = 100), at the cost of ``m`` more rows in each
   update (cost per update even, for a control loop).  Fewer rows make the cycle longer and the bound
-  weaker in proportion in the exponent (m = 1 at p = 308: C = 308, 504x).
+  weaker in proportion in the exponent (m = 1 at p = 308: C = 308, 504x); slower forgetting needs fewer rows
+  for the same bound (K scales with 1 / ln lam: lam = 0.98^(1/7) at p = 308, m = 1, C = 308, 2.4x).
 
 Both need ``lam < 1`` and a finite ``p_max``; ``n_bounded_`` counts the floor steps.
 
@@ -102,17 +104,23 @@ __all__ = [
 _DEFAULT_ALPHA = 1e4
 
 
-def floor_period(p: int) -> int:
-    """The floor period K of ``floor_every="auto"`` for p parameters: 50 below 150, else 100 (the floor's
-    O(p^3) solve every K updates; at lam = 0.98 the growth between floors is bounded by 2.7x and 7.5x)."""
-    return 50 if p < 150 else 100
+def floor_period(p: int, lam: float = 0.98) -> int:
+    """The floor period K of ``floor_every="auto"`` for p parameters and forgetting factor lam: at lam = 0.98,
+    50 below 150 parameters, else 100 (the floor's O(p^3) solve every K updates bounds the growth between
+    floors by lam^-K = 2.7x and 7.5x); other lam scale K to the same bound, ``K(lam) = round(K(0.98) ln 0.98 /
+    ln lam)`` (e.g. 700 at lam = 0.98^(1/7); lam = 1: no forgetting, no floor, K(0.98))."""
+    K = 50 if p < 150 else 100
+    if not 0.0 < lam < 1.0 or lam == 0.98:
+        return K
+    return max(1, int(round(K * math.log(0.98) / math.log(lam))))
 
 
-def spread_floor_rows(p: int) -> int:
+def spread_floor_rows(p: int, lam: float = 0.98) -> int:
     """The floor rows m per update of ``floor_every="spread"`` for p parameters: ``max(1, p // K)``,
-    K = :func:`floor_period`: p // K rather than ceil(p / K), i.e. fewer rows per update (p = 308: 3, not 4)
-    for a cycle of C = ceil(p / m) updates with K <= C < 2 K (p >= K) instead of C <= K; module docstring."""
-    return max(1, p // floor_period(p))
+    K = :func:`floor_period` (p, lam): p // K rather than ceil(p / K), i.e. fewer rows per update (p = 308: 3,
+    not 4) for a cycle of C = ceil(p / m) updates with K <= C < 2 K (p >= K) instead of C <= K, and one row
+    when K >= p (C = p: slower forgetting needs fewer floor rows for the same bound); module docstring."""
+    return max(1, p // floor_period(p, lam))
 
 
 # --------------------------------------------------------------------------------------------
@@ -415,11 +423,11 @@ class RecursiveLeastSquares:
         elif self.floor_every is None:
             floor, period = _k.FLOOR_WHEN_REACHED, 0
         elif self.floor_every == "spread":
-            floor, period = _k.FLOOR_SPREAD, floor_period(p)
+            floor, period = _k.FLOOR_SPREAD, floor_period(p, self.lam)
         else:
             floor = _k.FLOOR_PERIODIC
-            period = floor_period(p) if self.floor_every == "auto" else self.floor_every
-        rows = n + (spread_floor_rows(p) if floor == _k.FLOOR_SPREAD else 0)
+            period = floor_period(p, self.lam) if self.floor_every == "auto" else self.floor_every
+        rows = n + (spread_floor_rows(p, self.lam) if floor == _k.FLOOR_SPREAD else 0)
         settings = np.array([
             self.lam, self.recall_threshold is not None,
             0.0 if self.recall_threshold is None else self.recall_threshold,
