@@ -36,6 +36,7 @@ __all__ = [
     "spd_solve_right",
     "damped_gram_inverse",
     "windowed_jacobian_step",
+    "windowed_jacobian_update",
     "add_sinusoids",
     "saturate_inplace",
     "finish_torque",
@@ -45,6 +46,10 @@ __all__ = [
     "dynamics_regressor",
     "regression_step",
     "model_feedforward",
+    "lowpass_rows",
+    "select_rows",
+    "pid_step",
+    "mfctc_step",
 ]
 
 SATURATION_CODES = {None: 0, "tanh": 1, "clip": 2, "soft": 3}
@@ -175,6 +180,24 @@ def windowed_jacobian_step(D, w, Qh, Xh, slot, q, x, diag, mu, J, work):
     for i in range(n):
         A[i, i] += diag
     spd_solve_right(A, B, J, work[n + m:])
+
+
+@njit
+def windowed_jacobian_update(D, w, Qh, Xh, count, par, q, x, J, work):
+    """One call of :meth:`mfid.control.jacobian.WindowedJacobianEstimator.update`: on the first call
+    (count[0] = 0) fill the ring Qh (lag, n), Xh (lag, m) with q, x (J unchanged); else
+    :func:`windowed_jacobian_step` with slot = count[0] mod lag, diag, mu = par[0], par[1], and
+    count[1] += 1 (updates).  count (int64 (2,)) = [measurements seen, updates]; count[0] += 1."""
+    if q.shape[0] != Qh.shape[1] or x.shape[0] != Xh.shape[1]:
+        raise ControlError("windowed Jacobian estimator: q or x has the wrong size")
+    if count[0] == 0:
+        for r in range(Qh.shape[0]):
+            Qh[r] = q
+            Xh[r] = x
+    else:
+        windowed_jacobian_step(D, w, Qh, Xh, count[0] % Qh.shape[0], q, x, par[0], par[1], J, work)
+        count[1] += 1
+    count[0] += 1
 
 
 # ----------------------------------------------------------------------------- torque finishing
@@ -448,19 +471,40 @@ def dynamics_regressor(q, qd, qdd, phi, dphi, idx, src, Y, width, theta, out):
 
 
 @njit
-def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Ps, theta, settings, counters, err, pending):
+def select_rows(Y, tau, s, Yr, taur):
+    """Rows j_t = (s r + t) mod n, t = 0..r-1, of the sample: Yr (r, p) = Y[j], taur (r,) = tau[j]
+    for Y (n, p), tau (n,) and the sample number s (the joints in turn: each row once per n / r samples)."""
+    n, r = Y.shape[0], Yr.shape[0]
+    if Yr.shape[1] != Y.shape[1] or taur.shape[0] != r or tau.shape[0] != n or r > n:
+        raise ControlError("learning rows: Yr (r, p) and taur (r,) must match the sample (n, p), r <= n")
+    for t in range(r):
+        j = (s * r + t) % n
+        Yr[t] = Y[j]
+        taur[t] = tau[j]
+
+
+@njit
+def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Yr, taur, mstate, Ps, theta, settings, counters, err,
+                    pending):
     """The model-free CTC's learning step in one call: the regressor Y(mid) (:func:`dynamics_regressor`,
     written to Y; mid (3, n) = [q, qd, qdd] of :func:`midpoint_sample`) and the RLS sample (Y, tau) on the
     estimator's state ``Ps, theta, settings, counters, err, pending``
-    (:meth:`mfid.estimators.rls.RecursiveLeastSquares.kernel_state`, :func:`rls_step`).  Returns whether
-    the RLS updated.  Raises ControlError for a non-finite sample (the RLS state is left unchanged) or an
-    innovation covariance that is not positive definite."""
+    (:meth:`mfid.estimators.rls.RecursiveLeastSquares.kernel_state`, :func:`rls_step`).  With r = Yr.shape[0]
+    > 0 learning rows the sample passed is (Yr, taur) of :func:`select_rows` at s = mstate[MF_SAMPLES]
+    (the state is then built for r outputs).  mstate[MF_SAMPLES] += 1 (samples given to the RLS).  Returns
+    whether the RLS updated.  Raises ControlError for a non-finite sample (the RLS state is left unchanged)
+    or an innovation covariance that is not positive definite."""
     dynamics_regressor(mid[0], mid[1], mid[2], phi, dphi, idx, src, Y, width, theta[:0], theta[:0])
-    code = rls_step(Ps, theta, Y, tau, settings, counters, err, pending)
+    if Yr.shape[0] > 0:
+        select_rows(Y, tau, mstate[MF_SAMPLES], Yr, taur)
+        code = rls_step(Ps, theta, Yr, taur, settings, counters, err, pending)
+    else:
+        code = rls_step(Ps, theta, Y, tau, settings, counters, err, pending)
     if code == STEP_NON_FINITE:
         raise ControlError("model-free CTC: the regression sample (q, qd or the applied torque) contains NaN or inf")
     if code == STEP_NOT_PD:
         raise ControlError("model-free CTC: the RLS innovation covariance is not positive definite (corrupted state)")
+    mstate[MF_SAMPLES] += 1
     return code == STEP_UPDATED
 
 
@@ -484,3 +528,138 @@ def model_feedforward(J, J_prev, Jdot, q, qd, a, jdot_mode, c_new, c_old, d2, ph
     dynamics_regressor(q, qd, qdd_ref, phi, dphi, idx, src, Y, width, theta, tau_model)
     for i in range(tau.shape[0]):
         tau[i] += tau_model[i]
+
+
+@njit
+def lowpass_rows(Yf, x0, x1, x2, a, started):
+    """Causal first-order low-pass of three signals, rows of Yf (3, n): on the first call (started False)
+    Yf[k] = x_k; then Yf[k] += a (x_k - Yf[k]) (Yf[k] = x_k if a == 1); x0, x1, x2 (n,)."""
+    n = Yf.shape[1]
+    if x0.shape[0] != n or x1.shape[0] != n or x2.shape[0] != n:
+        raise ControlError("regression low-pass: q, qd and tau must have n entries")
+    for k in range(3):
+        x = x0 if k == 0 else (x1 if k == 1 else x2)
+        y = Yf[k]
+        if not started or a == 1.0:
+            for j in range(n):
+                y[j] = x[j]
+        else:
+            for j in range(n):
+                y[j] += a * (x[j] - y[j])
+
+
+# ----------------------------------------------------------------------------- fused steps
+#: pid_step / mfctc_step: entries of the int64 ``flags`` of the task-space PID
+FLAG_SATURATED, FLAG_INTEGRAL, FLAG_SAT_KIND, FLAGS = range(4)
+#: mfctc_step: entries of the int64 ``mstate`` of the model-free CTC
+(MF_PREV, MF_STARTED, MF_FILTERED, MF_JDOT, MF_JDOT_STARTED, MF_UPDATED, MF_N_UPDATES, MF_SAMPLES, MF_ACC,
+ MF_STATE) = range(10)
+#: mfctc_step: entries of the float64 ``mpar``
+MP_INV_DT, MP_LOWPASS, MP_C_NEW, MP_C_OLD, MP_D2, MP_KP_ACC, MP_KD_ACC, MP_SIZE = range(8)
+#: mfctc_step: rows of the (MF_ROWS, n) vectors ``V``
+V_FILTERED, V_PREV, V_MID, V_QDD_REF, V_TAU_MODEL, V_TAU_ROWS, V_ROWS = 0, 3, 5, 8, 9, 10, 11
+
+
+@njit
+def _pid_part(q, qd, x, x_des, xd_des, q_null, J, D, w, Qh, Xh, count, jpar, work, P, S, flags, tau):
+    """The windowed Jacobian update (if D has rows) and :func:`task_pid_law` (integral held while
+    flags[FLAG_SATURATED]), written to tau."""
+    if D.shape[0] > 0:
+        windowed_jacobian_update(D, w, Qh, Xh, count, jpar, q, x, J, work)
+    integral = (INTEGRAL_NONE if flags[FLAG_INTEGRAL] == 0 else
+                INTEGRAL_HOLD if flags[FLAG_SATURATED] != 0 else INTEGRAL_RUN)
+    task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S[:4], integral, tau)
+
+
+@njit
+def _finish_part(tau, t, extra, noise, omega, phase, amplitude, limit, inv_limit, flags):
+    """tau += extra (if it has n entries), then :func:`finish_torque`; flags[FLAG_SATURATED] <- its flag."""
+    if extra.shape[0] == tau.shape[0]:
+        for j in range(tau.shape[0]):
+            tau[j] += extra[j]
+    sat = finish_torque(tau, omega, phase, amplitude, t, noise, limit, inv_limit, flags[FLAG_SAT_KIND])
+    flags[FLAG_SATURATED] = 1 if sat else 0
+
+
+@njit
+def pid_step(q, qd, x, t, x_des, xd_des, q_null, J, extra, noise, tau,
+             D, w, Qh, Xh, count, jpar, work, P, S, flags, limit, inv_limit, omega, phase, amplitude):
+    """One step of :class:`mfid.control.task_pid.TaskSpacePID` in one call, written to tau (n,) [N m]::
+
+        J <- windowed_jacobian_update(q, x)   (if D has rows: the estimator's state D, w, Qh, Xh, count, jpar, work)
+        tau = task_pid_law(J, q, qd, x, x_des, xd_des, q_null; P, S)      (S rows e, ed, z, F written)
+        tau += extra (a callable perturbation's torque, if n entries);  finish_torque(...)   (flags written)
+
+    The arguments are those of the three kernels; flags (int64) = [saturated, integral on, saturation code]."""
+    _pid_part(q, qd, x, x_des, xd_des, q_null, J, D, w, Qh, Xh, count, jpar, work, P, S, flags, tau)
+    _finish_part(tau, t, extra, noise, omega, phase, amplitude, limit, inv_limit, flags)
+
+
+@njit
+def mfctc_step(q, qd, x, tau_meas, t, x_des, xd_des, xdd_des, q_null, J, extra, noise, tau,
+               D, w, Qh, Xh, count, jpar, work, P, S, flags, limit, inv_limit, omega, phase, amplitude,
+               V, JJ, mpar, mstate, idx, src, Y, width, Yr, Ps, theta, settings, counters, err, pending):
+    """One step of :class:`mfid.control.mfctc.ModelFreeCTC` (linear basis, a fused RLS) in one call::
+
+        learning (mstate[MF_PREV] set: a previous sample exists):
+            [q, qd, tau_meas] -> :func:`lowpass_rows` (V rows 0-2, if mstate[MF_FILTERED])
+            :func:`midpoint_sample` (V rows 3-4 previous, 5-7 mid);  :func:`regression_step` (Yr, V row 10)
+        tau = the PID of :func:`pid_step` (Jacobian update, task_pid_law)
+        a = xdd_des (+ kp_acc e + kd_acc ed if mstate[MF_ACC]) -> S[4]
+        :func:`model_feedforward` (J_prev, Jdot = JJ[0], JJ[1]; qdd_ref, tau_model = V rows 8, 9);  tau += tau_model
+        finish as in :func:`pid_step`
+
+    mpar = [1/dt, low-pass a, c_new, c_old, d2, kp_acc, kd_acc] (MP_*); mstate (int64, MF_*) as in the
+    module's constants: learning flags and counters, written.  The other arguments are those of the kernels
+    named (RLS state last)."""
+    n = tau.shape[0]
+    if V.shape[0] != V_ROWS or V.shape[1] != n:
+        raise ControlError("model-free CTC: the step buffers do not match n")
+    if q.shape[0] != n or qd.shape[0] != n or tau_meas.shape[0] != n:
+        raise ControlError("model-free CTC: q, qd and the applied torque must have n entries")
+    # ---- learning from the interval just ended
+    if mstate[MF_FILTERED] != 0:
+        Vf = V[V_FILTERED:V_FILTERED + 3]
+        lowpass_rows(Vf, q, qd, tau_meas, mpar[MP_LOWPASS], mstate[MF_STARTED] != 0)
+        mstate[MF_STARTED] = 1
+        ql, qdl, taul = Vf[0], Vf[1], Vf[2]
+    else:
+        ql, qdl, taul = q, qd, tau_meas
+    prev = V[V_PREV:V_PREV + 2]
+    if mstate[MF_PREV] == 0:
+        for j in range(n):
+            prev[0, j] = ql[j]
+            prev[1, j] = qdl[j]
+        mstate[MF_PREV] = 1
+        mstate[MF_UPDATED] = 0
+    else:
+        mid = V[V_MID:V_MID + 3]
+        midpoint_sample(prev, ql, qdl, mid, mpar[MP_INV_DT])
+        e1, e2 = np.empty(0), np.empty((0, 0))
+        up = regression_step(mid, taul, e1, e2, idx, src, Y, width, Yr, V[V_TAU_ROWS, :Yr.shape[0]], mstate,
+                             Ps, theta, settings, counters, err, pending)
+        mstate[MF_UPDATED] = 1 if up else 0
+        if up:
+            mstate[MF_N_UPDATES] += 1
+    # ---- PID
+    _pid_part(q, qd, x, x_des, xd_des, q_null, J, D, w, Qh, Xh, count, jpar, work, P, S, flags, tau)
+    # ---- model feed-forward
+    m = S.shape[1]
+    a = S[4]
+    if xdd_des.shape[0] != m:
+        raise ControlError("model-free CTC: the target acceleration has the wrong size")
+    if mstate[MF_ACC] != 0:
+        for i in range(m):
+            a[i] = xdd_des[i] + mpar[MP_KP_ACC] * S[0, i] + mpar[MP_KD_ACC] * S[1, i]
+    else:
+        for i in range(m):
+            a[i] = xdd_des[i]
+    mode = mstate[MF_JDOT]
+    if mode == 1:
+        if mstate[MF_JDOT_STARTED] != 0:
+            mode = 2
+        mstate[MF_JDOT_STARTED] = 1
+    e1, e2 = np.empty(0), np.empty((0, 0))
+    model_feedforward(J, JJ[0], JJ[1], q, qd, a, mode, mpar[MP_C_NEW], mpar[MP_C_OLD], mpar[MP_D2], e1, e2, idx, src,
+                      Y, width, theta, V[V_QDD_REF], V[V_TAU_MODEL], tau)
+    _finish_part(tau, t, extra, noise, omega, phase, amplitude, limit, inv_limit, flags)

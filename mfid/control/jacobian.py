@@ -102,13 +102,38 @@ class _PairEstimator:
         self.reset()
 
     def reset(self, J0=None):
-        """Forget the data; start again from ``J0`` (default: the constructor's, zeros if none)."""
-        self.J = (self._J0 if J0 is None else _initial_jacobian(J0, self.m, self.n)).copy()
-        self._Qh = np.zeros((self.lag, self.n))  # ring of the last `lag` measurements
-        self._Xh = np.zeros((self.lag, self.m))
-        self._seen = 0
-        self.n_updates = 0
+        """Forget the data; start again from ``J0`` (default: the constructor's, zeros if none).  The
+        arrays (J, the ring of measurements, the counters) are refilled in place once allocated, so a
+        compiled caller holding them (:attr:`WindowedJacobianEstimator.kernel_args`) stays valid."""
+        J0 = self._J0 if J0 is None else _initial_jacobian(J0, self.m, self.n)
+        if getattr(self, "_count", None) is None:
+            self.J = J0.copy()
+            self._Qh = np.zeros((self.lag, self.n))  # ring of the last `lag` measurements
+            self._Xh = np.zeros((self.lag, self.m))
+            self._count = np.zeros(2, dtype=np.int64)  # [measurements seen, updates]
+        else:
+            self.J[...] = J0
+            self._Qh[...] = 0.0
+            self._Xh[...] = 0.0
+            self._count[...] = 0
         return self
+
+    @property
+    def _seen(self) -> int:
+        return int(self._count[0])
+
+    @_seen.setter
+    def _seen(self, value: int):
+        self._count[0] = value
+
+    @property
+    def n_updates(self) -> int:
+        """Updates of J so far (every call after the first)."""
+        return int(self._count[1])
+
+    @n_updates.setter
+    def n_updates(self, value: int):
+        self._count[1] = value
 
     def _pair(self, q, x):
         """(dq, dx) between this measurement and the one ``lag`` steps back (the oldest one while
@@ -146,8 +171,8 @@ class WindowedJacobianEstimator(_PairEstimator):
     estimate (default zeros).
 
     ``update(q, x)`` returns the estimate J (m, n) [m/rad] (the live array: copy it to keep it).
-    Per step: one compiled call (:func:`mfid.control._kernels.windowed_jacobian_step`) on
-    preallocated buffers.
+    Per step: one compiled call (:func:`mfid.control._kernels.windowed_jacobian_update`) on
+    preallocated buffers (:attr:`kernel_args`, which the task-space PID fuses into its own step).
     """
 
     def __init__(self, m: int, n: int, *, window: int = 8, weights=(0.5, 1.5), mu: float = 1e-12, lag: int = 1,
@@ -169,11 +194,22 @@ class WindowedJacobianEstimator(_PairEstimator):
     def reset(self, J0=None):
         super().reset(J0)
         W, m, n = self.window, self.m, self.n
-        # one buffer of pairs [dq, dx] per row, oldest first; rows not yet filled are zero
-        self._D = np.zeros((W, n + m))
-        self._work = np.empty((2 * n + m, n))  # kernel scratch: DQ^T W DQ + diag I, DX^T W DQ + mu J, inverse
-        self._diag = self.mu - 2.0 * self.q_noise**2 * self.weights.sum()  # mu minus the bias compensation
+        if getattr(self, "_D", None) is None:
+            # one buffer of pairs [dq, dx] per row, oldest first; rows not yet filled are zero
+            self._D = np.zeros((W, n + m))
+            self._work = np.empty((2 * n + m, n))  # kernel scratch: DQ^T W DQ + diag I, DX^T W DQ + mu J, inverse
+            self._par = np.empty(2)
+        self._D[...] = 0.0
+        # [mu minus the bias compensation, mu]
+        self._par[:] = (self.mu - 2.0 * self.q_noise**2 * self.weights.sum(), self.mu)
         return self
+
+    @property
+    def kernel_args(self) -> tuple:
+        """``(D, w, Qh, Xh, count, par, work)``: the state of
+        :func:`mfid.control._kernels.windowed_jacobian_update` after J (this object's ``J``), for a fused
+        compiled caller; valid until the next reset (which refills them in place)."""
+        return self._D, self.weights, self._Qh, self._Xh, self._count, self._par, self._work
 
     def update(self, q, x) -> np.ndarray:
         """Add the pair from ``lag`` calls ago to this one (q (n,) rad, x (m,) m); return J (m, n).
@@ -181,10 +217,8 @@ class WindowedJacobianEstimator(_PairEstimator):
         if self._seen == 0:
             self._pair(q, x)
             return self.J
-        _kernels.windowed_jacobian_step(self._D, self.weights, self._Qh, self._Xh, self._seen % self.lag, q, x,
-                                        self._diag, self.mu, self.J, self._work)
-        self._seen += 1
-        self.n_updates += 1
+        _kernels.windowed_jacobian_update(self._D, self.weights, self._Qh, self._Xh, self._count, self._par, q, x,
+                                          self.J, self._work)
         return self.J
 
 

@@ -179,23 +179,6 @@ class FastRegressor:
         return self.reg.basis.phi_dphi(q)
 
 
-class _LowPass:
-    """Causal first-order low-pass y += a (x - y), a = dt / (dt + 1 / (2 pi fc)); y starts at x."""
-
-    def __init__(self, dt: float, cutoff_hz: float | None):
-        self.a = 1.0 if cutoff_hz is None else dt / (dt + 1.0 / (2 * math.pi * cutoff_hz))
-        self.y = None
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        if self.y is None:
-            self.y = np.array(x, dtype=float)
-        elif self.a == 1.0:
-            self.y[...] = x
-        else:
-            self.y += self.a * (x - self.y)
-        return self.y
-
-
 class ModelFreeCTC(TaskSpacePID):
     """Model-free CTC (eq. 11); see the module docstring.  ``command(meas) -> tau`` (n,) [N m].
 
@@ -251,6 +234,7 @@ class ModelFreeCTC(TaskSpacePID):
         regression_cutoff_hz: float | None = None,
         floor_every="spread",
         estimator=None,
+        learn_rows: int | None = None,
         saturation: str | None = "soft",
         **pid_options,
     ):
@@ -271,6 +255,7 @@ class ModelFreeCTC(TaskSpacePID):
                                               recall_max_interval=recall_max_interval, dt=dt)
         elif not (hasattr(estimator, "update") and "theta_" in dir(estimator)):
             raise ControlError("estimator must have update(Y, tau) -> bool and a theta_ attribute")
+        self.learn_rows = _check_learn_rows(learn_rows, self.regressor.n)
         # fused compiled learning step for estimators with the documented kernel_state(n, p)
         self._fused = callable(getattr(estimator, "kernel_state", None))
         self.rls = estimator
@@ -278,32 +263,64 @@ class ModelFreeCTC(TaskSpacePID):
 
     def reset(self):
         super().reset()
-        n, p = self.n, self.regressor.p
+        n, p, K = self.n, self.regressor.p, _kernels
+        rows = n if self.learn_rows is None else self.learn_rows  # outputs of one RLS update
         if hasattr(self.rls, "reset"):
             self.rls.reset()
-        self._rls_state = self.rls.kernel_state(n, p) if self._fused else None
+        self._rls_state = self.rls.kernel_state(rows, p) if self._fused else None
         # the estimate used by the feed-forward: the live state of a fused estimator (changed in place)
         self._theta = self._rls_state.theta if self._fused else np.zeros(p)
-        self._prev = None  # (2, n): [q, qd] (filtered) of the previous step
-        self._mid = np.zeros((3, n))  # regression sample: mid-interval q, qd and mean qdd
+        self._V = np.zeros((K.V_ROWS, n))  # the step's (n,) vectors, rows V_* of mfctc_step
+        self._prev = self._V[K.V_PREV:K.V_PREV + 2]  # [q, qd] (filtered) of the previous step
+        self._mid = self._V[K.V_MID:K.V_MID + 3]  # regression sample: mid-interval q, qd and mean qdd
         self._mq, self._mqd, self._mqdd = self._mid
-        self._filtered = self.regression_cutoff_hz is not None
-        self._inv_dt = 1.0 / self.dt
-        self._lp_q = _LowPass(self.dt, self.regression_cutoff_hz)
-        self._lp_qd = _LowPass(self.dt, self.regression_cutoff_hz)
-        self._lp_tau = _LowPass(self.dt, self.regression_cutoff_hz)
-        self._J_prev = np.zeros((self.m, n))
-        self._jdot_started = False
-        self._Jdot = np.zeros((self.m, n))
-        self._a_jdot = None if self.jdot_cutoff_hz is None else \
+        self._Yr = np.zeros((rows if rows < n else 0, p))  # the learned rows of a sample (none: all of them)
+        self._taur = self._V[K.V_TAU_ROWS, :self._Yr.shape[0]]
+        self._JJ = np.zeros((2, self.m, n))
+        self._J_prev, self._Jdot = self._JJ
+        a_jdot = None if self.jdot_cutoff_hz is None else \
             self.dt / (self.dt + 1.0 / (2 * math.pi * self.jdot_cutoff_hz))
-        a_f = 0.0 if self._a_jdot is None else self._a_jdot  # Jdot <- (1 - a_f) Jdot + a_f / dt (J - J_prev)
-        self._c_new, self._c_old, self._d2 = a_f / self.dt, 1.0 - a_f, self.pinv_damping**2
-        self.rls_updated = False
-        self.tau_model = np.zeros(n)
-        self.qdd_ref = np.zeros(n)
-        self.n_rls_updates = 0
+        a_f = 0.0 if a_jdot is None else a_jdot  # Jdot <- (1 - a_f) Jdot + a_f / dt (J - J_prev)
+        fc = self.regression_cutoff_hz
+        mpar = np.zeros(K.MP_SIZE)
+        mpar[[K.MP_INV_DT, K.MP_LOWPASS, K.MP_C_NEW, K.MP_C_OLD, K.MP_D2, K.MP_KP_ACC, K.MP_KD_ACC]] = (
+            1.0 / self.dt, 1.0 if fc is None else self.dt / (self.dt + 1.0 / (2 * math.pi * fc)), a_f / self.dt,
+            1.0 - a_f, self.pinv_damping**2, self.kp_acc, self.kd_acc)
+        self._mpar = mpar
+        self._mstate = np.zeros(K.MF_STATE, dtype=np.int64)
+        self._mstate[[K.MF_FILTERED, K.MF_JDOT, K.MF_ACC]] = (
+            fc is not None, -1 if self.space == "joint" else (0 if a_jdot is None else 1),
+            bool(self.kp_acc or self.kd_acc))
+        # one compiled call per step: linear basis (no basis evaluation in Python) and a fused estimator
+        self._one_call = self.fused and self._fused and self.fast.linear
+        self._mf_args = (*self._pid_args, self._V, self._JJ, self._mpar, self._mstate, *self.fast.kernel_args,
+                         self._Yr, *self._rls_state) if self._one_call else None
         return self
+
+    @property
+    def rls_updated(self) -> bool:
+        """Whether the last step's learning sample updated the model."""
+        return bool(self._mstate[_kernels.MF_UPDATED])
+
+    @property
+    def n_rls_updates(self) -> int:
+        """Model updates so far."""
+        return int(self._mstate[_kernels.MF_N_UPDATES])
+
+    @property
+    def n_rls_samples(self) -> int:
+        """Learning samples given to the estimator so far (s of ``learn_rows``)."""
+        return int(self._mstate[_kernels.MF_SAMPLES])
+
+    @property
+    def tau_model(self) -> np.ndarray:
+        """Model torque Y(q, qd, qdd_ref) theta of the last step (n,) [N m] (the live array)."""
+        return self._V[_kernels.V_TAU_MODEL]
+
+    @property
+    def qdd_ref(self) -> np.ndarray:
+        """Desired joint acceleration of the last step (n,) [rad/s^2] (the live array)."""
+        return self._V[_kernels.V_QDD_REF]
 
     @property
     def theta(self) -> np.ndarray:
@@ -312,48 +329,81 @@ class ModelFreeCTC(TaskSpacePID):
 
     # ---------------------------------------------------------------- learning
     def _learn(self, meas: Measurement):
-        """One RLS sample from the interval just ended (module docstring)."""
-        if self._filtered:
-            q, qd, tau = self._lp_q(meas.q), self._lp_qd(meas.qd), self._lp_tau(meas.tau)
+        """One RLS sample from the interval just ended (module docstring), as separate kernels."""
+        K, ms = _kernels, self._mstate
+        if ms[K.MF_FILTERED]:
+            Vf = self._V[K.V_FILTERED:K.V_FILTERED + 3]
+            K.lowpass_rows(Vf, meas.q, meas.qd, meas.tau, self._mpar[K.MP_LOWPASS], bool(ms[K.MF_STARTED]))
+            ms[K.MF_STARTED] = 1
+            q, qd, tau = Vf
         else:
             q, qd, tau = meas.q, meas.qd, meas.tau
-        if self._prev is None:
-            self._prev = np.array([q, qd], dtype=float)
-            self.rls_updated = False
+        if not ms[K.MF_PREV]:
+            self._prev[0], self._prev[1] = q, qd
+            ms[K.MF_PREV], ms[K.MF_UPDATED] = 1, 0
             return
         fast = self.fast
-        _kernels.midpoint_sample(self._prev, q, qd, self._mid, self._inv_dt)  # mid-interval state, mean qdd
+        K.midpoint_sample(self._prev, q, qd, self._mid, self._mpar[K.MP_INV_DT])  # mid-interval state, mean qdd
         if self._fused:
             phi, dphi = fast.basis_at(self._mq)
-            self.rls_updated = _kernels.regression_step(self._mid, tau, phi, dphi, *fast.kernel_args,
-                                                        *self._rls_state)
+            updated = K.regression_step(self._mid, tau, phi, dphi, *fast.kernel_args, self._Yr, self._taur, ms,
+                                        *self._rls_state)
         else:
-            self.rls_updated = bool(self.rls.update(fast(self._mq, self._mqd, self._mqdd), tau))
-            if self.rls_updated:
+            Y = fast(self._mq, self._mqd, self._mqdd)
+            if self._Yr.shape[0]:
+                K.select_rows(Y, tau, ms[K.MF_SAMPLES], self._Yr, self._taur)
+                Y, tau = self._Yr, self._taur
+            updated = bool(self.rls.update(Y, tau))
+            ms[K.MF_SAMPLES] += 1
+            if updated:
                 self._theta = np.asarray(self.rls.theta_, dtype=float)
-        if self.rls_updated:
-            self.n_rls_updates += 1
+        ms[K.MF_UPDATED] = updated
+        if updated:
+            ms[K.MF_N_UPDATES] += 1
 
     # ---------------------------------------------------------------- control
     def command(self, meas: Measurement) -> np.ndarray:
-        """tau = Y(q, qd, qdd_ref) theta + J^T F (+ perturbation), saturated: (n,) [N m]."""
+        """tau = Y(q, qd, qdd_ref) theta + J^T F (+ perturbation), saturated: (n,) [N m].  One compiled
+        call (:func:`mfid.control._kernels.mfctc_step`) for the linear basis with a fused estimator
+        (unless ``fused=False``); else :meth:`command_composed`."""
+        if not self._one_call:
+            return self.command_composed(meas)
+        t, ref, J, extra, noise = self._edges(meas)
+        tau = np.empty(self.n)
+        _kernels.mfctc_step(meas.q, meas.qd, meas.x, meas.tau, t, ref[0], ref[1], ref[2], self._posture(meas), J,
+                            extra, noise, tau, *self._mf_args)
+        self.x_des = ref[0]
+        self.tau_command = tau
+        return tau
+
+    def command_composed(self, meas: Measurement) -> np.ndarray:
+        """:meth:`command` as a composition of the separate kernels (learning, PID, model feed-forward,
+        finish): the readable reference of the fused step, on the same state."""
+        K, ms = _kernels, self._mstate
         self._learn(meas)
         tau, J, ref, e, ed = self._feedback(meas)
-        a = ref[2]
-        if self.kp_acc or self.kd_acc:
-            a = a + self.kp_acc * e + self.kd_acc * ed
-        if self.space == "joint":
-            mode = -1
-        elif self._a_jdot is None:
-            mode = 0
-        elif self._jdot_started:
-            mode = 2
+        a = self._S[4]
+        if ms[K.MF_ACC]:
+            a[:] = ref[2] + self.kp_acc * e + self.kd_acc * ed
         else:
-            mode, self._jdot_started = 1, True
+            a[:] = ref[2]
+        mode = int(ms[K.MF_JDOT])
+        if mode == 1:
+            mode = 2 if ms[K.MF_JDOT_STARTED] else 1
+            ms[K.MF_JDOT_STARTED] = 1
         fast = self.fast
         phi, dphi = fast.basis_at(meas.q)
-        qdd_ref, tau_model = np.empty(self.n), np.empty(self.n)
-        _kernels.model_feedforward(J, self._J_prev, self._Jdot, meas.q, meas.qd, a, mode, self._c_new, self._c_old,
-                                   self._d2, phi, dphi, *fast.kernel_args, self._theta, qdd_ref, tau_model, tau)
-        self.tau_model, self.qdd_ref = tau_model, qdd_ref
+        p = self._mpar
+        K.model_feedforward(J, self._J_prev, self._Jdot, meas.q, meas.qd, a, mode, p[K.MP_C_NEW], p[K.MP_C_OLD],
+                            p[K.MP_D2], phi, dphi, *fast.kernel_args, self._theta, self.qdd_ref, self.tau_model, tau)
         return self._finish(tau, meas.t)
+
+
+def _check_learn_rows(learn_rows, n: int) -> int | None:
+    """None, or the number r of a sample's n equations given to the RLS per update (1 <= r <= n)."""
+    if learn_rows is None:
+        return None
+    if isinstance(learn_rows, bool) or not isinstance(learn_rows, (int, np.integer)) or not 1 <= learn_rows <= n:
+        raise ControlError(f"learn_rows must be None (all {n} equations of a sample in one update) or an integer "
+                           f"r with 1 <= r <= n = {n} (r equations per update, the joints in turn), got {learn_rows!r}")
+    return int(learn_rows)

@@ -43,7 +43,7 @@ __all__ = ["TaskSpacePID", "saturate", "SATURATIONS", "MAPPINGS", "PERTURBATION_
 
 SATURATIONS = ("tanh", "soft", "clip", None)
 MAPPINGS = ("transpose", "pinv")
-_EMPTY = np.zeros(0)  # "absent" array argument of the kernels
+_EMPTY, _EMPTY2 = np.zeros(0), np.zeros((0, 0))  # "absent" array arguments of the kernels
 #: Default perturbation amplitude with an estimated Jacobian, as a fraction of the torque limit.
 PERTURBATION_FRACTION = 0.03
 
@@ -106,12 +106,15 @@ class TaskSpacePID:
     null_kp, null_kd : null-space posture gains [N m/rad], [N m s/rad] (n > m only); q_null (n,)
         posture (default: the first measured q).
     seed : seed of the torque noise and of the perturbation phases.
+    fused : True (default): each step is one compiled call (:func:`mfid.control._kernels.pid_step`:
+        the windowed Jacobian update, the PID law and the torque finish); False: the same kernels called
+        one by one from Python (:meth:`command_composed`, the readable reference; same results).
     Raises ControlError for bad settings.
 
-    Each step is two compiled calls (:func:`mfid.control._kernels.task_pid_law` and
-    :func:`~mfid.control._kernels.finish_torque`) besides the Jacobian estimator's.  The settings
-    are packed for them by the constructor and by :meth:`reset`: after changing a gain, limit or
-    ``dt`` attribute, call ``reset()``.  Measurements: float64 arrays (sizes checked).
+    The settings and the step's buffers are packed by the constructor and by :meth:`reset`: after
+    changing a gain, limit, ``dt``, ``perturbation`` or ``estimator`` attribute, call ``reset()``.
+    Measurements: float64 arrays (sizes checked).  Other Jacobian sources than the windowed estimator
+    ("broyden", an estimator object, a callable) and a callable perturbation run in Python before the call.
     """
 
     def __init__(
@@ -142,6 +145,7 @@ class TaskSpacePID:
         null_kd: float = 0.0,
         q_null=None,
         seed: int = 0,
+        fused: bool = True,
     ):
         if not callable(reference):
             raise ControlError("reference must be a callable t -> (x_des, xd_des, xdd_des)")
@@ -194,6 +198,9 @@ class TaskSpacePID:
             raise ControlError("null-space gains must be >= 0")
         self.q_null = None if q_null is None else np.asarray(q_null, dtype=float).copy()
         self.seed = int(seed)
+        if not isinstance(fused, (bool, np.bool_)):
+            raise ControlError(f"fused must be True or False, got {fused!r}")
+        self.fused = bool(fused)
         self._setup_jacobian(jacobian, jacobian_options or {})
         self._setup_perturbation(perturbation)
         self._rng = np.random.default_rng(seed)
@@ -270,19 +277,42 @@ class TaskSpacePID:
         """Clear the integral, the estimator and the step attributes (and re-read the settings)."""
         m, n = self.m, self.n
         self._pack_settings()
-        self._S = np.zeros((4, m))  # rows e, ed, z, F of the last step
+        self._S = np.zeros((5, m))  # rows e, ed, z, F of the last step (and the MF-CTC's target acceleration)
         self._Ev, self._EDv = self._S[0], self._S[1]
         self._ref_checked = False
         self._ref_coerce = False
         self.x_des = None
-        self._saturated = False
+        self._flags = np.zeros(_kernels.FLAGS, dtype=np.int64)  # saturated, integral on, saturation code
+        self._flags[_kernels.FLAG_INTEGRAL] = self._has_integral
+        self._flags[_kernels.FLAG_SAT_KIND] = self._sat_code
         self.tau_command = np.zeros(n)
         if self.estimator is not None:
             self.estimator.reset()
             self.J = self.estimator.J
         else:
             self.J = np.eye(m, n)
+        self._pid_args = self._step_arguments()
         return self
+
+    def _step_arguments(self) -> tuple:
+        """The constant arguments of :func:`mfid.control._kernels.pid_step` after ``tau`` (read by reset)."""
+        est = self.estimator
+        if type(est) is WindowedJacobianEstimator:
+            window, self._jac_python = est.kernel_args, False
+        else:
+            window = (_EMPTY2, _EMPTY, _EMPTY2, _EMPTY2, np.zeros(2, dtype=np.int64), _EMPTY, _EMPTY2)
+            self._jac_python = est is not None or self._jac_fn is not None
+        p = self.perturbation
+        if type(p) is PerturbationTorque:
+            pert, self._pert_call = (p._omega, p.phases, p.amplitude), False
+        else:
+            pert, self._pert_call = (_EMPTY, _EMPTY, _EMPTY), p is not None
+        return (*window, self._P, self._S, self._flags, self._limit, self._inv_limit, *pert)
+
+    @property
+    def _saturated(self) -> bool:
+        """Whether the last command was beyond 90 % of a torque limit (the anti-windup flag)."""
+        return bool(self._flags[_kernels.FLAG_SATURATED])
 
     @property
     def e(self) -> np.ndarray:
@@ -339,11 +369,9 @@ class TaskSpacePID:
         x_des = ref[0]
         integral = (_kernels.INTEGRAL_NONE if not self._has_integral else
                     _kernels.INTEGRAL_HOLD if self._saturated else _kernels.INTEGRAL_RUN)
-        if self._null and self.q_null is None:
-            self.q_null = np.array(meas.q, dtype=float)
         tau = np.empty(self.n)
-        _kernels.task_pid_law(J, meas.q, meas.qd, meas.x, x_des, ref[1], self.q_null if self._null else _EMPTY,
-                              self._P, self._S, integral, tau)
+        _kernels.task_pid_law(J, meas.q, meas.qd, meas.x, x_des, ref[1], self._posture(meas), self._P, self._S[:4],
+                              integral, tau)
         self.x_des = x_des
         return tau, J, ref, self._Ev, self._EDv
 
@@ -358,13 +386,48 @@ class TaskSpacePID:
             if p is not None:
                 tau += p(t)
         noise = self._rng.uniform(-self.torque_noise, self.torque_noise, self.n) if self.torque_noise else _EMPTY
-        self._saturated = _kernels.finish_torque(tau, omega, phase, amp, float(t), noise, self._limit,
-                                                 self._inv_limit, self._sat_code)
+        self._flags[_kernels.FLAG_SATURATED] = _kernels.finish_torque(tau, omega, phase, amp, float(t), noise,
+                                                                      self._limit, self._inv_limit, self._sat_code)
         self.tau_command = tau
         return tau
 
+    def _posture(self, meas: Measurement) -> np.ndarray:
+        """The null-space posture q_null (n,) (the first measured q unless set), empty without null space."""
+        if not self._null:
+            return _EMPTY
+        if self.q_null is None:
+            self.q_null = np.array(meas.q, dtype=float)
+        return self.q_null
+
+    def _edges(self, meas: Measurement):
+        """The Python part of a fused step: (t, reference, J, perturbation torque, noise), in this order of
+        evaluation (the Jacobian only when it does not come from the windowed estimator)."""
+        J = self._update_jacobian(meas) if self._jac_python else self.J
+        t = float(meas.t)
+        ref = self._reference(t)
+        if self._pert_call:
+            extra = np.ascontiguousarray(np.broadcast_to(np.asarray(self.perturbation(t), dtype=float), (self.n,)))
+        else:
+            extra = _EMPTY
+        noise = self._rng.uniform(-self.torque_noise, self.torque_noise, self.n) if self.torque_noise else _EMPTY
+        return t, ref, J, extra, noise
+
     def command(self, meas: Measurement) -> np.ndarray:
         """Torque (n,) [N m] for the measurement (q, qd, x at t); see the module docstring."""
+        if not self.fused:
+            return self.command_composed(meas)
+        t, ref, J, extra, noise = self._edges(meas)
+        tau = np.empty(self.n)
+        _kernels.pid_step(meas.q, meas.qd, meas.x, t, ref[0], ref[1], self._posture(meas), J, extra, noise, tau,
+                          *self._pid_args)
+        self.x_des = ref[0]
+        self.tau_command = tau
+        return tau
+
+    def command_composed(self, meas: Measurement) -> np.ndarray:
+        """:meth:`command` as a composition of the separate kernels (the Jacobian estimator's update,
+        :func:`~mfid.control._kernels.task_pid_law`, :func:`~mfid.control._kernels.finish_torque`): the
+        readable reference of the fused step, on the same state."""
         tau, _, _, _, _ = self._feedback(meas)
         return self._finish(tau, meas.t)
 
