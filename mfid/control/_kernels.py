@@ -37,6 +37,8 @@ __all__ = [
     "damped_gram_inverse",
     "windowed_jacobian_step",
     "windowed_jacobian_update",
+    "window_size",
+    "window_views",
     "add_sinusoids",
     "saturate_inplace",
     "finish_torque",
@@ -48,6 +50,10 @@ __all__ = [
     "model_feedforward",
     "lowpass_rows",
     "select_rows",
+    "pid_size",
+    "pid_views",
+    "mfctc_size",
+    "mfctc_views",
     "pid_step",
     "mfctc_step",
 ]
@@ -182,22 +188,53 @@ def windowed_jacobian_step(D, w, Qh, Xh, slot, q, x, diag, mu, J, work):
     spd_solve_right(A, B, J, work[n + m:])
 
 
+#: windowed_jacobian_update: entries of the estimator's int64 ``count``
+WIN_SEEN, WIN_UPDATES, WIN_W, WIN_LAG, WIN_M, WIN_N, WIN_COUNT = range(7)
+
+
 @njit
-def windowed_jacobian_update(D, w, Qh, Xh, count, par, q, x, J, work):
-    """One call of :meth:`mfid.control.jacobian.WindowedJacobianEstimator.update`: on the first call
-    (count[0] = 0) fill the ring Qh (lag, n), Xh (lag, m) with q, x (J unchanged); else
-    :func:`windowed_jacobian_step` with slot = count[0] mod lag, diag, mu = par[0], par[1], and
-    count[1] += 1 (updates).  count (int64 (2,)) = [measurements seen, updates]; count[0] += 1."""
+def window_size(count):
+    """Length of the windowed estimator's float64 buffer (:func:`window_views`) for count = [seen, updates,
+    W, lag, m, n]."""
+    W, lag, m, n = count[WIN_W], count[WIN_LAG], count[WIN_M], count[WIN_N]
+    return W * (n + m) + W + lag * (n + m) + 2 + m * n + (2 * n + m) * n
+
+
+@njit
+def window_views(buf, count):
+    """Views of the windowed Jacobian estimator's buffer, in this order: D (W, n + m) pairs [dq, dx], w (W,)
+    weights, Qh (lag, n), Xh (lag, m) rings of past measurements, par (2,) = [diag, mu], J (m, n), work
+    (2 n + m, n) scratch; sizes from count (:func:`window_size`)."""
+    W, lag, m, n = count[WIN_W], count[WIN_LAG], count[WIN_M], count[WIN_N]
+    if buf.shape[0] != window_size(count):
+        raise ControlError("windowed Jacobian estimator: the state buffer does not match its sizes")
+    o1 = W * (n + m)
+    o2 = o1 + W
+    o3 = o2 + lag * n
+    o4 = o3 + lag * m
+    o5 = o4 + 2
+    o6 = o5 + m * n
+    return (buf[:o1].reshape((W, n + m)), buf[o1:o2], buf[o2:o3].reshape((lag, n)), buf[o3:o4].reshape((lag, m)),
+            buf[o4:o5], buf[o5:o6].reshape((m, n)), buf[o6:].reshape((2 * n + m, n)))
+
+
+@njit
+def windowed_jacobian_update(buf, count, q, x):
+    """One call of :meth:`mfid.control.jacobian.WindowedJacobianEstimator.update` on its state (buf,
+    count) (:func:`window_views`): on the first call (count[WIN_SEEN] = 0) fill the rings Qh, Xh with q
+    (n,) [rad], x (m,) [m] (J unchanged); else :func:`windowed_jacobian_step` with slot = seen mod lag and
+    count[WIN_UPDATES] += 1.  count[WIN_SEEN] += 1."""
+    D, w, Qh, Xh, par, J, work = window_views(buf, count)
     if q.shape[0] != Qh.shape[1] or x.shape[0] != Xh.shape[1]:
         raise ControlError("windowed Jacobian estimator: q or x has the wrong size")
-    if count[0] == 0:
+    if count[WIN_SEEN] == 0:
         for r in range(Qh.shape[0]):
             Qh[r] = q
             Xh[r] = x
     else:
-        windowed_jacobian_step(D, w, Qh, Xh, count[0] % Qh.shape[0], q, x, par[0], par[1], J, work)
-        count[1] += 1
-    count[0] += 1
+        windowed_jacobian_step(D, w, Qh, Xh, count[WIN_SEEN] % Qh.shape[0], q, x, par[0], par[1], J, work)
+        count[WIN_UPDATES] += 1
+    count[WIN_SEEN] += 1
 
 
 # ----------------------------------------------------------------------------- torque finishing
@@ -484,19 +521,19 @@ def select_rows(Y, tau, s, Yr, taur):
 
 
 @njit
-def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Yr, taur, mstate, Ps, theta, settings, counters, err,
+def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Yr, taur, state, Ps, theta, settings, counters, err,
                     pending):
     """The model-free CTC's learning step in one call: the regressor Y(mid) (:func:`dynamics_regressor`,
     written to Y; mid (3, n) = [q, qd, qdd] of :func:`midpoint_sample`) and the RLS sample (Y, tau) on the
     estimator's state ``Ps, theta, settings, counters, err, pending``
     (:meth:`mfid.estimators.rls.RecursiveLeastSquares.kernel_state`, :func:`rls_step`).  With r = Yr.shape[0]
-    > 0 learning rows the sample passed is (Yr, taur) of :func:`select_rows` at s = mstate[MF_SAMPLES]
-    (the state is then built for r outputs).  mstate[MF_SAMPLES] += 1 (samples given to the RLS).  Returns
+    > 0 learning rows the sample passed is (Yr, taur) of :func:`select_rows` at s = state[MF_SAMPLES]
+    (the RLS state is then built for r outputs).  state[MF_SAMPLES] += 1 (samples given to the RLS).  Returns
     whether the RLS updated.  Raises ControlError for a non-finite sample (the RLS state is left unchanged)
     or an innovation covariance that is not positive definite."""
     dynamics_regressor(mid[0], mid[1], mid[2], phi, dphi, idx, src, Y, width, theta[:0], theta[:0])
     if Yr.shape[0] > 0:
-        select_rows(Y, tau, mstate[MF_SAMPLES], Yr, taur)
+        select_rows(Y, tau, state[MF_SAMPLES], Yr, taur)
         code = rls_step(Ps, theta, Yr, taur, settings, counters, err, pending)
     else:
         code = rls_step(Ps, theta, Y, tau, settings, counters, err, pending)
@@ -504,7 +541,7 @@ def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Yr, taur, mstate, P
         raise ControlError("model-free CTC: the regression sample (q, qd or the applied torque) contains NaN or inf")
     if code == STEP_NOT_PD:
         raise ControlError("model-free CTC: the RLS innovation covariance is not positive definite (corrupted state)")
-    mstate[MF_SAMPLES] += 1
+    state[MF_SAMPLES] += 1
     return code == STEP_UPDATED
 
 
@@ -549,117 +586,185 @@ def lowpass_rows(Yf, x0, x1, x2, a, started):
 
 
 # ----------------------------------------------------------------------------- fused steps
-#: pid_step / mfctc_step: entries of the int64 ``flags`` of the task-space PID
-FLAG_SATURATED, FLAG_INTEGRAL, FLAG_SAT_KIND, FLAGS = range(4)
-#: mfctc_step: entries of the int64 ``mstate`` of the model-free CTC
-(MF_PREV, MF_STARTED, MF_FILTERED, MF_JDOT, MF_JDOT_STARTED, MF_UPDATED, MF_N_UPDATES, MF_SAMPLES, MF_ACC,
- MF_STATE) = range(10)
-#: mfctc_step: entries of the float64 ``mpar``
+# A fused step takes the controller's whole state as one float64 buffer F and one int64 array I (few
+# arguments: at these sizes each argument of a compiled call costs about as much as a small product).
+#: entries of I: PID flags (saturated, integral on, saturation code, limited, sinusoidal perturbation), the
+#: sizes n, m, p (learned parameters) and r (rows of Yr, 0: all), then the model-free CTC's flags and counters
+(I_SATURATED, I_INTEGRAL, I_SAT_KIND, I_LIMITED, I_PERT, I_N, I_M, I_P, I_R,
+ MF_PREV, MF_STARTED, MF_FILTERED, MF_JDOT, MF_JDOT_STARTED, MF_UPDATED, MF_N_UPDATES, MF_SAMPLES, MF_ACC,
+ I_SIZE) = range(19)
+#: entries of the model-free CTC's scalars ``mpar`` (a segment of F)
 MP_INV_DT, MP_LOWPASS, MP_C_NEW, MP_C_OLD, MP_D2, MP_KP_ACC, MP_KD_ACC, MP_SIZE = range(8)
-#: mfctc_step: rows of the (MF_ROWS, n) vectors ``V``
+#: rows of the model-free CTC's (V_ROWS, n) vectors ``V`` (a segment of F): low-passed q, qd, tau; previous
+#: q, qd; mid-interval q, qd, qdd; qdd_ref; tau_model; the learned rows' torques
 V_FILTERED, V_PREV, V_MID, V_QDD_REF, V_TAU_MODEL, V_TAU_ROWS, V_ROWS = 0, 3, 5, 8, 9, 10, 11
 
 
 @njit
-def _pid_part(q, qd, x, x_des, xd_des, q_null, J, D, w, Qh, Xh, count, jpar, work, P, S, flags, tau):
-    """The windowed Jacobian update (if D has rows) and :func:`task_pid_law` (integral held while
-    flags[FLAG_SATURATED]), written to tau."""
-    if D.shape[0] > 0:
-        windowed_jacobian_update(D, w, Qh, Xh, count, jpar, q, x, J, work)
-    integral = (INTEGRAL_NONE if flags[FLAG_INTEGRAL] == 0 else
-                INTEGRAL_HOLD if flags[FLAG_SATURATED] != 0 else INTEGRAL_RUN)
+def pid_size(I):
+    """Length of the task-space PID's F: P (8 m + len(PID_SCALARS)), S (5, m), T (5, n)."""
+    n, m = I[I_N], I[I_M]
+    return 8 * m + len(PID_SCALARS) + 5 * m + 5 * n
+
+
+@njit
+def pid_views(F, I):
+    """(P, S, T) views of F: P the settings of :func:`task_pid_law`, S (5, m) rows e, ed, z, F and the
+    model-free CTC's target acceleration, T (5, n) rows limit, 1 / limit, omega, phase, amplitude (of a
+    :class:`~mfid.control.jacobian.PerturbationTorque`)."""
+    n, m = I[I_N], I[I_M]
+    if F.shape[0] < pid_size(I) or I.shape[0] != I_SIZE:
+        raise ControlError("controller step: the state buffers do not match the sizes")
+    o1 = 8 * m + len(PID_SCALARS)
+    o2 = o1 + 5 * m
+    return F[:o1], F[o1:o2].reshape((5, m)), F[o2:o2 + 5 * n].reshape((5, n))
+
+
+@njit
+def mfctc_size(I):
+    """Length of the model-free CTC's F: :func:`pid_size`, mpar (MP_SIZE), V (V_ROWS, n), JJ (2, m, n),
+    Yr (r, p)."""
+    n, m = I[I_N], I[I_M]
+    return pid_size(I) + MP_SIZE + V_ROWS * n + 2 * m * n + I[I_R] * I[I_P]
+
+
+@njit
+def mfctc_views(F, I):
+    """(P, S, T, mpar, V, JJ, Yr) views of F (:func:`pid_views`, then mpar (MP_SIZE,), V (V_ROWS, n),
+    JJ (2, m, n) = [J_prev, Jdot], Yr (r, p) the learned rows of a sample)."""
+    n, m, p, r = I[I_N], I[I_M], I[I_P], I[I_R]
+    if F.shape[0] != mfctc_size(I):
+        raise ControlError("model-free CTC step: the state buffer does not match the sizes")
+    P, S, T = pid_views(F, I)
+    o1 = pid_size(I) + MP_SIZE
+    o2 = o1 + V_ROWS * n
+    o3 = o2 + 2 * m * n
+    return P, S, T, F[o1 - MP_SIZE:o1], F[o1:o2].reshape((V_ROWS, n)), F[o2:o3].reshape((2, m, n)), \
+        F[o3:].reshape((r, p))
+
+
+@njit
+def _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, I, tau):
+    """The windowed Jacobian update (if wbuf is not empty) and :func:`task_pid_law` (integral held while
+    I[I_SATURATED]), written to tau."""
+    if wbuf.shape[0] > 0:
+        windowed_jacobian_update(wbuf, wcount, q, x)
+    integral = (INTEGRAL_NONE if I[I_INTEGRAL] == 0 else
+                INTEGRAL_HOLD if I[I_SATURATED] != 0 else INTEGRAL_RUN)
     task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S[:4], integral, tau)
 
 
 @njit
-def _finish_part(tau, t, extra, noise, omega, phase, amplitude, limit, inv_limit, flags):
-    """tau += extra (if it has n entries), then :func:`finish_torque`; flags[FLAG_SATURATED] <- its flag."""
-    if extra.shape[0] == tau.shape[0]:
-        for j in range(tau.shape[0]):
+def _finish_part(tau, t, extra, noise, T, I):
+    """tau += extra (if it has n entries), then :func:`finish_torque` with the rows of T; I[I_SATURATED]
+    <- its flag."""
+    n = tau.shape[0]
+    if extra.shape[0] == n:
+        for j in range(n):
             tau[j] += extra[j]
-    sat = finish_torque(tau, omega, phase, amplitude, t, noise, limit, inv_limit, flags[FLAG_SAT_KIND])
-    flags[FLAG_SATURATED] = 1 if sat else 0
+    k = n if I[I_PERT] != 0 else 0
+    L = n if I[I_LIMITED] != 0 else 0
+    sat = finish_torque(tau, T[2, :k], T[3, :k], T[4, :k], t, noise, T[0, :L], T[1, :L], I[I_SAT_KIND])
+    I[I_SATURATED] = 1 if sat else 0
 
 
 @njit
-def pid_step(q, qd, x, t, x_des, xd_des, q_null, J, extra, noise, tau,
-             D, w, Qh, Xh, count, jpar, work, P, S, flags, limit, inv_limit, omega, phase, amplitude):
+def pid_step(q, qd, x, t, x_des, xd_des, q_null, J, extra, noise, tau, F, I, wbuf, wcount):
     """One step of :class:`mfid.control.task_pid.TaskSpacePID` in one call, written to tau (n,) [N m]::
 
-        J <- windowed_jacobian_update(q, x)   (if D has rows: the estimator's state D, w, Qh, Xh, count, jpar, work)
-        tau = task_pid_law(J, q, qd, x, x_des, xd_des, q_null; P, S)      (S rows e, ed, z, F written)
-        tau += extra (a callable perturbation's torque, if n entries);  finish_torque(...)   (flags written)
+        J <- windowed_jacobian_update(wbuf, wcount; q, x)   (the estimator's state; none if wbuf is empty)
+        tau = task_pid_law(J, q, qd, x, x_des, xd_des, q_null; P, S)        (S rows e, ed, z, F written)
+        tau += extra (a callable perturbation's torque, if n entries);  finish_torque(...)   (I written)
 
-    The arguments are those of the three kernels; flags (int64) = [saturated, integral on, saturation code]."""
-    _pid_part(q, qd, x, x_des, xd_des, q_null, J, D, w, Qh, Xh, count, jpar, work, P, S, flags, tau)
-    _finish_part(tau, t, extra, noise, omega, phase, amplitude, limit, inv_limit, flags)
+    F, I: the controller's state (:func:`pid_views`, I_* entries); J (m, n) the Jacobian used (a view of
+    wbuf for the windowed estimator); q_null (n,) or empty; extra, noise (n,) or empty; t [s]."""
+    P, S, T = pid_views(F, I)
+    _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, I, tau)
+    _finish_part(tau, t, extra, noise, T, I)
 
 
 @njit
-def mfctc_step(q, qd, x, tau_meas, t, x_des, xd_des, xdd_des, q_null, J, extra, noise, tau,
-               D, w, Qh, Xh, count, jpar, work, P, S, flags, limit, inv_limit, omega, phase, amplitude,
-               V, JJ, mpar, mstate, idx, src, Y, width, Yr, Ps, theta, settings, counters, err, pending):
+def lowpass_rows(Yf, x0, x1, x2, a, started):
+    """Causal first-order low-pass of three signals, rows of Yf (3, n): on the first call (started False)
+    Yf[k] = x_k; then Yf[k] += a (x_k - Yf[k]) (Yf[k] = x_k if a == 1); x0, x1, x2 (n,)."""
+    n = Yf.shape[1]
+    if x0.shape[0] != n or x1.shape[0] != n or x2.shape[0] != n:
+        raise ControlError("regression low-pass: q, qd and tau must have n entries")
+    for k in range(3):
+        x = x0 if k == 0 else (x1 if k == 1 else x2)
+        y = Yf[k]
+        if not started or a == 1.0:
+            for j in range(n):
+                y[j] = x[j]
+        else:
+            for j in range(n):
+                y[j] += a * (x[j] - y[j])
+
+
+@njit
+def mfctc_step(q, qd, x, tau_meas, t, x_des, xd_des, xdd_des, q_null, J, extra, noise, tau, F, I, wbuf, wcount,
+               idx, src, Y, width, Ps, theta, settings, counters, err, pending):
     """One step of :class:`mfid.control.mfctc.ModelFreeCTC` (linear basis, a fused RLS) in one call::
 
-        learning (mstate[MF_PREV] set: a previous sample exists):
-            [q, qd, tau_meas] -> :func:`lowpass_rows` (V rows 0-2, if mstate[MF_FILTERED])
+        learning (I[MF_PREV] set: a previous sample exists):
+            [q, qd, tau_meas] -> :func:`lowpass_rows` (V rows 0-2, if I[MF_FILTERED])
             :func:`midpoint_sample` (V rows 3-4 previous, 5-7 mid);  :func:`regression_step` (Yr, V row 10)
         tau = the PID of :func:`pid_step` (Jacobian update, task_pid_law)
-        a = xdd_des (+ kp_acc e + kd_acc ed if mstate[MF_ACC]) -> S[4]
-        :func:`model_feedforward` (J_prev, Jdot = JJ[0], JJ[1]; qdd_ref, tau_model = V rows 8, 9);  tau += tau_model
+        a = xdd_des (+ kp_acc e + kd_acc ed if I[MF_ACC]) -> S[4]
+        :func:`model_feedforward` (JJ = [J_prev, Jdot]; qdd_ref, tau_model = V rows 8, 9);  tau += tau_model
         finish as in :func:`pid_step`
 
-    mpar = [1/dt, low-pass a, c_new, c_old, d2, kp_acc, kd_acc] (MP_*); mstate (int64, MF_*) as in the
-    module's constants: learning flags and counters, written.  The other arguments are those of the kernels
-    named (RLS state last)."""
+    F, I: the controller's state (:func:`mfctc_views`; mpar = [1/dt, low-pass a, c_new, c_old, d2, kp_acc,
+    kd_acc]); idx, src, Y, width: the regressor (:func:`dynamics_regressor`); the RLS state last
+    (:func:`rls_step`).  The other arguments as in :func:`pid_step`; tau_meas (n,) the torque applied over
+    the interval just ended [N m], xdd_des (m,)."""
+    P, S, T, mpar, V, JJ, Yr = mfctc_views(F, I)
     n = tau.shape[0]
-    if V.shape[0] != V_ROWS or V.shape[1] != n:
-        raise ControlError("model-free CTC: the step buffers do not match n")
-    if q.shape[0] != n or qd.shape[0] != n or tau_meas.shape[0] != n:
+    if q.shape[0] != n or qd.shape[0] != n or tau_meas.shape[0] != n or V.shape[1] != n:
         raise ControlError("model-free CTC: q, qd and the applied torque must have n entries")
     # ---- learning from the interval just ended
-    if mstate[MF_FILTERED] != 0:
+    if I[MF_FILTERED] != 0:
         Vf = V[V_FILTERED:V_FILTERED + 3]
-        lowpass_rows(Vf, q, qd, tau_meas, mpar[MP_LOWPASS], mstate[MF_STARTED] != 0)
-        mstate[MF_STARTED] = 1
+        lowpass_rows(Vf, q, qd, tau_meas, mpar[MP_LOWPASS], I[MF_STARTED] != 0)
+        I[MF_STARTED] = 1
         ql, qdl, taul = Vf[0], Vf[1], Vf[2]
     else:
         ql, qdl, taul = q, qd, tau_meas
     prev = V[V_PREV:V_PREV + 2]
-    if mstate[MF_PREV] == 0:
+    if I[MF_PREV] == 0:
         for j in range(n):
             prev[0, j] = ql[j]
             prev[1, j] = qdl[j]
-        mstate[MF_PREV] = 1
-        mstate[MF_UPDATED] = 0
+        I[MF_PREV] = 1
+        I[MF_UPDATED] = 0
     else:
         mid = V[V_MID:V_MID + 3]
         midpoint_sample(prev, ql, qdl, mid, mpar[MP_INV_DT])
         e1, e2 = np.empty(0), np.empty((0, 0))
-        up = regression_step(mid, taul, e1, e2, idx, src, Y, width, Yr, V[V_TAU_ROWS, :Yr.shape[0]], mstate,
+        up = regression_step(mid, taul, e1, e2, idx, src, Y, width, Yr, V[V_TAU_ROWS, :Yr.shape[0]], I,
                              Ps, theta, settings, counters, err, pending)
-        mstate[MF_UPDATED] = 1 if up else 0
+        I[MF_UPDATED] = 1 if up else 0
         if up:
-            mstate[MF_N_UPDATES] += 1
+            I[MF_N_UPDATES] += 1
     # ---- PID
-    _pid_part(q, qd, x, x_des, xd_des, q_null, J, D, w, Qh, Xh, count, jpar, work, P, S, flags, tau)
+    _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, I, tau)
     # ---- model feed-forward
     m = S.shape[1]
     a = S[4]
     if xdd_des.shape[0] != m:
         raise ControlError("model-free CTC: the target acceleration has the wrong size")
-    if mstate[MF_ACC] != 0:
+    if I[MF_ACC] != 0:
         for i in range(m):
             a[i] = xdd_des[i] + mpar[MP_KP_ACC] * S[0, i] + mpar[MP_KD_ACC] * S[1, i]
     else:
         for i in range(m):
             a[i] = xdd_des[i]
-    mode = mstate[MF_JDOT]
+    mode = I[MF_JDOT]
     if mode == 1:
-        if mstate[MF_JDOT_STARTED] != 0:
+        if I[MF_JDOT_STARTED] != 0:
             mode = 2
-        mstate[MF_JDOT_STARTED] = 1
+        I[MF_JDOT_STARTED] = 1
     e1, e2 = np.empty(0), np.empty((0, 0))
     model_feedforward(J, JJ[0], JJ[1], q, qd, a, mode, mpar[MP_C_NEW], mpar[MP_C_OLD], mpar[MP_D2], e1, e2, idx, src,
                       Y, width, theta, V[V_QDD_REF], V[V_TAU_MODEL], tau)
-    _finish_part(tau, t, extra, noise, omega, phase, amplitude, limit, inv_limit, flags)
+    _finish_part(tau, t, extra, noise, T, I)

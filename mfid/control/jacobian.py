@@ -107,33 +107,36 @@ class _PairEstimator:
         compiled caller holding them (:attr:`WindowedJacobianEstimator.kernel_args`) stays valid."""
         J0 = self._J0 if J0 is None else _initial_jacobian(J0, self.m, self.n)
         if getattr(self, "_count", None) is None:
-            self.J = J0.copy()
-            self._Qh = np.zeros((self.lag, self.n))  # ring of the last `lag` measurements
-            self._Xh = np.zeros((self.lag, self.m))
-            self._count = np.zeros(2, dtype=np.int64)  # [measurements seen, updates]
-        else:
-            self.J[...] = J0
-            self._Qh[...] = 0.0
-            self._Xh[...] = 0.0
-            self._count[...] = 0
+            self._allocate()
+        self.J[...] = J0
+        self._Qh[...] = 0.0
+        self._Xh[...] = 0.0
+        self._count[_kernels.WIN_SEEN] = self._count[_kernels.WIN_UPDATES] = 0
         return self
+
+    def _allocate(self):
+        """J (m, n), the ring of the last ``lag`` measurements Qh (lag, n), Xh (lag, m) and the counters."""
+        self.J = np.zeros((self.m, self.n))
+        self._Qh = np.zeros((self.lag, self.n))
+        self._Xh = np.zeros((self.lag, self.m))
+        self._count = np.zeros(_kernels.WIN_COUNT, dtype=np.int64)
 
     @property
     def _seen(self) -> int:
-        return int(self._count[0])
+        return int(self._count[_kernels.WIN_SEEN])
 
     @_seen.setter
     def _seen(self, value: int):
-        self._count[0] = value
+        self._count[_kernels.WIN_SEEN] = value
 
     @property
     def n_updates(self) -> int:
         """Updates of J so far (every call after the first)."""
-        return int(self._count[1])
+        return int(self._count[_kernels.WIN_UPDATES])
 
     @n_updates.setter
     def n_updates(self, value: int):
-        self._count[1] = value
+        self._count[_kernels.WIN_UPDATES] = value
 
     def _pair(self, q, x):
         """(dq, dx) between this measurement and the one ``lag`` steps back (the oldest one while
@@ -191,25 +194,30 @@ class WindowedJacobianEstimator(_PairEstimator):
         self.q_noise = _nonneg_float(q_noise, "q_noise (std of the q measurement noise, rad)")
         super().__init__(m, n, J0, lag)
 
+    def _allocate(self):
+        """One float64 buffer holding the whole state (:func:`mfid.control._kernels.window_views`: pairs D
+        (W, n + m), weights, the rings Qh, Xh, [diag, mu], J, scratch) and the int64 counters [seen, updates,
+        W, lag, m, n]; the attributes are views of it."""
+        W, lag, m, n = self.window, self.lag, self.m, self.n
+        self._count = np.array([0, 0, W, lag, m, n], dtype=np.int64)
+        self._buf = np.zeros(_kernels.window_size(self._count))
+        self._D, w, self._Qh, self._Xh, self._par, self.J, self._work = _kernels.window_views(self._buf, self._count)
+        w[:] = self.weights
+        self.weights = w
+
     def reset(self, J0=None):
         super().reset(J0)
-        W, m, n = self.window, self.m, self.n
-        if getattr(self, "_D", None) is None:
-            # one buffer of pairs [dq, dx] per row, oldest first; rows not yet filled are zero
-            self._D = np.zeros((W, n + m))
-            self._work = np.empty((2 * n + m, n))  # kernel scratch: DQ^T W DQ + diag I, DX^T W DQ + mu J, inverse
-            self._par = np.empty(2)
-        self._D[...] = 0.0
+        self._D[...] = 0.0  # one pair [dq, dx] per row, oldest first; rows not yet filled are zero
         # [mu minus the bias compensation, mu]
         self._par[:] = (self.mu - 2.0 * self.q_noise**2 * self.weights.sum(), self.mu)
         return self
 
     @property
     def kernel_args(self) -> tuple:
-        """``(D, w, Qh, Xh, count, par, work)``: the state of
-        :func:`mfid.control._kernels.windowed_jacobian_update` after J (this object's ``J``), for a fused
-        compiled caller; valid until the next reset (which refills them in place)."""
-        return self._D, self.weights, self._Qh, self._Xh, self._count, self._par, self._work
+        """``(buffer, count)``: the state of :func:`mfid.control._kernels.windowed_jacobian_update` (J is a
+        view of the buffer), for a fused compiled caller; valid until the next reset (which refills it in
+        place)."""
+        return self._buf, self._count
 
     def update(self, q, x) -> np.ndarray:
         """Add the pair from ``lag`` calls ago to this one (q (n,) rad, x (m,) m); return J (m, n).
@@ -217,8 +225,7 @@ class WindowedJacobianEstimator(_PairEstimator):
         if self._seen == 0:
             self._pair(q, x)
             return self.J
-        _kernels.windowed_jacobian_update(self._D, self.weights, self._Qh, self._Xh, self._count, self._par, q, x,
-                                          self.J, self._work)
+        _kernels.windowed_jacobian_update(self._buf, self._count, q, x)
         return self.J
 
 

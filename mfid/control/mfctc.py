@@ -261,56 +261,60 @@ class ModelFreeCTC(TaskSpacePID):
         self.rls = estimator
         super().__init__(reference, kp, kd, ki, dt=dt, n=n, saturation=saturation, **pid_options)
 
+    def _model_size(self) -> tuple[int, int]:
+        rows = self.n if self.learn_rows is None else self.learn_rows
+        return self.regressor.p, (rows if rows < self.n else 0)
+
+    def _state_size(self, I: np.ndarray) -> int:
+        return int(_kernels.mfctc_size(I))
+
     def reset(self):
         super().reset()
-        n, p, K = self.n, self.regressor.p, _kernels
+        K, n, p = _kernels, self.n, self.regressor.p
         rows = n if self.learn_rows is None else self.learn_rows  # outputs of one RLS update
         if hasattr(self.rls, "reset"):
             self.rls.reset()
         self._rls_state = self.rls.kernel_state(rows, p) if self._fused else None
         # the estimate used by the feed-forward: the live state of a fused estimator (changed in place)
         self._theta = self._rls_state.theta if self._fused else np.zeros(p)
-        self._V = np.zeros((K.V_ROWS, n))  # the step's (n,) vectors, rows V_* of mfctc_step
+        # views of the state buffer (kernels' mfctc_views): scalars, the step's (n,) vectors (rows V_*),
+        # [J_prev, Jdot], the learned rows of a sample (none: all of them)
+        _, _, _, mpar, self._V, self._JJ, self._Yr = K.mfctc_views(self._F, self._I)
         self._prev = self._V[K.V_PREV:K.V_PREV + 2]  # [q, qd] (filtered) of the previous step
         self._mid = self._V[K.V_MID:K.V_MID + 3]  # regression sample: mid-interval q, qd and mean qdd
         self._mq, self._mqd, self._mqdd = self._mid
-        self._Yr = np.zeros((rows if rows < n else 0, p))  # the learned rows of a sample (none: all of them)
         self._taur = self._V[K.V_TAU_ROWS, :self._Yr.shape[0]]
-        self._JJ = np.zeros((2, self.m, n))
         self._J_prev, self._Jdot = self._JJ
         a_jdot = None if self.jdot_cutoff_hz is None else \
             self.dt / (self.dt + 1.0 / (2 * math.pi * self.jdot_cutoff_hz))
         a_f = 0.0 if a_jdot is None else a_jdot  # Jdot <- (1 - a_f) Jdot + a_f / dt (J - J_prev)
         fc = self.regression_cutoff_hz
-        mpar = np.zeros(K.MP_SIZE)
         mpar[[K.MP_INV_DT, K.MP_LOWPASS, K.MP_C_NEW, K.MP_C_OLD, K.MP_D2, K.MP_KP_ACC, K.MP_KD_ACC]] = (
             1.0 / self.dt, 1.0 if fc is None else self.dt / (self.dt + 1.0 / (2 * math.pi * fc)), a_f / self.dt,
             1.0 - a_f, self.pinv_damping**2, self.kp_acc, self.kd_acc)
         self._mpar = mpar
-        self._mstate = np.zeros(K.MF_STATE, dtype=np.int64)
-        self._mstate[[K.MF_FILTERED, K.MF_JDOT, K.MF_ACC]] = (
+        self._I[[K.MF_FILTERED, K.MF_JDOT, K.MF_ACC]] = (
             fc is not None, -1 if self.space == "joint" else (0 if a_jdot is None else 1),
             bool(self.kp_acc or self.kd_acc))
         # one compiled call per step: linear basis (no basis evaluation in Python) and a fused estimator
         self._one_call = self.fused and self._fused and self.fast.linear
-        self._mf_args = (*self._pid_args, self._V, self._JJ, self._mpar, self._mstate, *self.fast.kernel_args,
-                         self._Yr, *self._rls_state) if self._one_call else None
+        self._mf_args = (*self._pid_args, *self.fast.kernel_args, *self._rls_state) if self._one_call else None
         return self
 
     @property
     def rls_updated(self) -> bool:
         """Whether the last step's learning sample updated the model."""
-        return bool(self._mstate[_kernels.MF_UPDATED])
+        return bool(self._I[_kernels.MF_UPDATED])
 
     @property
     def n_rls_updates(self) -> int:
         """Model updates so far."""
-        return int(self._mstate[_kernels.MF_N_UPDATES])
+        return int(self._I[_kernels.MF_N_UPDATES])
 
     @property
     def n_rls_samples(self) -> int:
         """Learning samples given to the estimator so far (s of ``learn_rows``)."""
-        return int(self._mstate[_kernels.MF_SAMPLES])
+        return int(self._I[_kernels.MF_SAMPLES])
 
     @property
     def tau_model(self) -> np.ndarray:
@@ -330,7 +334,7 @@ class ModelFreeCTC(TaskSpacePID):
     # ---------------------------------------------------------------- learning
     def _learn(self, meas: Measurement):
         """One RLS sample from the interval just ended (module docstring), as separate kernels."""
-        K, ms = _kernels, self._mstate
+        K, ms = _kernels, self._I
         if ms[K.MF_FILTERED]:
             Vf = self._V[K.V_FILTERED:K.V_FILTERED + 3]
             K.lowpass_rows(Vf, meas.q, meas.qd, meas.tau, self._mpar[K.MP_LOWPASS], bool(ms[K.MF_STARTED]))
@@ -379,7 +383,7 @@ class ModelFreeCTC(TaskSpacePID):
     def command_composed(self, meas: Measurement) -> np.ndarray:
         """:meth:`command` as a composition of the separate kernels (learning, PID, model feed-forward,
         finish): the readable reference of the fused step, on the same state."""
-        K, ms = _kernels, self._mstate
+        K, ms = _kernels, self._I
         self._learn(meas)
         tau, J, ref, e, ed = self._feedback(meas)
         a = self._S[4]

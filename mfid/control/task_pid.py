@@ -43,7 +43,7 @@ __all__ = ["TaskSpacePID", "saturate", "SATURATIONS", "MAPPINGS", "PERTURBATION_
 
 SATURATIONS = ("tanh", "soft", "clip", None)
 MAPPINGS = ("transpose", "pinv")
-_EMPTY, _EMPTY2 = np.zeros(0), np.zeros((0, 0))  # "absent" array arguments of the kernels
+_EMPTY = np.zeros(0)  # "absent" array argument of the kernels
 #: Default perturbation amplitude with an estimated Jacobian, as a fraction of the torque limit.
 PERTURBATION_FRACTION = 0.03
 
@@ -250,8 +250,8 @@ class TaskSpacePID:
         else:
             self.perturbation = PerturbationTorque(self.n, perturbation, seed=self.seed)
 
-    def _pack_settings(self):
-        """The settings of the compiled PID law (:func:`mfid.control._kernels.task_pid_law`), read
+    def _pack_settings(self) -> np.ndarray:
+        """The settings P of the compiled PID law (:func:`mfid.control._kernels.task_pid_law`), read
         from the attributes (by the constructor and by :meth:`reset`)."""
         m = self.m
         self._has_integral = bool(np.any(self.ki > 0))
@@ -262,57 +262,63 @@ class TaskSpacePID:
                   _kernels.PID_TRANSPOSE if self.mapping == "transpose" else _kernels.PID_PINV),
             scheduled=bool(self.alpha or self.alpha_d), clamp=bool(np.isfinite(self.z_max).any()), null=self._null,
         )
-        self._P = np.concatenate([
+        self._sat_code = _kernels.SATURATION_CODES[self.saturation]
+        return np.concatenate([
             self.kp, self.kd, self.kp * self.alpha, self.kd * self.alpha_d,
             np.full(m, 1.0 / self.eps), np.full(m, 1.0 / self.eps_d), self.ki, self.z_max,
             [float(scalars[k]) for k in _kernels.PID_SCALARS],
         ])
-        if self.torque_limit is None:
-            self._limit = self._inv_limit = _EMPTY
-        else:
-            self._limit, self._inv_limit = self.torque_limit, 1.0 / self.torque_limit
-        self._sat_code = _kernels.SATURATION_CODES[self.saturation]
+
+    def _model_size(self) -> tuple[int, int]:
+        """(p, r) of the state layout (:func:`mfid.control._kernels.mfctc_size`): none for the PID."""
+        return 0, 0
+
+    def _state_size(self, I: np.ndarray) -> int:
+        return int(_kernels.pid_size(I))
 
     def reset(self):
         """Clear the integral, the estimator and the step attributes (and re-read the settings)."""
-        m, n = self.m, self.n
-        self._pack_settings()
-        self._S = np.zeros((5, m))  # rows e, ed, z, F of the last step (and the MF-CTC's target acceleration)
+        K, m, n = _kernels, self.m, self.n
+        P = self._pack_settings()
+        # the whole state of a fused step: one float64 buffer F and one int64 array I (kernels' pid_views)
+        I = self._I = np.zeros(K.I_SIZE, dtype=np.int64)
+        I[[K.I_N, K.I_M, K.I_P, K.I_R]] = (n, m, *self._model_size())
+        self._F = np.zeros(self._state_size(I))
+        self._P, self._S, T = K.pid_views(self._F, I)  # S: rows e, ed, z, F (and the MF-CTC's acceleration)
+        self._P[:] = P
         self._Ev, self._EDv = self._S[0], self._S[1]
+        if self.torque_limit is None:
+            self._limit = self._inv_limit = _EMPTY
+        else:
+            T[0], T[1] = self.torque_limit, 1.0 / self.torque_limit
+            self._limit, self._inv_limit = T[0], T[1]
+        p = self.perturbation
+        if type(p) is PerturbationTorque:  # its arrays as they are now (reset re-reads them)
+            T[2], T[3], T[4] = p._omega, p.phases, p.amplitude
+        I[[K.I_INTEGRAL, K.I_SAT_KIND, K.I_LIMITED, K.I_PERT]] = (
+            self._has_integral, self._sat_code, self.torque_limit is not None, type(p) is PerturbationTorque)
+        self._pert_call = p is not None and type(p) is not PerturbationTorque
         self._ref_checked = False
         self._ref_coerce = False
         self.x_des = None
-        self._flags = np.zeros(_kernels.FLAGS, dtype=np.int64)  # saturated, integral on, saturation code
-        self._flags[_kernels.FLAG_INTEGRAL] = self._has_integral
-        self._flags[_kernels.FLAG_SAT_KIND] = self._sat_code
         self.tau_command = np.zeros(n)
         if self.estimator is not None:
             self.estimator.reset()
             self.J = self.estimator.J
         else:
             self.J = np.eye(m, n)
-        self._pid_args = self._step_arguments()
+        if type(self.estimator) is WindowedJacobianEstimator:
+            self._window, self._jac_python = self.estimator.kernel_args, False
+        else:
+            self._window = (_EMPTY, np.zeros(K.WIN_COUNT, dtype=np.int64))
+            self._jac_python = self.estimator is not None or self._jac_fn is not None
+        self._pid_args = (self._F, I, *self._window)
         return self
-
-    def _step_arguments(self) -> tuple:
-        """The constant arguments of :func:`mfid.control._kernels.pid_step` after ``tau`` (read by reset)."""
-        est = self.estimator
-        if type(est) is WindowedJacobianEstimator:
-            window, self._jac_python = est.kernel_args, False
-        else:
-            window = (_EMPTY2, _EMPTY, _EMPTY2, _EMPTY2, np.zeros(2, dtype=np.int64), _EMPTY, _EMPTY2)
-            self._jac_python = est is not None or self._jac_fn is not None
-        p = self.perturbation
-        if type(p) is PerturbationTorque:
-            pert, self._pert_call = (p._omega, p.phases, p.amplitude), False
-        else:
-            pert, self._pert_call = (_EMPTY, _EMPTY, _EMPTY), p is not None
-        return (*window, self._P, self._S, self._flags, self._limit, self._inv_limit, *pert)
 
     @property
     def _saturated(self) -> bool:
         """Whether the last command was beyond 90 % of a torque limit (the anti-windup flag)."""
-        return bool(self._flags[_kernels.FLAG_SATURATED])
+        return bool(self._I[_kernels.I_SATURATED])
 
     @property
     def e(self) -> np.ndarray:
@@ -386,7 +392,7 @@ class TaskSpacePID:
             if p is not None:
                 tau += p(t)
         noise = self._rng.uniform(-self.torque_noise, self.torque_noise, self.n) if self.torque_noise else _EMPTY
-        self._flags[_kernels.FLAG_SATURATED] = _kernels.finish_torque(tau, omega, phase, amp, float(t), noise,
+        self._I[_kernels.I_SATURATED] = _kernels.finish_torque(tau, omega, phase, amp, float(t), noise,
                                                                       self._limit, self._inv_limit, self._sat_code)
         self.tau_command = tau
         return tau
