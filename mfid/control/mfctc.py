@@ -36,11 +36,16 @@ give the classical CTC outer loop on top.
 
 :class:`FastRegressor` reproduces ``DynamicsInformedRegressor.regressor(q, qd, qdd)`` for one
 state by one compiled gather/scatter from precomputed index arrays; no per-call allocation of Y.
-Every per-step numeric is compiled (:mod:`mfid.control._kernels`): the Jacobian window, the PID law,
-the midpoint sample, the regressor with the RLS sample in one call
-(:func:`mfid.control._kernels.regression_step` on the estimator's
+Every per-step numeric is compiled (:mod:`mfid.control._kernels`), and with the linear basis and the
+library RLS one ``command()`` is one compiled call (:func:`mfid.control._kernels.mfctc_step`: the
+regression low-pass, the midpoint sample, the regressor with the RLS sample
+(:func:`~mfid.control._kernels.regression_step` on the estimator's
 :meth:`~mfid.estimators.rls.RecursiveLeastSquares.kernel_state` and the regressor's
-:attr:`FastRegressor.kernel_args`), and the feed-forward; Python only passes arrays between them.
+:attr:`FastRegressor.kernel_args`), the Jacobian window, the PID law, the feed-forward and the torque finish
+on preallocated buffers); Python evaluates the reference and passes the arrays.  :meth:`ModelFreeCTC.command_composed`
+runs the same kernels one by one (the readable reference; other bases and custom estimators take it).
+
+``learn_rows = r`` gives the RLS r of a sample's n equations per update, the joints in turn (class docstring).
 """
 
 from __future__ import annotations
@@ -202,12 +207,22 @@ class ModelFreeCTC(TaskSpacePID):
     regression_cutoff_hz : common low-pass of the regression signals (None: raw).
     estimator : instead of the RLS, a :class:`~mfid.estimators.rls.RecursiveLeastSquares` (run fused
         through its ``kernel_state``) or any object with ``update(Y, tau) -> bool`` and ``theta_``.
+    learn_rows : None (default: a learning sample's n equations are one rank-n RLS update, the paper's), or
+        an integer r in [1, n]: learning sample number s (counting the samples given to the estimator) passes
+        only its rows j_t = (s r + t) mod n, t = 0..r-1, as one rank-r update (Y (r, p), tau (r,); the fused
+        estimator's state is ``kernel_state(r, p)``).  The joints are taken in turn, each joint's equation
+        once per n / r samples; forgetting stays lam per update, so the memory in seconds is unchanged.  A
+        cheaper update (about r / n of the O(n p^2) cost) at the price of less information per second.
     saturation : default "soft" (identity below 80 % of the limit, so the learned torque is applied
         undistorted; "tanh" is available as in the PID).
 
     Logged attributes after each step (besides the PID's): ``rls_updated`` (bool), ``tau_model``
-    (n,) [N m], ``qdd_ref`` (n,) [rad/s^2]; ``rls`` is the estimator, ``regressor`` the
-    DynamicsInformedRegressor.
+    (n,) [N m], ``qdd_ref`` (n,) [rad/s^2] (live arrays, overwritten by the next step); counters
+    ``n_rls_updates``, ``n_rls_samples``; ``rls`` is the estimator, ``regressor`` the
+    DynamicsInformedRegressor.  ``fused`` (a TaskSpacePID argument): True runs each step as one compiled call
+    (:func:`mfid.control._kernels.mfctc_step`) when the basis is linear and the estimator is fused, else the
+    composed kernels (:meth:`command_composed`, the same results).  Raises ControlError for bad settings
+    (``learn_rows`` outside [1, n], gains, cut-offs).
     """
 
     def __init__(

@@ -118,7 +118,8 @@ class Scenario:
     N m s/rad] (redundant arms).  ctc_gains : (kp [1/s^2], kd [1/s]) for the analytic CTC;
     ctc_null : (kp, kd) of its null-space posture.  slotine : keyword arguments of
     :class:`~mfid.control.baselines.SlotineLiAdaptive`.  mfctc : extra keyword arguments of
-    :class:`~mfid.control.mfctc.ModelFreeCTC`.  pid : extra keyword arguments of the PIDs.
+    :class:`~mfid.control.mfctc.ModelFreeCTC` (e.g. ``learn_rows``: recorded with the scenario's settings
+    in a collected log's metadata).  pid : extra keyword arguments of the PIDs.
     """
 
     name: str
@@ -267,7 +268,8 @@ def make_controller(kind: str, scenario, *, robot, reference=None, x0=None, seed
     x0 : start end-effector position (m,) [m] for references relative to it.  seed : seed of the
     model-free kinds' torque noise and perturbation phases (unused by "ctc" and "adaptive").
     gains : gain-set name or (kp, ki, kd).  torque_limit : default the scenario's, else the URDF's.
-    options : extra keyword arguments for the controller class.
+    options : extra keyword arguments for the controller class (after the scenario's ``pid`` and, for
+    "mfctc", ``mfctc`` ones: e.g. ``learn_rows=r`` for the model-free CTC).
     Raises ControlError for an unknown kind or a bad combination (identity Jacobian with m != n).
     """
     sc = get_scenario(scenario)
