@@ -8,8 +8,14 @@ reported apart, as the first call's time):
 
 * ``mfctc`` -- the model-free CTC (linear basis, p = 308, RLS with lam = 0.98; ``floor_every="spread"``, the
   default: the information floor carried by every update; ``"auto"``: the same floor as one O(p^3) step every
-  100 updates; ``None``: the floor step on every step once reached),
+  100 updates; ``None``: the floor step on every step once reached; ``learn_rows`` = 1 or 2: only 1 or 2 of
+  the 7 joint equations of each learning sample per RLS update, the joints in turn), each also timed against
+  its own RLS sample in the same loop (``rls_step`` on a copy of the controller's RLS state, called right
+  after ``command()``: "step - RLS (paired)" is the median over the steps of the difference, the cost of
+  everything else in the step),
 * ``pid-jac`` -- the same task-space PID with the estimated Jacobian, without the learned model,
+* both also with ``fused=False``: the same kernels called one by one from Python (the step as it was before
+  it became one compiled call; the same results),
 * ``JointPID`` -- a joint-space PID holding the start posture (the cheapest per-step reference),
 * the bare RLS sample of the controller (also with ``ALT_FLOOR_ROWS`` spread-floor rows per update: fewer
   rows, a longer floor cycle C and a weaker bound lam^-C p_max) and a dgemm of the same flop count (2 n p^2),
@@ -20,7 +26,9 @@ reported apart, as the first call's time):
 
 as median, 99th percentile and maximum of this thread's CPU time per step (robust against other processes on
 a shared machine), the share of steps over 1 ms, and the closed loop (controller + plant) as real-time factor =
-simulated time / CPU time, with ``os.getloadavg()`` (1 min) beside each row.
+simulated time / CPU time, with ``os.getloadavg()`` (1 min) beside each row.  Beside the speed of the MF-CTC
+variants and the PID, their tracking quality: the RMSE of the true end-effector position error after the
+scenario's warm-up (1 s) in a ``run_scenario`` closed loop of ``RMSE_SECONDS`` (quick: ``RMSE_SECONDS_QUICK``) s, in mm.
 Targets (issue 15): MF-CTC median and p99 <= 100 us, closed loop >= 5x real time.
 
 Run: ``python3 validation/bench_mfctc.py [--quick] [--write] [--data-dir DIR]``; ``--write`` rewrites
@@ -46,6 +54,7 @@ from mfid.estimators.rls import spread_floor_rows
 from mfid.control.scenarios import get_scenario, make_controller
 from mfid.plant import Plant
 from mfid.robots import load_robot
+from mfid.simulation import run_scenario
 
 from _bench import bench_main  # noqa: E402  (validation/ helper, the script's folder)
 
@@ -57,6 +66,9 @@ CHECK_STEPS = 2000
 #: the RLS sample is also timed with these numbers of spread-floor rows per update (1: the shortest
 #: update, a cycle of p updates; 4: ceil(p / K), the rule before spread_floor_rows)
 ALT_FLOOR_ROWS = (1, 4)
+#: duration [s] of the closed loops whose tracking RMSE after warm-up is printed (the scenario's 10 s: the
+#: payload step at 5 s included)
+RMSE_SECONDS, RMSE_SECONDS_QUICK = 10.0, 3.0
 
 
 def _setup(kind: str, **options):
@@ -75,7 +87,10 @@ def _setup(kind: str, **options):
 
 
 def time_controller(kind: str, steps: int, **options) -> dict:
-    """Per-step CPU times [s] of command() and of plant.step over `steps` closed-loop steps."""
+    """Per-step CPU times [s] of command() and of plant.step over `steps` closed-loop steps; for the MF-CTC
+    also of its RLS sample alone (``rls_step`` on a copy of the controller's RLS state taken after the
+    warm-up, on the rows of the step's regressor that the controller's state has outputs, called right
+    after command())."""
     sc, plant, ctrl = _setup(kind, **options)
     meas = plant.measure()
     clock = time.thread_time_ns
@@ -85,25 +100,51 @@ def time_controller(kind: str, steps: int, **options) -> dict:
     meas = plant.step(tau)
     ctrl_t = np.empty(WARMUP + steps)
     plant_t = np.empty(WARMUP + steps)
+    rls_t = np.zeros(WARMUP + steps)
+    st = getattr(ctrl, "_rls_state", None)
+    twin = None
     for k in range(WARMUP + steps):
+        if k == WARMUP and st is not None:
+            twin = type(st)(*(np.array(x) for x in st))
+            r = twin.error.shape[0]  # outputs of one update
         a = clock()
         tau = ctrl.command(meas)
         b = clock()
+        if twin is not None:
+            Y, tr = ctrl.fast._Y[:r], meas.tau[:r]
+            d = clock()
+            rls_step(twin.P_s, twin.theta, Y, tr, twin.settings, twin.counters, twin.error, twin.pending)
+            rls_t[k] = clock() - d
+        d = clock()
         meas = plant.step(tau)
         c = clock()
-        ctrl_t[k], plant_t[k] = b - a, c - b
+        ctrl_t[k], plant_t[k] = b - a, c - d
     return dict(dt=sc.dt, first=first, ctrl=ctrl_t[WARMUP:] * 1e-9, plant=plant_t[WARMUP:] * 1e-9,
+                rls=rls_t[WARMUP:] * 1e-9 if twin is not None else None,
                 load=os.getloadavg()[0], p=getattr(getattr(ctrl, "regressor", None), "p", None))
+
+
+def tracking_rmse_mm(kind: str, seconds: float, **options) -> float:
+    """RMSE [mm] of the true end-effector position error after the scenario's warm-up, closed loop of
+    ``seconds`` (:func:`mfid.simulation.run_scenario`, the controller as ``mfid collect`` builds it)."""
+    run = run_scenario(SCENARIO, kind, duration=seconds, controller_options=options)
+    if run.summary["diverged"]:
+        return float("nan")
+    return 1e3 * run.summary["tracking_rmse_total_after_warmup"]
 
 
 def _summary(runs: list[dict]) -> dict:
     """Statistics over the steps of interleaved runs of one controller (times in s)."""
     ctrl_t = np.concatenate([r["ctrl"] for r in runs])
     plant_t = np.concatenate([r["plant"] for r in runs])
+    paired = None
+    if runs[0]["rls"] is not None:
+        rls_t = np.concatenate([r["rls"] for r in runs])
+        paired = (float(np.median(ctrl_t - rls_t)), float(np.median(rls_t)))
     return dict(dt=runs[0]["dt"], first=runs[0]["first"], median=float(np.median(ctrl_t)),
                 p99=float(np.percentile(ctrl_t, 99)), mean=float(ctrl_t.mean()), max=float(ctrl_t.max()),
                 over_1ms=float(np.mean(ctrl_t > 1e-3)), loads=[r["load"] for r in runs],
-                loop=float((ctrl_t + plant_t).mean()), plant=float(plant_t.mean()), p=runs[0]["p"])
+                loop=float((ctrl_t + plant_t).mean()), plant=float(plant_t.mean()), p=runs[0]["p"], paired=paired)
 
 
 def time_references(steps: int, n: int = 7) -> dict:
@@ -200,12 +241,24 @@ def check_estimates(steps: int) -> dict:
     return dict(theta=rel(rls.theta_, theta), P=rel(rls.P_, P), n=len(rec.samples), cond=float(np.linalg.cond(P)))
 
 
+DEFAULT = 'MF-CTC, floor_every="spread" (default)'
+ROWS_1 = "MF-CTC, learn_rows=1 (1 of 7 joint equations per update, in turn)"
+ROWS_2 = "MF-CTC, learn_rows=2 (2 of 7 joint equations per update, in turn)"
+PID = "PID with estimated Jacobian"
+COMPOSED = "MF-CTC, fused=False (its kernels called one by one, the step's composition before the one-call step)"
+PID_COMPOSED = "PID with estimated Jacobian, fused=False (kernels one by one)"
+
+
 def run(quick: bool, folder=None) -> str:
     steps = 1000 if quick else 6000
     rounds = 1 if quick else 3
-    cases = [("mfctc", {}, 'MF-CTC, floor_every="spread" (default)'),
+    cases = [("mfctc", {}, DEFAULT),
+             ("mfctc", {"learn_rows": 1}, ROWS_1),
+             ("mfctc", {"learn_rows": 2}, ROWS_2),
              ("mfctc", {"floor_every": "auto"}, 'MF-CTC, floor_every="auto" (periodic O(p^3) floor)'),
-             ("pid-jac", {}, "PID with estimated Jacobian"),
+             ("mfctc", {"fused": False}, COMPOSED),
+             ("pid-jac", {}, PID),
+             ("pid-jac", {"fused": False}, PID_COMPOSED),
              ("JointPID", {}, "JointPID (joint space)")]
     slow = ("mfctc", {"floor_every": None}, "MF-CTC, floor_every=None (one run of 1000 steps)")
     rows, runs = [], {label: [] for _, _, label in (*cases, slow)}
@@ -216,23 +269,28 @@ def run(quick: bool, folder=None) -> str:
         runs[slow[2]].append(time_controller(slow[0], 1000, **slow[1]))
         ref = time_references(steps)
     chk = check_estimates(300 if quick else CHECK_STEPS)
+    seconds = RMSE_SECONDS_QUICK if quick else RMSE_SECONDS
+    rmse = {label: tracking_rmse_mm(kind, seconds, **opts) for kind, opts, label in cases if kind != "JointPID"}
     res = {label: _summary(rs) for label, rs in runs.items()}
     for label, r in res.items():
         rtf = r["dt"] / r["loop"]
+        paired = "" if r["paired"] is None else f"{1e6 * r['paired'][0]:.1f} (RLS {1e6 * r['paired'][1]:.1f})"
+        err = f"{rmse[label]:.2f}" if label in rmse else ""
         rows.append(f"| {label} | {1e6 * r['median']:.1f} | {1e6 * r['p99']:.1f} | {1e6 * r['max']:.0f} | "
-                    f"{100 * r['over_1ms']:.2f} | {1e6 * r['mean']:.1f} | {1e6 * r['plant']:.1f} | {rtf:.1f} | "
-                    f"{1e3 * r['first']:.0f} | {', '.join(f'{x:.1f}' for x in r['loads'])} |")
+                    f"{100 * r['over_1ms']:.2f} | {1e6 * r['mean']:.1f} | {paired} | {1e6 * r['plant']:.1f} | "
+                    f"{rtf:.1f} | {1e3 * r['first']:.0f} | {err} | {', '.join(f'{x:.1f}' for x in r['loads'])} |")
     load = os.getloadavg()[0]
     for m, (med, p99) in ref["rls"].items():
         C = -(-ref["p"] // m)
         what = "default" if m == ref["m"] else "for comparison"
         rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, spread floor: {m} floor rows, cycle {C}, "
-                    f"bound 0.98^-C = {0.98 ** -C:.1f}; {what}) | {1e6 * med:.1f} | {1e6 * p99:.1f} | | | | | | | {load:.1f} |")
+                    f"bound 0.98^-C = {0.98 ** -C:.1f}; {what}) | {1e6 * med:.1f} | {1e6 * p99:.1f} | | | | | | | | | "
+                    f"{load:.1f} |")
     rows.append(f"| dgemm of 2 n p^2 flops (reference) | {1e6 * ref['gemm_median']:.1f} | {1e6 * ref['gemm_p99']:.1f} "
-                f"| | | | | | | {load:.1f} |")
-    mf = res['MF-CTC, floor_every="spread" (default)']
+                f"| | | | | | | | | {load:.1f} |")
+    mf = res[DEFAULT]
     per = res['MF-CTC, floor_every="auto" (periodic O(p^3) floor)']
-    pid = res["PID with estimated Jacobian"]
+    pid = res[PID]
     ok = mf["median"] <= TARGET_US * 1e-6 and mf["p99"] <= TARGET_US * 1e-6 and mf["dt"] / mf["loop"] >= TARGET_RTF
     lines = [
         "# Panda MF-CTC step time",
@@ -242,9 +300,10 @@ def run(quick: bool, folder=None) -> str:
         "warm-up steps each, "
         f"CPU time of this thread per step, one BLAS thread.  {platform.machine()}, {os.cpu_count()} cores.",
         "",
-        "| controller | median [us] | p99 [us] | max [us] | steps > 1 ms [%] | mean [us] | plant step [us] | "
-        "closed loop x real time | first call [ms] | load |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| controller | median [us] | p99 [us] | max [us] | steps > 1 ms [%] | mean [us] | step - RLS (paired) "
+        "median [us] | plant step [us] | closed loop x real time | first call [ms] | tracking RMSE after warm-up "
+        f"({seconds:g} s run) [mm] | load |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         f"Default MF-CTC: median {1e6 * mf['median']:.1f} us, p99 {1e6 * mf['p99']:.1f} us (target <= "
@@ -253,6 +312,17 @@ def run(quick: bool, folder=None) -> str:
         f"ratios (robust to the machine's load): MF-CTC median / PID median {mf['median'] / pid['median']:.1f}, "
         f"RLS sample / dgemm {ref['rls_median'] / ref['gemm_median']:.2f}, MF-CTC median / dgemm "
         f"{mf['median'] / ref['gemm_median']:.2f}.",
+        "",
+        f"Outside the RLS sample: MF-CTC median minus the bare RLS sample's median (rows above) "
+        f"{1e6 * (mf['median'] - ref['rls_median']):.1f} us; paired in the same loop (step minus its own RLS sample, "
+        f"median over the steps) {1e6 * mf['paired'][0]:.1f} us; the PID with the estimated Jacobian "
+        f"{1e6 * pid['median']:.1f} us.  One compiled call per step against the kernels called one by one "
+        f"(fused=False, interleaved in the same run): MF-CTC outside its RLS sample (paired) {1e6 * mf['paired'][0]:.1f} "
+        f"against {1e6 * res[COMPOSED]['paired'][0]:.1f} us, PID {1e6 * pid['median']:.1f} against "
+        f"{1e6 * res[PID_COMPOSED]['median']:.1f} us.  learn_rows = 1, 2 (of 7): median {1e6 * res[ROWS_1]['median']:.1f}, "
+        f"{1e6 * res[ROWS_2]['median']:.1f} us against {1e6 * mf['median']:.1f} us "
+        f"(x{res[ROWS_1]['median'] / mf['median']:.2f}, x{res[ROWS_2]['median'] / mf['median']:.2f}), tracking RMSE "
+        f"{rmse[ROWS_1]:.2f}, {rmse[ROWS_2]:.2f} mm against {rmse[DEFAULT]:.2f} mm (PID {rmse[PID]:.2f} mm).",
         "",
         f"Information floor: spread over the updates, {100 * mf['over_1ms']:.2f} % of the steps take over 1 ms "
         f"(max {1e6 * mf['max']:.0f} us); as one O(p^3) step every 100 updates, {100 * per['over_1ms']:.2f} % "
