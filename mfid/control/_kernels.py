@@ -9,6 +9,13 @@ same order up to the summation order of matrix products, so results agree with i
 Sizes are checked against the buffers (``ControlError``): a wrong-sized input raises instead of
 writing out of bounds.
 
+The fused steps :func:`pid_step` (the task-space PID) and :func:`mfctc_step` (the model-free CTC) run a whole
+``command()`` in one call on the controller's state packed as one float64 buffer F and one int64 array I
+(:func:`pid_views`, :func:`mfctc_views`) and the windowed Jacobian estimator's one buffer
+(:func:`window_views`): each argument of a compiled call costs a fixed unboxing time, so few arguments and no
+Python between the pieces.  They call the same kernels as the classes' composed paths (``fused=False``), in
+the same order, so both give the same results bitwise.
+
 The RLS sample and the two small products (A x, A B^T) come from
 :mod:`mfid.estimators._rls_kernels` (the engine of :class:`~mfid.estimators.RecursiveLeastSquares`;
 :func:`regression_step` fuses that sample with the regressor); a sample whose size does not
