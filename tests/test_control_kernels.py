@@ -193,7 +193,7 @@ def test_model_feedforward_equals_the_written_equations():
     tau_model_ref = reg.regressor(q, qd, qdd_ref) @ theta
     qdd, tau_model, tau = np.empty(n), np.empty(n), tau0.copy()
     _kernels.model_feedforward(J, J_prev, Jdot, q, qd, a, 2, a_f / dt, 1 - a_f, d2, np.zeros(0), np.zeros((0, 0)),
-                               *fast.kernel_args, theta, qdd, tau_model, tau)
+                               *fast.kernel_args, theta, qdd, tau_model, tau, np.empty(_kernels.pid_work_size(m, n)))
     assert _rel(Jdot, Jdot_ref) < FORMULA_TOL and np.array_equal(J_prev, J)
     assert _rel(qdd, qdd_ref) < FORMULA_TOL and _rel(tau_model, tau_model_ref) < FORMULA_TOL
     assert _rel(tau, tau0 + tau_model_ref) < FORMULA_TOL

@@ -42,6 +42,7 @@ __all__ = [
     "spd_inverse",
     "spd_solve_right",
     "damped_gram_inverse",
+    "pid_work_size",
     "windowed_jacobian_step",
     "windowed_jacobian_update",
     "window_size",
@@ -144,10 +145,9 @@ def spd_solve_right(A, B, out, scratch):
 
 
 @njit
-def damped_gram_inverse(J, d2, out):
-    """out = (J J^T + d2 I)^-1 (m, m) for J (m, n); d2 = damping^2 [m^2]."""
+def damped_gram_inverse(J, d2, out, G):
+    """out = (J J^T + d2 I)^-1 (m, m) for J (m, n); d2 = damping^2 [m^2]; G (m, m) scratch."""
     m = J.shape[0]
-    G = np.empty((m, m))
     _matmul_nt(J, J, G)
     for i in range(m):
         G[i, i] += d2
@@ -302,7 +302,13 @@ def finish_torque(tau, omega, phase, amplitude, t, noise, limit, inv_limit, kind
 
 # ----------------------------------------------------------------------------- task-space PID
 @njit
-def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
+def pid_work_size(m, n):
+    """Length of the scratch of :func:`task_pid_law` and :func:`reference_acceleration` for J (m, n)."""
+    return 2 * m * m + n * m + 2 * n + 2 * m
+
+
+@njit
+def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau, work):
     """PID force and joint torque of eqs. 5-7, written to tau (n,) [N m]::
 
         e = x_des - x, ed = xd_des - J qd        (mode 0, joint space: e = x_des - q, ed = xd_des - qd)
@@ -313,10 +319,12 @@ def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
 
     J (m, n); q, qd (n,); x, x_des, xd_des (m,); q_null (n,) (read if null); P: settings
     [K0 (2m) | K0 alpha (2m) | 1/eps (2m) | Ki (m) | z_max (m) | PID_SCALARS]; S (4, m): rows
-    e, ed, z, F, written (z also read).  integral 0: none, 1: F += Ki z with z held (saturated)."""
+    e, ed, z, F, written (z also read).  integral 0: none, 1: F += Ki z with z held (saturated).
+    work: scratch of :func:`pid_work_size` (m, n) entries (no allocation)."""
     m, n = J.shape
     o = 8 * m
-    if S.shape[1] != m or P.shape[0] != o + len(PID_SCALARS) or tau.shape[0] != n:
+    if (S.shape[1] != m or P.shape[0] != o + len(PID_SCALARS) or tau.shape[0] != n
+            or work.shape[0] < pid_work_size(m, n)):
         raise ControlError("task-space PID: the Jacobian has the wrong shape")
     dt, d2, null_kp, null_kd = P[o], P[o + 1], P[o + 2], P[o + 3]
     mode, scheduled, clamp, null = int(P[o + 4]), P[o + 5] != 0, P[o + 6] != 0, P[o + 7] != 0
@@ -357,21 +365,26 @@ def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
     if mode == PID_TRANSPOSE and not null:
         _matvec(J, F, tau, True)
         return
-    G = np.empty((m, m))
-    damped_gram_inverse(J, d2, G)
-    Jp = np.empty((n, m))  # J^+ = J^T G
-    _matmul_nt(np.ascontiguousarray(J.T), np.ascontiguousarray(G.T), Jp)
+    mm, nm = m * m, n * m
+    G = work[:mm].reshape((m, m))
+    damped_gram_inverse(J, d2, G, work[mm:2 * mm].reshape((m, m)))
+    Jp = work[2 * mm:2 * mm + nm].reshape((n, m))  # J^+ = J^T G: Jp[j, i] = sum_k J[k, j] G[k, i]
+    for j in range(n):
+        for i in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += J[k, j] * G[k, i]
+            Jp[j, i] = acc
     if mode == PID_TRANSPOSE:
         _matvec(J, F, tau, True)
     else:
         _matvec(Jp, F, tau, False)
     if null:
-        u = np.empty(n)
+        o2 = 2 * mm + nm
+        u, v, Jtv = work[o2:o2 + n], work[o2 + n:o2 + n + m], work[o2 + n + m:o2 + 2 * n + m]
         for j in range(n):
             u[j] = null_kp * (q_null[j] - q[j]) - null_kd * qd[j]
-        v = np.empty(m)
         _matvec(Jp, u, v, True)
-        Jtv = np.empty(n)
         _matvec(J, v, Jtv, True)
         for j in range(n):
             tau[j] += u[j] - Jtv[j]
@@ -379,7 +392,7 @@ def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
 
 # ----------------------------------------------------------------------------- model-free CTC
 @njit
-def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, out):
+def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, out, work):
     """Desired joint acceleration through the estimated Jacobian, written to out (n,) [rad/s^2]::
 
         Jdot <- c_old Jdot + c_new (J - J_prev),  J_prev <- J      (jdot_mode 2; c_new = a_f / dt,
@@ -387,9 +400,9 @@ def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, 
         J_prev <- J                                                 (jdot_mode 1: first step)
         qdd_ref = J^T (J J^T + d2 I)^-1 (a - Jdot qd)               (without Jdot qd if jdot_mode 0)
 
-    J, J_prev, Jdot (m, n); qd (n,) [rad/s]; a (m,) [m/s^2]."""
+    J, J_prev, Jdot (m, n); qd (n,) [rad/s]; a (m,) [m/s^2]; work: scratch of :func:`pid_work_size` entries."""
     m, n = J.shape
-    if J_prev.shape != J.shape or Jdot.shape != J.shape or out.shape[0] != n:
+    if J_prev.shape != J.shape or Jdot.shape != J.shape or out.shape[0] != n or work.shape[0] < pid_work_size(m, n):
         raise ControlError("reference acceleration: the Jacobian changed shape")
     if qd.shape[0] != n or a.shape[0] != m:
         raise ControlError("reference acceleration: qd (n,) or the target acceleration (m,) has the wrong size")
@@ -397,15 +410,15 @@ def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, 
         for i in range(m):
             for j in range(n):
                 Jdot[i, j] = Jdot[i, j] * c_old + (J[i, j] - J_prev[i, j]) * c_new
-    b = np.zeros(m)
+    mm = m * m
+    G, b, y = work[:mm].reshape((m, m)), work[2 * mm:2 * mm + m], work[2 * mm + m:2 * mm + 2 * m]
+    b[:] = 0.0
     if jdot_mode >= 1:
         J_prev[:, :] = J
         _matvec(Jdot, qd, b, False)
     for i in range(m):
         b[i] = a[i] - b[i]
-    G = np.empty((m, m))
-    damped_gram_inverse(J, d2, G)
-    y = np.empty(m)
+    damped_gram_inverse(J, d2, G, work[mm:2 * mm].reshape((m, m)))
     _matvec(G, b, y, False)
     _matvec(J, y, out, True)
 
@@ -554,19 +567,20 @@ def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Yr, taur, state, Ps
 
 @njit
 def model_feedforward(J, J_prev, Jdot, q, qd, a, jdot_mode, c_new, c_old, d2, phi, dphi, idx, src, Y, width, theta,
-                      qdd_ref, tau_model, tau):
+                      qdd_ref, tau_model, tau, work):
     """The model-free CTC's model term in one call::
 
         qdd_ref = a (jdot_mode -1, joint space), else :func:`reference_acceleration`
         tau_model = Y(q, qd, qdd_ref) theta   (:func:`dynamics_regressor`, Y left in Y);  tau += tau_model
 
-    qdd_ref, tau_model, tau (n,) written; the other arguments as in the two kernels."""
+    qdd_ref, tau_model, tau (n,) written; work the scratch of :func:`reference_acceleration`; the other
+    arguments as in the two kernels."""
     if jdot_mode < 0:
         if a.shape[0] != qdd_ref.shape[0]:
             raise ControlError("model feedforward: the target acceleration must have n entries")
         qdd_ref[:] = a
     else:
-        reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, qdd_ref)
+        reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, qdd_ref, work)
     if theta.shape[0] != Y.shape[1] or tau.shape[0] != tau_model.shape[0]:
         raise ControlError("model feedforward: theta must have p entries")
     dynamics_regressor(q, qd, qdd_ref, phi, dphi, idx, src, Y, width, theta, tau_model)
@@ -609,22 +623,23 @@ V_FILTERED, V_PREV, V_MID, V_QDD_REF, V_TAU_MODEL, V_TAU_ROWS, V_ROWS = 0, 3, 5,
 
 @njit
 def pid_size(I):
-    """Length of the task-space PID's F: P (8 m + len(PID_SCALARS)), S (5, m), T (5, n)."""
+    """Length of the task-space PID's F: P (8 m + len(PID_SCALARS)), S (5, m), T (5, n), work."""
     n, m = I[I_N], I[I_M]
-    return 8 * m + len(PID_SCALARS) + 5 * m + 5 * n
+    return 8 * m + len(PID_SCALARS) + 5 * m + 5 * n + pid_work_size(m, n)
 
 
 @njit
 def pid_views(F, I):
-    """(P, S, T) views of F: P the settings of :func:`task_pid_law`, S (5, m) rows e, ed, z, F and the
-    model-free CTC's target acceleration, T (5, n) rows limit, 1 / limit, omega, phase, amplitude (of a
-    :class:`~mfid.control.jacobian.PerturbationTorque`)."""
+    """(P, S, T, work) views of F: P the settings of :func:`task_pid_law`, S (5, m) rows e, ed, z, F and
+    the model-free CTC's target acceleration, T (5, n) rows limit, 1 / limit, omega, phase, amplitude (of a
+    :class:`~mfid.control.jacobian.PerturbationTorque`), work the scratch of :func:`task_pid_law`."""
     n, m = I[I_N], I[I_M]
     if F.shape[0] < pid_size(I) or I.shape[0] != I_SIZE:
         raise ControlError("controller step: the state buffers do not match the sizes")
     o1 = 8 * m + len(PID_SCALARS)
     o2 = o1 + 5 * m
-    return F[:o1], F[o1:o2].reshape((5, m)), F[o2:o2 + 5 * n].reshape((5, n))
+    o3 = o2 + 5 * n
+    return F[:o1], F[o1:o2].reshape((5, m)), F[o2:o3].reshape((5, n)), F[o3:o3 + pid_work_size(m, n)]
 
 
 @njit
@@ -637,28 +652,28 @@ def mfctc_size(I):
 
 @njit
 def mfctc_views(F, I):
-    """(P, S, T, mpar, V, JJ, Yr) views of F (:func:`pid_views`, then mpar (MP_SIZE,), V (V_ROWS, n),
+    """(P, S, T, work, mpar, V, JJ, Yr) views of F (:func:`pid_views`, then mpar (MP_SIZE,), V (V_ROWS, n),
     JJ (2, m, n) = [J_prev, Jdot], Yr (r, p) the learned rows of a sample)."""
     n, m, p, r = I[I_N], I[I_M], I[I_P], I[I_R]
     if F.shape[0] != mfctc_size(I):
         raise ControlError("model-free CTC step: the state buffer does not match the sizes")
-    P, S, T = pid_views(F, I)
+    P, S, T, W = pid_views(F, I)
     o1 = pid_size(I) + MP_SIZE
     o2 = o1 + V_ROWS * n
     o3 = o2 + 2 * m * n
-    return P, S, T, F[o1 - MP_SIZE:o1], F[o1:o2].reshape((V_ROWS, n)), F[o2:o3].reshape((2, m, n)), \
+    return P, S, T, W, F[o1 - MP_SIZE:o1], F[o1:o2].reshape((V_ROWS, n)), F[o2:o3].reshape((2, m, n)), \
         F[o3:].reshape((r, p))
 
 
 @njit
-def _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, I, tau):
+def _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, W, I, tau):
     """The windowed Jacobian update (if wbuf is not empty) and :func:`task_pid_law` (integral held while
     I[I_SATURATED]), written to tau."""
     if wbuf.shape[0] > 0:
         windowed_jacobian_update(wbuf, wcount, q, x)
     integral = (INTEGRAL_NONE if I[I_INTEGRAL] == 0 else
                 INTEGRAL_HOLD if I[I_SATURATED] != 0 else INTEGRAL_RUN)
-    task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S[:4], integral, tau)
+    task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S[:4], integral, tau, W)
 
 
 @njit
@@ -685,8 +700,8 @@ def pid_step(q, qd, x, t, x_des, xd_des, q_null, J, extra, noise, tau, F, I, wbu
 
     F, I: the controller's state (:func:`pid_views`, I_* entries); J (m, n) the Jacobian used (a view of
     wbuf for the windowed estimator); q_null (n,) or empty; extra, noise (n,) or empty; t [s]."""
-    P, S, T = pid_views(F, I)
-    _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, I, tau)
+    P, S, T, W = pid_views(F, I)
+    _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, W, I, tau)
     _finish_part(tau, t, extra, noise, T, I)
 
 
@@ -725,7 +740,8 @@ def mfctc_step(q, qd, x, tau_meas, t, x_des, xd_des, xdd_des, q_null, J, extra, 
     kd_acc]); idx, src, Y, width: the regressor (:func:`dynamics_regressor`); the RLS state last
     (:func:`rls_step`).  The other arguments as in :func:`pid_step`; tau_meas (n,) the torque applied over
     the interval just ended [N m], xdd_des (m,)."""
-    P, S, T, mpar, V, JJ, Yr = mfctc_views(F, I)
+    P, S, T, W, mpar, V, JJ, Yr = mfctc_views(F, I)
+    e1, e2 = np.empty(0), np.empty((0, 0))  # the linear basis: no phi, dphi
     n = tau.shape[0]
     if q.shape[0] != n or qd.shape[0] != n or tau_meas.shape[0] != n or V.shape[1] != n:
         raise ControlError("model-free CTC: q, qd and the applied torque must have n entries")
@@ -747,14 +763,13 @@ def mfctc_step(q, qd, x, tau_meas, t, x_des, xd_des, xdd_des, q_null, J, extra, 
     else:
         mid = V[V_MID:V_MID + 3]
         midpoint_sample(prev, ql, qdl, mid, mpar[MP_INV_DT])
-        e1, e2 = np.empty(0), np.empty((0, 0))
         up = regression_step(mid, taul, e1, e2, idx, src, Y, width, Yr, V[V_TAU_ROWS, :Yr.shape[0]], I,
                              Ps, theta, settings, counters, err, pending)
         I[MF_UPDATED] = 1 if up else 0
         if up:
             I[MF_N_UPDATES] += 1
     # ---- PID
-    _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, I, tau)
+    _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, W, I, tau)
     # ---- model feed-forward
     m = S.shape[1]
     a = S[4]
@@ -771,7 +786,6 @@ def mfctc_step(q, qd, x, tau_meas, t, x_des, xd_des, xdd_des, q_null, J, extra, 
         if I[MF_JDOT_STARTED] != 0:
             mode = 2
         I[MF_JDOT_STARTED] = 1
-    e1, e2 = np.empty(0), np.empty((0, 0))
     model_feedforward(J, JJ[0], JJ[1], q, qd, a, mode, mpar[MP_C_NEW], mpar[MP_C_OLD], mpar[MP_D2], e1, e2, idx, src,
-                      Y, width, theta, V[V_QDD_REF], V[V_TAU_MODEL], tau)
+                      Y, width, theta, V[V_QDD_REF], V[V_TAU_MODEL], tau, W)
     _finish_part(tau, t, extra, noise, T, I)

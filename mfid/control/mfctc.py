@@ -294,7 +294,7 @@ class ModelFreeCTC(TaskSpacePID):
         self._theta = self._rls_state.theta if self._fused else np.zeros(p)
         # views of the state buffer (kernels' mfctc_views): scalars, the step's (n,) vectors (rows V_*),
         # [J_prev, Jdot], the learned rows of a sample (none: all of them)
-        _, _, _, mpar, self._V, self._JJ, self._Yr = K.mfctc_views(self._F, self._I)
+        _, _, _, _, mpar, self._V, self._JJ, self._Yr = K.mfctc_views(self._F, self._I)
         self._prev = self._V[K.V_PREV:K.V_PREV + 2]  # [q, qd] (filtered) of the previous step
         self._mid = self._V[K.V_MID:K.V_MID + 3]  # regression sample: mid-interval q, qd and mean qdd
         self._mq, self._mqd, self._mqdd = self._mid
@@ -414,7 +414,8 @@ class ModelFreeCTC(TaskSpacePID):
         phi, dphi = fast.basis_at(meas.q)
         p = self._mpar
         K.model_feedforward(J, self._J_prev, self._Jdot, meas.q, meas.qd, a, mode, p[K.MP_C_NEW], p[K.MP_C_OLD],
-                            p[K.MP_D2], phi, dphi, *fast.kernel_args, self._theta, self.qdd_ref, self.tau_model, tau)
+                            p[K.MP_D2], phi, dphi, *fast.kernel_args, self._theta, self.qdd_ref, self.tau_model, tau,
+                            self._work)
         return self._finish(tau, meas.t)
 
 

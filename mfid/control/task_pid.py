@@ -284,7 +284,8 @@ class TaskSpacePID:
         I = self._I = np.zeros(K.I_SIZE, dtype=np.int64)
         I[[K.I_N, K.I_M, K.I_P, K.I_R]] = (n, m, *self._model_size())
         self._F = np.zeros(self._state_size(I))
-        self._P, self._S, T = K.pid_views(self._F, I)  # S: rows e, ed, z, F (and the MF-CTC's acceleration)
+        # S: rows e, ed, z, F (and the MF-CTC's acceleration); T: limits and perturbation; work: kernel scratch
+        self._P, self._S, T, self._work = K.pid_views(self._F, I)
         self._P[:] = P
         self._Ev, self._EDv = self._S[0], self._S[1]
         if self.torque_limit is None:
@@ -377,7 +378,7 @@ class TaskSpacePID:
                     _kernels.INTEGRAL_HOLD if self._saturated else _kernels.INTEGRAL_RUN)
         tau = np.empty(self.n)
         _kernels.task_pid_law(J, meas.q, meas.qd, meas.x, x_des, ref[1], self._posture(meas), self._P, self._S[:4],
-                              integral, tau)
+                              integral, tau, self._work)
         self.x_des = x_des
         return tau, J, ref, self._Ev, self._EDv
 
