@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mfid.control import ControlError, FastRegressor, ModelFreeCTC
+from mfid.control.jacobian import WindowedJacobianEstimator
 from mfid.control.scenarios import get_scenario, make_controller
 from mfid.estimators.rls import RecursiveLeastSquares
 from mfid.plant import Measurement
@@ -155,3 +156,18 @@ def test_learn_rows_through_the_scenario_and_make_controller():
     assert by_scenario.learn_rows == 2 and by_scenario.rls.kernel_state(2, 308).pending.shape[0] >= 2
     assert by_option.learn_rows == 1 and make_controller("mfctc", sc, robot=rob, x0=x0).learn_rows is None
     assert sc.replace(mfctc={"learn_rows": 2}).describe()["mfctc"] == {"learn_rows": 2}
+
+
+def test_windowed_estimator_state_is_one_buffer_refilled_in_place():
+    """The fused step holds the estimator's (buffer, count): reset refills them, so the holder stays valid."""
+    rng = np.random.default_rng(3)
+    J0 = rng.standard_normal((3, 7))
+    est = WindowedJacobianEstimator(3, 7, J0=J0)
+    buf, count = est.kernel_args
+    assert np.shares_memory(est.J, buf) and np.shares_memory(est.weights, buf)
+    for _ in range(5):
+        est.update(rng.standard_normal(7), rng.standard_normal(3))
+    assert est.n_updates == 4 and not np.array_equal(est.J, J0)
+    est.reset()
+    assert est.kernel_args[0] is buf and est.kernel_args[1] is count and np.shares_memory(est.J, buf)
+    assert np.array_equal(est.J, J0) and est.n_updates == 0 and est._seen == 0
