@@ -48,6 +48,7 @@ def _runs(scenario, kind, steps, **options):
 
 _LOOPS = [
     ("paper-b", "pid-jac", 300, {}),
+    ("paper-b", "pid", 300, dict(saturation="tanh", z_max=0.01)),
     ("paper-b", "mfctc", 300, {}),
     ("paper-b", "mfctc", 300, dict(regression_cutoff_hz=50.0, kp_acc=20.0, kd_acc=5.0, torque_noise=1e-3)),
     ("paper-b", "mfctc", 300, dict(jacobian="broyden", perturbation=lambda t: [0.01 * np.sin(300 * t), 0.0])),
