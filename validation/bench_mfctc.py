@@ -313,7 +313,8 @@ def run(quick: bool, folder=None) -> str:
         f"RLS sample / dgemm {ref['rls_median'] / ref['gemm_median']:.2f}, MF-CTC median / dgemm "
         f"{mf['median'] / ref['gemm_median']:.2f}.",
         "",
-        f"Outside the RLS sample: MF-CTC median minus the bare RLS sample's median (rows above) "
+        f"Outside the RLS sample: MF-CTC median minus the bare RLS sample's median (rows above, timed after the "
+        f"controllers: a change of the shared machine's speed during the run enters it) "
         f"{1e6 * (mf['median'] - ref['rls_median']):.1f} us; paired in the same loop (step minus its own RLS sample, "
         f"median over the steps) {1e6 * mf['paired'][0]:.1f} us; the PID with the estimated Jacobian "
         f"{1e6 * pid['median']:.1f} us.  One compiled call per step against the kernels called one by one "
