@@ -9,6 +9,13 @@ same order up to the summation order of matrix products, so results agree with i
 Sizes are checked against the buffers (``ControlError``): a wrong-sized input raises instead of
 writing out of bounds.
 
+The fused steps :func:`pid_step` (the task-space PID) and :func:`mfctc_step` (the model-free CTC) run a whole
+``command()`` in one call on the controller's state packed as one float64 buffer F and one int64 array I
+(:func:`pid_views`, :func:`mfctc_views`) and the windowed Jacobian estimator's one buffer
+(:func:`window_views`): each argument of a compiled call costs a fixed unboxing time, so few arguments and no
+Python between the pieces.  They call the same kernels as the classes' composed paths (``fused=False``), in
+the same order, so both give the same results bitwise.
+
 The RLS sample and the two small products (A x, A B^T) come from
 :mod:`mfid.estimators._rls_kernels` (the engine of :class:`~mfid.estimators.RecursiveLeastSquares`;
 :func:`regression_step` fuses that sample with the regressor); a sample whose size does not
@@ -35,7 +42,11 @@ __all__ = [
     "spd_inverse",
     "spd_solve_right",
     "damped_gram_inverse",
+    "pid_work_size",
     "windowed_jacobian_step",
+    "windowed_jacobian_update",
+    "window_size",
+    "window_views",
     "add_sinusoids",
     "saturate_inplace",
     "finish_torque",
@@ -45,6 +56,14 @@ __all__ = [
     "dynamics_regressor",
     "regression_step",
     "model_feedforward",
+    "lowpass_rows",
+    "select_rows",
+    "pid_size",
+    "pid_views",
+    "mfctc_size",
+    "mfctc_views",
+    "pid_step",
+    "mfctc_step",
 ]
 
 SATURATION_CODES = {None: 0, "tanh": 1, "clip": 2, "soft": 3}
@@ -126,10 +145,9 @@ def spd_solve_right(A, B, out, scratch):
 
 
 @njit
-def damped_gram_inverse(J, d2, out):
-    """out = (J J^T + d2 I)^-1 (m, m) for J (m, n); d2 = damping^2 [m^2]."""
+def damped_gram_inverse(J, d2, out, G):
+    """out = (J J^T + d2 I)^-1 (m, m) for J (m, n); d2 = damping^2 [m^2]; G (m, m) scratch."""
     m = J.shape[0]
-    G = np.empty((m, m))
     _matmul_nt(J, J, G)
     for i in range(m):
         G[i, i] += d2
@@ -175,6 +193,55 @@ def windowed_jacobian_step(D, w, Qh, Xh, slot, q, x, diag, mu, J, work):
     for i in range(n):
         A[i, i] += diag
     spd_solve_right(A, B, J, work[n + m:])
+
+
+#: windowed_jacobian_update: entries of the estimator's int64 ``count``
+WIN_SEEN, WIN_UPDATES, WIN_W, WIN_LAG, WIN_M, WIN_N, WIN_COUNT = range(7)
+
+
+@njit
+def window_size(count):
+    """Length of the windowed estimator's float64 buffer (:func:`window_views`) for count = [seen, updates,
+    W, lag, m, n]."""
+    W, lag, m, n = count[WIN_W], count[WIN_LAG], count[WIN_M], count[WIN_N]
+    return W * (n + m) + W + lag * (n + m) + 2 + m * n + (2 * n + m) * n
+
+
+@njit
+def window_views(buf, count):
+    """Views of the windowed Jacobian estimator's buffer, in this order: D (W, n + m) pairs [dq, dx], w (W,)
+    weights, Qh (lag, n), Xh (lag, m) rings of past measurements, par (2,) = [diag, mu], J (m, n), work
+    (2 n + m, n) scratch; sizes from count (:func:`window_size`)."""
+    W, lag, m, n = count[WIN_W], count[WIN_LAG], count[WIN_M], count[WIN_N]
+    if buf.shape[0] != window_size(count):
+        raise ControlError("windowed Jacobian estimator: the state buffer does not match its sizes")
+    o1 = W * (n + m)
+    o2 = o1 + W
+    o3 = o2 + lag * n
+    o4 = o3 + lag * m
+    o5 = o4 + 2
+    o6 = o5 + m * n
+    return (buf[:o1].reshape((W, n + m)), buf[o1:o2], buf[o2:o3].reshape((lag, n)), buf[o3:o4].reshape((lag, m)),
+            buf[o4:o5], buf[o5:o6].reshape((m, n)), buf[o6:].reshape((2 * n + m, n)))
+
+
+@njit
+def windowed_jacobian_update(buf, count, q, x):
+    """One call of :meth:`mfid.control.jacobian.WindowedJacobianEstimator.update` on its state (buf,
+    count) (:func:`window_views`): on the first call (count[WIN_SEEN] = 0) fill the rings Qh, Xh with q
+    (n,) [rad], x (m,) [m] (J unchanged); else :func:`windowed_jacobian_step` with slot = seen mod lag and
+    count[WIN_UPDATES] += 1.  count[WIN_SEEN] += 1."""
+    D, w, Qh, Xh, par, J, work = window_views(buf, count)
+    if q.shape[0] != Qh.shape[1] or x.shape[0] != Xh.shape[1]:
+        raise ControlError("windowed Jacobian estimator: q or x has the wrong size")
+    if count[WIN_SEEN] == 0:
+        for r in range(Qh.shape[0]):
+            Qh[r] = q
+            Xh[r] = x
+    else:
+        windowed_jacobian_step(D, w, Qh, Xh, count[WIN_SEEN] % Qh.shape[0], q, x, par[0], par[1], J, work)
+        count[WIN_UPDATES] += 1
+    count[WIN_SEEN] += 1
 
 
 # ----------------------------------------------------------------------------- torque finishing
@@ -235,7 +302,13 @@ def finish_torque(tau, omega, phase, amplitude, t, noise, limit, inv_limit, kind
 
 # ----------------------------------------------------------------------------- task-space PID
 @njit
-def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
+def pid_work_size(m, n):
+    """Length of the scratch of :func:`task_pid_law` and :func:`reference_acceleration` for J (m, n)."""
+    return 2 * m * m + n * m + 2 * n + 2 * m
+
+
+@njit
+def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau, work):
     """PID force and joint torque of eqs. 5-7, written to tau (n,) [N m]::
 
         e = x_des - x, ed = xd_des - J qd        (mode 0, joint space: e = x_des - q, ed = xd_des - qd)
@@ -246,10 +319,12 @@ def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
 
     J (m, n); q, qd (n,); x, x_des, xd_des (m,); q_null (n,) (read if null); P: settings
     [K0 (2m) | K0 alpha (2m) | 1/eps (2m) | Ki (m) | z_max (m) | PID_SCALARS]; S (4, m): rows
-    e, ed, z, F, written (z also read).  integral 0: none, 1: F += Ki z with z held (saturated)."""
+    e, ed, z, F, written (z also read).  integral 0: none, 1: F += Ki z with z held (saturated).
+    work: scratch of :func:`pid_work_size` (m, n) entries (no allocation)."""
     m, n = J.shape
     o = 8 * m
-    if S.shape[1] != m or P.shape[0] != o + len(PID_SCALARS) or tau.shape[0] != n:
+    if (S.shape[1] != m or P.shape[0] != o + len(PID_SCALARS) or tau.shape[0] != n
+            or work.shape[0] < pid_work_size(m, n)):
         raise ControlError("task-space PID: the Jacobian has the wrong shape")
     dt, d2, null_kp, null_kd = P[o], P[o + 1], P[o + 2], P[o + 3]
     mode, scheduled, clamp, null = int(P[o + 4]), P[o + 5] != 0, P[o + 6] != 0, P[o + 7] != 0
@@ -290,21 +365,26 @@ def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
     if mode == PID_TRANSPOSE and not null:
         _matvec(J, F, tau, True)
         return
-    G = np.empty((m, m))
-    damped_gram_inverse(J, d2, G)
-    Jp = np.empty((n, m))  # J^+ = J^T G
-    _matmul_nt(np.ascontiguousarray(J.T), np.ascontiguousarray(G.T), Jp)
+    mm, nm = m * m, n * m
+    G = work[:mm].reshape((m, m))
+    damped_gram_inverse(J, d2, G, work[mm:2 * mm].reshape((m, m)))
+    Jp = work[2 * mm:2 * mm + nm].reshape((n, m))  # J^+ = J^T G: Jp[j, i] = sum_k J[k, j] G[k, i]
+    for j in range(n):
+        for i in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += J[k, j] * G[k, i]
+            Jp[j, i] = acc
     if mode == PID_TRANSPOSE:
         _matvec(J, F, tau, True)
     else:
         _matvec(Jp, F, tau, False)
     if null:
-        u = np.empty(n)
+        o2 = 2 * mm + nm
+        u, v, Jtv = work[o2:o2 + n], work[o2 + n:o2 + n + m], work[o2 + n + m:o2 + 2 * n + m]
         for j in range(n):
             u[j] = null_kp * (q_null[j] - q[j]) - null_kd * qd[j]
-        v = np.empty(m)
         _matvec(Jp, u, v, True)
-        Jtv = np.empty(n)
         _matvec(J, v, Jtv, True)
         for j in range(n):
             tau[j] += u[j] - Jtv[j]
@@ -312,7 +392,7 @@ def task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S, integral, tau):
 
 # ----------------------------------------------------------------------------- model-free CTC
 @njit
-def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, out):
+def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, out, work):
     """Desired joint acceleration through the estimated Jacobian, written to out (n,) [rad/s^2]::
 
         Jdot <- c_old Jdot + c_new (J - J_prev),  J_prev <- J      (jdot_mode 2; c_new = a_f / dt,
@@ -320,9 +400,9 @@ def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, 
         J_prev <- J                                                 (jdot_mode 1: first step)
         qdd_ref = J^T (J J^T + d2 I)^-1 (a - Jdot qd)               (without Jdot qd if jdot_mode 0)
 
-    J, J_prev, Jdot (m, n); qd (n,) [rad/s]; a (m,) [m/s^2]."""
+    J, J_prev, Jdot (m, n); qd (n,) [rad/s]; a (m,) [m/s^2]; work: scratch of :func:`pid_work_size` entries."""
     m, n = J.shape
-    if J_prev.shape != J.shape or Jdot.shape != J.shape or out.shape[0] != n:
+    if J_prev.shape != J.shape or Jdot.shape != J.shape or out.shape[0] != n or work.shape[0] < pid_work_size(m, n):
         raise ControlError("reference acceleration: the Jacobian changed shape")
     if qd.shape[0] != n or a.shape[0] != m:
         raise ControlError("reference acceleration: qd (n,) or the target acceleration (m,) has the wrong size")
@@ -330,15 +410,15 @@ def reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, 
         for i in range(m):
             for j in range(n):
                 Jdot[i, j] = Jdot[i, j] * c_old + (J[i, j] - J_prev[i, j]) * c_new
-    b = np.zeros(m)
+    mm = m * m
+    G, b, y = work[:mm].reshape((m, m)), work[2 * mm:2 * mm + m], work[2 * mm + m:2 * mm + 2 * m]
+    b[:] = 0.0
     if jdot_mode >= 1:
         J_prev[:, :] = J
         _matvec(Jdot, qd, b, False)
     for i in range(m):
         b[i] = a[i] - b[i]
-    G = np.empty((m, m))
-    damped_gram_inverse(J, d2, G)
-    y = np.empty(m)
+    damped_gram_inverse(J, d2, G, work[mm:2 * mm].reshape((m, m)))
     _matvec(G, b, y, False)
     _matvec(J, y, out, True)
 
@@ -448,39 +528,264 @@ def dynamics_regressor(q, qd, qdd, phi, dphi, idx, src, Y, width, theta, out):
 
 
 @njit
-def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Ps, theta, settings, counters, err, pending):
+def select_rows(Y, tau, s, Yr, taur):
+    """Rows j_t = (s r + t) mod n, t = 0..r-1, of the sample: Yr (r, p) = Y[j], taur (r,) = tau[j]
+    for Y (n, p), tau (n,) and the sample number s (the joints in turn: each row once per n / r samples)."""
+    n, r = Y.shape[0], Yr.shape[0]
+    if Yr.shape[1] != Y.shape[1] or taur.shape[0] != r or tau.shape[0] != n or r > n:
+        raise ControlError("learning rows: Yr (r, p) and taur (r,) must match the sample (n, p), r <= n")
+    for t in range(r):
+        j = (s * r + t) % n
+        Yr[t] = Y[j]
+        taur[t] = tau[j]
+
+
+@njit
+def regression_step(mid, tau, phi, dphi, idx, src, Y, width, Yr, taur, state, Ps, theta, settings, counters, err,
+                    pending):
     """The model-free CTC's learning step in one call: the regressor Y(mid) (:func:`dynamics_regressor`,
     written to Y; mid (3, n) = [q, qd, qdd] of :func:`midpoint_sample`) and the RLS sample (Y, tau) on the
     estimator's state ``Ps, theta, settings, counters, err, pending``
-    (:meth:`mfid.estimators.rls.RecursiveLeastSquares.kernel_state`, :func:`rls_step`).  Returns whether
-    the RLS updated.  Raises ControlError for a non-finite sample (the RLS state is left unchanged) or an
-    innovation covariance that is not positive definite."""
+    (:meth:`mfid.estimators.rls.RecursiveLeastSquares.kernel_state`, :func:`rls_step`).  With r = Yr.shape[0]
+    > 0 learning rows the sample passed is (Yr, taur) of :func:`select_rows` at s = state[MF_SAMPLES]
+    (the RLS state is then built for r outputs).  state[MF_SAMPLES] += 1 (samples given to the RLS).  Returns
+    whether the RLS updated.  Raises ControlError for a non-finite sample (the RLS state is left unchanged)
+    or an innovation covariance that is not positive definite."""
     dynamics_regressor(mid[0], mid[1], mid[2], phi, dphi, idx, src, Y, width, theta[:0], theta[:0])
-    code = rls_step(Ps, theta, Y, tau, settings, counters, err, pending)
+    if Yr.shape[0] > 0:
+        select_rows(Y, tau, state[MF_SAMPLES], Yr, taur)
+        code = rls_step(Ps, theta, Yr, taur, settings, counters, err, pending)
+    else:
+        code = rls_step(Ps, theta, Y, tau, settings, counters, err, pending)
     if code == STEP_NON_FINITE:
         raise ControlError("model-free CTC: the regression sample (q, qd or the applied torque) contains NaN or inf")
     if code == STEP_NOT_PD:
         raise ControlError("model-free CTC: the RLS innovation covariance is not positive definite (corrupted state)")
+    state[MF_SAMPLES] += 1
     return code == STEP_UPDATED
 
 
 @njit
 def model_feedforward(J, J_prev, Jdot, q, qd, a, jdot_mode, c_new, c_old, d2, phi, dphi, idx, src, Y, width, theta,
-                      qdd_ref, tau_model, tau):
+                      qdd_ref, tau_model, tau, work):
     """The model-free CTC's model term in one call::
 
         qdd_ref = a (jdot_mode -1, joint space), else :func:`reference_acceleration`
         tau_model = Y(q, qd, qdd_ref) theta   (:func:`dynamics_regressor`, Y left in Y);  tau += tau_model
 
-    qdd_ref, tau_model, tau (n,) written; the other arguments as in the two kernels."""
+    qdd_ref, tau_model, tau (n,) written; work the scratch of :func:`reference_acceleration`; the other
+    arguments as in the two kernels."""
     if jdot_mode < 0:
         if a.shape[0] != qdd_ref.shape[0]:
             raise ControlError("model feedforward: the target acceleration must have n entries")
         qdd_ref[:] = a
     else:
-        reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, qdd_ref)
+        reference_acceleration(J, J_prev, Jdot, qd, a, jdot_mode, c_new, c_old, d2, qdd_ref, work)
     if theta.shape[0] != Y.shape[1] or tau.shape[0] != tau_model.shape[0]:
         raise ControlError("model feedforward: theta must have p entries")
     dynamics_regressor(q, qd, qdd_ref, phi, dphi, idx, src, Y, width, theta, tau_model)
     for i in range(tau.shape[0]):
         tau[i] += tau_model[i]
+
+
+@njit
+def lowpass_rows(Yf, x0, x1, x2, a, started):
+    """Causal first-order low-pass of three signals, rows of Yf (3, n): on the first call (started False)
+    Yf[k] = x_k; then Yf[k] += a (x_k - Yf[k]) (Yf[k] = x_k if a == 1); x0, x1, x2 (n,)."""
+    n = Yf.shape[1]
+    if x0.shape[0] != n or x1.shape[0] != n or x2.shape[0] != n:
+        raise ControlError("regression low-pass: q, qd and tau must have n entries")
+    for k in range(3):
+        x = x0 if k == 0 else (x1 if k == 1 else x2)
+        y = Yf[k]
+        if not started or a == 1.0:
+            for j in range(n):
+                y[j] = x[j]
+        else:
+            for j in range(n):
+                y[j] += a * (x[j] - y[j])
+
+
+# ----------------------------------------------------------------------------- fused steps
+# A fused step takes the controller's whole state as one float64 buffer F and one int64 array I (few
+# arguments: at these sizes each argument of a compiled call costs about as much as a small product).
+#: entries of I: PID flags (saturated, integral on, saturation code, limited, sinusoidal perturbation), the
+#: sizes n, m, p (learned parameters) and r (rows of Yr, 0: all), then the model-free CTC's flags and counters
+(I_SATURATED, I_INTEGRAL, I_SAT_KIND, I_LIMITED, I_PERT, I_N, I_M, I_P, I_R,
+ MF_PREV, MF_STARTED, MF_FILTERED, MF_JDOT, MF_JDOT_STARTED, MF_UPDATED, MF_N_UPDATES, MF_SAMPLES, MF_ACC,
+ I_SIZE) = range(19)
+#: entries of the model-free CTC's scalars ``mpar`` (a segment of F)
+MP_INV_DT, MP_LOWPASS, MP_C_NEW, MP_C_OLD, MP_D2, MP_KP_ACC, MP_KD_ACC, MP_SIZE = range(8)
+#: rows of the model-free CTC's (V_ROWS, n) vectors ``V`` (a segment of F): low-passed q, qd, tau; previous
+#: q, qd; mid-interval q, qd, qdd; qdd_ref; tau_model; the learned rows' torques
+V_FILTERED, V_PREV, V_MID, V_QDD_REF, V_TAU_MODEL, V_TAU_ROWS, V_ROWS = 0, 3, 5, 8, 9, 10, 11
+
+
+@njit
+def pid_size(I):
+    """Length of the task-space PID's F: P (8 m + len(PID_SCALARS)), S (5, m), T (5, n), work."""
+    n, m = I[I_N], I[I_M]
+    return 8 * m + len(PID_SCALARS) + 5 * m + 5 * n + pid_work_size(m, n)
+
+
+@njit
+def pid_views(F, I):
+    """(P, S, T, work) views of F: P the settings of :func:`task_pid_law`, S (5, m) rows e, ed, z, F and
+    the model-free CTC's target acceleration, T (5, n) rows limit, 1 / limit, omega, phase, amplitude (of a
+    :class:`~mfid.control.jacobian.PerturbationTorque`), work the scratch of :func:`task_pid_law`."""
+    n, m = I[I_N], I[I_M]
+    if F.shape[0] < pid_size(I) or I.shape[0] != I_SIZE:
+        raise ControlError("controller step: the state buffers do not match the sizes")
+    o1 = 8 * m + len(PID_SCALARS)
+    o2 = o1 + 5 * m
+    o3 = o2 + 5 * n
+    return F[:o1], F[o1:o2].reshape((5, m)), F[o2:o3].reshape((5, n)), F[o3:o3 + pid_work_size(m, n)]
+
+
+@njit
+def mfctc_size(I):
+    """Length of the model-free CTC's F: :func:`pid_size`, mpar (MP_SIZE), V (V_ROWS, n), JJ (2, m, n),
+    Yr (r, p)."""
+    n, m = I[I_N], I[I_M]
+    return pid_size(I) + MP_SIZE + V_ROWS * n + 2 * m * n + I[I_R] * I[I_P]
+
+
+@njit
+def mfctc_views(F, I):
+    """(P, S, T, work, mpar, V, JJ, Yr) views of F (:func:`pid_views`, then mpar (MP_SIZE,), V (V_ROWS, n),
+    JJ (2, m, n) = [J_prev, Jdot], Yr (r, p) the learned rows of a sample)."""
+    n, m, p, r = I[I_N], I[I_M], I[I_P], I[I_R]
+    if F.shape[0] != mfctc_size(I):
+        raise ControlError("model-free CTC step: the state buffer does not match the sizes")
+    P, S, T, W = pid_views(F, I)
+    o1 = pid_size(I) + MP_SIZE
+    o2 = o1 + V_ROWS * n
+    o3 = o2 + 2 * m * n
+    return P, S, T, W, F[o1 - MP_SIZE:o1], F[o1:o2].reshape((V_ROWS, n)), F[o2:o3].reshape((2, m, n)), \
+        F[o3:].reshape((r, p))
+
+
+@njit
+def _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, W, I, tau):
+    """The windowed Jacobian update (if wbuf is not empty) and :func:`task_pid_law` (integral held while
+    I[I_SATURATED]), written to tau."""
+    if wbuf.shape[0] > 0:
+        windowed_jacobian_update(wbuf, wcount, q, x)
+    integral = (INTEGRAL_NONE if I[I_INTEGRAL] == 0 else
+                INTEGRAL_HOLD if I[I_SATURATED] != 0 else INTEGRAL_RUN)
+    task_pid_law(J, q, qd, x, x_des, xd_des, q_null, P, S[:4], integral, tau, W)
+
+
+@njit
+def _finish_part(tau, t, extra, noise, T, I):
+    """tau += extra (if it has n entries), then :func:`finish_torque` with the rows of T; I[I_SATURATED]
+    <- its flag."""
+    n = tau.shape[0]
+    if extra.shape[0] == n:
+        for j in range(n):
+            tau[j] += extra[j]
+    k = n if I[I_PERT] != 0 else 0
+    L = n if I[I_LIMITED] != 0 else 0
+    sat = finish_torque(tau, T[2, :k], T[3, :k], T[4, :k], t, noise, T[0, :L], T[1, :L], I[I_SAT_KIND])
+    I[I_SATURATED] = 1 if sat else 0
+
+
+@njit
+def pid_step(q, qd, x, t, x_des, xd_des, q_null, J, extra, noise, tau, F, I, wbuf, wcount):
+    """One step of :class:`mfid.control.task_pid.TaskSpacePID` in one call, written to tau (n,) [N m]::
+
+        J <- windowed_jacobian_update(wbuf, wcount; q, x)   (the estimator's state; none if wbuf is empty)
+        tau = task_pid_law(J, q, qd, x, x_des, xd_des, q_null; P, S)        (S rows e, ed, z, F written)
+        tau += extra (a callable perturbation's torque, if n entries);  finish_torque(...)   (I written)
+
+    F, I: the controller's state (:func:`pid_views`, I_* entries); J (m, n) the Jacobian used (a view of
+    wbuf for the windowed estimator); q_null (n,) or empty; extra, noise (n,) or empty; t [s]."""
+    P, S, T, W = pid_views(F, I)
+    _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, W, I, tau)
+    _finish_part(tau, t, extra, noise, T, I)
+
+
+@njit
+def lowpass_rows(Yf, x0, x1, x2, a, started):
+    """Causal first-order low-pass of three signals, rows of Yf (3, n): on the first call (started False)
+    Yf[k] = x_k; then Yf[k] += a (x_k - Yf[k]) (Yf[k] = x_k if a == 1); x0, x1, x2 (n,)."""
+    n = Yf.shape[1]
+    if x0.shape[0] != n or x1.shape[0] != n or x2.shape[0] != n:
+        raise ControlError("regression low-pass: q, qd and tau must have n entries")
+    for k in range(3):
+        x = x0 if k == 0 else (x1 if k == 1 else x2)
+        y = Yf[k]
+        if not started or a == 1.0:
+            for j in range(n):
+                y[j] = x[j]
+        else:
+            for j in range(n):
+                y[j] += a * (x[j] - y[j])
+
+
+@njit
+def mfctc_step(q, qd, x, tau_meas, t, x_des, xd_des, xdd_des, q_null, J, extra, noise, tau, F, I, wbuf, wcount,
+               idx, src, Y, width, Ps, theta, settings, counters, err, pending):
+    """One step of :class:`mfid.control.mfctc.ModelFreeCTC` (linear basis, a fused RLS) in one call::
+
+        learning (I[MF_PREV] set: a previous sample exists):
+            [q, qd, tau_meas] -> :func:`lowpass_rows` (V rows 0-2, if I[MF_FILTERED])
+            :func:`midpoint_sample` (V rows 3-4 previous, 5-7 mid);  :func:`regression_step` (Yr, V row 10)
+        tau = the PID of :func:`pid_step` (Jacobian update, task_pid_law)
+        a = xdd_des (+ kp_acc e + kd_acc ed if I[MF_ACC]) -> S[4]
+        :func:`model_feedforward` (JJ = [J_prev, Jdot]; qdd_ref, tau_model = V rows 8, 9);  tau += tau_model
+        finish as in :func:`pid_step`
+
+    F, I: the controller's state (:func:`mfctc_views`; mpar = [1/dt, low-pass a, c_new, c_old, d2, kp_acc,
+    kd_acc]); idx, src, Y, width: the regressor (:func:`dynamics_regressor`); the RLS state last
+    (:func:`rls_step`).  The other arguments as in :func:`pid_step`; tau_meas (n,) the torque applied over
+    the interval just ended [N m], xdd_des (m,)."""
+    P, S, T, W, mpar, V, JJ, Yr = mfctc_views(F, I)
+    e1, e2 = np.empty(0), np.empty((0, 0))  # the linear basis: no phi, dphi
+    n = tau.shape[0]
+    if q.shape[0] != n or qd.shape[0] != n or tau_meas.shape[0] != n or V.shape[1] != n:
+        raise ControlError("model-free CTC: q, qd and the applied torque must have n entries")
+    # ---- learning from the interval just ended
+    if I[MF_FILTERED] != 0:
+        Vf = V[V_FILTERED:V_FILTERED + 3]
+        lowpass_rows(Vf, q, qd, tau_meas, mpar[MP_LOWPASS], I[MF_STARTED] != 0)
+        I[MF_STARTED] = 1
+        ql, qdl, taul = Vf[0], Vf[1], Vf[2]
+    else:
+        ql, qdl, taul = q, qd, tau_meas
+    prev = V[V_PREV:V_PREV + 2]
+    if I[MF_PREV] == 0:
+        for j in range(n):
+            prev[0, j] = ql[j]
+            prev[1, j] = qdl[j]
+        I[MF_PREV] = 1
+        I[MF_UPDATED] = 0
+    else:
+        mid = V[V_MID:V_MID + 3]
+        midpoint_sample(prev, ql, qdl, mid, mpar[MP_INV_DT])
+        up = regression_step(mid, taul, e1, e2, idx, src, Y, width, Yr, V[V_TAU_ROWS, :Yr.shape[0]], I,
+                             Ps, theta, settings, counters, err, pending)
+        I[MF_UPDATED] = 1 if up else 0
+        if up:
+            I[MF_N_UPDATES] += 1
+    # ---- PID
+    _pid_part(q, qd, x, x_des, xd_des, q_null, J, wbuf, wcount, P, S, W, I, tau)
+    # ---- model feed-forward
+    m = S.shape[1]
+    a = S[4]
+    if xdd_des.shape[0] != m:
+        raise ControlError("model-free CTC: the target acceleration has the wrong size")
+    if I[MF_ACC] != 0:
+        for i in range(m):
+            a[i] = xdd_des[i] + mpar[MP_KP_ACC] * S[0, i] + mpar[MP_KD_ACC] * S[1, i]
+    else:
+        for i in range(m):
+            a[i] = xdd_des[i]
+    mode = I[MF_JDOT]
+    if mode == 1:
+        if I[MF_JDOT_STARTED] != 0:
+            mode = 2
+        I[MF_JDOT_STARTED] = 1
+    model_feedforward(J, JJ[0], JJ[1], q, qd, a, mode, mpar[MP_C_NEW], mpar[MP_C_OLD], mpar[MP_D2], e1, e2, idx, src,
+                      Y, width, theta, V[V_QDD_REF], V[V_TAU_MODEL], tau, W)
+    _finish_part(tau, t, extra, noise, T, I)

@@ -102,13 +102,41 @@ class _PairEstimator:
         self.reset()
 
     def reset(self, J0=None):
-        """Forget the data; start again from ``J0`` (default: the constructor's, zeros if none)."""
-        self.J = (self._J0 if J0 is None else _initial_jacobian(J0, self.m, self.n)).copy()
-        self._Qh = np.zeros((self.lag, self.n))  # ring of the last `lag` measurements
-        self._Xh = np.zeros((self.lag, self.m))
-        self._seen = 0
-        self.n_updates = 0
+        """Forget the data; start again from ``J0`` (default: the constructor's, zeros if none).  The
+        arrays (J, the ring of measurements, the counters) are refilled in place once allocated, so a
+        compiled caller holding them (:attr:`WindowedJacobianEstimator.kernel_args`) stays valid."""
+        J0 = self._J0 if J0 is None else _initial_jacobian(J0, self.m, self.n)
+        if getattr(self, "_count", None) is None:
+            self._allocate()
+        self.J[...] = J0
+        self._Qh[...] = 0.0
+        self._Xh[...] = 0.0
+        self._count[_kernels.WIN_SEEN] = self._count[_kernels.WIN_UPDATES] = 0
         return self
+
+    def _allocate(self):
+        """J (m, n), the ring of the last ``lag`` measurements Qh (lag, n), Xh (lag, m) and the counters."""
+        self.J = np.zeros((self.m, self.n))
+        self._Qh = np.zeros((self.lag, self.n))
+        self._Xh = np.zeros((self.lag, self.m))
+        self._count = np.zeros(_kernels.WIN_COUNT, dtype=np.int64)
+
+    @property
+    def _seen(self) -> int:
+        return int(self._count[_kernels.WIN_SEEN])
+
+    @_seen.setter
+    def _seen(self, value: int):
+        self._count[_kernels.WIN_SEEN] = value
+
+    @property
+    def n_updates(self) -> int:
+        """Updates of J so far (every call after the first)."""
+        return int(self._count[_kernels.WIN_UPDATES])
+
+    @n_updates.setter
+    def n_updates(self, value: int):
+        self._count[_kernels.WIN_UPDATES] = value
 
     def _pair(self, q, x):
         """(dq, dx) between this measurement and the one ``lag`` steps back (the oldest one while
@@ -146,8 +174,8 @@ class WindowedJacobianEstimator(_PairEstimator):
     estimate (default zeros).
 
     ``update(q, x)`` returns the estimate J (m, n) [m/rad] (the live array: copy it to keep it).
-    Per step: one compiled call (:func:`mfid.control._kernels.windowed_jacobian_step`) on
-    preallocated buffers.
+    Per step: one compiled call (:func:`mfid.control._kernels.windowed_jacobian_update`) on
+    preallocated buffers (:attr:`kernel_args`, which the task-space PID fuses into its own step).
     """
 
     def __init__(self, m: int, n: int, *, window: int = 8, weights=(0.5, 1.5), mu: float = 1e-12, lag: int = 1,
@@ -166,14 +194,30 @@ class WindowedJacobianEstimator(_PairEstimator):
         self.q_noise = _nonneg_float(q_noise, "q_noise (std of the q measurement noise, rad)")
         super().__init__(m, n, J0, lag)
 
+    def _allocate(self):
+        """One float64 buffer holding the whole state (:func:`mfid.control._kernels.window_views`: pairs D
+        (W, n + m), weights, the rings Qh, Xh, [diag, mu], J, scratch) and the int64 counters [seen, updates,
+        W, lag, m, n]; the attributes are views of it."""
+        W, lag, m, n = self.window, self.lag, self.m, self.n
+        self._count = np.array([0, 0, W, lag, m, n], dtype=np.int64)
+        self._buf = np.zeros(_kernels.window_size(self._count))
+        self._D, w, self._Qh, self._Xh, self._par, self.J, self._work = _kernels.window_views(self._buf, self._count)
+        w[:] = self.weights
+        self.weights = w
+
     def reset(self, J0=None):
         super().reset(J0)
-        W, m, n = self.window, self.m, self.n
-        # one buffer of pairs [dq, dx] per row, oldest first; rows not yet filled are zero
-        self._D = np.zeros((W, n + m))
-        self._work = np.empty((2 * n + m, n))  # kernel scratch: DQ^T W DQ + diag I, DX^T W DQ + mu J, inverse
-        self._diag = self.mu - 2.0 * self.q_noise**2 * self.weights.sum()  # mu minus the bias compensation
+        self._D[...] = 0.0  # one pair [dq, dx] per row, oldest first; rows not yet filled are zero
+        # [mu minus the bias compensation, mu]
+        self._par[:] = (self.mu - 2.0 * self.q_noise**2 * self.weights.sum(), self.mu)
         return self
+
+    @property
+    def kernel_args(self) -> tuple:
+        """``(buffer, count)``: the state of :func:`mfid.control._kernels.windowed_jacobian_update` (J is a
+        view of the buffer), for a fused compiled caller; valid until the next reset (which refills it in
+        place)."""
+        return self._buf, self._count
 
     def update(self, q, x) -> np.ndarray:
         """Add the pair from ``lag`` calls ago to this one (q (n,) rad, x (m,) m); return J (m, n).
@@ -181,10 +225,7 @@ class WindowedJacobianEstimator(_PairEstimator):
         if self._seen == 0:
             self._pair(q, x)
             return self.J
-        _kernels.windowed_jacobian_step(self._D, self.weights, self._Qh, self._Xh, self._seen % self.lag, q, x,
-                                        self._diag, self.mu, self.J, self._work)
-        self._seen += 1
-        self.n_updates += 1
+        _kernels.windowed_jacobian_update(self._buf, self._count, q, x)
         return self.J
 
 
