@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mfid.control import ControlError, FastRegressor, ModelFreeCTC
+from mfid.control.mfctc import LEARN_ROWS_AUTO_P
 from mfid.control.jacobian import WindowedJacobianEstimator
 from mfid.control.scenarios import get_scenario, make_controller
 from mfid.estimators.rls import RecursiveLeastSquares
@@ -27,8 +28,8 @@ def _rel(a, b):
 class _Recorder:
     """A custom (non-fused) estimator: RecursiveLeastSquares.update, keeping the samples it was given."""
 
-    def __init__(self):
-        self.rls, self.samples = RecursiveLeastSquares(0.98, floor_every="spread"), []
+    def __init__(self, lam=0.98):
+        self.rls, self.samples = RecursiveLeastSquares(lam, floor_every="spread"), []
 
     def update(self, Y, tau):
         self.samples.append((np.array(Y), np.array(tau)))
@@ -92,14 +93,16 @@ def test_one_call_step_equals_the_composed_kernels_with_a_custom_estimator():
 @pytest.mark.parametrize("scenario, steps, r", [("paper-b", 400, 1), ("panda-task", 80, 2), ("panda-task", 40, 7)])
 def test_learn_rows_passes_the_joints_rows_in_turn(scenario, steps, r):
     """Sample s gives rows (s r + t) mod n, t < r, to one RLS update: the controller's theta and P equal a
-    replay of RecursiveLeastSquares.update on those rows of the regressor at the logged samples."""
+    replay of RecursiveLeastSquares.update on those rows of the regressor at the logged samples, with the
+    forgetting factor lam^(r / n) per update (r of a sample's n equations)."""
     sc = get_scenario(scenario)
     run = run_scenario(sc, "mfctc", duration=steps * sc.dt, controller_options=dict(learn_rows=r))
     ctrl, log = run.controller, run.log
     n = log["q"].shape[1]
     assert ctrl.learn_rows == r and ctrl.n_rls_samples == steps - 1
     reg = FastRegressor(DynamicsInformedRegressor(n, "linear"))
-    replay = RecursiveLeastSquares(0.98, floor_every="spread")
+    replay = RecursiveLeastSquares(0.98 ** (r / n), floor_every="spread")
+    assert ctrl.rls.lam == (0.98 if r == n else 0.98 ** (r / n))
     q, qd, tau = log["q"], log["qd"], log["tau"]  # tau[k] is applied over [t_k, t_k+1)
     for s in range(steps - 1):
         Y = reg((q[s] + q[s + 1]) * 0.5, (qd[s] + qd[s + 1]) * 0.5, (qd[s + 1] - qd[s]) * (1.0 / sc.dt))
@@ -113,7 +116,7 @@ def test_learn_rows_passes_the_joints_rows_in_turn(scenario, steps, r):
 def test_learn_rows_with_a_custom_estimator_gets_r_row_samples():
     sc = get_scenario("panda-task")
     steps, r = 40, 3
-    rec = _Recorder()
+    rec = _Recorder(0.98 ** (r / 7))  # a given estimator keeps its own lam: the one the controller would build
     run = run_scenario(sc, "mfctc", duration=steps * sc.dt, controller_options=dict(learn_rows=r, estimator=rec))
     fused = run_scenario(sc, "mfctc", duration=steps * sc.dt, controller_options=dict(learn_rows=r))
     assert len(rec.samples) == steps - 1 and all(Y.shape == (r, 308) and t.shape == (r,) for Y, t in rec.samples)
@@ -130,12 +133,24 @@ def test_learn_rows_n_is_the_full_update():
     assert get_scenario("paper-b").mfctc == {}  # no scenario default changed
 
 
+@pytest.mark.parametrize("scenario, p, rows", [("paper-b", 18, None), ("ur5-task", 210, 1), ("panda-task", 308, 1)])
+def test_learn_rows_auto_is_one_equation_per_update_from_150_parameters(scenario, p, rows):
+    """The default "auto": the whole sample below LEARN_ROWS_AUTO_P = 150 learned parameters (the paper's arm),
+    one equation per update above it, with lam^(1/n) and the floor rows of that lam (one at p = 231, 308)."""
+    sc = get_scenario(scenario)
+    ctrl = run_scenario(sc, "mfctc", duration=3 * sc.dt).controller
+    n = ctrl.n
+    assert LEARN_ROWS_AUTO_P == 150 and ctrl.regressor.p == p and ctrl.learn_rows == rows
+    assert ctrl.rls.lam == (0.98 if rows is None else 0.98 ** (1 / n))
+    assert ctrl._rls_state.pending.shape[0] == (n + 1 if rows is None else 2)  # data rows + floor rows
+
+
 @pytest.mark.parametrize("bad", [0, 3, -1, 1.0, True, "1"])
 def test_bad_learn_rows_raise(bad):
     ref = lambda t: (np.zeros(2), np.zeros(2), np.zeros(2))  # noqa: E731
-    with pytest.raises(ControlError, match=r"learn_rows must be None .* 1 <= r <= n = 2"):
+    with pytest.raises(ControlError, match=r"learn_rows must be 'auto', None .* 1 <= r <= n = 2"):
         ModelFreeCTC(ref, 50.0, 10.0, dt=1e-3, n=2, space="joint", learn_rows=bad)
-    with pytest.raises(ControlError, match=r"learn_rows must be None"):
+    with pytest.raises(ControlError, match=r"learn_rows must be 'auto', None"):
         ModelFreeCTC(ref, 50.0, 10.0, dt=1e-3, n=2, space="joint", learn_rows=bad, estimator=_Recorder())
 
 
@@ -155,7 +170,8 @@ def test_learn_rows_through_the_scenario_and_make_controller():
     by_scenario = make_controller("mfctc", sc.replace(mfctc={"learn_rows": 2}), robot=rob, x0=x0)
     by_option = make_controller("mfctc", sc, robot=rob, x0=x0, learn_rows=1)
     assert by_scenario.learn_rows == 2 and by_scenario.rls.kernel_state(2, 308).pending.shape[0] >= 2
-    assert by_option.learn_rows == 1 and make_controller("mfctc", sc, robot=rob, x0=x0).learn_rows is None
+    assert by_option.learn_rows == 1 and make_controller("mfctc", sc, robot=rob, x0=x0).learn_rows == 1  # auto
+    assert make_controller("mfctc", sc, robot=rob, x0=x0, learn_rows=None).learn_rows is None
     assert sc.replace(mfctc={"learn_rows": 2}).describe()["mfctc"] == {"learn_rows": 2}
 
 

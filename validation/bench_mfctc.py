@@ -6,10 +6,12 @@ exactly as ``mfid collect`` builds them and close the loop on :class:`mfid.plant
 side in one run, per ``command()`` call, after a 100-step warm-up (compilation and cache loading are
 reported apart, as the first call's time):
 
-* ``mfctc`` -- the model-free CTC (linear basis, p = 308, RLS with lam = 0.98; ``floor_every="spread"``, the
-  default: the information floor carried by every update; ``"auto"``: the same floor as one O(p^3) step every
-  100 updates; ``None``: the floor step on every step once reached; ``learn_rows`` = 1 or 2: only 1 or 2 of
-  the 7 joint equations of each learning sample per RLS update, the joints in turn), each also timed against
+* ``mfctc`` -- the model-free CTC (linear basis, p = 308, RLS with lam = 0.98 per sample, the information floor
+  ``floor_every="spread"`` carried by every update): the default ``learn_rows="auto"`` gives the RLS one of the 7
+  joint equations of each learning sample per update, the joints in turn, forgetting lam^(1/7) per update (one
+  floor row); ``learn_rows=2`` two of them; ``learn_rows=None`` the whole sample (the paper's update, 3 floor
+  rows), also with ``floor_every="auto"`` (the same floor as one O(p^3) step every 100 updates) and ``None``
+  (the floor step on every step once reached); each also timed against
   its own RLS sample in the same loop (``rls_step`` on a copy of the controller's RLS state, called right
   after ``command()``: "step - RLS (paired)" is the median over the steps of the difference, the cost of
   everything else in the step),
@@ -17,9 +19,9 @@ reported apart, as the first call's time):
 * both also with ``fused=False``: the same kernels called one by one from Python (the step as it was before
   it became one compiled call; the same results),
 * ``JointPID`` -- a joint-space PID holding the start posture (the cheapest per-step reference),
-* the bare RLS sample of the controller (also with ``ALT_FLOOR_ROWS`` spread-floor rows per update: fewer
-  rows, a longer floor cycle C and a weaker bound lam^-C p_max) and a dgemm of the same flop count (2 n p^2),
-  for scale, interleaved call by call,
+* the bare RLS sample of the default controller and of the paper's update (that one also with
+  ``ALT_FLOOR_ROWS`` spread-floor rows per update: fewer rows, a longer floor cycle C and a weaker bound
+  lam^-C p_max) and a dgemm of 2 n p^2 flops (the paper's update), for scale, interleaved call by call,
 * the controller's estimates against a float64 numpy reference of the same Kalman recursion (textbook
   gain and covariance update, the spread floor's rows included) replayed on the samples the controller
   learned from in a closed-loop run of ``CHECK_STEPS`` steps (largest relative difference of theta and P),
@@ -148,40 +150,46 @@ def _summary(runs: list[dict]) -> dict:
 
 
 def time_references(steps: int, n: int = 7) -> dict:
-    """Per-call CPU times [s] of the bare RLS sample (rls_step on the controller's settings, Y with the
-    regressor's sparsity from a real MF-CTC regressor) with the default spread floor and with
-    ``ALT_FLOOR_ROWS`` floor rows per update (the same kernel on a state with that many pending rows: cycle
-    C = ceil(p / m)), and of a dgemm of 2 n p^2 flops, interleaved call by call in the same run."""
+    """Per-call CPU times [s] of the bare RLS sample (rls_step, Y with the regressor's sparsity from a real
+    MF-CTC regressor) of the default controller (``learn_rows="auto"``: one equation per update, lam^(1/7),
+    its floor rows) and of the paper's whole-sample update (n = 7 equations, lam = 0.98, 3 floor rows; also
+    with ``ALT_FLOOR_ROWS`` floor rows: the same kernel on a state with that many pending rows, cycle C =
+    ceil(p / m)), and of a dgemm of 2 n p^2 flops, interleaved call by call in the same run."""
     sc, plant, ctrl = _setup("mfctc")
     rng = np.random.default_rng(0)
     p = ctrl.regressor.p
+    r = ctrl.learn_rows or n
     Ys = []
     for _ in range(64):
         Ys.append(ctrl.fast(rng.uniform(-1, 1, n), rng.normal(size=n), rng.normal(size=n)).copy())
-    st = RecursiveLeastSquares(0.98, floor_every="spread").kernel_state(n, p)
-    m0 = st.pending.shape[0] - n
-    states = {m0: st}
+    own = RecursiveLeastSquares(ctrl.rls.lam, floor_every="spread").kernel_state(r, p)
+    paper = RecursiveLeastSquares(0.98, floor_every="spread").kernel_state(n, p)
+    m0 = paper.pending.shape[0] - n
+    states = {("default", r, own.pending.shape[0] - r): own, ("paper", n, m0): paper}
     for m in ALT_FLOOR_ROWS:
         alt = RecursiveLeastSquares(0.98, floor_every="spread").kernel_state(n, p)
-        states.setdefault(m, alt._replace(pending=np.zeros((n + m, p))))
-    tau = np.zeros(n)
+        states.setdefault(("paper", n, m), alt._replace(pending=np.zeros((n + m, p))))
     A, B = np.asfortranarray(rng.random((p, n))), np.asfortranarray(rng.random((n, p)))
     C = np.asfortranarray(np.zeros((p, p)))
     clock = time.thread_time_ns
-    rls_t = {m: np.empty(steps) for m in states}
+    rls_t = {key: np.empty(steps) for key in states}
     gemm_t = np.empty(steps)
     for k in range(steps):
         Y = Ys[k % 64]
-        for m, s in states.items():
+        for key, st in states.items():
+            rows = key[1]
+            Yk = Y if rows == n else np.ascontiguousarray(Y[(k * rows + np.arange(rows)) % n])
+            tau = np.zeros(rows)
             a = clock()
-            rls_step(s.P_s, s.theta, Y, tau, s.settings, s.counters, s.error, s.pending)
-            rls_t[m][k] = clock() - a
+            rls_step(st.P_s, st.theta, Yk, tau, st.settings, st.counters, st.error, st.pending)
+            rls_t[key][k] = clock() - a
         a = clock()
         dgemm(1.0, A, B, beta=1.0, c=C, overwrite_c=1)
         gemm_t[k] = clock() - a
-    rls = {m: (float(np.median(t)) * 1e-9, float(np.percentile(t, 99)) * 1e-9) for m, t in rls_t.items()}
-    return dict(rls=rls, m=m0, rls_median=rls[m0][0], rls_p99=rls[m0][1], gemm_median=float(np.median(gemm_t)) * 1e-9,
-                gemm_p99=float(np.percentile(gemm_t, 99)) * 1e-9, p=p)
+    rls = {key: (float(np.median(t)) * 1e-9, float(np.percentile(t, 99)) * 1e-9) for key, t in rls_t.items()}
+    default = next(key for key in rls if key[0] == "default")
+    return dict(rls=rls, lam=ctrl.rls.lam, rls_median=rls[default][0], paper_median=rls[("paper", n, m0)][0],
+                gemm_median=float(np.median(gemm_t)) * 1e-9, gemm_p99=float(np.percentile(gemm_t, 99)) * 1e-9, p=p)
 
 
 class _Recorder:
@@ -236,14 +244,16 @@ def check_estimates(steps: int) -> dict:
         meas = plant.step(ctrl.command(meas))
     p = ctrl.regressor.p
     p_max = rls.p_max if rls.p_max is not None else rls.alpha * p
-    theta, P = reference_kalman(rec.samples, rls.lam, rls.alpha, p_max, spread_floor_rows(p))
+    theta, P = reference_kalman(rec.samples, rls.lam, rls.alpha, p_max, spread_floor_rows(p, rls.lam))
     rel = lambda a, b: float(np.linalg.norm(a - b) / np.linalg.norm(b))  # noqa: E731
     return dict(theta=rel(rls.theta_, theta), P=rel(rls.P_, P), n=len(rec.samples), cond=float(np.linalg.cond(P)))
 
 
-DEFAULT = 'MF-CTC, floor_every="spread" (default)'
-ROWS_1 = "MF-CTC, learn_rows=1 (1 of 7 joint equations per update, in turn)"
-ROWS_2 = "MF-CTC, learn_rows=2 (2 of 7 joint equations per update, in turn)"
+DEFAULT = ('MF-CTC (default: learn_rows="auto" = 1 of the 7 joint equations per update, in turn; lam^(1/7); '
+           'floor_every="spread")')
+ROWS_2 = "MF-CTC, learn_rows=2 (2 of 7 equations per update; lam^(2/7))"
+PAPER = "MF-CTC, learn_rows=None (the whole sample per update, the paper's; lam = 0.98)"
+PERIODIC = 'MF-CTC, learn_rows=None, floor_every="auto" (periodic O(p^3) floor)'
 PID = "PID with estimated Jacobian"
 COMPOSED = "MF-CTC, fused=False (its kernels called one by one, the step's composition before the one-call step)"
 PID_COMPOSED = "PID with estimated Jacobian, fused=False (kernels one by one)"
@@ -253,14 +263,15 @@ def run(quick: bool, folder=None) -> str:
     steps = 1000 if quick else 6000
     rounds = 1 if quick else 3
     cases = [("mfctc", {}, DEFAULT),
-             ("mfctc", {"learn_rows": 1}, ROWS_1),
              ("mfctc", {"learn_rows": 2}, ROWS_2),
-             ("mfctc", {"floor_every": "auto"}, 'MF-CTC, floor_every="auto" (periodic O(p^3) floor)'),
+             ("mfctc", {"learn_rows": None}, PAPER),
+             ("mfctc", {"learn_rows": None, "floor_every": "auto"}, PERIODIC),
              ("mfctc", {"fused": False}, COMPOSED),
              ("pid-jac", {}, PID),
              ("pid-jac", {"fused": False}, PID_COMPOSED),
              ("JointPID", {}, "JointPID (joint space)")]
-    slow = ("mfctc", {"floor_every": None}, "MF-CTC, floor_every=None (one run of 1000 steps)")
+    slow = ("mfctc", {"learn_rows": None, "floor_every": None},
+            "MF-CTC, learn_rows=None, floor_every=None (one run of 1000 steps)")
     rows, runs = [], {label: [] for _, _, label in (*cases, slow)}
     with threadpool_limits(limits=1, user_api="blas"):
         for _ in range(rounds):  # interleaved, so that a burst of load on the shared machine hits every case
@@ -280,16 +291,17 @@ def run(quick: bool, folder=None) -> str:
                     f"{100 * r['over_1ms']:.2f} | {1e6 * r['mean']:.1f} | {paired} | {1e6 * r['plant']:.1f} | "
                     f"{rtf:.1f} | {1e3 * r['first']:.0f} | {err} | {', '.join(f'{x:.1f}' for x in r['loads'])} |")
     load = os.getloadavg()[0]
-    for m, (med, p99) in ref["rls"].items():
+    for (what, r, m), (med, p99) in ref["rls"].items():
         C = -(-ref["p"] // m)
-        what = "default" if m == ref["m"] else "for comparison"
-        rows.append(f"| RLS sample alone (rls_step, n = 7, p = {ref['p']}, spread floor: {m} floor rows, cycle {C}, "
-                    f"bound 0.98^-C = {0.98 ** -C:.1f}; {what}) | {1e6 * med:.1f} | {1e6 * p99:.1f} | | | | | | | | | "
-                    f"{load:.1f} |")
+        lam = ref["lam"] if what == "default" else 0.98
+        rows.append(f"| RLS sample alone ({what}: rls_step, {r} equation{'s' if r > 1 else ''}, p = {ref['p']}, "
+                    f"spread floor: {m} floor row{'s' if m > 1 else ''}, cycle {C}, bound lam^-C = {lam ** -C:.1f}) | "
+                    f"{1e6 * med:.1f} | {1e6 * p99:.1f} | | | | | | | | | {load:.1f} |")
     rows.append(f"| dgemm of 2 n p^2 flops (reference) | {1e6 * ref['gemm_median']:.1f} | {1e6 * ref['gemm_p99']:.1f} "
                 f"| | | | | | | | | {load:.1f} |")
     mf = res[DEFAULT]
-    per = res['MF-CTC, floor_every="auto" (periodic O(p^3) floor)']
+    per = res[PERIODIC]
+    full = res[PAPER]
     pid = res[PID]
     ok = mf["median"] <= TARGET_US * 1e-6 and mf["p99"] <= TARGET_US * 1e-6 and mf["dt"] / mf["loop"] >= TARGET_RTF
     lines = [
@@ -308,9 +320,12 @@ def run(quick: bool, folder=None) -> str:
         "",
         f"Default MF-CTC: median {1e6 * mf['median']:.1f} us, p99 {1e6 * mf['p99']:.1f} us (target <= "
         f"{TARGET_US:g} us), closed loop {mf['dt'] / mf['loop']:.1f}x real time (target >= {TARGET_RTF:g}x): "
-        f"{'met' if ok else 'NOT met'}.  'first call' includes loading (or compiling) the cached kernels.  In-run "
+        f"{'met' if ok else 'NOT met'}; tracking RMSE {rmse[DEFAULT]:.2f} mm.  The paper's whole-sample update: median "
+        f"{1e6 * full['median']:.1f} us, p99 {1e6 * full['p99']:.1f} us, {full['dt'] / full['loop']:.1f}x real time, tracking "
+        f"RMSE {rmse[PAPER]:.2f} mm (PID {rmse[PID]:.2f} mm).  'first call' includes loading (or compiling) the cached kernels.  In-run "
         f"ratios (robust to the machine's load): MF-CTC median / PID median {mf['median'] / pid['median']:.1f}, "
-        f"RLS sample / dgemm {ref['rls_median'] / ref['gemm_median']:.2f}, MF-CTC median / dgemm "
+        f"the paper's RLS sample / dgemm {ref['paper_median'] / ref['gemm_median']:.2f}, the default's "
+        f"{ref['rls_median'] / ref['gemm_median']:.2f}, MF-CTC median / dgemm "
         f"{mf['median'] / ref['gemm_median']:.2f}.",
         "",
         f"Outside the RLS sample: MF-CTC median minus the bare RLS sample's median (rows above, timed after the "
@@ -320,14 +335,14 @@ def run(quick: bool, folder=None) -> str:
         f"{1e6 * pid['median']:.1f} us.  One compiled call per step against the kernels called one by one "
         f"(fused=False, interleaved in the same run): MF-CTC outside its RLS sample (paired) {1e6 * mf['paired'][0]:.1f} "
         f"against {1e6 * res[COMPOSED]['paired'][0]:.1f} us, PID {1e6 * pid['median']:.1f} against "
-        f"{1e6 * res[PID_COMPOSED]['median']:.1f} us.  learn_rows = 1, 2 (of 7): median {1e6 * res[ROWS_1]['median']:.1f}, "
-        f"{1e6 * res[ROWS_2]['median']:.1f} us against {1e6 * mf['median']:.1f} us "
-        f"(x{res[ROWS_1]['median'] / mf['median']:.2f}, x{res[ROWS_2]['median'] / mf['median']:.2f}), tracking RMSE "
-        f"{rmse[ROWS_1]:.2f}, {rmse[ROWS_2]:.2f} mm against {rmse[DEFAULT]:.2f} mm (PID {rmse[PID]:.2f} mm).",
+        f"{1e6 * res[PID_COMPOSED]['median']:.1f} us.  learn_rows = 1 (default), 2, 7 (None): median "
+        f"{1e6 * mf['median']:.1f}, {1e6 * res[ROWS_2]['median']:.1f}, {1e6 * full['median']:.1f} us, tracking RMSE "
+        f"{rmse[DEFAULT]:.2f}, {rmse[ROWS_2]:.2f}, {rmse[PAPER]:.2f} mm (PID {rmse[PID]:.2f} mm).",
         "",
-        f"Information floor: spread over the updates, {100 * mf['over_1ms']:.2f} % of the steps take over 1 ms "
-        f"(max {1e6 * mf['max']:.0f} us); as one O(p^3) step every 100 updates, {100 * per['over_1ms']:.2f} % "
-        f"(max {1e6 * per['max']:.0f} us).  Mean step {1e6 * mf['mean']:.1f} us against {1e6 * per['mean']:.1f} us.",
+        f"Information floor (the paper's whole-sample update): spread over the updates, {100 * full['over_1ms']:.2f} % "
+        f"of the steps take over 1 ms (max {1e6 * full['max']:.0f} us); as one O(p^3) step every 100 updates, "
+        f"{100 * per['over_1ms']:.2f} % (max {1e6 * per['max']:.0f} us).  Mean step {1e6 * full['mean']:.1f} us against "
+        f"{1e6 * per['mean']:.1f} us.",
         "",
         f"Estimates: after {chk['n']} learning samples of the closed loop, theta and P of the compiled RLS differ from "
         f"the float64 numpy reference Kalman recursion on the same samples by {chk['theta']:.1e} and {chk['P']:.1e} "

@@ -45,7 +45,9 @@ regression low-pass, the midpoint sample, the regressor with the RLS sample
 on preallocated buffers); Python evaluates the reference and passes the arrays.  :meth:`ModelFreeCTC.command_composed`
 runs the same kernels one by one (the readable reference; other bases and custom estimators take it).
 
-``learn_rows = r`` gives the RLS r of a sample's n equations per update, the joints in turn (class docstring).
+``learn_rows = r`` gives the RLS r of a sample's n equations per update, the joints in turn, forgetting lam^(r / n)
+per update; the default "auto" does so with r = 1 from 150 learned parameters on (6- and 7-DoF arms, p = 210 and 308: a 1 kHz
+step), and keeps the paper's whole-sample update below (class docstring).
 """
 
 from __future__ import annotations
@@ -62,8 +64,10 @@ from mfid.estimators.rls import RecursiveLeastSquares
 from mfid.plant import Measurement
 from mfid.regressors.dynamics_informed import DynamicsInformedRegressor
 
-__all__ = ["FastRegressor", "ModelFreeCTC"]
+__all__ = ["FastRegressor", "ModelFreeCTC", "LEARN_ROWS_AUTO_P"]
 
+#: learn_rows="auto": one equation per update from this many learned parameters on (below: the whole sample)
+LEARN_ROWS_AUTO_P = 150
 _EMPTY, _EMPTY2 = np.zeros(0), np.zeros((0, 0))  # "absent" array arguments of the kernels
 
 
@@ -191,7 +195,8 @@ class ModelFreeCTC(TaskSpacePID):
     n, and as ``pid_options`` m, space, jacobian, alpha, eps, torque_limit, perturbation, ...) for the
     J^T F term, plus:
 
-    lam : RLS forgetting factor in (0, 1] (default 0.98: memory dt / (1 - lam) = 50 ms at 1 kHz).
+    lam : RLS forgetting factor per learning sample (n equations), in (0, 1] (default 0.98: memory dt / (1 - lam)
+        = 50 ms at 1 kHz when every update is a whole sample; see ``learn_rows``).
     basis, damping, stiffness, coulomb : the dynamics-informed regressor (default "linear" with the
         damping and stiffness blocks, no Coulomb block).
     floor_every : the RLS floor policy (:class:`~mfid.estimators.rls.RecursiveLeastSquares`): "spread"
@@ -207,12 +212,18 @@ class ModelFreeCTC(TaskSpacePID):
     regression_cutoff_hz : common low-pass of the regression signals (None: raw).
     estimator : instead of the RLS, a :class:`~mfid.estimators.rls.RecursiveLeastSquares` (run fused
         through its ``kernel_state``) or any object with ``update(Y, tau) -> bool`` and ``theta_``.
-    learn_rows : None (default: a learning sample's n equations are one rank-n RLS update, the paper's), or
-        an integer r in [1, n]: learning sample number s (counting the samples given to the estimator) passes
-        only its rows j_t = (s r + t) mod n, t = 0..r-1, as one rank-r update (Y (r, p), tau (r,); the fused
-        estimator's state is ``kernel_state(r, p)``).  The joints are taken in turn, each joint's equation
-        once per n / r samples; forgetting stays lam per update, so the memory in seconds is unchanged.  A
-        cheaper update (about r / n of the O(n p^2) cost) at the price of less information per second.
+    learn_rows : "auto" (default: None below ``LEARN_ROWS_AUTO_P`` = 150 learned parameters, e.g. the paper's
+        2-link arm, else 1: a 6- or 7-DoF arm's p = 210 or 308), None (a learning sample's n equations are one
+        rank-n RLS update, the paper's), or an integer r in [1, n]: learning sample number s (counting the
+        samples given to the estimator) passes only its rows j_t = (s r + t) mod n, t = 0..r-1, as one rank-r
+        update (Y (r, p), tau (r,); the fused estimator's state is ``kernel_state(r, p)``).  The joints are
+        taken in turn, each joint's equation once per n / r samples.  An update carries r / n of a sample, so
+        the RLS built here forgets ``lam^(r / n)`` per update: its memory holds the same n / (1 - lam)
+        equations as the full update (over n / r times as many seconds), and its spread floor needs fewer
+        rows for the same bound (:func:`~mfid.estimators.rls.spread_floor_rows`: p = 308, r = 1: one row).
+        The update costs about (r + m) p^2 instead of (n + m) p^2 (m floor rows), for a 1 kHz loop on a
+        7-DoF arm, at the price of less information per second (validation/bench_mfctc.py prints the
+        tracking error of each beside its step time).  A given ``estimator`` keeps its own lam.
     saturation : default "soft" (identity below 80 % of the limit, so the learned torque is applied
         undistorted; "tanh" is available as in the PID).
 
@@ -249,7 +260,7 @@ class ModelFreeCTC(TaskSpacePID):
         regression_cutoff_hz: float | None = None,
         floor_every="spread",
         estimator=None,
-        learn_rows: int | None = None,
+        learn_rows: int | str | None = "auto",
         saturation: str | None = "soft",
         **pid_options,
     ):
@@ -264,13 +275,15 @@ class ModelFreeCTC(TaskSpacePID):
                 raise ControlError(f"{name} must be None or in (0, {0.5 / dt:g}) Hz (Nyquist), got {v!r}")
         self.jdot_cutoff_hz = jdot_cutoff_hz
         self.regression_cutoff_hz = regression_cutoff_hz
+        self.learn_rows = _check_learn_rows(learn_rows, self.regressor.n, self.regressor.p)
         if estimator is None:
-            estimator = RecursiveLeastSquares(lam, alpha=alpha_rls, p_max=p_max, floor_every=floor_every,
+            r = self.regressor.n if self.learn_rows is None else self.learn_rows
+            lam_update = lam if r == self.regressor.n else lam ** (r / self.regressor.n)
+            estimator = RecursiveLeastSquares(lam_update, alpha=alpha_rls, p_max=p_max, floor_every=floor_every,
                                               recall_threshold=recall_threshold,
                                               recall_max_interval=recall_max_interval, dt=dt)
         elif not (hasattr(estimator, "update") and "theta_" in dir(estimator)):
             raise ControlError("estimator must have update(Y, tau) -> bool and a theta_ attribute")
-        self.learn_rows = _check_learn_rows(learn_rows, self.regressor.n)
         # fused compiled learning step for estimators with the documented kernel_state(n, p)
         self._fused = callable(getattr(estimator, "kernel_state", None))
         self.rls = estimator
@@ -419,11 +432,13 @@ class ModelFreeCTC(TaskSpacePID):
         return self._finish(tau, meas.t)
 
 
-def _check_learn_rows(learn_rows, n: int) -> int | None:
+def _check_learn_rows(learn_rows, n: int, p: int) -> int | None:
     """None, or the number r of a sample's n equations given to the RLS per update (1 <= r <= n)."""
+    if isinstance(learn_rows, str) and learn_rows == "auto":
+        return None if p < LEARN_ROWS_AUTO_P else 1
     if learn_rows is None:
         return None
     if isinstance(learn_rows, bool) or not isinstance(learn_rows, (int, np.integer)) or not 1 <= learn_rows <= n:
-        raise ControlError(f"learn_rows must be None (all {n} equations of a sample in one update) or an integer "
+        raise ControlError(f"learn_rows must be 'auto', None (all {n} equations of a sample in one update) or an integer "
                            f"r with 1 <= r <= n = {n} (r equations per update, the joints in turn), got {learn_rows!r}")
     return int(learn_rows)

@@ -344,6 +344,10 @@ def _scenario_summary(sc, kind, log, rob, steps, timed, t_ctrl, t_plant, failure
     if "rls_updated" in log:
         s["rls_update_fraction"] = float(np.mean(log["rls_updated"])) if steps else None
         s["rls_parameters"] = int(ctrl.regressor.p)
+        s["learn_rows"] = getattr(ctrl, "learn_rows", None)  # equations per RLS update (None: the whole sample)
+        rls = getattr(ctrl, "rls", None)
+        if isinstance(getattr(rls, "lam", None), float):
+            s["rls_lam_per_update"] = rls.lam
     return s
 
 
