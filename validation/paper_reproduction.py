@@ -123,6 +123,8 @@ def _time_controller(rob, sc, kind, steps):
     if kind == "pid-fixedJ":  # the basic PID's O(n m) cost where J = I is impossible (m != n): J fixed at q0
         J0 = rob.jacobian(q0)
         options["jacobian"] = lambda q: J0
+    if kind == "mfctc":  # the paper's update (the whole sample), whose flops the table counts
+        options["learn_rows"] = None
     ctrl = make_controller("pid-jac" if kind == "pid-fixedJ" else kind, sc, robot=rob, reference=ref, x0=x0,
                            truth=rob, **options)
     meas = plant.measure()
@@ -193,6 +195,7 @@ def recall_table(duration_b, duration_panda):
             if opts == "nogate":
                 opts = {"estimator": RecursiveLeastSquares(0.98, floor_every="auto", recall_threshold=1.0,
                                                    recall_uncertainty=None)}
+            opts = {**opts, "learn_rows": None}  # the paper's whole-sample update, as its adaptive recall
             s = run_scenario(sc, "mfctc", seed=0, duration=dur, controller_options=opts, jacobian_error=False).summary
             us = 1e6 * s["controller_seconds_per_step"]
             if base is None:
