@@ -46,7 +46,8 @@ __all__ = ["njit", "KERNEL_MODULES", "cache_dir", "trusted_folder", "compile_sec
 
 _ROOT = Path(__file__).resolve().parent
 #: every module that defines numba kernels (paths relative to the package)
-KERNEL_MODULES = ("robots/kernel.py", "plant/compiled.py", "estimators/_rls_kernels.py", "control/_kernels.py")
+KERNEL_MODULES = ("robots/kernel.py", "plant/compiled.py", "estimators/_rls_kernels.py", "control/_kernels.py",
+                  "control/_step_kernels.py")
 
 
 def _digest() -> str:

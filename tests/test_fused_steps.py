@@ -1,4 +1,4 @@
-"""The one-call controller steps (mfid.control._kernels.pid_step / mfctc_step) against the composition of
+"""The one-call controller steps (mfid.control._step_kernels.pid_step / mfctc_step) against the composition of
 the separate kernels (``fused=False``, the readable reference) in short closed loops, and the MF-CTC's
 ``learn_rows`` option against a replay of RecursiveLeastSquares.update on exactly the learned rows."""
 

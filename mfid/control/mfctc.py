@@ -37,7 +37,7 @@ give the classical CTC outer loop on top.
 :class:`FastRegressor` reproduces ``DynamicsInformedRegressor.regressor(q, qd, qdd)`` for one
 state by one compiled gather/scatter from precomputed index arrays; no per-call allocation of Y.
 Every per-step numeric is compiled (:mod:`mfid.control._kernels`), and with the linear basis and the
-library RLS one ``command()`` is one compiled call (:func:`mfid.control._kernels.mfctc_step`: the
+library RLS one ``command()`` is one compiled call (:func:`mfid.control._step_kernels.mfctc_step`: the
 regression low-pass, the midpoint sample, the regressor with the RLS sample
 (:func:`~mfid.control._kernels.regression_step` on the estimator's
 :meth:`~mfid.estimators.rls.RecursiveLeastSquares.kernel_state` and the regressor's
@@ -56,7 +56,7 @@ import math
 
 import numpy as np
 
-from mfid.control import _kernels
+from mfid.control import _kernels, _step_kernels
 from mfid.control.jacobian import ControlError
 from mfid.control.task_pid import TaskSpacePID
 from mfid.estimators.forgetting_rls import ForgettingRLS  # noqa: F401  (deprecated re-export for old callers)
@@ -231,7 +231,7 @@ class ModelFreeCTC(TaskSpacePID):
     (n,) [N m], ``qdd_ref`` (n,) [rad/s^2] (live arrays, overwritten by the next step); counters
     ``n_rls_updates``, ``n_rls_samples``; ``rls`` is the estimator, ``regressor`` the
     DynamicsInformedRegressor.  ``fused`` (a TaskSpacePID argument): True runs each step as one compiled call
-    (:func:`mfid.control._kernels.mfctc_step`) when the basis is linear and the estimator is fused, else the
+    (:func:`mfid.control._step_kernels.mfctc_step`) when the basis is linear and the estimator is fused, else the
     composed kernels (:meth:`command_composed`, the same results).  Raises ControlError for bad settings
     (``learn_rows`` outside [1, n], gains, cut-offs).
     """
@@ -294,7 +294,7 @@ class ModelFreeCTC(TaskSpacePID):
         return self.regressor.p, (rows if rows < self.n else 0)
 
     def _state_size(self, I: np.ndarray) -> int:
-        return int(_kernels.mfctc_size(I))
+        return int(_step_kernels.mfctc_size(I))
 
     def reset(self):
         super().reset()
@@ -307,7 +307,7 @@ class ModelFreeCTC(TaskSpacePID):
         self._theta = self._rls_state.theta if self._fused else np.zeros(p)
         # views of the state buffer (kernels' mfctc_views): scalars, the step's (n,) vectors (rows V_*),
         # [J_prev, Jdot], the learned rows of a sample (none: all of them)
-        _, _, _, _, mpar, self._V, self._JJ, self._Yr = K.mfctc_views(self._F, self._I)
+        _, _, _, _, mpar, self._V, self._JJ, self._Yr = _step_kernels.mfctc_views(self._F, self._I)
         self._prev = self._V[K.V_PREV:K.V_PREV + 2]  # [q, qd] (filtered) of the previous step
         self._mid = self._V[K.V_MID:K.V_MID + 3]  # regression sample: mid-interval q, qd and mean qdd
         self._mq, self._mqd, self._mqdd = self._mid
@@ -396,13 +396,13 @@ class ModelFreeCTC(TaskSpacePID):
     # ---------------------------------------------------------------- control
     def command(self, meas: Measurement) -> np.ndarray:
         """tau = Y(q, qd, qdd_ref) theta + J^T F (+ perturbation), saturated: (n,) [N m].  One compiled
-        call (:func:`mfid.control._kernels.mfctc_step`) for the linear basis with a fused estimator
+        call (:func:`mfid.control._step_kernels.mfctc_step`) for the linear basis with a fused estimator
         (unless ``fused=False``); else :meth:`command_composed`."""
         if not self._one_call:
             return self.command_composed(meas)
         t, ref, J, extra, noise = self._edges(meas)
         tau = np.empty(self.n)
-        _kernels.mfctc_step(meas.q, meas.qd, meas.x, meas.tau, t, ref[0], ref[1], ref[2], self._posture(meas), J,
+        _step_kernels.mfctc_step(meas.q, meas.qd, meas.x, meas.tau, t, ref[0], ref[1], ref[2], self._posture(meas), J,
                             extra, noise, tau, *self._mf_args)
         self.x_des = ref[0]
         self.tau_command = tau

@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-from mfid.control import _kernels
+from mfid.control import _kernels, _step_kernels
 from mfid.control.jacobian import (
     BroydenJacobianEstimator,
     ControlError,
@@ -106,7 +106,7 @@ class TaskSpacePID:
     null_kp, null_kd : null-space posture gains [N m/rad], [N m s/rad] (n > m only); q_null (n,)
         posture (default: the first measured q).
     seed : seed of the torque noise and of the perturbation phases.
-    fused : True (default): each step is one compiled call (:func:`mfid.control._kernels.pid_step`:
+    fused : True (default): each step is one compiled call (:func:`mfid.control._step_kernels.pid_step`:
         the windowed Jacobian update, the PID law and the torque finish); False: the same kernels called
         one by one from Python (:meth:`command_composed`, the readable reference; same results).
     Raises ControlError for bad settings.
@@ -270,11 +270,11 @@ class TaskSpacePID:
         ])
 
     def _model_size(self) -> tuple[int, int]:
-        """(p, r) of the state layout (:func:`mfid.control._kernels.mfctc_size`): none for the PID."""
+        """(p, r) of the state layout (:func:`mfid.control._step_kernels.mfctc_size`): none for the PID."""
         return 0, 0
 
     def _state_size(self, I: np.ndarray) -> int:
-        return int(_kernels.pid_size(I))
+        return int(_step_kernels.pid_size(I))
 
     def reset(self):
         """Clear the integral, the estimator and the step attributes (and re-read the settings)."""
@@ -285,7 +285,7 @@ class TaskSpacePID:
         I[[K.I_N, K.I_M, K.I_P, K.I_R]] = (n, m, *self._model_size())
         self._F = np.zeros(self._state_size(I))
         # S: rows e, ed, z, F (and the MF-CTC's acceleration); T: limits and perturbation; work: kernel scratch
-        self._P, self._S, T, self._work = K.pid_views(self._F, I)
+        self._P, self._S, T, self._work = _step_kernels.pid_views(self._F, I)
         self._P[:] = P
         self._Ev, self._EDv = self._S[0], self._S[1]
         if self.torque_limit is None:
@@ -425,7 +425,7 @@ class TaskSpacePID:
             return self.command_composed(meas)
         t, ref, J, extra, noise = self._edges(meas)
         tau = np.empty(self.n)
-        _kernels.pid_step(meas.q, meas.qd, meas.x, t, ref[0], ref[1], self._posture(meas), J, extra, noise, tau,
+        _step_kernels.pid_step(meas.q, meas.qd, meas.x, t, ref[0], ref[1], self._posture(meas), J, extra, noise, tau,
                           *self._pid_args)
         self.x_des = ref[0]
         self.tau_command = tau
