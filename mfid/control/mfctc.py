@@ -45,9 +45,9 @@ regression low-pass, the midpoint sample, the regressor with the RLS sample
 on preallocated buffers); Python evaluates the reference and passes the arrays.  :meth:`ModelFreeCTC.command_composed`
 runs the same kernels one by one (the readable reference; other bases and custom estimators take it).
 
-``learn_rows = r`` gives the RLS r of a sample's n equations per update, the joints in turn, forgetting lam^(r / n)
-per update; the default "auto" does so with r = 1 from 150 learned parameters on (6- and 7-DoF arms, p = 210 and 308: a 1 kHz
-step), and keeps the paper's whole-sample update below (class docstring).
+``learn_rows = r`` gives the RLS r of a sample's n equations per update, the joints in turn, forgetting
+lam^(r / n) per update; the default "auto" does so with r = 1 from 150 learned parameters on (6- and 7-DoF
+arms, p = 210 and 308: a 1 kHz step), and keeps the paper's whole-sample update below (class docstring).
 """
 
 from __future__ import annotations
@@ -195,8 +195,8 @@ class ModelFreeCTC(TaskSpacePID):
     n, and as ``pid_options`` m, space, jacobian, alpha, eps, torque_limit, perturbation, ...) for the
     J^T F term, plus:
 
-    lam : RLS forgetting factor per learning sample (n equations), in (0, 1] (default 0.98: memory dt / (1 - lam)
-        = 50 ms at 1 kHz when every update is a whole sample; see ``learn_rows``).
+    lam : RLS forgetting factor per learning sample (n equations), in (0, 1] (default 0.98: memory
+        dt / (1 - lam) = 50 ms at 1 kHz when every update is a whole sample; see ``learn_rows``).
     basis, damping, stiffness, coulomb : the dynamics-informed regressor (default "linear" with the
         damping and stiffness blocks, no Coulomb block).
     floor_every : the RLS floor policy (:class:`~mfid.estimators.rls.RecursiveLeastSquares`): "spread"

@@ -117,9 +117,10 @@ def floor_period(p: int, lam: float = 0.98) -> int:
 
 def spread_floor_rows(p: int, lam: float = 0.98) -> int:
     """The floor rows m per update of ``floor_every="spread"`` for p parameters and forgetting factor ``lam``:
-    ``max(1, p // K)``, K = :func:`floor_period` (p, lam): p // K rather than ceil(p / K), i.e. fewer rows per update (p = 308: 3,
-    not 4) for a cycle of C = ceil(p / m) updates with K <= C < 2 K (p >= K) instead of C <= K, and one row
-    when K >= p (C = p: slower forgetting needs fewer floor rows for the same bound); module docstring."""
+    ``max(1, p // K)``, K = :func:`floor_period` (p, lam): p // K rather than ceil(p / K), i.e. fewer rows
+    per update (p = 308: 3, not 4) for a cycle of C = ceil(p / m) updates with K <= C < 2 K (p >= K) instead
+    of C <= K, and one row when K >= p (C = p: slower forgetting needs fewer floor rows for the same bound);
+    module docstring."""
     return max(1, p // floor_period(p, lam))
 
 
