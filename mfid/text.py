@@ -203,8 +203,12 @@ def format_collect_summary(c) -> str:
         lines.append(f"  Jacobian estimate error: median {100 * sc['jacobian_error_median']:.2g} %, "
                      f"90th percentile {100 * sc['jacobian_error_p90']:.2g} %")
     if sc.get("rls_update_fraction") is not None:
-        lines.append(f"  RLS: {sc['rls_parameters']} parameters, updated on {100 * sc['rls_update_fraction']:.1f} % "
-                     "of steps")
+        rows = sc.get("learn_rows")
+        per = "the whole sample" if rows is None else f"{rows} of the {sc['n']} joint equations"
+        lam = sc.get("rls_lam_per_update")
+        lines.append(f"  RLS: {sc['rls_parameters']} parameters, {per} per update"
+                     + ("" if lam is None else f" (lam {lam:.5g} per update)")
+                     + f", updated on {100 * sc['rls_update_fraction']:.1f} % of steps")
     if sc:
         lines.append(f"  compute: controller {1e6 * sc['controller_seconds_per_step']:.0f} us + plant "
                      f"{1e6 * sc['plant_seconds_per_step']:.0f} us per step ({c.real_time_factor:.1f}x real time)")

@@ -104,3 +104,16 @@ def test_unknown_keyword_raises_type_error():
         collect("planar2", duration=1.0, nosuch=1)
     with pytest.raises(mfid.MfidError, match="unknown controller"):
         collect("planar2", "nosuch", duration=1.0)
+
+
+@pytest.mark.parametrize("robot, scenario, rows", [("planar2", "paper-b", None), ("panda", "panda-task", 1)])
+def test_mfctc_log_records_how_the_controller_learned(robot, scenario, rows):
+    """A closed-loop MF-CTC log says how its RLS learned (the log depends on it): the learned parameters, the
+    equations per update (learn_rows="auto": the whole sample on planar2, one of 7 on the Panda) and the
+    forgetting factor per update (lam^(1/n) with one equation)."""
+    ds, summary = collect(robot, "mfctc", scenario=scenario, duration=0.05, seed=0)
+    rls = ds.meta["rls"]
+    n = ds.n
+    assert rls["learn_rows"] == rows and rls["parameters"] == {"planar2": 18, "panda": 308}[robot]
+    assert rls["lam_per_update"] == pytest.approx(0.98 if rows is None else 0.98 ** (1 / n), rel=1e-15)
+    assert summary.scenario["learn_rows"] == rows

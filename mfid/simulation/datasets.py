@@ -227,6 +227,9 @@ def _collect_closed_loop(robot, controller, scenario, duration, dt, noise, seed,
     targets = {"x_des": log["target"]} if sc.space == "task" else {"q_des": log["target"]}
     meta = {"closed_loop": True, "scenario": sc.name, "scenario_description": scenario_description(sc),
             "scenario_settings": sc.describe(), "diverged": s["diverged"]}
+    if "rls_parameters" in s:  # how the model-free controller learned (its log depends on it)
+        meta["rls"] = {"parameters": s["rls_parameters"], "learn_rows": s.get("learn_rows"),
+                       "lam_per_update": s.get("rls_lam_per_update")}
     ds, qdd_method = _dataset(rob, controller, log, sc.dt, noise, seed, qdd_cutoff_hz, extra, meta, targets)
     summary = Collection(
         robot=s["robot"], controller=controller, n=s["n"], samples=s["samples"], duration=s["duration"],
