@@ -21,11 +21,13 @@ from mfid.estimators import (
     lam_to_memory,
     memory_to_lam,
 )
+from mfid.estimators import _rls_kernels
 from mfid.estimators.rls import spread_floor_rows
 
 THETA_RTOL = 1e-6  # RLS theta vs batch minimiser (relative 2-norm)
 P_RTOL = 1e-8  # RLS P vs inverse weighted information matrix (relative Frobenius); measured ~1e-13
 NOISE_FREE_RTOL = 1e-8  # exact recovery from noise-free data
+PACKED_TOL = 1e-9  # packed against full storage of P_s, same recursion (reassociated sums), relative to max|P|
 RECALL_RMSE_RATIO = 1.2  # gated a-priori RMSE / always-update a-priori RMSE
 DT = 1e-3  # 1 kHz
 
@@ -355,7 +357,6 @@ def test_spread_floor_equals_the_information_form(p, n, density):
 
 def test_kernel_state_is_the_live_state_of_update():
     """A compiled caller running rls_step on kernel_state() does exactly what update() does."""
-    from mfid.estimators import _rls_kernels
 
     Y, tau, _ = _problem(N=300, n=3, p=9, noise=0.1, seed=33)
     kw = dict(lam=0.97, floor_every=7, recall_threshold=0.05)
@@ -670,3 +671,51 @@ def test_floor_period_keeps_the_growth_bound_across_lam():
     assert floor_period(308) == floor_period(308, 0.98) == 100 and floor_period(308, 1.0) == 100
     assert spread_floor_rows(308) == 3 and spread_floor_rows(308, 0.98 ** (1 / 7)) == 1
     assert spread_floor_rows(308, 0.95) == 7  # K = 39: faster forgetting needs more rows per update
+
+
+@pytest.mark.parametrize("floor_every", [None, 5, "spread"])
+def test_packed_storage_runs_the_same_recursion_as_the_full_matrix(floor_every):
+    """One equation per update keeps P_s packed (the upper triangle by rows); rls_step on that state and
+    on the same state as a full (p, p) matrix give the same theta and P (sums reassociated: to rounding),
+    through the pending downdate, the floor (when reached, periodic or spread rows) and the fold of sigma."""
+    rng = np.random.default_rng(7)
+    p = 13
+    rls = RecursiveLeastSquares(0.9, alpha=1e3, p_max=50.0, floor_every=floor_every)
+    packed = rls.kernel_state(1, p)
+    assert _rls_kernels.is_packed(packed.P_s, p) and packed.P_s.shape == (p * (p + 1) // 2,)
+    full = packed._replace(P_s=_rls_kernels.cov_full(packed.P_s, p), **{f: getattr(packed, f).copy()
+                           for f in ("theta", "settings", "counters", "error", "pending")})
+    assert not _rls_kernels.is_packed(full.P_s, p)
+    for k in range(400):
+        Y = rng.normal(size=(1, p)) * (rng.random(p) < 0.4)  # sparse rows, some directions unexcited
+        if k > 300:
+            Y[:, 5:] = 0.0  # poor excitation: the floor acts, sigma grows and is folded
+        tau = rng.normal(size=1)
+        for st in (packed, full):
+            assert _rls_kernels.rls_step(st.P_s, st.theta, Y, tau, st.settings, st.counters, st.error,
+                                         st.pending) == _rls_kernels.STEP_UPDATED
+    for st in (packed, full):
+        _rls_kernels.rls_flush(st.P_s, st.counters, st.pending)
+    P_packed = _rls_kernels.cov_full(packed.P_s, p) * packed.counters[0]
+    P_full = full.P_s * full.counters[0]
+    scale = np.abs(P_full).max()
+    assert np.abs(P_packed - P_full).max() <= PACKED_TOL * scale
+    assert np.abs(packed.theta - full.theta).max() <= PACKED_TOL * (1.0 + np.abs(full.theta).max())
+    assert np.array_equal(packed.counters[2:], full.counters[2:])  # same samples, updates, floor steps
+    if floor_every is not None:
+        assert packed.counters[4] > 0  # the floor acted
+
+
+def test_packed_covariance_is_exactly_symmetric_and_the_public_P():
+    """P_ of a one-equation estimator is the unpacked triangle: exactly symmetric, and the exponentially
+    weighted minimiser's inverse information (as for the full storage)."""
+    rng = np.random.default_rng(3)
+    N, p, lam = 200, 6, 0.97
+    Y = rng.normal(size=(N, 1, p))
+    tau = rng.normal(size=(N, 1))
+    rls = RecursiveLeastSquares(lam, alpha=10.0, p_max=np.inf, form="kalman").fit(Y, tau)
+    assert _rls_kernels.is_packed(rls._state.P_s, p)
+    P = rls.P_
+    assert np.array_equal(P, P.T)
+    H = sum(lam ** (N - 1 - k) * Y[k].T @ Y[k] for k in range(N)) + lam ** N * np.eye(p) / 10.0
+    assert np.allclose(P, np.linalg.inv(H), rtol=1e-9, atol=1e-12)

@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import uint64
+
 from mfid._jit import njit  # first: sets numba's cache folder, keyed by the sources of all kernel modules
 
 from mfid.errors import ModelError
@@ -216,6 +218,190 @@ def _y_times_p(Ps, Y, At):
             g += 1
 
 
+#: P_s in packed storage: the upper triangle by rows, entry (i, j >= i) at i p - i (i - 1) / 2 + j - i; the
+#: loops over it also reassociate sums (one stored copy of each entry, so symmetry holds by construction)
+njit_packed = njit(fastmath={"contract", "reassoc"})
+
+
+def packed_size(p: int) -> int:
+    """Entries of a packed (p, p) symmetric matrix: p (p + 1) / 2."""
+    return p * (p + 1) // 2
+
+
+@njit
+def is_packed(Ps, p):
+    """Whether the covariance buffer Ps holds P_s packed (p (p + 1) / 2 entries) rather than as a full (p, p)
+    matrix (p = 1: the two are the same)."""
+    return Ps.size != p * p
+
+
+@njit_packed
+def _packed_one_equation(Pk, B, y, a):
+    """The packed pass for one equation y (p,) and at most two pending rows B (nb <= 2, p): P_s -= B^T B and
+    a (p,) = y P_s' in one loop per row of the triangle (downdate, then the dot product of the new row with
+    y; entry (i, j > i) also adds y_i P_s[i, j] to a_j)."""
+    nb, p = B.shape
+    for j in range(p):
+        a[j] = 0.0
+    b0 = B[0] if nb > 0 else a
+    b1 = B[1] if nb > 1 else a
+    up, one = uint64(p), uint64(1)
+    off = uint64(0)
+    for ii in range(p):
+        i = uint64(ii)
+        base = off - i  # Pk[base + j] = P_s[i, j], j >= i
+        acc = 0.0
+        if nb == 2:
+            c0, c1 = b0[i], b1[i]
+            for j in range(i, up):
+                x = Pk[base + j] - (c0 * b0[j] + c1 * b1[j])
+                Pk[base + j] = x
+                acc += x * y[j]
+        elif nb == 1:
+            c0 = b0[i]
+            for j in range(i, up):
+                x = Pk[base + j] - c0 * b0[j]
+                Pk[base + j] = x
+                acc += x * y[j]
+        else:
+            for j in range(i, up):
+                acc += Pk[base + j] * y[j]
+        a[i] += acc
+        yi = y[i]
+        if yi != 0.0:
+            for j in range(i + one, up):
+                a[j] += yi * Pk[base + j]
+        off += up - i
+
+
+@njit_packed
+def _packed_rows(Pk, B, Y, At):
+    """The packed pass for any nb pending rows B (nb, p) and n equations Y (n, p): P_s -= B^T B (four, two,
+    one rows of B per loop), then At (n, p) = Y P_s' (dot products four rows of Y per loop; entry (i, j > i)
+    also adds Y[r, i] P_s[i, j] to At[r, j]).  Indices are uint64 (no negative-index test in the loops)."""
+    nb, p = B.shape
+    n = Y.shape[0]
+    for r in range(n):
+        for j in range(p):
+            At[r, j] = 0.0
+    unb, un = uint64(nb), uint64(n)
+    up, one, two, three, four = uint64(p), uint64(1), uint64(2), uint64(3), uint64(4)
+    off = uint64(0)
+    for ii in range(p):
+        i = uint64(ii)
+        base = off - i
+        k = uint64(0)
+        while k + four <= unb:
+            c0, c1, c2, c3 = B[k, i], B[k + one, i], B[k + two, i], B[k + three, i]
+            for j in range(i, up):
+                Pk[base + j] -= (c0 * B[k, j] + c1 * B[k + one, j]) + (c2 * B[k + two, j] + c3 * B[k + three, j])
+            k += four
+        if k + two <= unb:
+            c0, c1 = B[k, i], B[k + one, i]
+            for j in range(i, up):
+                Pk[base + j] -= c0 * B[k, j] + c1 * B[k + one, j]
+            k += two
+        if k < unb:
+            c0 = B[k, i]
+            for j in range(i, up):
+                Pk[base + j] -= c0 * B[k, j]
+        r = uint64(0)
+        while r + four <= un:
+            s0 = s1 = s2 = s3 = 0.0
+            for j in range(i, up):
+                x = Pk[base + j]
+                s0 += x * Y[r, j]
+                s1 += x * Y[r + one, j]
+                s2 += x * Y[r + two, j]
+                s3 += x * Y[r + three, j]
+            At[r, i] += s0
+            At[r + one, i] += s1
+            At[r + two, i] += s2
+            At[r + three, i] += s3
+            r += four
+        while r < un:
+            s0 = 0.0
+            for j in range(i, up):
+                s0 += Pk[base + j] * Y[r, j]
+            At[r, i] += s0
+            r += one
+        for r in range(un):
+            yi = Y[r, i]
+            if yi != 0.0:
+                for j in range(i + one, up):
+                    At[r, j] += yi * Pk[base + j]
+        off += up - i
+
+
+@njit
+def cov_pass(Ps, B, Y, At):
+    """P_s <- P_s - B^T B (B (nb, p), nb may be 0), then At[:n] = Y P_s' (Y (n, p), n may be 0), for either
+    storage of P_s: full (p, p) (:func:`sym_downdate`, :func:`_y_times_p`) or packed (:func:`is_packed`: one
+    pass over the triangle, :func:`_packed_one_equation` for n = 1 and nb <= 2, else :func:`_packed_rows`)."""
+    nb, p = B.shape
+    n = Y.shape[0]
+    if not is_packed(Ps, p):
+        P = Ps.reshape((p, p))
+        if nb > 0:
+            sym_downdate(P, B, Y, At)
+        elif n > 0:
+            _y_times_p(P, Y, At)
+        return
+    Pk = Ps.reshape(Ps.size)
+    if n == 1 and nb <= 2:
+        _packed_one_equation(Pk, B, Y[0], At[0])
+    elif nb > 0 or n > 0:
+        _packed_rows(Pk, B, Y, At[:n])
+
+
+@njit
+def cov_row(Ps, p, i, w, out):
+    """out (p,) = w P_s[i] (row i, = column i) of either storage."""
+    if not is_packed(Ps, p):
+        P = Ps.reshape((p, p))
+        for j in range(p):
+            out[j] = w * P[i, j]
+        return
+    Pk = Ps.reshape(Ps.size)
+    off = 0  # start of row j of the triangle
+    for j in range(i):
+        out[j] = w * Pk[off + i - j]
+        off += p - j
+    for j in range(i, p):
+        out[j] = w * Pk[off + j - i]
+
+
+@njit
+def cov_diag(Ps, p, out):
+    """out (p,) = the diagonal of P_s, either storage."""
+    Pf = Ps.reshape(Ps.size)
+    if not is_packed(Ps, p):
+        for i in range(p):
+            out[i] = Pf[i * p + i]
+        return
+    off = 0
+    for i in range(p):
+        out[i] = Pf[off]
+        off += p - i
+
+
+@njit
+def cov_full(Ps, p):
+    """P_s as a new full symmetric (p, p) matrix, from either storage."""
+    if not is_packed(Ps, p):
+        return Ps.reshape((p, p)).copy()
+    Pk = Ps.reshape(Ps.size)
+    P = np.empty((p, p))
+    off = 0
+    for i in range(p):
+        for j in range(i, p):
+            v = Pk[off + j - i]
+            P[i, j] = v
+            P[j, i] = v
+        off += p - i
+    return P
+
+
 @njit_fma
 def _add_combination(c, At, r, out):
     """out (p,) += sum_{m < r} c[m] At[m] (At (>= r, p)), four rows of At at a time (summed pairwise)."""
@@ -254,25 +440,31 @@ def _sample_products(Y, At, theta, S_s, yt):
 
 
 @njit
-def floor_step(Ps, sig, a, c):
-    """Information floor on P = sig P_s (p, p), in place (then sig = 1)::
+def floor_step(Ps, p, sig, a, c):
+    """Information floor on P = sig P_s (p, p), in place, either storage of Ps (then sig = 1)::
 
         P_s <- sym( (a I + c P)^-1 P )
 
     a = lam, c = (1 - lam) / p_max: the floor step of Salgado, Goodwin and Middleton
     (``H <- lam H + (1 - lam) I / p_max``, replacing the division by lam); a = 1,
     c = (1 - lam^K) / p_max: the catch-up floor of K updates.  O(p^3) (LAPACK solve)."""
-    p = Ps.shape[0]
-    P = Ps * sig
+    P = cov_full(Ps, p) * sig
     A = P * c
     for i in range(p):
         A[i, i] += a
     Pn = np.linalg.solve(A, P)
+    Pf = Ps.reshape(Ps.size)
+    packed = is_packed(Ps, p)
+    off = 0
     for i in range(p):
         for j in range(i, p):
             v = 0.5 * (Pn[i, j] + Pn[j, i])
-            Ps[i, j] = v
-            Ps[j, i] = v
+            if packed:
+                Pf[off + j - i] = v
+            else:
+                Pf[i * p + j] = v
+                Pf[j * p + i] = v
+        off += p - i
 
 
 @njit
@@ -315,18 +507,15 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     downdate is applied).  Sizes that do not match the state raise ModelError."""
     n, p = Y.shape
     nr = pending.shape[0]  # n, plus the m floor rows of FLOOR_SPREAD
-    if (Ps.shape[0] != p or Ps.shape[1] != p or theta.shape[0] != p or tau.shape[0] != n or e.shape[0] != n
+    if ((Ps.size != p * p and Ps.size != p * (p + 1) // 2) or theta.shape[0] != p or tau.shape[0] != n or e.shape[0] != n
             or nr < n or pending.shape[1] != p or (nr > n and settings[5] != FLOOR_SPREAD)):
         raise ModelError("RLS: Y (n, p) or tau (n,) do not match the sizes of the estimator's state")
     if not finite_sample(Y, tau):
         return STEP_NON_FINITE
     lam, sig = settings[0], counters[0]
     At = np.zeros((nr, p))  # rows: Y P_s, then the floor rows w e_i^T P_s
-    if counters[5] != 0:
-        sym_downdate(Ps, pending, Y, At[:n])
-        counters[5] = 0
-    else:
-        _y_times_p(Ps, Y, At[:n])
+    cov_pass(Ps, pending if counters[5] != 0 else pending[:0], Y, At[:n])
+    counters[5] = 0
     S_s = np.zeros((nr, nr))  # lower triangle of Y P_s Y^T, then the floor rows'
     yt = np.empty(n)
     _sample_products(Y, At, theta, S_s, yt)
@@ -344,8 +533,7 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
             i = rows[r]
             if i < 0:
                 continue
-            for j in range(p):
-                At[n + r, j] = w * Ps[i, j]
+            cov_row(Ps, p, i, w, At[n + r])
             for k in range(n):
                 S_s[n + r, k] = w * At[k, i]
             for r2 in range(r + 1):
@@ -384,14 +572,16 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     none = np.empty((0, p))
     if floor == FLOOR_WHEN_REACHED:
         tr = 0.0  # trace(P_s - B^T B)
+        diag = np.empty(p)
+        cov_diag(Ps, p, diag)
         for i in range(p):
-            d = Ps[i, i]
+            d = diag[i]
             for k in range(n):
                 d -= B[k, i] * B[k, i]
             tr += d
         if sig * tr > lam * settings[7]:
-            sym_downdate(Ps, B, none, none)
-            floor_step(Ps, sig, lam, (1.0 - lam) / settings[7])
+            cov_pass(Ps, B, none, none)
+            floor_step(Ps, p, sig, lam, (1.0 - lam) / settings[7])
             counters[4] += 1
             counters[0] = 1.0
             return STEP_UPDATED
@@ -399,14 +589,14 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     fold = sig > _FOLD
     periodic = floor == FLOOR_PERIODIC and counters[3] % settings[6] == 0
     if fold or periodic:
-        sym_downdate(Ps, B, none, none)
+        cov_pass(Ps, B, none, none)
         if fold:
-            for i in range(p):
-                for j in range(p):
-                    Ps[i, j] *= sig
+            Pf = Ps.reshape(Ps.size)
+            for t in range(Pf.shape[0]):
+                Pf[t] *= sig
             sig = 1.0
         if periodic:
-            floor_step(Ps, sig, 1.0, (1.0 - lam ** settings[6]) / settings[7])
+            floor_step(Ps, p, sig, 1.0, (1.0 - lam ** settings[6]) / settings[7])
             counters[4] += 1
             sig = 1.0
     else:
@@ -420,8 +610,8 @@ def rls_flush(Ps, counters, pending):
     """Apply a pending downdate (:func:`rls_step`): P_s <- P_s - B_p^T B_p, counters "pending" <- 0.  The
     same sums as applying it in the next sample, so results do not depend on when it is flushed."""
     if counters[5] != 0:
-        none = np.empty((0, Ps.shape[0]))
-        sym_downdate(Ps, pending, none, none)
+        none = np.empty((0, pending.shape[1]))
+        cov_pass(Ps, pending, none, none)
         counters[5] = 0
 
 

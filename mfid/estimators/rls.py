@@ -19,9 +19,13 @@ downdate is the symmetric rank-n product ``P_s - B^T B`` with ``B = sqrt(sigma) 
 (the dynamics-informed regressor is about two-thirds zeros), so a sample costs about
 ``2 nnz(Y) p + 2 n p^2`` flops; the downdate of one sample is deferred to the start of the next (one
 call runs the downdate, two rows of P_s at a time, then ``Y P_s``, and the rest of the update is
-O((n + nnz(Y)) p)).  Kept as a full matrix: ``Y P_s`` reads whole rows, which an upper-triangle store
-would have to assemble from a row and a column of the triangle at about the cost of the half downdate
-it saves.
+O((n + nnz(Y)) p)).  Storage of P_s: with one equation per update (n = 1, the model-free controller's
+default) the upper triangle packed by rows, and one pass over it both applies the pending downdate and
+forms ``y P_s`` (the dot product of each new row with y, and y_i times the row for the column part): half
+the bytes of the full matrix, read and written once (p = 308: 380 KB instead of 759 KB written and 227 KB
+read again; about 0.7x the time of the full kernels, ``validation/bench_mfctc.py``).  With more equations
+the full matrix stays, its ``Y P_s`` over the non-zero entries of Y only, which the packed dot products
+would not exploit (0.99x at n = 2, 1.3x at n = 7 packed)
 
 Bounded covariance (information floor).  Without excitation ``P`` grows like ``lam^-k`` (at lam = 0.95
 and 1 kHz it overflows in about 14 s).  The floor of Salgado, Goodwin and Middleton (1988) keeps
@@ -238,7 +242,9 @@ class RLSKernelState(NamedTuple):
     """The live state of a :class:`RecursiveLeastSquares`, the arguments of
     :func:`mfid.estimators._rls_kernels.rls_step` after ``(Y, tau)``; all float64, written in place.
 
-    P_s : (p, p) symmetric, ``P = sigma P_s``.  theta : (p,) the estimate.
+    P_s : symmetric, ``P = sigma P_s``: the full (p, p) matrix, or for one equation per update (n = 1) its
+        upper triangle packed by rows, (p (p + 1) / 2,) (``_rls_kernels.is_packed``, ``cov_full`` unpacks it).
+    theta : (p,) the estimate.
     settings : (8,) the entries ``_rls_kernels.RLS_SETTINGS`` (read only).
     counters : (6,) the entries ``_rls_kernels.RLS_COUNTERS`` (sigma, samples since the last update,
         samples, updates, floor steps, whether a downdate is pending).
@@ -276,7 +282,7 @@ def _covariance(st) -> np.ndarray:
         P = st.counters[0] * (Rinv @ Rinv.T)
         return 0.5 * (P + P.T)
     _k.rls_flush(st.P_s, st.counters, st.pending)
-    return st.counters[0] * st.P_s
+    return st.counters[0] * _k.cov_full(st.P_s, st.theta.shape[0])
 
 
 class RecursiveLeastSquares:
@@ -446,8 +452,9 @@ class RecursiveLeastSquares:
             self._state = RLSSqrtState(R, R @ theta, theta, settings, counters, np.empty(n),
                                        np.zeros(_k.sqrt_info_work(n, p)))
         else:
-            self._state = RLSKernelState(np.array(P, dtype=float), theta, settings, counters, np.empty(n),
-                                         np.zeros((rows, p)))
+            P = np.array(P, dtype=float)
+            P_s = np.ascontiguousarray(P[np.triu_indices(p)]) if n == 1 else P  # PACKED: one equation per update
+            self._state = RLSKernelState(P_s, theta, settings, counters, np.empty(n), np.zeros((rows, p)))
         return self._state
 
     def _sqrt_form(self) -> bool:
