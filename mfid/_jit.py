@@ -42,7 +42,11 @@ import numba
 from numba.core import event
 from numba.core.caching import FunctionCache
 
-__all__ = ["njit", "KERNEL_MODULES", "cache_dir", "trusted_folder", "compile_seconds"]
+__all__ = ["njit", "uint64", "KERNEL_MODULES", "cache_dir", "trusted_folder", "compile_seconds"]
+
+#: unsigned index type for kernel loops: an index that numba knows is not negative skips the wraparound
+#: test, so a loop from a run-time start still vectorizes
+uint64 = numba.uint64
 
 _ROOT = Path(__file__).resolve().parent
 #: every module that defines numba kernels (paths relative to the package)

@@ -3,7 +3,8 @@
 One exponentially weighted RLS sample in Kalman form (:func:`rls_step`), a replay of a whole log
 (:func:`rls_fit`), and the pieces they are built from, each written once: the Cholesky of the
 innovation covariance S (:func:`rls_innovation`), the adaptive-recall test (:func:`recall_gate`), the
-information-floor step (:func:`floor_step`), the symmetric downdate (:func:`sym_downdate`), and two small products (:func:`matvec`,
+information-floor step (:func:`floor_step`), the symmetric downdate and product ``Y P_s`` on either storage of
+P_s (:func:`cov_pass`: full (p, p), or the upper triangle packed by rows), and two small products (:func:`matvec`,
 :func:`matmul_nt`, also used by :mod:`mfid.control._kernels`).  Arrays are float64, outputs are passed
 in, and the state lives in three arrays owned by the estimator (see :func:`rls_step`), so a fused
 kernel (the model-free CTC's learning step) runs the same sample without Python in between.
@@ -14,8 +15,10 @@ reflections per pass over R), the a-priori error taken from the update (:func:`s
 block (Q^T)_22, so a replay solves theta once, :func:`sqrt_info_theta`) and the scratch shape
 :func:`sqrt_info_work`.
 
-Compiled with :data:`mfid._jit.njit`, whose cache is keyed by the sources of all kernel modules; the two
-loops over P_s (:func:`sym_downdate`, :func:`_y_times_p`) with the same cache and fused multiply-adds.
+Compiled with :data:`mfid._jit.njit`, whose cache is keyed by the sources of all kernel modules; the
+loops over the full P_s (:func:`sym_downdate`, :func:`_y_times_p`) with the same cache and fused multiply-adds,
+those over the packed P_s (:func:`_packed_one_equation`, :func:`_packed_rows`) also reassociating sums, with
+uint64 indices (no negative-index test: a loop from the row's diagonal still vectorizes).
 """
 
 from __future__ import annotations
@@ -23,9 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import uint64
-
-from mfid._jit import njit  # first: sets numba's cache folder, keyed by the sources of all kernel modules
+from mfid._jit import njit, uint64  # first: sets numba's cache folder, keyed by the sources of all kernel modules
 
 from mfid.errors import ModelError
 
@@ -36,7 +37,8 @@ njit_fma = njit(fastmath={"contract"})
 __all__ = [
     "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC", "FLOOR_SPREAD",
     "STEP_SKIPPED", "STEP_UPDATED", "STEP_NON_FINITE", "STEP_NOT_PD",
-    "matvec", "matmul_nt", "finite_sample", "recall_gate", "rls_innovation", "sym_downdate", "floor_step", "spread_rows", "rls_step", "rls_flush",
+    "matvec", "matmul_nt", "finite_sample", "recall_gate", "rls_innovation", "sym_downdate", "is_packed", "cov_pass", "cov_row",
+    "cov_diag", "cov_full", "packed_size", "floor_step", "spread_rows", "rls_step", "rls_flush",
     "rls_fit", "sqrt_info_step", "sqrt_info_fit", "sqrt_info_work", "sqrt_info_update", "sqrt_info_apriori",
     "sqrt_info_theta",
 ]
@@ -498,7 +500,8 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
     updates, at the cost of m more rows in the same update (no O(p^3) step).  S, L, B and the theta update
     run over all n + m rows; the recall statistic uses the n rows of the sample only.
 
-    Deferring the downdate lets one call finish the last update and start this one.  Ps (p, p) symmetric,
+    Deferring the downdate lets one call finish the last update and start this one.  Ps: P_s, full (p, p) or packed
+    (:func:`is_packed`; the upper triangle by rows, (p (p + 1) / 2,)),
     theta (p,), Y (n, p), tau (n,), e (n,), pending (n, p) = B_p; settings = RLS_SETTINGS, counters = RLS_COUNTERS (written; "pending" is 1 while
     B_p is pending, see :func:`rls_flush`).  Floor policies: FLOOR_WHEN_REACHED replaces the division
     by lam with the floor step whenever trace(P / lam) would exceed p_max; FLOOR_PERIODIC applies the
