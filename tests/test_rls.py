@@ -702,8 +702,34 @@ def test_packed_storage_runs_the_same_recursion_as_the_full_matrix(floor_every):
     assert np.abs(P_packed - P_full).max() <= PACKED_TOL * scale
     assert np.abs(packed.theta - full.theta).max() <= PACKED_TOL * (1.0 + np.abs(full.theta).max())
     assert np.array_equal(packed.counters[2:], full.counters[2:])  # same samples, updates, floor steps
-    if floor_every is not None:
-        assert packed.counters[4] > 0  # the floor acted
+    assert packed.counters[4] > 0  # the floor acted
+
+
+@pytest.mark.parametrize("nb, n", [(0, 1), (1, 1), (2, 1), (3, 1), (5, 1), (2, 0), (6, 0), (2, 3), (6, 5), (0, 4)])
+def test_cov_pass_on_either_storage_is_the_downdate_and_product(nb, n):
+    """cov_pass: P_s <- P_s - B^T B and At = Y P_s' (Y sparse), on the full matrix and on the packed upper
+    triangle (the one-equation loop for n = 1, nb <= 2, the general loops otherwise), against numpy."""
+    rng = np.random.default_rng(nb * 10 + n)
+    p = 23
+    G = rng.normal(size=(p, p))
+    P = G @ G.T / p + np.eye(p)
+    B = 0.3 * rng.normal(size=(nb, p))
+    Y = rng.normal(size=(n, p)) * (rng.random((n, p)) < 0.3)
+    P_new = P - B.T @ B
+    A_ref = Y @ P_new
+    iu = np.triu_indices(p)
+    for Ps in (P.copy(), np.ascontiguousarray(P[iu])):
+        At = np.full((n, p), np.nan)
+        _rls_kernels.cov_pass(Ps, B, Y, At)
+        P_got = _rls_kernels.cov_full(Ps, p)
+        assert np.abs(P_got - P_new).max() <= PACKED_TOL * np.abs(P_new).max()
+        assert np.all(np.abs(At - A_ref) <= PACKED_TOL * (1.0 + np.abs(A_ref).max(initial=0.0)))
+        row = np.empty(p)
+        _rls_kernels.cov_row(Ps, p, 7, 2.0, row)
+        assert np.array_equal(row, 2.0 * P_got[7])
+        diag = np.empty(p)
+        _rls_kernels.cov_diag(Ps, p, diag)
+        assert np.array_equal(diag, np.diag(P_got))
 
 
 def test_packed_covariance_is_exactly_symmetric_and_the_public_P():

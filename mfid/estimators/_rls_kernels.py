@@ -38,7 +38,7 @@ __all__ = [
     "RLS_SETTINGS", "RLS_COUNTERS", "FLOOR_OFF", "FLOOR_WHEN_REACHED", "FLOOR_PERIODIC", "FLOOR_SPREAD",
     "STEP_SKIPPED", "STEP_UPDATED", "STEP_NON_FINITE", "STEP_NOT_PD",
     "matvec", "matmul_nt", "finite_sample", "recall_gate", "rls_innovation", "sym_downdate", "is_packed", "cov_pass", "cov_row",
-    "cov_diag", "cov_full", "packed_size", "floor_step", "spread_rows", "rls_step", "rls_flush",
+    "cov_diag", "cov_full", "floor_step", "spread_rows", "rls_step", "rls_flush",
     "rls_fit", "sqrt_info_step", "sqrt_info_fit", "sqrt_info_work", "sqrt_info_update", "sqrt_info_apriori",
     "sqrt_info_theta",
 ]
@@ -223,11 +223,6 @@ def _y_times_p(Ps, Y, At):
 #: P_s in packed storage: the upper triangle by rows, entry (i, j >= i) at i p - i (i - 1) / 2 + j - i; the
 #: loops over it also reassociate sums (one stored copy of each entry, so symmetry holds by construction)
 njit_packed = njit(fastmath={"contract", "reassoc"})
-
-
-def packed_size(p: int) -> int:
-    """Entries of a packed (p, p) symmetric matrix: p (p + 1) / 2."""
-    return p * (p + 1) // 2
 
 
 @njit
