@@ -25,7 +25,7 @@ forms ``y P_s`` (the dot product of each new row with y, and y_i times the row f
 the bytes of the full matrix, read and written once (p = 308: 380 KB instead of 759 KB written and 227 KB
 read again; about 0.7x the time of the full kernels, ``validation/bench_mfctc.py``).  With more equations
 the full matrix stays, its ``Y P_s`` over the non-zero entries of Y only, which the packed dot products
-would not exploit (0.99x at n = 2, 1.3x at n = 7 packed)
+would not exploit (packed: 0.99x at n = 2, 1.3x at n = 7).
 
 Bounded covariance (information floor).  Without excitation ``P`` grows like ``lam^-k`` (at lam = 0.95
 and 1 kHz it overflows in about 14 s).  The floor of Salgado, Goodwin and Middleton (1988) keeps
@@ -453,7 +453,7 @@ class RecursiveLeastSquares:
                                        np.zeros(_k.sqrt_info_work(n, p)))
         else:
             P = np.array(P, dtype=float)
-            P_s = np.ascontiguousarray(P[np.triu_indices(p)]) if n == 1 else P  # PACKED: one equation per update
+            P_s = np.ascontiguousarray(P[np.triu_indices(p)]) if n == 1 else P  # packed for one equation per update
             self._state = RLSKernelState(P_s, theta, settings, counters, np.empty(n), np.zeros((rows, p)))
         return self._state
 
