@@ -81,23 +81,32 @@ def test_two_writers_and_a_reader_never_mix_data_and_sidecar(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["shared.csv", "shared.csv.meta.json"]
 
 
+#: writers started per signal case: on a fast machine the write can end before the signal lands (nothing tested)
+SIGNAL_ATTEMPTS = 5
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL], ids=["TERM", "INT", "KILL"])
 def test_signal_during_a_large_write_keeps_the_old_file(tmp_path, sig):
     path = tmp_path / "log.csv"
     z = np.ones((10, 3))
     Dataset.from_arrays(q=z, qd=z, tau=z, t=np.arange(10) * 1e-3, meta={"version": "old"}).write(path)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
-    proc = subprocess.Popen([sys.executable, "-c", BIG_WRITER, str(path), "300000"], env=_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert proc.stdout.readline().strip() == "ready"
-    deadline = time.monotonic() + 60
-    while not any(is_temporary(p) and p.name.startswith(".log.csv.") and p.stat().st_size > 0
-                  for p in tmp_path.iterdir()):
-        assert proc.poll() is None and time.monotonic() < deadline, "the writer finished before the signal"
-        time.sleep(0.002)
-    proc.send_signal(sig)
-    out, err = proc.communicate(timeout=60)
-    assert "finished" not in out, "the signal came too late to test anything"
+    for attempt in range(SIGNAL_ATTEMPTS):  # a write that ends before the signal lands tested nothing: again
+        if attempt:
+            Dataset.from_arrays(q=z, qd=z, tau=z, t=np.arange(10) * 1e-3, meta={"version": "old"}).write(path)
+        proc = subprocess.Popen([sys.executable, "-c", BIG_WRITER, str(path), "300000"], env=_env(),
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        deadline = time.monotonic() + 60
+        while not any(is_temporary(p) and p.name.startswith(".log.csv.") and p.stat().st_size > 0
+                      for p in tmp_path.iterdir()) and proc.poll() is None:
+            assert time.monotonic() < deadline, "the writer wrote no temporary file within 60 s"
+            time.sleep(0.002)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+        if "finished" not in out:
+            break
+    assert "finished" not in out, f"the signal came too late to test anything in {SIGNAL_ATTEMPTS} attempts"
     expected_rc = {signal.SIGTERM: 128 + signal.SIGTERM, signal.SIGINT: -signal.SIGINT, signal.SIGKILL: -signal.SIGKILL}
     assert proc.returncode == expected_rc[sig], err
     left = {p.name: p.read_bytes() for p in tmp_path.iterdir() if not is_temporary(p)}

@@ -181,23 +181,36 @@ ds.write(sys.argv[1])
 """
 
 
+#: attempts of a signal case: the signal is sent once the temporary file has data, but a fast machine can finish
+#: the write before it lands (exit 0, the new file in place: nothing was interrupted); the case is then run again
+SIGNAL_ATTEMPTS = 5
+
+
 def _signal_case(sig) -> Case:
-    def make(folder):
-        path = Dataset.from_arrays(q=np.ones((10, 1)), qd=np.ones((10, 1)), tau=np.ones((10, 1)),
+    def old_file(folder):
+        return Dataset.from_arrays(q=np.ones((10, 1)), qd=np.ones((10, 1)), tau=np.ones((10, 1)),
                                    meta={"version": "old"}).write(folder / "log.csv")
 
+    def make(folder):
+        path = old_file(folder)
+
         def run():
-            proc = subprocess.Popen([sys.executable, "-c", _BIG_WRITER, str(path)],
-                                    env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True)
-            proc.stdout.readline()
-            deadline = time.monotonic() + 60
-            while not any(is_temporary(p) and p.name.startswith(".log.csv.") and p.stat().st_size > 0
-                          for p in folder.iterdir()) and time.monotonic() < deadline and proc.poll() is None:
-                time.sleep(0.002)
-            proc.send_signal(sig)
-            proc.communicate(timeout=60)
-            return f"exit {proc.returncode}"
+            for attempt in range(1, SIGNAL_ATTEMPTS + 1):
+                if attempt > 1:
+                    old_file(folder)  # the last attempt's write completed: the old pair again
+                proc = subprocess.Popen([sys.executable, "-c", _BIG_WRITER, str(path)],
+                                        env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE,
+                                        stderr=subprocess.PIPE, text=True)
+                proc.stdout.readline()
+                deadline = time.monotonic() + 60
+                while not any(is_temporary(p) and p.name.startswith(".log.csv.") and p.stat().st_size > 0
+                              for p in folder.iterdir()) and time.monotonic() < deadline and proc.poll() is None:
+                    time.sleep(0.002)
+                proc.send_signal(sig)
+                proc.communicate(timeout=60)
+                if proc.returncode != 0:  # the signal interrupted the write
+                    break
+            return f"exit {proc.returncode}" + (f" (attempt {attempt})" if attempt > 1 else "")
 
         return run, None
 
