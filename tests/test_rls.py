@@ -357,7 +357,6 @@ def test_spread_floor_equals_the_information_form(p, n, density):
 
 def test_kernel_state_is_the_live_state_of_update():
     """A compiled caller running rls_step on kernel_state() does exactly what update() does."""
-
     Y, tau, _ = _problem(N=300, n=3, p=9, noise=0.1, seed=33)
     kw = dict(lam=0.97, floor_every=7, recall_threshold=0.05)
     ref = RecursiveLeastSquares(**kw)
