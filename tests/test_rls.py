@@ -744,3 +744,22 @@ def test_packed_covariance_is_exactly_symmetric_and_the_public_P():
     assert np.array_equal(P, P.T)
     H = sum(lam ** (N - 1 - k) * Y[k].T @ Y[k] for k in range(N)) + lam ** N * np.eye(p) / 10.0
     assert np.allclose(P, np.linalg.inv(H), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("n, lam, p_max", [(1, 0.97, None), (1, 0.8, None), (1, 0.97, np.inf), (3, 0.97, None)])
+def test_reading_P_between_updates_does_not_change_the_estimate(n, lam, p_max):
+    """rls_flush (applied when P_ is read) makes the same sums as the next sample's pass: an estimator whose
+    P_ is read every third update ends bitwise equal to one never read (packed storage for n = 1 with one, several
+    or no spread-floor rows; full storage for n = 3)."""
+    rng = np.random.default_rng(n)
+    p = 40
+    read, unread = (RecursiveLeastSquares(lam, p_max=p_max, floor_every="spread", form="kalman") for _ in range(2))
+    for k in range(300):
+        Y = rng.normal(size=(n, p)) * (rng.random((n, p)) < 0.3)
+        tau = rng.normal(size=n)
+        read.update(Y, tau)
+        unread.update(Y, tau)
+        if k % 3 == 0:
+            read.P_
+    assert _rls_kernels.is_packed(read._state.P_s, p) == (n == 1)
+    assert np.array_equal(read.theta_, unread.theta_) and np.array_equal(read.P_, unread.P_)

@@ -334,7 +334,8 @@ def _packed_rows(Pk, B, Y, At):
 def cov_pass(Ps, B, Y, At):
     """P_s <- P_s - B^T B (B (nb, p), nb may be 0), then At[:n] = Y P_s' (Y (n, p), n may be 0), for either
     storage of P_s: full (p, p) (:func:`sym_downdate`, :func:`_y_times_p`) or packed (:func:`is_packed`: one
-    pass over the triangle, :func:`_packed_one_equation` for n = 1 and nb <= 2, else :func:`_packed_rows`)."""
+    pass over the triangle, :func:`_packed_one_equation` for n <= 1 and nb <= 2, so that a flush makes the sums of the
+    next sample's pass, else :func:`_packed_rows`)."""
     nb, p = B.shape
     n = Y.shape[0]
     if not is_packed(Ps, p):
@@ -347,6 +348,8 @@ def cov_pass(Ps, B, Y, At):
     Pk = Ps.reshape(Ps.size)
     if n == 1 and nb <= 2:
         _packed_one_equation(Pk, B, Y[0], At[0])
+    elif n == 0 and 0 < nb <= 2:  # a flush: the same loop as the next sample's, so the same sums (y = 0 here)
+        _packed_one_equation(Pk, B, np.zeros(p), np.empty(p))
     elif nb > 0 or n > 0:
         _packed_rows(Pk, B, Y, At[:n])
 
@@ -512,7 +515,13 @@ def rls_step(Ps, theta, Y, tau, settings, counters, e, pending):
         return STEP_NON_FINITE
     lam, sig = settings[0], counters[0]
     At = np.zeros((nr, p))  # rows: Y P_s, then the floor rows w e_i^T P_s
-    cov_pass(Ps, pending if counters[5] != 0 else pending[:0], Y, At[:n])
+    if counters[5] != 0:
+        pend = pending
+    elif is_packed(Ps, p):  # zero rows: the same loop as with a pending downdate, so the same sums (x - 0 = x)
+        pend = np.zeros_like(pending)
+    else:
+        pend = pending[:0]
+    cov_pass(Ps, pend, Y, At[:n])
     counters[5] = 0
     S_s = np.zeros((nr, nr))  # lower triangle of Y P_s Y^T, then the floor rows'
     yt = np.empty(n)
